@@ -312,11 +312,15 @@ class IntegratorSettings:
     method: str = "Radau"  #: "Radau" or "BDF" (scipy steppers)
     rtol: float = 1e-6
     atol: float = 1e-9
-    max_step: float = 1.0  #: tau_m
+    max_step: float = 10.0  #: tau_m (the error control sets the step wherever anything happens)
     event_tol: float = 1e-9  #: time tolerance of located events, tau_m
     output_dt: float = 0.25  #: tau_m
     segment_length: float = 50.0  #: tau_m between stepper restarts / checkpoint boundaries
     locate_case_switches: bool = False  #: restart the step at every meniscus case switch
+    #: restart the stepper when cells dry (order 1, fresh history); False (BDF only): continue it
+    #: with the dried volumes frozen, so that the many drying events of a long array do not each
+    #: cost a restart
+    restart_at_drying: bool = True
     first_step: Optional[float] = None
 
     @classmethod
@@ -406,12 +410,41 @@ class _Rhs:
         return np.asarray(self.model.cells(y[:n], y[n:], self.wet).case)
 
     def jac(self, t, y):
+        """Jacobian at y; where there is no meniscus at y (a predictor state with crossing
+        plates, say), the Jacobian at the last state the right-hand side was evaluated at
+        (it only steers the Newton iteration; the residual decides convergence)."""
         self.njev += 1
         n = self.n
-        return self.model.jacobian(y[:n], y[n:], self.wet)
+        try:
+            J = self.model.jacobian(y[:n], y[n:], self.wet)
+        except (ElastocapError, ArithmeticError, ValueError):
+            if self.last_y is None:
+                raise
+            J = self.model.jacobian(self.last_y[:n], self.last_y[n:], self.wet)
+        return J
 
 
-def _make_stepper(settings: IntegratorSettings, rhs: _Rhs, t0, y0, t_bound, h):
+#: BDF stepper attributes carried across a segment boundary (and through a checkpoint)
+_BDF_CARRY = ("order", "n_equal_steps", "h_abs", "h_abs_old", "error_norm_old")
+
+
+def _bdf_carry(stepper) -> Optional[dict]:
+    """The multistep history of a BDF stepper (None for other steppers).
+
+    At a segment boundary that is not an event, the next segment's stepper continues with
+    this history (order, scaled differences D, step-size controller state) instead of
+    restarting at order 1: the restart's explicit first-order predictor overshoots in the
+    stiff late phase of drying (tips nearly touching a neighbour's face), where it led to
+    predictor states with crossing plates and repeated step rejections.
+    """
+    if not hasattr(stepper, "D") or not hasattr(stepper, "order"):
+        return None
+    out = {k: (np.nan if getattr(stepper, k) is None else float(getattr(stepper, k))) for k in _BDF_CARRY}
+    out["D"] = np.array(stepper.D, float, copy=True)
+    return out
+
+
+def _make_stepper(settings: IntegratorSettings, rhs: _Rhs, t0, y0, t_bound, h, carry: Optional[dict] = None):
     from scipy.integrate import BDF, Radau
 
     cls = {"radau": Radau, "bdf": BDF}.get(settings.method.lower())
@@ -420,7 +453,16 @@ def _make_stepper(settings: IntegratorSettings, rhs: _Rhs, t0, y0, t_bound, h):
     kw = dict(rtol=settings.rtol, atol=settings.atol, max_step=settings.max_step, jac=rhs.jac)
     if h is not None and np.isfinite(h) and h > 0:
         kw["first_step"] = float(min(h, t_bound - t0, settings.max_step))
-    return cls(rhs, t0, y0, t_bound, **kw)
+    st = cls(rhs, t0, y0, t_bound, **kw)
+    if carry is not None and cls is BDF and np.shape(carry["D"]) == st.D.shape:
+        st.D[...] = carry["D"]
+        st.order = int(carry["order"])
+        st.n_equal_steps = int(carry["n_equal_steps"])
+        st.h_abs = float(carry["h_abs"])
+        st.h_abs_old = None if np.isnan(carry["h_abs_old"]) else float(carry["h_abs_old"])
+        st.error_norm_old = None if np.isnan(carry["error_norm_old"]) else float(carry["error_norm_old"])
+        st.LU = None
+    return st
 
 
 def _locate_terminal(model, sol, cells, t_a, t_b, tol):
@@ -522,6 +564,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
     dry_time = np.where(wet, np.nan, 0.0)
     td_volume = np.where(wet, np.nan, 0.0)
     t, h = 0.0, s.first_step
+    carry = None
     loaded = checkpoint.load() if (checkpoint is not None and resume) else None
     if loaded is not None:
         st, meta = loaded
@@ -532,6 +575,9 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         out_t = [float(v) for v in np.asarray(st["out_t"])]
         out_y = [r.copy() for r in np.asarray(st["out_y"], float)]
         stats.update({k: int(v) for k, v in zip(meta.get("stats_keys", []), np.asarray(st["stats"]))})
+        if "bdf_D" in st:
+            carry = {k: float(v) for k, v in zip(_BDF_CARRY, np.asarray(st["bdf_meta"], float))}
+            carry["D"] = np.asarray(st["bdf_D"], float).copy()
     n_checked = len(out_t)
     status, t_stop = "t_end", float(t_end)
 
@@ -554,7 +600,8 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         while t < t_limit() - 1e-12 * max(1.0, t_end):
             seg_end = min(t_limit(), (np.floor(t / seg + 1e-9) + 1) * seg)
             rhs = _Rhs(model, wet)
-            stepper = _make_stepper(s, rhs, t, y, seg_end, h)
+            stepper = _make_stepper(s, rhs, t, y, seg_end, h, carry)
+            carry = None
             stats["n_segments"] += 1
             c_old = rhs.case_at(y) if s.locate_case_switches else None
             cut = False
@@ -586,9 +633,19 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                     y[n + newly] = 0.0
                     dry_time[newly] = ts
                     stats["n_dry_events"] += int(newly.size)
-                    stats["n_restarts"] += 1
-                    t, cut = t_new, True
-                    break
+                    if s.restart_at_drying or not hasattr(stepper, "D"):
+                        stats["n_restarts"] += 1
+                        t, cut = t_new, True
+                        break
+                    # BDF continues: the dried cells' volumes become 0 with a constant history (their
+                    # exact future: dV/dt = 0 from now on), their plates already felt zero moments
+                    # since the touchdown inside this error-controlled step (see _Rhs.__call__)
+                    rhs.wet = wet
+                    stepper.D[:, n + newly] = 0.0
+                    stepper.y = y.copy()
+                    stepper.J = rhs.jac(t_new, stepper.y)
+                    stepper.LU = None
+                    y_new = stepper.y
                 if s.locate_case_switches:
                     t_cut = _locate_switch(model, sol, t_old, t_new, c_old, c_new, wet, s.event_tol)
                     if t_cut is not None:
@@ -608,6 +665,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
             stats["n_failed_rhs"] += rhs.failed
             if cut:
                 continue
+            carry = _bdf_carry(stepper)  # a plain segment boundary: keep the multistep history
             if steady is not None and len(out_t) > n_checked:
                 k = _first_steady(model, out_t, out_y, dry_time, wet_init, n_checked, steady)
                 n_checked = len(out_t)
@@ -617,11 +675,14 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                     break
             if checkpoint is not None and t < t_limit() - 1e-12 and checkpoint.due():
                 keys = sorted(stats)
-                checkpoint.save({"t": np.array(t), "y": y, "wet": wet, "wet_init": wet_init,
-                                 "h": np.array(h if h else np.nan), "dry_time": dry_time,
-                                 "touchdown_volume": td_volume, "out_t": np.array(out_t), "out_y": np.array(out_y),
-                                 "stats": np.array([float(stats[k]) for k in keys])},
-                                {"stats_keys": keys, "t": float(t)})
+                state = {"t": np.array(t), "y": y, "wet": wet, "wet_init": wet_init,
+                         "h": np.array(h if h else np.nan), "dry_time": dry_time,
+                         "touchdown_volume": td_volume, "out_t": np.array(out_t), "out_y": np.array(out_y),
+                         "stats": np.array([float(stats[k]) for k in keys])}
+                if carry is not None:
+                    state["bdf_D"] = carry["D"]
+                    state["bdf_meta"] = np.array([carry[k] for k in _BDF_CARRY], float)
+                checkpoint.save(state, {"stats_keys": keys, "t": float(t)})
     except ElastocapError as err:  # no convergence, or plates crossing: keep what was computed
         err.trajectory = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, "failed", t, stats)
         raise

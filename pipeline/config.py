@@ -65,8 +65,14 @@ class SolverConf:
     method: str = "BDF"
     rtol: float = 1e-6
     atol: float = 1e-9
-    max_step: float = 1.0  #: in units of tau_m
+    #: largest time step, tau_m.  The error control sets the step during bundling (~0.02 tau_m);
+    #: this cap only bounds the slow late phase of drying (10 tau_m = 1/30 of the paper's
+    #: drying time), so that dense output and event location see every stage of it.
+    max_step: float = 10.0
     event_tol: float = 1e-9
+    #: restart the BDF stepper at every drying event (order 1) instead of continuing it with the
+    #: dried volumes frozen; False saves the restarts of long arrays (see benchmarks/bench_drying.py)
+    restart_at_drying: bool = True
     output_dt: float = 0.25  #: output interval in units of tau_m
     # volume grids (stability scenes)
     n_volumes: int = 1000

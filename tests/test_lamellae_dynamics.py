@@ -216,18 +216,21 @@ class MemoryCheckpoint:
         return self.saved
 
 
-def test_resume_from_checkpoint_reproduces_the_uninterrupted_run():
+@pytest.mark.parametrize("method", ["Radau", "BDF"])
+def test_resume_from_checkpoint_reproduces_the_uninterrupted_run(method):
     n = 6
     er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 20.0, tol=TOL)
     m = model(n, eps=er.eps)
     V0 = np.full(n, 0.92 * D)
     V0[2] *= 0.98
-    s = ld.IntegratorSettings(segment_length=5.0)
+    s = ld.IntegratorSettings(method=method, segment_length=5.0)
     full = ld.integrate(m, np.full(n, H), V0, 24.0, s, stop_when_dry=2.0)
     ck = MemoryCheckpoint(kill_after=2)
     with pytest.raises(KeyboardInterrupt):
         ld.integrate(m, np.full(n, H), V0, 24.0, s, stop_when_dry=2.0, checkpoint=ck)
     assert ck.saved[1]["t"] == pytest.approx(10.0)
+    # BDF continues across a segment boundary with its multistep history, which the checkpoint keeps
+    assert ("bdf_D" in ck.saved[0]) == (method == "BDF")
     ck.kill_after = None
     resumed = ld.integrate(m, np.full(n, H), V0, 24.0, s, stop_when_dry=2.0, checkpoint=ck, resume=True)
     assert resumed.t.size == full.t.size
@@ -246,3 +249,23 @@ def test_locate_case_switches_agrees_with_default():
     b = ld.integrate(m, th0, V0, 6.0, ld.IntegratorSettings(rtol=1e-8, atol=1e-11, locate_case_switches=True))
     assert b.stats["n_switch_events"] > 0
     np.testing.assert_allclose(a.theta, b.theta, atol=2e-5)
+
+
+def test_jacobian_at_a_state_without_meniscus_falls_back_to_the_last_evaluated_state():
+    # BDF asks for the Jacobian at its predictor; a long predicted step can put two plates
+    # across each other, where no meniscus exists.  The Jacobian then comes from the last
+    # state the right-hand side was evaluated at, instead of stopping the run.
+    n = 4
+    m = model(n)
+    wet = np.ones(n, bool)
+    y_good = np.concatenate([np.full(n, H), np.full(n, 0.9 * D)])
+    y_cross = y_good.copy()
+    y_cross[0], y_cross[1] = H - 0.6, H + 0.6  # plate 0 leans right, plate 1 left: they cross
+    rhs = ld._Rhs(m, wet)
+    with pytest.raises(meniscus.PhysicalLimitError):
+        m.jacobian(y_cross[:n], y_cross[n:], wet)
+    assert np.all(np.isnan(rhs(0.0, y_cross)))  # the RHS reports "no state" by NaN, the step shrinks
+    rhs(0.0, y_good)
+    J = rhs.jac(0.0, y_cross)
+    ref = m.jacobian(y_good[:n], y_good[n:], wet)
+    np.testing.assert_array_equal(J.toarray(), ref.toarray())

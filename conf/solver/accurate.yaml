@@ -3,7 +3,7 @@ preset: accurate
 meniscus_root_tol: 1e-14
 rtol: 1e-9
 atol: 1e-12
-max_step: 0.5
+max_step: 2.0
 n_volumes: 4000
 mesh_size: 0.04
 element_order: 2

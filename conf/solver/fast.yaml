@@ -3,7 +3,7 @@ preset: fast
 meniscus_root_tol: 1e-10
 rtol: 1e-4
 atol: 1e-7
-max_step: 2.0
+max_step: 25.0
 n_volumes: 400
 mesh_size: 0.14
 element_order: 1
