@@ -88,3 +88,29 @@ def test_accuracy_command_rejects_a_solver_override_and_unknown_presets(capsys):
     assert "solver: unknown preset 'turbo'" in capsys.readouterr().err
     assert main(["accuracy"]) == 2
     assert "select one scene with +exp=NAME" in capsys.readouterr().err
+
+
+def test_lamella_accuracy_metrics_measure_theta_bundles_and_dry_times():
+    import xarray as xr
+
+    from pipeline.scenes.drying import accuracy_metrics
+
+    t = np.arange(5) * 0.25
+    theta = np.full((5, 4), 0.5 * np.pi)
+    counts = np.zeros((5, 5), int)
+    counts[:, 1] = 4
+    ref = xr.Dataset({"theta": (("t", "plate"), theta), "bundle_count": (("t", "size"), counts),
+                      "dry_time": (("cell",), np.array([np.nan, 2.0, np.nan, 3.0]))}, coords={"t": t})
+    same = accuracy_metrics(ref, ref)
+    assert same == {"theta_max_abs": 0.0, "bundle_timeline_mismatch": 0.0, "final_bundles_mismatch": 0.0,
+                    "dry_time_max_abs": 0.0, "dried_cells_mismatch": 0.0}
+    run = ref.copy(deep=True).isel(t=slice(0, 4))  # stops one output earlier: compared on common times
+    run["theta"][2, 1] += 1e-3
+    run["bundle_count"][3, 1], run["bundle_count"][3, 2] = 2, 1  # a dimer at the last common time
+    run["dry_time"][:] = [np.nan, 2.5, 1.0, 3.0]
+    m = accuracy_metrics(run, ref)
+    assert m["theta_max_abs"] == pytest.approx(1e-3)
+    assert m["bundle_timeline_mismatch"] == pytest.approx(1 / 4)
+    assert m["final_bundles_mismatch"] == pytest.approx(3 / 4)  # |2-4| + |1-0| over 4 plates
+    assert m["dry_time_max_abs"] == pytest.approx(0.5)
+    assert m["dried_cells_mismatch"] == 1.0

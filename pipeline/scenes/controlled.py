@@ -21,7 +21,7 @@ import numpy as np
 
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
-from pipeline.scenes.drying import _var, run_dynamics, trajectory_dataset
+from pipeline.scenes.drying import accuracy_metrics, _var, run_dynamics, trajectory_dataset
 
 COMPONENTS = ("meniscus_full", "hinge_elasticity", "viscoelastic_damping")
 
@@ -96,4 +96,5 @@ def figures(ds, outdir):
 
 
 SCENE = Scene(name="controlled", title="elastocap: coarsening of a plate array at controlled liquid volume",
-              run=run, exp_schema=ControlledExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures)
+              run=run, exp_schema=ControlledExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures,
+              accuracy_metrics=accuracy_metrics)

@@ -259,5 +259,44 @@ def figures(ds, outdir):
     return lamellae.scene_figures(ds, outdir)
 
 
+def accuracy_metrics(ds_run, ds_ref) -> dict:
+    """Errors of a lamella run against the reference run, on what users read off it.
+
+    Both archives share the output grid (``output_dt`` is not a preset knob); runs that stop
+    at different times (steady, all dry) are compared on their common times.
+
+    * ``theta_max_abs`` (rad): max |theta - theta_ref| over plates and common times;
+    * ``bundle_timeline_mismatch``: fraction of common output times at which the bundle-count
+      vector bundle_count(size) differs from the reference's in any size;
+    * ``final_bundles_mismatch``: sum over sizes of |count - count_ref| at the last common time,
+      divided by the number of plates;
+    * ``dry_time_max_abs`` (tau_m; drying scenes): max |t_dry - t_dry_ref| over the cells that
+      dried in both runs, plus ``dried_cells_mismatch``: cells dry in one run and not in the other.
+    """
+    t_run, t_ref = np.asarray(ds_run["t"].values), np.asarray(ds_ref["t"].values)
+    k = min(t_run.size, t_ref.size)
+    if k == 0 or not np.allclose(t_run[:k], t_ref[:k], rtol=0, atol=1e-9 * max(1.0, float(t_ref[k - 1]))):
+        from pipeline.errors import ConfigError
+
+        raise ConfigError("accuracy: the run and the reference have different output grids (same output_dt needed)")
+    th, th_ref = ds_run["theta"].values[:k], ds_ref["theta"].values[:k]
+    out = {"theta_max_abs": float(np.max(np.abs(th - th_ref)))}
+    bc, bc_ref = ds_run["bundle_count"].values[:k], ds_ref["bundle_count"].values[:k]
+    m = min(bc.shape[1], bc_ref.shape[1])
+    differs = np.any(bc[:, :m] != bc_ref[:, :m], axis=1)
+    out["bundle_timeline_mismatch"] = float(np.mean(differs))
+    n_plates = th.shape[1]
+    out["final_bundles_mismatch"] = float(np.sum(np.abs(bc[k - 1, :m] - bc_ref[k - 1, :m])) / n_plates)
+    if "dry_time" in ds_run and "dry_time" in ds_ref:
+        a, b = np.asarray(ds_run["dry_time"].values, float), np.asarray(ds_ref["dry_time"].values, float)
+        both = np.isfinite(a) & np.isfinite(b)
+        if not (np.isfinite(a).any() or np.isfinite(b).any()):
+            return out  # nothing dries (controlled volume)
+        out["dry_time_max_abs"] = float(np.max(np.abs(a[both] - b[both]))) if both.any() else 0.0
+        out["dried_cells_mismatch"] = float(np.sum(np.isfinite(a) != np.isfinite(b)))
+    return out
+
+
 SCENE = Scene(name="drying", title="elastocap: drying-induced coalescence of a plate array with one defect cell",
-              run=run, exp_schema=DryingExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures)
+              run=run, exp_schema=DryingExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures,
+              accuracy_metrics=accuracy_metrics)

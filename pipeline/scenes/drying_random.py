@@ -18,7 +18,7 @@ import numpy as np
 
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
-from pipeline.scenes.drying import COMPONENTS, _var, run_drying_scene
+from pipeline.scenes.drying import accuracy_metrics, COMPONENTS, _var, run_drying_scene
 
 
 @dataclass(frozen=True)
@@ -67,4 +67,5 @@ def figures(ds, outdir):
 
 
 SCENE = Scene(name="drying_random", title="elastocap: drying of a plate array with random initial perturbations",
-              run=run, exp_schema=DryingRandomExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures)
+              run=run, exp_schema=DryingRandomExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures,
+              accuracy_metrics=accuracy_metrics)
