@@ -98,3 +98,12 @@ def test_bad_inputs_are_config_errors(overrides, key, tmp_path):
 def test_bad_drying_time_exits_2(cli, tmp_path):
     res = cli("run", "+exp=drying", "exp.drying_time=3 m", f"hydra.run.dir={tmp_path}")
     assert res.returncode == 2 and "drying_time" in res.stderr
+
+
+def test_output_grid_too_large_for_memory_is_a_clear_config_error():
+    from pipeline.errors import ConfigError
+    from pipeline.scenes.drying import MAX_OUTPUT_BYTES, check_output_size
+
+    assert check_output_size(1000.0, 0.25, 100) < MAX_OUTPUT_BYTES
+    with pytest.raises(ConfigError, match=r"solver.output_dt: 4001 output times x 100000 plates .*solver.output_dt=2.8"):
+        check_output_size(1000.0, 0.25, 100_000)

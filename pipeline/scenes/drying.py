@@ -183,6 +183,29 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
     return ds
 
 
+#: time series archived per plate/cell (theta, volume, V/d, case, wet, two wetted lengths, arc
+#: length, half-angle, radius, bundle id and size), at 8 bytes each at most, with the
+#: integrator's own copy of the state on the output grid
+_SERIES_PER_PLATE = 14
+#: largest output grid held in memory, bytes (runs above it would swap or be killed)
+MAX_OUTPUT_BYTES = 4e9
+
+
+def check_output_size(t_end: float, output_dt: float, n: int) -> float:
+    """ConfigError if the output grid of ``n`` plates would not fit in memory; returns its size in bytes."""
+    from pipeline.errors import ConfigError
+
+    frames = int(np.floor(t_end / output_dt + 1e-9)) + 1
+    size = float(frames) * n * 8 * _SERIES_PER_PLATE
+    if size > MAX_OUTPUT_BYTES:
+        need = t_end * n * 8 * _SERIES_PER_PLATE / MAX_OUTPUT_BYTES
+        raise ConfigError(f"solver.output_dt: {frames} output times x {n} plates would need {size / 1e9:.1f} GB "
+                          f"of memory (limit {MAX_OUTPUT_BYTES / 1e9:.0f} GB); use solver.output_dt={need:.3g} or "
+                          f"more, fewer plates, or a shorter exp.t_end (output_dt only samples the output, "
+                          f"it does not change the accuracy)")
+    return size
+
+
 def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop_when_dry=None, to_dataset=None):
     """Integrate with progress and checkpointing; a failure becomes SolverFailure with the partial data."""
     from elastocap.errors import ElastocapError
@@ -192,6 +215,7 @@ def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop
 
     model = build_model(ctx, eps)
     s = settings(ctx)
+    check_output_size(t_end, float(s.output_dt), int(np.size(theta0)))
     resume = bool(ctx.cfg.get("resume", False))
     with Progress(total=t_end, unit="tau_m", desc=str(ctx.exp.scene)) as bar:
         try:
