@@ -177,8 +177,13 @@ def check_self_describing(ds: xr.Dataset) -> None:
 
 
 def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenance,
-                  title: str, complevel: int = 4) -> Path:
-    """Write ``ds`` with ``provenance`` to ``path`` atomically.  Returns the final path."""
+                  title: str, complevel: int = 1) -> Path:
+    """Write ``ds`` with ``provenance`` to ``path`` atomically.  Returns the final path.
+
+    ``complevel`` is zlib's level (after the byte shuffle).  Level 1 is the default: on the
+    drying scene's 14 MB archive it writes in 0.8 s against 1.3 s at level 4, for a file 2.5%
+    larger (measured with benchmarks/bench_drying.py's data, 2026-12).
+    """
     path = Path(path)
     check_self_describing(ds)
     ds = ds.copy()
