@@ -220,6 +220,29 @@ def markdown(res: AccuracyResult, overrides: list, scene) -> str:
     return "\n".join(lines)
 
 
+def readme_table(res: AccuracyResult) -> str:
+    """The compact table of one scene for the README: preset, wall time, each error."""
+    lines = [f"`{res.scene}` (errors against `{res.reference}`; details in "
+             f"[docs/accuracy/{res.markdown.name}](docs/accuracy/{res.markdown.name})):", "",
+             "| preset | wall time (s) | " + " | ".join(res.metrics) + " |",
+             "|---|---|" + "---|" * len(res.metrics)]
+    for i, p in enumerate(res.presets):
+        lines.append(f"| {p} | {res.wall_time_s[i]:.3g} | " + " | ".join(_fmt_err(e) for e in res.errors[i]) + " |")
+    return "\n".join(lines)
+
+
+def splice_readme(path: Path, res: AccuracyResult) -> None:
+    """Write :func:`readme_table` between the README markers ``accuracy_<scene>``."""
+    name = f"accuracy_{res.scene}"
+    begin, end = f"<!-- BEGIN GENERATED: {name} -->", f"<!-- END GENERATED: {name} -->"
+    src = Path(path).read_text()
+    if begin not in src or end not in src:
+        raise ConfigError(f"--readme: {path} has no markers {begin} ... {end}")
+    head, rest = src.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    Path(path).write_text(f"{head}{begin}\n{readme_table(res)}\n{end}{tail}")
+
+
 def plot(res: AccuracyResult) -> Path:
     import matplotlib
 

@@ -44,6 +44,15 @@ def test_accuracy_of_a_solver_dependent_scene(tmp_path, toy_scene):
         assert f"| {p} |" in md
     assert f"{err[0]:.2e}" in md and "0 (exact)" in md
     assert res.figure.exists() and res.figure.stat().st_size > 0
+    # the README block: between its markers, the rest of the file untouched
+    readme = tmp_path / "README.md"
+    readme.write_text("head\n<!-- BEGIN GENERATED: accuracy_toy -->\nold\n<!-- END GENERATED: accuracy_toy -->\ntail\n")
+    accuracy.splice_readme(readme, res)
+    text = readme.read_text()
+    assert text.startswith("head\n") and text.endswith("tail\n") and "old" not in text
+    assert f"| fast | {res.wall_time_s[0]:.3g} | {err[0]:.2e} |" in text
+    with pytest.raises(ConfigError, match="no markers"):
+        accuracy.splice_readme(res.markdown, res)
     # again: every archive is reused
     again = accuracy.run_accuracy("toy", ["+exp.a=3"], runs_root=tmp_path / "runs", docs_dir=tmp_path / "docs",
                                   progress=False)

@@ -11,6 +11,8 @@ scene's ``accuracy_metrics`` and writes an archive, ``docs/accuracy/<scene>.md``
 ``--docs DIR``         where the table and plot go (default: docs/accuracy)
 ``--root DIR``         where runs are looked for and written (default: runs/sweeps)
 ``--force``            rerun even if complete archives exist (fresh timings)
+``--readme FILE``      also write the compact table into FILE between the markers
+                       ``<!-- BEGIN GENERATED: accuracy_<scene> -->`` and ``<!-- END GENERATED: accuracy_<scene> -->``
 """
 
 from __future__ import annotations
@@ -27,12 +29,12 @@ def main(argv: list[str]) -> int:
         print(__doc__.strip())
         return 0
     opts = {"presets": ",".join(accuracy.PRESETS), "reference": accuracy.REFERENCE, "docs": str(accuracy.DOCS_DIR),
-            "root": "runs/sweeps", "force": False}
+            "root": "runs/sweeps", "force": False, "readme": None}
     overrides, i = [], 0
     while i < len(argv):
         a = argv[i]
         key = a[2:].split("=", 1)[0] if a.startswith("--") else None
-        if key in ("presets", "reference", "docs", "root"):
+        if key in ("presets", "reference", "docs", "root", "readme"):
             if "=" in a:
                 opts[key] = a.split("=", 1)[1]
             elif i + 1 < len(argv):
@@ -60,6 +62,8 @@ def main(argv: list[str]) -> int:
             raise ConfigError(f"solver: unknown preset {p!r}; available: {avail}")
     res = accuracy.run_accuracy(exp[0], rest, presets=presets, reference=opts["reference"],
                                 runs_root=Path(opts["root"]), docs_dir=Path(opts["docs"]), force=opts["force"])
+    if opts["readme"]:
+        accuracy.splice_readme(Path(opts["readme"]), res)
     for i, p in enumerate(res.presets):
         errs = ", ".join(f"{m}={accuracy._fmt_err(e)}" for m, e in zip(res.metrics, res.errors[i]))
         print(f"{p:10s} {res.wall_time_s[i]:8.3g} s  {errs}")
