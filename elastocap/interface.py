@@ -104,14 +104,23 @@ class InterfaceSolverSettings:
     """Every numerical choice of the interface solver (all dimensionless).
 
     Mesh: ``mesh_size`` is the bulk edge length (spacings); edges on the tip circles have
-    length ``mesh_size * tip_size_ratio`` (at least ``min_tip_segments`` per circle);
-    ``min_angle`` is Triangle's quality bound (degrees).  ``element_order`` 1 (P1, straight
+    length ``mesh_size * tip_size_ratio`` (at least ``min_tip_segments`` per circle, at
+    least 8);
+    ``min_angle`` is Triangle's quality bound (degrees, at most 34).  ``mesh_size`` is an
+    upper bound: the size grows from the tip circles with the distance to them (slope
+    ``elastocap.mesh._GRADING``), so beyond about 0.3-0.45 spacings (depending on the
+    preset and the mesh kind) a larger ``mesh_size`` no longer coarsens the mesh
+    (:func:`elastocap.mesh.max_edge_length` gives the size actually reached).  ``element_order`` 1 (P1, straight
     cells) or 2 (P2, isoparametric curved tip edges).  ``quadrature_order`` ``None`` ->
     ``2 * element_order`` (+1 for the curved P2 map).
 
     Newton: stop when ``max|dS| < newton_tol`` and ``|dp| < newton_tol`` -- or when,
     after a full step, quadratic convergence predicts the next update below
-    ``0.1 * newton_tol`` -- at most ``newton_max_iter`` iterations per continuation step.
+    ``0.1 * newton_tol`` -- or when the merit ``sqrt(|residual|^2 + volume error^2)`` is at
+    its round-off floor (a few ``eps`` times the residual's sum of absolute values, about
+    ``eps ell sqrt(dofs)``; :meth:`_Discretisation.merit_floor`), below which no step can
+    reduce it: then the state is a solution to working precision however small
+    ``newton_tol`` is -- at most ``newton_max_iter`` iterations per continuation step.
     The step is scaled by ``damping`` and halved by a backtracking line search on the
     residual norm down to ``min_step``.  Linear algebra: sparse LU (SuperLU, column
     ordering ``ordering``) of the SPD Jacobian; with ``reuse_factorization`` the latest LU
@@ -167,8 +176,20 @@ class InterfaceSolverSettings:
             raise ValueError("force_method must be 'contour' or 'domain'")
         if not 0.0 < self.damping <= 1.0:
             raise ValueError("damping must lie in (0, 1]")
-        if self.mesh_size <= 0 or self.tip_size_ratio <= 0:
+        if not (self.mesh_size > 0 and self.tip_size_ratio > 0):
             raise ValueError("mesh sizes must be positive")
+        if int(self.min_tip_segments) < 8:
+            # a "circle" of 4 segments is a square with 64 % of the disc's area (P1), and
+            # Triangle fails outright below 3: the tips would not be tips any more
+            raise ValueError(f"min_tip_segments must be >= 8 (got {self.min_tip_segments}): with "
+                             "fewer segments the tip circle is not resolved (P1 hole area off by "
+                             "more than 10 %)")
+        if not 0.0 <= self.min_angle <= 34.0:
+            # Triangle's quality refinement usually does not terminate above ~34 deg
+            raise ValueError(f"min_angle must lie in [0, 34] degrees (got {self.min_angle}): "
+                             "Triangle's refinement does not terminate for larger bounds")
+        if not self.newton_tol > 0 or int(self.newton_max_iter) < 1:
+            raise ValueError("newton_tol must be positive and newton_max_iter >= 1")
 
     def refined(self, factor: float) -> "InterfaceSolverSettings":
         """Same settings with all mesh lengths divided by ``factor``."""
@@ -203,6 +224,10 @@ def pressure_bound(array: PillarArray, domain_area: float | None = None) -> floa
 
 # ----------------------------------------------------------------------------------------
 # discretisation
+
+#: the Newton merit counts as converged within this many round-off units of its attainable
+#: floor (see :meth:`_Discretisation.merit_floor`; measured noise is ~0.3 unit)
+_ROUNDOFF_FACTOR = 4.0
 
 
 class _Discretisation:
@@ -309,6 +334,33 @@ class _Discretisation:
         np.add.at(r, self.edofs, loc)
         r -= p * self.bvec
         return r[self.free]
+
+    def merit_floor(self, S, p, heights):
+        """Round-off floor of the Newton merit ``sqrt(|r|^2 + g^2)`` at ``(S, p)``.
+
+        The residual is a sum of terms ``dphi_i . grad S / W dx`` with ``grad S`` itself a
+        sum of ``dphi_j S_j``; in floating point it is known only to about ``eps`` times
+        the same sums taken over absolute values (``|grad S|`` is computed with an error
+        ``~ eps sum_j |dphi_j| |S_j|`` and ``1/W <= 1``), however accurate ``S`` is.  The
+        flat surface -- an exact discrete solution -- leaves a residual of ~0.3 times
+        ``eps`` times that absolute sum on every mesh tried (h = 0.3 ... 0.025 D, P1 and
+        P2), i.e. ``~ eps ell sqrt(N)``: 1.6e-13 to 6.5e-13 with the reference preset's
+        48k dofs.  Likewise the volume is known to ``eps`` times the sum of the absolute
+        values of its terms.  The floor is ``_ROUNDOFF_FACTOR`` (4) times these bounds, so
+        a merit below it cannot be reduced by any Newton step: the state is a solution to
+        the attainable accuracy.
+        """
+        eps = np.finfo(float).eps
+        gabs = np.einsum("ikeq,ie->keq", np.abs(self.dphi), np.abs(S[self.edofs]))
+        loc = np.einsum("ikeq,keq->ie", np.abs(self.dphi), gabs * self.dx[None])
+        ra = np.zeros(self.N)
+        np.add.at(ra, self.edofs, loc)
+        ra += abs(p) * np.abs(self.bvec)
+        ra = ra[self.free]
+        a = self.array
+        va = (_dot(np.abs(self.bvec), np.abs(S)) + _dot(np.abs(self.hole_area), np.abs(heights))
+              + a.n_pillars * np.pi * a.tip_radius ** 2 * abs(a.pillar_length))
+        return _ROUNDOFF_FACTOR * eps * float(np.sqrt(_dot(ra, ra) + va * va))
 
     def jacobian(self, S):
         g = self.grad(S)
@@ -568,6 +620,14 @@ def _newton(disc, S, p, heights, volume, settings, tol):
     for it in range(1, settings.newton_max_iter + 1):
         if not np.isfinite(m0):
             raise ConvergenceError("non-finite residual in the interface Newton solve")
+        # attainable accuracy: a merit at its round-off floor cannot be reduced further, so
+        # the line search below would fail (or Newton wander by round-off updates) although
+        # the state already is a solution to working precision -- accept it.  A fixed
+        # absolute threshold cannot do this: the floor grows like eps ell sqrt(N)
+        # (1.6e-13 .. 6.5e-13 with the reference preset's 48k dofs).
+        floor = disc.merit_floor(S, p, heights)
+        if m0 <= floor:
+            return S, p, it - 1
         K = disc.jacobian(S)
         solved = False
         lu = disc.lu
@@ -595,12 +655,13 @@ def _newton(disc, S, p, heights, volume, settings, tol):
             St[disc.free] += step * dS
             pt = p + step * dp
             rt, gt, mt = state(St, pt)
-            if np.isfinite(mt) and (mt <= (1.0 - 1e-4 * step) * m0 or mt < 1e-13):
+            if np.isfinite(mt) and (mt <= (1.0 - 1e-4 * step) * m0 or mt <= floor):
                 break
             step *= 0.5
             if step < settings.min_step:
                 raise ConvergenceError("interface Newton line search failed "
-                                       f"(iteration {it}, merit {m0:.3e})")
+                                       f"(iteration {it}, merit {m0:.3e}, round-off floor "
+                                       f"{floor:.1e})")
         S, p, r, g, m0 = St, pt, rt, gt, mt
         upd = max(step * np.max(np.abs(dS)), step * abs(dp))
         if upd < tol:
@@ -789,7 +850,12 @@ def existence_limit(array: PillarArray, tip_positions, tip_heights,
     Returns ``{'lower': {...}, 'upper': {...}, 'range': (v_lo, v_hi),
     'pressure_bound': 2 pi rho N/|A|, 'flat_volume': V_flat}`` with, per side,
     ``'volume_fraction'`` (last admissible ``V/V_flat``), ``'reason'``, ``'pressure'``,
-    ``'contact_sine'``, ``'pull_fraction'`` there, and ``'force_balance_volume_fraction'``.
+    ``'contact_sine'``, ``'pull_fraction'`` there, and ``'force_balance_volume_fraction'``;
+    and ``'path'``: the admissible states the continuation passed through (``V_flat`` and
+    every accepted step of both sides, ascending in ``V``), as lists ``'volume_fraction'``,
+    ``'pressure'``, ``'area'``, ``'contact_sine'``.  Away from the limits the steps are
+    ``V/V_flat = 1 +- k step`` whatever the mesh, so paths of different meshes can be
+    compared at equal volumes.
     """
     n = array.n_pillars
     h = np.asarray(tip_heights, dtype=float).reshape(-1)
@@ -799,6 +865,8 @@ def existence_limit(array: PillarArray, tip_positions, tip_heights,
     base = solve_interface(array, tip_positions, h, Vf, settings, check_limits=False)
     disc = base._disc
     out = {"pressure_bound": pressure_bound(array), "flat_volume": Vf}
+    path = {float(base.volume / Vf): (float(base.pressure), float(base.area),
+                                      float(base.contact_sine))}
 
     def march(S, p, v, sign, use_sine):
         dv = step
@@ -821,6 +889,8 @@ def existence_limit(array: PillarArray, tip_positions, tip_heights,
                 dv *= 0.5
                 continue
             S, p, v = St, pt, vt
+            if use_sine:  # an admissible state (the second pass is past the limit)
+                path[float(v)] = (float(p), disc.interface_area(S), smax)
             if abs(v - 1.0) > 1.0 or np.min(St) <= 0.0:  # nothing physical this far out
                 reason = "unbounded"
                 break
@@ -842,4 +912,7 @@ def existence_limit(array: PillarArray, tip_positions, tip_heights,
             res["force_balance_reason"] = reason
         out[side] = res
     out["range"] = (out["lower"]["volume_fraction"], out["upper"]["volume_fraction"])
+    vs = sorted(path)
+    out["path"] = {"volume_fraction": vs, "pressure": [path[v][0] for v in vs],
+                   "area": [path[v][1] for v in vs], "contact_sine": [path[v][2] for v in vs]}
     return out

@@ -48,6 +48,7 @@ __all__ = [
     "make_annulus_mesh",
     "tip_cutoff",
     "locate_points",
+    "max_edge_length",
 ]
 
 
@@ -268,6 +269,9 @@ def make_mesh(array: PillarArray, tip_positions, settings,
         opts = f"pq{float(settings.min_angle):g}a{max_area:.15f}YQ"
         out = tr.triangulate({"vertices": pts, "segments": segs, "segment_markers": marks,
                               "holes": centres}, opts)
+        if "triangles" not in out:
+            raise PhysicalLimitError(f"triangulation failed (empty mesh) with {n_tip} segments per "
+                                     f"tip circle and mesh_size {h:g}")
         p = np.ascontiguousarray(out["vertices"].T)
         t = np.ascontiguousarray(out["triangles"].T)
     if t.shape[1] == 0:
@@ -444,3 +448,12 @@ def locate_points(mesh_p: np.ndarray, mesh_t: np.ndarray, x: np.ndarray,
         best[miss] = np.where(c2 >= 0, 0.0, -1.0)
     cells = np.where(best >= -1e-10, cells, -1)
     return cells, bary
+
+
+def max_edge_length(mesh) -> float:
+    """Longest (straight) edge of a triangulation, in spacings.
+
+    ``mesh_size`` is only an upper bound of it (see
+    :class:`elastocap.interface.InterfaceSolverSettings`)."""
+    p, f = mesh.p, mesh.facets
+    return float(np.max(np.linalg.norm(p[:, f[0]] - p[:, f[1]], axis=0)))

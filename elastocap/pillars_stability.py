@@ -169,8 +169,10 @@ def primary_mode(array: PillarArray, volume: float, bending_stiffness: float,
                  degeneracy_tol: float = 2e-2, spectrum: dict | None = None) -> dict:
     """The most unstable eigenspace at the vertical state and its structure.
 
-    Eigenvalues within ``degeneracy_tol`` (relative) of the largest are taken as one
-    eigenspace (the x- and y-dimer modes are degenerate by the square symmetry).
+    Eigenvalues within ``degeneracy_tol`` (relative to the largest capillary eigenvalue
+    magnitude, ``max |eig(J) + k_b|``, so that the answer does not depend on the shift by
+    ``k_b``) of the largest are taken as one eigenspace (the x- and y-dimer modes are
+    degenerate by the square symmetry).
     Returns ``'eigenvalue'`` (of ``J``), ``'multiplicity'``, ``'modes'`` (``(m, N, 2)``),
     ``'dimer_overlap'``: the fraction of the eigenspace lying in the span of the x-/y-dimer
     patterns of :func:`dimer_patterns` (1 = exactly the dimers-along-both-directions
@@ -182,7 +184,10 @@ def primary_mode(array: PillarArray, volume: float, bending_stiffness: float,
     w = sp_["eigenvalues"]
     v = sp_["eigenvectors"]
     top = w[-1]
-    scale = max(abs(top), np.max(np.abs(w)), 1e-30)
+    # relative to the capillary eigenvalues (those of J + k_b I): the shift by -k_b moves no
+    # eigenvector, and with stiff pillars (k_b >> |J_sigma|) a scale that includes it would
+    # lump every mode into the "primary eigenspace"
+    scale = max(float(np.max(np.abs(w + float(bending_stiffness)))), 1e-30)
     sel = np.nonzero(w >= top - degeneracy_tol * scale)[0]
     Vs = v[:, sel]
     P = dimer_patterns(array)  # (2, 2N) orthonormal

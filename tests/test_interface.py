@@ -253,7 +253,9 @@ def test_continuation_path_gives_same_solution():
     b = solve_interface(A22, X, ELL, 0.955 * VF, s4, mesh=a.mesh)
     assert b.pressure == pytest.approx(a.pressure, abs=1e-9)
     np.testing.assert_allclose(b.forces, a.forces, atol=1e-9)
-    assert b.newton_iterations > a.newton_iterations
+    # every continuation step costs at least one Newton iteration (a step that ends at the
+    # round-off floor of the merit stops without a further, round-off-sized update)
+    assert b.newton_iterations >= a.newton_iterations >= 1
 
 
 def test_moved_mesh_warm_start_reuses_factorisation():

@@ -56,6 +56,17 @@ def run(ctx):
             f"with alpha = {np.rad2deg(alpha):.3g} deg the vertical array loses stability at the "
             f"depinning jump (V/d = {v_star:.5f}), not at a root of lambda(pi): there is no smooth "
             "pitchfork to expand; use a smaller material.alpha (see docs/lamellae.md)")
+    # the 2-plate cell also holds the uniform tilt (Bloch f = 0): for soft hinges,
+    # k_b < 2 (k1 - k2) at V*, it is unstable already at V* and the plates lean over
+    # together instead of forming dimers (the simulations would report phi = 0)
+    _, lam0 = ls.bloch_eigenvalues(np.array([v_star]), d, alpha, k_b, f=np.array([0.0]), tol=tol)
+    lam0 = float(np.ravel(lam0)[0])
+    if not lam0 > 0:
+        raise SolverFailure(
+            f"k_b = {k_b:.3g}: at V*/d = {v_star:.5f} the vertical array is already unstable to the "
+            f"uniform tilt of all plates (Bloch eigenvalue lambda(0) = {lam0:.3g} < 0), so the 2-plate "
+            "cell leans over instead of forming dimers: there is no dimer pitchfork at V* for hinges "
+            "this soft (stiffer hinges, e.g. a larger material.E, restore it)")
     g3, lin, _ = ls.dimer_cubic_coefficient(v_star, d, alpha, tol)
     w = ex.fit_window_over_d
     near = v_star - w * np.geomspace(1.0, 1e-2, ex.n_below // 2)
@@ -65,8 +76,12 @@ def run(ctx):
     settings = DimerSettings(rtol=float(ctx.solver.rtol) * 1e-3, atol=float(ctx.solver.atol) * 1e-3,
                              t_end=ex.t_end, steady_tol=ex.steady_tol, phi0=ex.phi0,
                              method=str(ctx.solver.method))
-    sim = simulate_dimers(V * d, d, alpha, k_b, settings, tol)
+    try:
+        sim = simulate_dimers(V * d, d, alpha, k_b, settings, tol)
+    except ValueError as err:  # scipy's event location on a non-smooth residual
+        raise SolverFailure(f"two-plate dimer simulation failed (k_b = {k_b:.3g}): {err}") from None
     phi_eq = ls.dimer_equilibrium_amplitude(V, d, alpha, k_b, tol)
+    _check_dimers(sim, V, k_b, phi_eq)
     phi_asym = ls.dimer_asymptotic_amplitude(V, d, alpha, k_b, v_star, tol)
     # the asymptote on a dense grid, restricted to volumes where the vertical meniscus is
     # pinned (below the depinning volume lambda(pi) belongs to another branch)
@@ -75,7 +90,20 @@ def run(ctx):
     phi_asym_dense = ls.dimer_asymptotic_amplitude(Vd, d, alpha, k_b, v_star, tol)
     lam_min = dimer_coarsening_eigenvalue(sim.phi, V * d, d, alpha, k_b, ex.n_tile, tol)
     stable = (lam_min > 0) & (sim.phi > 1e-6)
-    sel = (V < v_star) & (V >= v_star - w) & (sim.phi > 0)
+    # Critical slowing down: the relaxation rate vanishes like V* - V, so volumes very close
+    # to V* may not reach the steady criterion by t_end (the batch's terminal event then
+    # never fires and t_steady is NaN for all).  Such amplitudes are transients, not the
+    # bifurcation branch, and must not enter the fit.
+    steady = np.isfinite(sim.t_steady) | (sim.residual <= ex.steady_tol)
+    sel = (V < v_star) & (V >= v_star - w) & (sim.phi > 0) & steady
+    if int(sel.sum()) < 4:
+        far_off = V[(V < v_star) & (V >= v_star - w) & ~steady]
+        raise SolverFailure(
+            f"critical slowing down: {far_off.size} of the {int(((V < v_star) & (V >= v_star - w)).sum())} "
+            f"2-plate simulations in the fit window V* - V <= {w:g} d did not reach steady state "
+            f"(|dtheta/dt| <= {ex.steady_tol:g}) by t_end = {ex.t_end:g} tau_m (closest to V*: "
+            f"V* - V = {v_star - far_off.max() if far_off.size else float('nan'):.3g} d); the "
+            "relaxation rate vanishes at V*, so widen exp.fit_window_over_d or raise exp.t_end")
 
     def model(v, A, vs, beta, c):
         # leading power law times the first correction of the asymptotic expansion
@@ -95,6 +123,8 @@ def run(ctx):
         {
             "phi_sim": var(("V_over_d",), sim.phi, "rad", "steady dimer amplitude, 2-plate simulation"),
             "t_steady": var(("V_over_d",), sim.t_steady, "1", "time to reach the steady criterion, in tau_m"),
+            "steady": var(("V_over_d",), steady.astype(np.int8), "1",
+                          "1 if the simulation reached |dtheta/dt| <= steady_tol (only those enter the fit)"),
             "residual": var(("V_over_d",), sim.residual, "1", "max |dtheta/dt| at the end, in 1/tau_m"),
             "phi_equilibrium": var(("V_over_d",), phi_eq, "rad", "dimer equilibrium from k_b phi = M(phi)"),
             "phi_asymptotic": var(("V_over_d",), phi_asym, "rad", "asymptotic branch sqrt(-lambda(pi)/g(V*))"),
@@ -127,6 +157,28 @@ def run(ctx):
                 "V_over_d_fit": var(("V_over_d_fit",), Vfit, "1", "cell volume of the fitted curve"),
                 "V_over_d_dense": var(("V_over_d_dense",), Vd, "1", "cell volume of the dense asymptote grid")},
     )
+
+
+def _check_dimers(sim, V, k_b, phi_eq):
+    """The 2-plate steady states must lie on the dimer branch where one exists.
+
+    The 2-plate periodic cell holds the dimer mode (f = pi) and the uniform tilt (f = 0).
+    When the dimer state is unstable to the uniform tilt, round-off seeds it and the two
+    plates lean over together (phi -> 0 at a large common tilt, with a vanishing residual):
+    archiving that as "dimer amplitude 0" would be silently wrong.  Volumes whose simulated
+    amplitude lies far below an existing equilibrium branch (``phi_eq``, the independent
+    bisection of k_b phi = M(phi)) end the run instead.
+    """
+    from pipeline.errors import SolverFailure
+
+    eq = np.nan_to_num(np.asarray(phi_eq, float), nan=0.0)
+    bad = np.flatnonzero((eq > 1e-6) & (sim.phi < 1e-3 * eq))
+    if bad.size:
+        raise SolverFailure(
+            f"the 2-plate simulation left the dimer branch at {bad.size} volume(s), V/d = "
+            f"{', '.join(f'{v:.5f}' for v in V[bad][:4])} (simulated phi = {sim.phi[bad[0]]:.2g} rad, "
+            f"dimer equilibrium {eq[bad[0]]:.3g} rad, k_b = {k_b:.3g}): the dimer state is unstable "
+            "to the uniform tilt of all plates there, so there is no steady dimer to follow")
 
 
 def figures(ds, outdir):

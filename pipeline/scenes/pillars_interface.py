@@ -139,6 +139,25 @@ def interface_settings(ctx):
                           f"(got {kw.get(bad, '?')})") from None
 
 
+#: a requested mesh_size this much larger than the longest edge produced is not honoured
+MESH_SIZE_SATURATION = 1.5
+
+
+def warn_saturated_mesh(settings, mesh, scene: str) -> float:
+    """Longest edge of ``mesh``; logs a warning when ``solver.mesh_size`` asked for a much
+    coarser mesh than the tip circles allow (the size grows from the tips with a fixed
+    grading, so beyond ~0.3-0.45 D a larger mesh_size has no effect; the archive records
+    both)."""
+    from elastocap.mesh import max_edge_length
+
+    edge = max_edge_length(mesh)
+    if settings.mesh_size > MESH_SIZE_SATURATION * edge:
+        log.warning("%s: solver.mesh_size = %.3g D is coarser than the mesh can get: the cell size is "
+                    "capped by the grading from the tip circles, the longest edge is %.3g D; results "
+                    "are those of that mesh (archived as mesh_max_edge)", scene, settings.mesh_size, edge)
+    return edge
+
+
 def settings_record(settings) -> dict:
     """JSON-friendly dict of the interface settings (archived as provenance)."""
     return {k: (v if not isinstance(v, float) or math.isfinite(v) else str(v))
@@ -307,7 +326,10 @@ def existence_record(ex_lim: dict) -> dict:
                                     else float(lo["force_balance_volume_fraction"])),
             "upper_force_balance": (np.nan if hi.get("force_balance_volume_fraction") is None
                                     else float(hi["force_balance_volume_fraction"])),
-            "pressure_bound": float(ex_lim["pressure_bound"])}
+            "pressure_bound": float(ex_lim["pressure_bound"]),
+            # admissible states of the continuation (lists of floats: JSON-friendly for
+            # the checkpoint of pillars_stability)
+            "path": {k: [float(x) for x in v] for k, v in ex_lim.get("path", {}).items()}}
 
 
 def compute_existence(array, X, h, settings, volume_tol: float, step: float = 0.005) -> dict:
@@ -460,6 +482,7 @@ def run(ctx):
                   f"docs/errata/pillars-interface.md, I4")
         log.warning("pillars_interface: %s", reason)
 
+    max_edge = warn_saturated_mesh(settings, sol.mesh, "pillars_interface")
     ppd = int(ex.grid_points_per_spacing)
     xg, yg, Z = _sample(sol, ppd)
     bases = pillar_bases(array)
@@ -523,6 +546,8 @@ def run(ctx):
         "sigma": var((), sc["sigma"], "N m-1", "surface tension"),
         "D": var((), sc["D"], "m", "pillar spacing"),
         "mesh_size": var((), settings.mesh_size, "1", "bulk mesh edge length / D"),
+        "mesh_max_edge": var((), max_edge, "1",
+                             "longest mesh edge / D actually produced (mesh_size is an upper bound)"),
         "element_order": var((), np.int8(settings.element_order), "1", "finite-element order (1: P1, 2: P2)"),
     }
     coords = {
@@ -533,6 +558,22 @@ def run(ctx):
         # select with ds.set_xindex("component_name").sel(component_name="x")
         "component_name": var(("component",), COMPONENT_NAMES, "1", "horizontal component (x or y)"),
     }
+    path = (existence or {}).get("path")
+    if path:
+        dvars["existence_path_pressure"] = var(
+            ("existence_path_V_over_Vflat",), np.asarray(path["pressure"], float), "1",
+            "pressure p / (sigma/D) of the admissible states passed by the existence search "
+            "(unstructured mesh)")
+        dvars["existence_path_area"] = var(("existence_path_V_over_Vflat",),
+                                           np.asarray(path["area"], float), "1",
+                                           "interface area / D^2 along the existence search")
+        dvars["existence_path_contact_sine"] = var(
+            ("existence_path_V_over_Vflat",), np.asarray(path["contact_sine"], float), "1",
+            "largest contact-line |sin phi| along the existence search")
+        coords["existence_path_V_over_Vflat"] = var(
+            ("existence_path_V_over_Vflat",), np.asarray(path["volume_fraction"], float), "1",
+            "V/V_flat of the admissible states passed by the existence search (1 +- k existence_step "
+            "away from the limits, the same on every mesh)")
     if ex.archive_mesh:
         m = sol.mesh
         nv = int(m.t.max()) + 1
@@ -573,9 +614,41 @@ def figures(ds, outdir):
     return interface_figures(ds, outdir)
 
 
+def _path_errors(ds_run, ds_ref) -> tuple[float, float]:
+    """Largest relative pressure and area differences along the existence search, at the
+    volumes both archives passed through (NaN when they share none)."""
+    if "existence_path_pressure" not in ds_run or "existence_path_pressure" not in ds_ref:
+        return math.nan, math.nan
+    v_run = np.asarray(ds_run["existence_path_V_over_Vflat"].values, float)
+    v_ref = np.asarray(ds_ref["existence_path_V_over_Vflat"].values, float)
+    i, j = np.nonzero(np.abs(v_run[:, None] - v_ref[None, :]) < 1e-9)
+    if i.size == 0:
+        return math.nan, math.nan
+    out = []
+    for name in ("existence_path_pressure", "existence_path_area"):
+        a = np.asarray(ds_run[name].values, float)[i]
+        b = np.asarray(ds_ref[name].values, float)[j]
+        scale = float(np.max(np.abs(b)))
+        out.append(float(np.max(np.abs(a - b))) / scale if scale > 0 else float(np.max(np.abs(a - b))))
+    return out[0], out[1]
+
+
 def accuracy_metrics(ds_run, ds_ref) -> dict:
     """Errors users care about: pressure, forces (relative to the largest reference force,
-    absolute when all vanish), interface area and the existence limits."""
+    absolute when all vanish), interface area and the existence limits.
+
+    Pressure and area are compared at equal volumes.  When the reference solved at the
+    requested volume they are those of the solved surface (``pressure_rel``,
+    ``area_rel``; NaN if the run's volume was moved and the reference's was not).  When the
+    reference's volume was *adjusted* (the default run: the paper's 0.85 moved to just
+    inside the existence limit, which every mesh places differently), the solved surfaces
+    sit at different volumes and their difference would mostly measure the shift of the
+    limit; the pressure and area are then compared along the existence search instead, at
+    the volumes ``V/V_flat = 1 +- k existence_step`` both runs passed through
+    (``path_pressure_rel``, ``path_area_rel``: largest difference over those volumes,
+    relative to the reference's largest value).  The existence limits themselves are the
+    ``existence_*_abs`` columns.
+    """
     def rel(a, b):
         a, b = float(a), float(b)
         return abs(a - b) / abs(b) if b else abs(a - b)
@@ -583,9 +656,14 @@ def accuracy_metrics(ds_run, ds_ref) -> dict:
     Fr = np.asarray(ds_ref["forces"].values)
     scale = float(np.max(np.abs(Fr)))
     dF = float(np.max(np.abs(np.asarray(ds_run["forces"].values) - Fr)))
-    out = {"pressure_rel": rel(ds_run["pressure"], ds_ref["pressure"]),
-           "forces_rel": dF / scale if scale > 1e-12 else dF,
-           "area_rel": rel(ds_run["interface_area"], ds_ref["interface_area"])}
+    same_volume = abs(float(ds_run["used_V_over_Vflat"]) - float(ds_ref["used_V_over_Vflat"])) < 1e-12
+    if int(ds_ref["volume_adjusted"]) and "existence_path_pressure" in ds_ref:
+        p_err, a_err = _path_errors(ds_run, ds_ref)
+        out = {"path_pressure_rel": p_err, "path_area_rel": a_err}
+    else:
+        out = {"pressure_rel": rel(ds_run["pressure"], ds_ref["pressure"]) if same_volume else math.nan,
+               "area_rel": rel(ds_run["interface_area"], ds_ref["interface_area"]) if same_volume else math.nan}
+    out["forces_rel"] = dF / scale if scale > 1e-12 else dF
     for k in ("existence_lower_V_over_Vflat", "existence_upper_V_over_Vflat"):
         if np.isfinite(float(ds_ref[k])):
             out[k + "_abs"] = abs(float(ds_run[k]) - float(ds_ref[k]))

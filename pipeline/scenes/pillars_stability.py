@@ -40,7 +40,7 @@ from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 from pipeline.scenes.pillars_interface import (check_array_size, compute_existence, interface_settings,
                                                make_array, pillar_groups, quiet_skfem, settings_record,
-                                               var)
+                                               var, warn_saturated_mesh)
 
 log = logging.getLogger("pipeline")
 
@@ -234,6 +234,10 @@ def run(ctx):
     ctx.extra["interface_settings"] = settings_record(settings)
     array = make_array(ctx, nx, ny)
     n = array.n_pillars
+    from elastocap.mesh import make_mesh
+
+    warn_saturated_mesh(settings, make_mesh(array, np.zeros((n, 2)), settings, symmetric=True),
+                        "pillars_stability")
     k_b = pg["k_b"]
     V = np.linspace(float(ex.V_min), float(ex.V_max), int(ex.n_volumes))
     spectra = _Spectra(array, k_b, settings, float(ex.fd_delta))
@@ -427,8 +431,26 @@ def figures(ds, outdir):
 
 
 def accuracy_metrics(ds_run, ds_ref) -> dict:
+    """Critical volume, largest eigenvalue and existence limit against the reference.
+
+    ``top_eigenvalue_rel`` is the largest difference of the largest eigenvalue of J over the
+    grid volumes pinned in both archives, relative to the reference's largest magnitude
+    there.  (The primary eigenvalue alone is reported at the lowest *pinned* grid volume,
+    which differs between meshes when the lowest grid volume lies near the existence limit:
+    coarse meshes depin earlier.)"""
+    V_run = np.asarray(ds_run.V_over_Vflat.values, float)
+    V_ref = np.asarray(ds_ref.V_over_Vflat.values, float)
+    i, j = np.nonzero(np.abs(V_run[:, None] - V_ref[None, :]) < 1e-12)
+    both = (np.asarray(ds_run.pinned.values)[i] == 1) & (np.asarray(ds_ref.pinned.values)[j] == 1)
+    i, j = i[both], j[both]
+    if i.size:
+        top_run = np.asarray(ds_run.top_eigenvalue.values, float)[i]
+        top_ref = np.asarray(ds_ref.top_eigenvalue.values, float)[j]
+        top_err = float(np.max(np.abs(top_run - top_ref)) / np.max(np.abs(top_ref)))
+    else:
+        top_err = math.nan
     out = {"critical_V_abs": abs(float(ds_run.critical_V_over_Vflat) - float(ds_ref.critical_V_over_Vflat)),
-           "primary_eigenvalue_rel": abs(float(ds_run.primary_eigenvalue) / float(ds_ref.primary_eigenvalue) - 1)}
+           "top_eigenvalue_rel": top_err}
     if np.isfinite(float(ds_ref.existence_lower_V_over_Vflat)):
         out["existence_lower_abs"] = abs(float(ds_run.existence_lower_V_over_Vflat)
                                          - float(ds_ref.existence_lower_V_over_Vflat))
