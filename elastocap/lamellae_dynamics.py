@@ -61,6 +61,7 @@ case on the dense output and the step is restarted at it.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Optional
 
@@ -68,9 +69,11 @@ import numpy as np
 
 from elastocap.errors import ConvergenceError, ElastocapError, PhysicalLimitError
 
-#: FD step (relative) for the derivatives of the interface length when the backend has no
-#: exact derivatives (``cell_state_derivatives``).
+#: FD step (relative) of the Jacobian's forward differences (``ArrayModel.derivatives="fd"``)
 _FD_REL = 1.5e-8
+
+#: menisci with an arc shorter than this many spacings get exact Jacobian derivatives
+NARROW_ARC = 0.2
 
 #: When a meniscus root solve does not converge at the requested ``root_tol`` (it can stall at
 #: round-off for ill-conditioned cells), the call is repeated once with ``root_tol`` times this
@@ -85,9 +88,10 @@ TERMINAL_CASE_NAMES = ("dry", "touchdown")
 # model
 # ------------------------------------------------------------------------------------------
 def _default_backend():
-    from elastocap import meniscus
+    """The numba backend (:mod:`elastocap.meniscus_jit`; it falls back to numpy by itself)."""
+    from elastocap import meniscus_jit
 
-    return meniscus
+    return meniscus_jit
 
 
 @dataclass(frozen=True)
@@ -108,9 +112,12 @@ class ArrayModel:
         Evaporation rate constant (0: fixed volumes).
     tol : object
         Meniscus tolerances (``elastocap.meniscus.MeniscusTolerances``); None: its defaults.
+    derivatives : {"fd", "exact"}
+        How the Jacobian's meniscus derivatives are computed (see ``_cell_derivatives``).
     backend : object
         Provides ``plate_moments``, ``plate_moments_jacobian`` and ``cell_state`` with the
-        API of :mod:`elastocap.meniscus` (the default).
+        API of :mod:`elastocap.meniscus`; default :mod:`elastocap.meniscus_jit` (the same
+        numbers to round-off, compiled), :mod:`elastocap.meniscus` is the numpy reference.
     """
 
     n: int
@@ -120,8 +127,11 @@ class ArrayModel:
     eps: float = 0.0
     tol: Any = None
     backend: Any = None
+    derivatives: str = "fd"
 
     def __post_init__(self):
+        if self.derivatives not in ("fd", "exact"):
+            raise ValueError(f"derivatives: expected 'fd' or 'exact', got {self.derivatives!r}")
         if self.backend is None:
             object.__setattr__(self, "backend", _default_backend())
         if self.tol is None:
@@ -184,22 +194,52 @@ class ArrayModel:
         return 0.5 * self.k_b * np.sum((theta - 0.5 * np.pi) ** 2, axis=-1) + np.sum(e_cell, axis=-1)
 
     def _cell_derivatives(self, theta, Ve):
-        """Per-cell derivatives (N, 3) of M_left, M_right, arc w.r.t. (theta_n, theta_n+1, V_n)."""
+        """Per-cell derivatives (N, 3) of M_left, M_right, arc w.r.t. (theta_n, theta_n+1, V_n).
+
+        ``derivatives="exact"``: the backend's ``cell_state_derivatives`` (complex step, exact to
+        round-off within each cell's case).  ``"fd"``: forward differences of ``cell_state``,
+        three extra calls in all (every cell's left angle, right angle and volume are bumped
+        at once, the cells being independent), relative error ~1e-8, enough for the Newton
+        iterations of the implicit stepper (the residual decides convergence).  Cells where
+        differences are unreliable get the exact derivatives: a bump that changes the
+        meniscus case or would put a tip through its neighbour, and narrow menisci (arc
+        length below ``NARROW_ARC`` d: tips nearly touching, where the derivatives vary on
+        the scale of the neck and reach ~1/neck^2; there forward differences stalled BDF).
+        """
         b, th_r = self.backend, np.roll(theta, -1)
-        if hasattr(b, "cell_state_derivatives"):
+        has_exact = hasattr(b, "cell_state_derivatives")
+        if self.derivatives == "exact" and has_exact:
             der = self._menisc("cell_state_derivatives", theta, th_r, Ve)
             return np.asarray(der.dM_left), np.asarray(der.dM_right), np.asarray(der.darc_length)
-        out = []
+        n = theta.shape[0]
+        names = ("M_left", "M_right", "arc_length")
         base = self._menisc("cell_state", theta, th_r, Ve)
+        base_v = [np.asarray(getattr(base, f)) for f in names]
+        base_case = np.asarray(base.case)
+        wet = Ve > 0
         h = _FD_REL * np.maximum(1.0, np.abs(theta))
         h_r, hv = np.roll(h, -1), _FD_REL * np.maximum(self.d, np.abs(Ve))
-        cols = []
-        for args, step in (((theta + h, th_r, Ve), h), ((theta, th_r + h_r, Ve), h_r), ((theta, th_r, Ve + hv), hv)):
-            st = self._menisc("cell_state", *args)
-            cols.append([(np.asarray(getattr(st, f)) - np.asarray(getattr(base, f))) / step
-                         for f in ("M_left", "M_right", "arc_length")])
-        for k in range(3):
-            out.append(np.stack([cols[j][k] for j in range(3)], axis=-1))
+        out = [np.zeros((n, 3)) for _ in names]
+        redo = wet & (base_v[2] < NARROW_ARC * self.d)
+        for k, step in enumerate((h, h_r, hv)):
+            args = [theta, th_r, Ve]
+            args[k] = np.where(wet, args[k] + step, args[k])  # dry cells stay dry (zero derivatives)
+            try:
+                st = self._menisc("cell_state", *args)
+            except PhysicalLimitError:
+                if not has_exact:
+                    raise
+                redo[:] = True
+                break
+            for j, f in enumerate(names):
+                out[j][:, k] = (np.asarray(getattr(st, f)) - base_v[j]) / step
+            redo |= np.asarray(st.case) != base_case
+        if redo.any():
+            if not has_exact:
+                return out[0], out[1], out[2]
+            idx = np.flatnonzero(redo)
+            der = self._menisc("cell_state_derivatives", theta[idx], th_r[idx], Ve[idx])
+            out[0][idx], out[1][idx], out[2][idx] = der.dM_left, der.dM_right, der.darc_length
         return out[0], out[1], out[2]
 
     def jacobian(self, theta, V, wet):
@@ -214,21 +254,28 @@ class ArrayModel:
         w = np.asarray(wet, float)
         Ve = self.effective_volume(V, wet)
         dl, dr, ds = self._cell_derivatives(theta, Ve)
-        idx = np.arange(n)
-        nm, np1 = np.roll(idx, 1), np.roll(idx, -1)
-        # M[n] = ML_n(theta_n, theta_n+1, V_n) + MR_n-1(theta_n-1, theta_n, V_n-1)
-        rows = np.concatenate([idx, idx, idx, idx, idx])
-        cols = np.concatenate([idx, np1, idx, nm, idx])
-        vals = np.concatenate([w * dl[:, 0], w * dl[:, 1], w[nm] * dr[nm, 1], w[nm] * dr[nm, 0],
-                               np.full(n, -self.k_b)]) / self.k_b
-        Jtt = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
-        JtV = sp.csr_matrix((np.concatenate([w * dl[:, 2], w[nm] * dr[nm, 2]]) / self.k_b,
-                             (np.concatenate([idx, idx]), np.concatenate([idx, nm]))), shape=(n, n))
+        nm = np.roll(np.arange(n), 1)
+        wm = w[nm]
         e = -self.eps * w
-        JVt = sp.csr_matrix((np.concatenate([e * ds[:, 0], e * ds[:, 1]]),
-                             (np.concatenate([idx, idx]), np.concatenate([idx, np1]))), shape=(n, n))
-        JVV = sp.diags(e * ds[:, 2])
-        return sp.bmat([[Jtt, JtV], [JVt, JVV]], format="csc")
+        # M[n] = ML_n(theta_n, theta_n+1, V_n) + MR_n-1(theta_n-1, theta_n, V_n-1); the order of
+        # the values follows _jacobian_pattern
+        vals = np.concatenate([(w * dl[:, 0]) / self.k_b, (w * dl[:, 1]) / self.k_b, (wm * dr[nm, 1]) / self.k_b,
+                               (wm * dr[nm, 0]) / self.k_b, np.full(n, -1.0), (w * dl[:, 2]) / self.k_b,
+                               (wm * dr[nm, 2]) / self.k_b, e * ds[:, 0], e * ds[:, 1], e * ds[:, 2]])
+        rows, cols = _jacobian_pattern(n)
+        return sp.coo_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n)).tocsc()  # sums duplicates
+
+
+@functools.lru_cache(maxsize=8)
+def _jacobian_pattern(n: int):
+    """(rows, cols) of the Jacobian's entries in the order ArrayModel.jacobian lists the values."""
+    idx = np.arange(n)
+    nm, np1 = np.roll(idx, 1), np.roll(idx, -1)
+    rows = np.concatenate([idx, idx, idx, idx, idx, idx, idx, n + idx, n + idx, n + idx])
+    cols = np.concatenate([idx, np1, idx, nm, idx, n + idx, n + nm, idx, np1, n + idx])
+    rows.setflags(write=False)
+    cols.setflags(write=False)
+    return rows, cols
 
 
 # ------------------------------------------------------------------------------------------

@@ -108,9 +108,10 @@ def _full_rates(m, y, wet):
 
 
 @pytest.mark.parametrize("v_over_d", [0.97, 0.85, 0.6])
-def test_jacobian_matches_finite_differences(v_over_d):
+@pytest.mark.parametrize("jac", ["exact", "fd"])
+def test_jacobian_matches_finite_differences(v_over_d, jac):
     n = 6
-    m = model(n, eps=0.05)
+    m = model(n, eps=0.05, derivatives=jac)
     rng = np.random.default_rng(4)
     th = H + 0.04 * rng.uniform(-1, 1, n)
     V = v_over_d * D * (1 + 0.03 * rng.uniform(-1, 1, n))
@@ -129,6 +130,23 @@ def test_jacobian_matches_finite_differences(v_over_d):
     assert len(set(cases.tolist())) >= 2  # mixed meniscus cases in the sample
     np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-6)
     assert sp.issparse(m.jacobian(th, V, wet))
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_jacobian_of_short_arrays_sums_the_periodic_neighbours(n):
+    # for N = 2 plate n's left and right neighbour are the same plate: their entries add up
+    m = model(n, eps=0.05, derivatives="exact")
+    th = H + np.array([0.01, -0.02, 0.015])[:n]
+    V = 0.9 * D * np.ones(n)
+    wet = np.ones(n, bool)
+    y = np.concatenate([th, V])
+    J = m.jacobian(th, V, wet).toarray()
+    Jfd = np.zeros_like(J)
+    for j in range(2 * n):
+        e = np.zeros(2 * n)
+        e[j] = 1e-7
+        Jfd[:, j] = (_full_rates(m, y + e, wet) - _full_rates(m, y - e, wet)) / 2e-7
+    np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-6)
 
 
 def test_evaporation_rate_dries_vertical_array_in_the_requested_time():

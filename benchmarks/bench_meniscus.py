@@ -1,0 +1,91 @@
+"""Benchmark of plate_moments: numpy reference (elastocap.meniscus) vs numba (elastocap.meniscus_jit).
+
+Scenario (the dynamics' right-hand side): a periodic array of N plates, paper geometry
+(d = 0.25, alpha = 10 deg), plate tilts ~ N(0, spread) about the vertical and volumes
+uniform in [v_lo, v_hi] * d, with ``on_touchdown="zero"`` as ArrayModel calls it.  Two
+mixes:
+
+* ``pinned``: small tilts (spread 0.003), V/d in [0.95, 1.05]: nearly every cell pinned;
+* ``mixed``: spread 0.05, V/d in [0.05, 1.15] plus 5 % dry cells: pinned, slid on both
+  plates, slid on one plate and touchdown cells together;
+* ``depinning``: spread 0.02, V/d in [0.88, 0.92]: around the depinning volume, a few cells
+  slid on one plate (the numpy code's most expensive path: ~1.2 ms per call at N = 100).
+
+For each N (100, 1000, 10000) and implementation: the median wall time of one call over
+``--repeat`` calls (scaled down for large N) after a warm-up call, the speed-up, and the
+largest |M_jit - M_numpy| over the array.  The time of the first jit call of the process
+(loading the on-disk cache, or compiling on a fresh machine) is printed separately.
+
+Usage: ``python benchmarks/bench_meniscus.py [--repeat 200] [--sizes 100 1000 10000]``.
+Timings depend on the machine load; no assertion is made on them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+D = 0.25
+ALPHA = np.deg2rad(10.0)
+MIXES = {
+    "pinned": dict(spread=0.003, v_lo=0.95, v_hi=1.05, dry=0.0),
+    "mixed": dict(spread=0.05, v_lo=0.05, v_hi=1.15, dry=0.05),
+    "depinning": dict(spread=0.02, v_lo=0.88, v_hi=0.92, dry=0.0),
+}
+
+
+def make_state(N, spread, v_lo, v_hi, dry, seed=0):
+    rng = np.random.default_rng(seed)
+    theta = 0.5 * np.pi + spread * rng.standard_normal(N)
+    V = D * rng.uniform(v_lo, v_hi, N)
+    V[rng.random(N) < dry] = 0.0
+    return theta, V
+
+
+def median_time(fn, repeat):
+    fn()  # warm-up
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=200, help="calls timed at N = 100 (fewer for larger N)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000])
+    args = ap.parse_args(argv)
+
+    from elastocap import meniscus, meniscus_jit
+
+    if not meniscus_jit.available():
+        print("numba backend unavailable (ELASTOCAP_NO_JIT set or numba missing): both columns are numpy")
+    theta, V = make_state(8, **MIXES["mixed"])
+    t0 = time.perf_counter()
+    meniscus_jit.plate_moments(theta, V, D, ALPHA, on_touchdown="zero")
+    print(f"first jit call in this process (cache load or compile): {time.perf_counter() - t0:.3f} s\n")
+
+    print("| mix | N | numpy [us/call] | jit [us/call] | speed-up | max abs dM | cases (counts 0-9) |")
+    print("|---|---:|---:|---:|---:|---:|---|")
+    for mix, spec in MIXES.items():
+        for N in args.sizes:
+            theta, V = make_state(N, **spec)
+            repeat = max(5, args.repeat * 100 // N)
+            kw = dict(on_touchdown="zero")
+            t_np = median_time(lambda: meniscus.plate_moments(theta, V, D, ALPHA, **kw), repeat)
+            t_jit = median_time(lambda: meniscus_jit.plate_moments(theta, V, D, ALPHA, **kw), repeat)
+            M0, c0 = meniscus.plate_moments(theta, V, D, ALPHA, **kw)
+            M1, c1 = meniscus_jit.plate_moments(theta, V, D, ALPHA, **kw)
+            dM = float(np.max(np.abs(M1 - M0)))
+            same = "" if np.array_equal(c0.case, c1.case) else " (cases differ!)"
+            counts = ",".join(str(int(k)) for k in np.bincount(c0.case, minlength=10))
+            print(f"| {mix} | {N} | {t_np * 1e6:.1f} | {t_jit * 1e6:.1f} | {t_np / t_jit:.1f}x | "
+                  f"{dM:.1e}{same} | {counts} |")
+
+
+if __name__ == "__main__":
+    main()

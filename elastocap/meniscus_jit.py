@@ -1,0 +1,267 @@
+r"""Numba backend of the meniscus model: the API of :mod:`elastocap.meniscus`, 10-30x faster.
+
+A drop-in backend for :class:`elastocap.lamellae_dynamics.ArrayModel` (``backend=``): it
+provides :func:`plate_moments`, :func:`cell_state`, :func:`cell_state_derivatives`,
+:func:`plate_moments_jacobian`, :data:`CASES`, :class:`MeniscusTolerances` (re-exported from
+:mod:`elastocap.meniscus`) and :class:`CellState`, with the same signatures, the same
+validation (``ValueError``), the same exceptions and messages
+(:class:`~elastocap.errors.PhysicalLimitError`, :class:`~elastocap.errors.ConvergenceError`,
+cells named by ``meniscus._cell_label``) and the same numbers to round-off.
+
+:func:`plate_moments` and :func:`cell_state` run the scalar per-cell kernels of
+:mod:`elastocap._meniscus_jit`, which reproduce the reference algorithm of
+:mod:`elastocap.meniscus` (Eqs. pin_V, bothdown_V/V2, Eq_S:leftdown_V / rightdown_V, the
+straight-line fallback of Appendix B and the touchdown test) without numpy's per-call
+overhead.  The derivatives (:func:`cell_state_derivatives`, :func:`plate_moments_jacobian`)
+are delegated to :mod:`elastocap.meniscus` (exact complex step).
+
+Fallback: if numba cannot be imported (a single ``RuntimeWarning`` is issued) or the
+environment variable ``ELASTOCAP_NO_JIT`` is set to anything but ``""``/``"0"`` when this
+module is imported, every function is the one of :mod:`elastocap.meniscus`;
+:func:`available` tells which is in use.  Compiled code is cached on disk (numba
+``cache=True``), so only the first call on a machine pays the compilation.
+
+Agreement with :mod:`elastocap.meniscus` on every CellState field, every case 0-9, the
+errors and the fallback is checked by ``tests/test_meniscus_jit.py``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import warnings
+
+import numpy as np
+
+from elastocap import _meniscus_kernels as _k
+from elastocap import meniscus as _ref
+from elastocap.errors import ConvergenceError, PhysicalLimitError
+from elastocap.meniscus import (  # noqa: F401  (re-exported API)
+    CASE_CODES,
+    CASES,
+    CELL_STATE_FIELDS,
+    CellDerivatives,
+    CellState,
+    MeniscusTolerances,
+)
+
+__all__ = [
+    "CASES",
+    "CASE_CODES",
+    "MeniscusTolerances",
+    "CellState",
+    "CellDerivatives",
+    "available",
+    "cell_state",
+    "cell_state_derivatives",
+    "plate_moments",
+    "plate_moments_jacobian",
+]
+
+_DISABLED = os.environ.get("ELASTOCAP_NO_JIT", "").strip() not in ("", "0")
+
+_jit = None
+if not _DISABLED:
+    try:
+        from elastocap import _meniscus_jit as _jit
+    except Exception as _err:  # numba missing or broken: fall back to numpy, say so once
+        _jit = None
+        warnings.warn(
+            f"elastocap.meniscus_jit: numba is unavailable ({type(_err).__name__}: {_err}); "
+            "falling back to the numpy implementation elastocap.meniscus",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+
+def available() -> bool:
+    """True when the numba kernels are in use (False: delegating to elastocap.meniscus)."""
+    return _jit is not None
+
+
+# ------------------------------------------------------------------------------------------
+_EPS = float(np.finfo(float).eps)
+_G_SERIES = np.ascontiguousarray(_k._G_SERIES, dtype=float)
+_DG_SERIES = np.ascontiguousarray(_k._DG_SERIES, dtype=float)
+_GUESS_POLY = np.ascontiguousarray(_k._GUESS_POLY, dtype=float)
+
+
+def _tol_args(tol):
+    """(tolv float64[6], max_iter) of a MeniscusTolerances (or any object with its fields)."""
+    if type(tol) is MeniscusTolerances:  # frozen: safe to cache
+        return _tol_args_cached(tol)
+    return _tol_args_of(tol)
+
+
+def _tol_args_of(tol):
+    tolv = np.array([
+        float(tol.root_tol),
+        float(tol.series_cutoff),
+        float(tol.case_tol),
+        float(tol.flat_tol),
+        _k._ROUNDOFF_STEPS * _EPS,
+        _k._ROUNDOFF_FACTOR * _EPS,
+    ])
+    return tolv, int(tol.max_iter)
+
+
+_tol_args_cached = functools.lru_cache(maxsize=32)(_tol_args_of)
+
+
+@functools.lru_cache(maxsize=128)
+def _scalar_contact(d: float, alpha: float):
+    """Validated (d, alpha, cos alpha, sin alpha) as 1-element arrays (as meniscus._Contact)."""
+    ct = _ref._Contact.of(d, alpha, 1)
+    # (writable arrays: a read-only one would be a second numba signature; never written)
+    return tuple(np.array([float(x)]) for x in (ct.d, ct.alpha, ct.ca, ct.sa))
+
+
+def _contact_arrays(ct):
+    """(d, alpha, cos alpha, sin alpha) of a meniscus._Contact as contiguous float64 arrays."""
+    return tuple(np.ascontiguousarray(np.atleast_1d(x), dtype=float).reshape(-1)
+                 for x in (ct.d, ct.alpha, ct.ca, ct.sa))
+
+
+def _contact(d, alpha, size):
+    if np.ndim(d) == 0 and np.ndim(alpha) == 0:
+        try:
+            return _scalar_contact(float(d), float(alpha))
+        except TypeError:  # unhashable / odd scalar: the uncached path validates it
+            pass
+    return _contact_arrays(_ref._Contact.of(d, alpha, size))
+
+
+def _raise_for_status(flags: int, status: np.ndarray, shape, tol) -> None:
+    """Raise the exception meniscus._solve raises (first failing stage, same message)."""
+    J = _jit
+    label = _ref._cell_label
+    if flags & (1 << J.ST_CROSS):
+        raise PhysicalLimitError(
+            "plates interpenetrate (no meniscus between crossing plates) at "
+            + label(np.flatnonzero(status == J.ST_CROSS), shape)
+        )
+    if flags & (1 << J.ST_PIN):
+        raise ConvergenceError(
+            f"pinned-meniscus solve (Eq. pin_V) did not converge in {tol.max_iter} "
+            "iterations at " + label(np.flatnonzero(status == J.ST_PIN), shape)
+        )
+    if flags & ((1 << J.ST_SLID_L) | (1 << J.ST_SLID_R) | (1 << J.ST_SLID_LR)):
+        left = np.flatnonzero((status == J.ST_SLID_L) | (status == J.ST_SLID_LR))
+        right = np.flatnonzero((status == J.ST_SLID_R) | (status == J.ST_SLID_LR))
+        raise ConvergenceError(
+            "one-side-slid meniscus solve (Eq_S:leftdown_V / Eq_S:rightdown_V) did "
+            f"not converge in {tol.max_iter} iterations at "
+            + label(np.concatenate([left, right]), shape)
+        )
+    if flags & (1 << J.ST_NONE):
+        raise PhysicalLimitError(
+            "no meniscus satisfies the contact-line rule (not even the straight-line "
+            "fallback) at " + label(np.flatnonzero(status == J.ST_NONE), shape)
+        )
+    if flags & (1 << J.ST_TOUCH):
+        raise PhysicalLimitError(
+            "meniscus reaches the substrate (the liquid would split into corner drops; "
+            "volume below the touchdown volume) at "
+            + label(np.flatnonzero(status == J.ST_TOUCH), shape)
+        )
+    raise AssertionError(f"unknown meniscus status flags {flags}")  # pragma: no cover
+
+
+def _state_of(out: np.ndarray, icase: np.ndarray, shape) -> CellState:
+    """CellState whose fields are rows of the kernel output, reshaped to ``shape``."""
+    J = _jit
+    rows = out if len(shape) == 1 else out.reshape((out.shape[0],) + tuple(shape))
+    return CellState(
+        case=icase if len(shape) == 1 else icase.reshape(shape),
+        M_left=rows[J.ROW_M_LEFT, ...],
+        M_right=rows[J.ROW_M_RIGHT, ...],
+        L_wet_left=rows[J.ROW_L1, ...],
+        L_wet_right=rows[J.ROW_L2, ...],
+        radius=rows[J.ROW_RADIUS, ...],
+        curvature=rows[J.ROW_CURV, ...],
+        half_angle=rows[J.ROW_BETA, ...],
+        arc_length=rows[J.ROW_ARC, ...],
+        energy=rows[J.ROW_ENERGY, ...],
+        contact_angle_left=rows[J.ROW_PSI1, ...],
+        contact_angle_right=rows[J.ROW_PSI2, ...],
+    )
+
+
+# ------------------------------------------------------------------------------------------
+def _cell_state_jit(
+    theta_left,
+    theta_right,
+    V,
+    d,
+    alpha,
+    tol: MeniscusTolerances = MeniscusTolerances(),
+    *,
+    on_touchdown: str = "raise",
+) -> CellState:
+    """Meniscus state of every cell (numba); same API and results as meniscus.cell_state."""
+    _ref._check_on_touchdown(on_touchdown)
+    shape, th1, th2, vol, ct = _ref._prepare(theta_left, theta_right, V, d, alpha)
+    dd, aa, ca, sa = _contact_arrays(ct)
+    n = vol.size
+    tolv, max_iter = _tol_args(tol)
+    out = np.empty((_jit.N_CELL_ROWS, n))
+    ints = np.empty((2, n), dtype=np.int64)
+    flags = _jit.cells_kernel(
+        np.ascontiguousarray(th1), np.ascontiguousarray(th2), np.sin(th1), np.cos(th1),
+        np.sin(th2), np.cos(th2), np.ascontiguousarray(vol), dd, aa, ca, sa, tolv, max_iter,
+        on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY, out, ints[0], ints[1],
+    )
+    if flags > 1:
+        _raise_for_status(flags, ints[1], shape, tol)
+    return _state_of(out, ints[0], shape)
+
+
+def _plate_moments_jit(
+    theta,
+    V,
+    d,
+    alpha,
+    tol: MeniscusTolerances = MeniscusTolerances(),
+    *,
+    on_touchdown: str = "raise",
+) -> tuple[np.ndarray, CellState]:
+    """Total capillary moment on each plate of a periodic array (numba).
+
+    Same API and results as :func:`elastocap.meniscus.plate_moments`:
+    ``M[n] = cells.M_left[n] + cells.M_right[n - 1]`` and the CellState of the N cells.
+    """
+    _ref._check_on_touchdown(on_touchdown)
+    theta = np.asarray(theta, dtype=float)
+    V = np.asarray(V, dtype=float)
+    if theta.ndim != 1 or theta.shape != V.shape or theta.size < 2:
+        raise ValueError("theta and V must be 1-d arrays of the same length N >= 2")
+    if not (np.isfinite(theta).all() and np.isfinite(V).all()):
+        raise ValueError("theta and V must be finite")
+    n = theta.size
+    dd, aa, ca, sa = _contact(d, alpha, n)
+    tolv, max_iter = _tol_args(tol)
+    theta = np.ascontiguousarray(theta)
+    out = np.empty((_jit.N_CELL_ROWS + 1, n))
+    ints = np.empty((2, n), dtype=np.int64)
+    flags = _jit.periodic_kernel(
+        theta, np.sin(theta), np.cos(theta), np.ascontiguousarray(V), dd, aa, ca, sa, tolv,
+        max_iter, on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY, out, ints[0],
+        ints[1],
+    )
+    if flags > 1:
+        _raise_for_status(flags, ints[1], V.shape, tol)
+    return out[_jit.ROW_M], _state_of(out, ints[0], V.shape)
+
+
+if _jit is not None:
+    cell_state = _cell_state_jit
+    plate_moments = _plate_moments_jit
+    cell_state.__doc__ = (_cell_state_jit.__doc__ or "") + "\n" + (_ref.cell_state.__doc__ or "")
+    plate_moments.__doc__ = (_plate_moments_jit.__doc__ or "") + "\n" + (_ref.plate_moments.__doc__ or "")
+else:
+    cell_state = _ref.cell_state
+    plate_moments = _ref.plate_moments
+
+#: derivatives: the exact complex step of the reference module
+cell_state_derivatives = _ref.cell_state_derivatives
+plate_moments_jacobian = _ref.plate_moments_jacobian

@@ -1,0 +1,538 @@
+"""Tests of elastocap.meniscus_jit (numba) against the numpy reference elastocap.meniscus.
+
+Every CellState field must agree to ~1e-12 (relative + absolute) and the case codes must be
+identical.  The one allowed exception is a state *on* a case boundary, where the two
+implementations may legitimately round to different sides (libm vs numpy trigonometric
+functions differ by an ulp, and the vectorised reference keeps iterating converged cells
+until its whole batch has converged).  That allowance is checked, not assumed: a case
+mismatch (or a different error) is accepted only if the *reference itself* produces both
+outcomes within ``BOUNDARY_DELTA`` (1e-9) of the input, i.e. the point lies on a boundary to
+1e-9.  Random states are essentially never that close to a boundary, so there the
+implementations must agree exactly on the cases; the explicit boundary states
+(flat, depinning, touchdown volumes) exercise the allowance.
+
+Reference states per case come from tests/test_meniscus.py (``draw_state``: an independent
+geometric construction) plus explicit states for the cases it does not construct (dry,
+flat, the straight-line fallbacks reached with a negative ``case_tol``, touchdown).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from elastocap import _meniscus_kernels as K
+from elastocap import meniscus as ref
+from elastocap import meniscus_jit as mj
+from elastocap.errors import ConvergenceError, ElastocapError, PhysicalLimitError
+from elastocap.lamellae_stability import depinning_volume, touchdown_volume
+from test_meniscus import ALPHA, ARC_CASES, D, draw_state, expected_code, params, tilts
+
+ROOT = Path(__file__).resolve().parent.parent
+C = ref.CASE_CODES
+TOL = ref.MeniscusTolerances()
+RTOL = 1e-12
+ATOL = 1e-12
+BOUNDARY_DELTA = 1e-9
+#: tolerances under which the straight-line fallbacks (cases 7, 8) are reached: with a
+#: negative case_tol a cell can fail every arc candidate's test (never with case_tol >= 0)
+LINE_TOL = ref.MeniscusTolerances(case_tol=-0.01)
+
+needs_jit = pytest.mark.skipif(not mj.available(), reason="numba kernels unavailable (fallback in use)")
+HYP = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+
+
+# ------------------------------------------------------------------------------------------
+# comparison helpers
+# ------------------------------------------------------------------------------------------
+def _outcome(fn, *args, **kw):
+    """(result, None) or (None, exception) of a call."""
+    try:
+        return fn(*args, **kw), None
+    except (ElastocapError, ValueError) as err:
+        return None, err
+
+
+def _label(result_or_error) -> str:
+    """Outcome of a single-cell reference call: its case code, or the error class."""
+    res, err = result_or_error
+    return type(err).__name__ if err is not None else int(res.case)
+
+
+def reference_outcomes_near(th1, th2, V, d, alpha, tol, on_touchdown, delta=BOUNDARY_DELTA):
+    """Outcomes (case codes / error names) of the reference at the 27 points within delta."""
+    found = set()
+    for a in (-1, 0, 1):
+        for b in (-1, 0, 1):
+            for c in (-1, 0, 1):
+                found.add(_label(_outcome(ref.cell_state, th1 + a * delta, th2 + b * delta,
+                                          V + c * delta, d, alpha, tol, on_touchdown=on_touchdown)))
+    return found
+
+
+def assert_fields_close(r, j, mask=None, what=""):
+    """Every field of CellState j equals that of r (same shape and dtype; to RTOL, ATOL)."""
+    for name in ref.CELL_STATE_FIELDS:
+        assert isinstance(getattr(j, name), np.ndarray), name
+        a, b = np.asarray(getattr(r, name)), np.asarray(getattr(j, name))
+        assert a.shape == b.shape, (name, a.shape, b.shape)
+        assert a.dtype == b.dtype, (name, a.dtype, b.dtype)
+        if mask is not None:
+            a, b = a[mask], b[mask]
+        if name == "case":
+            np.testing.assert_array_equal(b, a, err_msg=what)
+        elif name == "radius":
+            # r = 1 / curvature: near-flat menisci amplify the curvature's absolute round-off
+            # (|dr| = |dk| r^2), so r gets the curvature's absolute tolerance, propagated
+            np.testing.assert_array_equal(np.isfinite(b), np.isfinite(a), err_msg=what)
+            fin = np.isfinite(a)
+            assert np.all(np.abs(b[fin] - a[fin]) <= RTOL * np.abs(a[fin]) + ATOL * (1 + a[fin] ** 2)), what
+            np.testing.assert_array_equal(b[~fin], a[~fin], err_msg=what)
+        else:
+            np.testing.assert_allclose(b, a, rtol=RTOL, atol=ATOL, equal_nan=True,
+                                       err_msg=f"{name} {what}")
+
+
+def compare_cells(th1, th2, V, d, alpha, tol=TOL, on_touchdown="raise", boundary_ok=True):
+    """Call both implementations; assert agreement (see the module docstring).
+
+    Returns the number of cells whose case differs (each verified to lie on a boundary).
+    """
+    r, er = _outcome(ref.cell_state, th1, th2, V, d, alpha, tol, on_touchdown=on_touchdown)
+    j, ej = _outcome(mj.cell_state, th1, th2, V, d, alpha, tol, on_touchdown=on_touchdown)
+    if er is not None or ej is not None:
+        if er is not None and ej is not None and type(er) is type(ej) and str(er) == str(ej):
+            return 0
+        # different outcomes: only a single cell on a boundary may do that
+        assert boundary_ok and np.size(V) == 1 and np.ndim(th1) == 0, (er, ej)
+        near = reference_outcomes_near(th1, th2, V, d, alpha, tol, on_touchdown)
+        assert {_label((r, er)), _label((j, ej))} <= near, (er, ej, near)
+        return 1
+    rc, jc = np.asarray(r.case), np.asarray(j.case)
+    assert rc.shape == jc.shape
+    differ = rc != jc
+    if differ.any():
+        assert boundary_ok, (rc[differ], jc[differ])
+        shape = rc.shape
+        bc = [np.broadcast_to(np.asarray(x, float), shape) for x in (th1, th2, V, d, alpha)]
+        for idx in zip(*np.nonzero(differ)):
+            near = reference_outcomes_near(*(float(x[idx]) for x in bc), tol, on_touchdown)
+            assert {int(rc[idx]), int(jc[idx])} <= near, (idx, rc[idx], jc[idx], near)
+    assert_fields_close(r, j, ~differ)
+    return int(differ.sum())
+
+
+# ------------------------------------------------------------------------------------------
+# explicit states, one per case (each asserted to be in that case by the reference)
+# ------------------------------------------------------------------------------------------
+def _explicit_states():
+    """code -> (theta_left, theta_right, V, d, alpha, tol), all with on_touchdown="zero"."""
+    v_td = float(touchdown_volume(D, ALPHA)) * D
+    def area(th1, th2):
+        return float(K.polygon_area(K.Frame.of(np.array([th1]), np.array([th2])), 1.0, 1.0, D)[0])
+
+    return {
+        C["dry"]: (1.5, 1.6, 0.0, D, ALPHA, TOL),
+        C["pinned_concave_up"]: (1.5, 1.55, 0.97 * area(1.5, 1.55), D, ALPHA, TOL),
+        C["pinned_flat"]: (1.45, 1.62, area(1.45, 1.62), D, ALPHA, TOL),
+        C["pinned_concave_down"]: (1.55, 1.6, 1.05 * area(1.55, 1.6), D, ALPHA, TOL),
+        C["slid_both"]: (1.48, 1.66, 0.12, D, np.deg2rad(20.0), TOL),
+        C["slid_left"]: (1.58, 1.7, 0.18220338983050846, D, ALPHA, TOL),
+        C["slid_right"]: (np.pi - 1.7, np.pi - 1.58, 0.18220338983050846, D, ALPHA, TOL),
+        C["line_slid_left"]: (1.5039115980455526, 1.2017860723070464, 0.29860562717723166, D, ALPHA,
+                              LINE_TOL),
+        C["line_slid_right"]: (1.8085149379174574, 1.4370576639128976, 0.3332880386786456, D, ALPHA,
+                               LINE_TOL),
+        C["touchdown"]: (np.pi / 2, np.pi / 2, 0.999 * v_td, D, ALPHA, TOL),
+    }
+
+
+EXPLICIT = _explicit_states()
+
+
+#: straight-line fallbacks reached with the default tolerances (wide plates / large alpha; the
+#: reference's own sampling, tests/test_meniscus.py, covers a narrower range and never meets one)
+NATURAL_LINES = {
+    C["line_slid_left"]: (2.7773739731050435, 2.02530023272588, 1.647492431192055, 2.928901347911365,
+                          1.2551034131938998),
+    C["line_slid_right"]: (0.9004829832084633, 2.857212140390715, 0.318392234431378, 1.3290422745462578,
+                           0.31679882685176486),
+}
+
+
+@pytest.mark.parametrize("code", sorted(NATURAL_LINES))
+def test_line_fallback_with_default_tolerances(code):
+    args = NATURAL_LINES[code]
+    assert int(ref.cell_state(*args, on_touchdown="zero").case) == code
+    if mj.available():
+        assert int(mj.cell_state(*args, on_touchdown="zero").case) == code
+        assert compare_cells(*args, TOL, "zero", boundary_ok=False) == 0
+
+
+def test_explicit_states_cover_every_case():
+    assert sorted(EXPLICIT) == sorted(ref.CASES) == list(range(10))
+    for code, (th1, th2, V, d, alpha, tol) in EXPLICIT.items():
+        assert int(ref.cell_state(th1, th2, V, d, alpha, tol, on_touchdown="zero").case) == code
+
+
+@needs_jit
+@pytest.mark.parametrize("code", sorted(EXPLICIT))
+def test_explicit_state_of_each_case_matches(code):
+    th1, th2, V, d, alpha, tol = EXPLICIT[code]
+    j = mj.cell_state(th1, th2, V, d, alpha, tol, on_touchdown="zero")
+    assert int(j.case) == code
+    assert compare_cells(th1, th2, V, d, alpha, tol, "zero", boundary_ok=False) == 0
+
+
+@needs_jit
+def test_explicit_states_as_one_batch_with_per_cell_parameters():
+    for tol in (TOL, LINE_TOL):
+        rows = [v for v in EXPLICIT.values() if v[5] is tol]
+        th1, th2, V, d, alpha = (np.array([r[k] for r in rows], float) for k in range(5))
+        d = d * np.linspace(1.0, 1.0 + 1e-3, d.size)  # per-cell d (still in the same cases)
+        assert compare_cells(th1, th2, V, d, alpha, tol, "zero", boundary_ok=False) == 0
+
+
+@needs_jit
+def test_boundary_states_agree_or_are_on_the_boundary():
+    """States exactly at a case switch: flat (V = A), depinning, touchdown, tips in contact."""
+    v_dep = float(depinning_volume(D, ALPHA)) * D
+    v_td = float(touchdown_volume(D, ALPHA)) * D
+    cases = [(np.pi / 2, np.pi / 2, D), (np.pi / 2, np.pi / 2, v_dep), (np.pi / 2, np.pi / 2, v_td)]
+    for th1, th2 in ((1.45, 1.62), (1.6, 1.5)):
+        f = K.Frame.of(np.array([th1]), np.array([th2]))
+        cases.append((th1, th2, float(K.polygon_area(f, 1.0, 1.0, D)[0])))
+    for th1, th2, V in cases:
+        for eps in (-1e-15, 0.0, 1e-15):
+            compare_cells(th1, th2, V * (1 + eps), D, ALPHA, TOL, "zero")
+
+
+# ------------------------------------------------------------------------------------------
+# hypothesis: constructed states of every arc case, and random states of anything
+# ------------------------------------------------------------------------------------------
+@needs_jit
+@pytest.mark.parametrize("case", ARC_CASES)
+@HYP
+@given(t1=tilts, t2=tilts, p=params)
+def test_constructed_states_match(case, t1, t2, p):
+    th1, th2, l1, l2, beta, V = draw_state(case, t1, t2, p)
+    code = expected_code(case, beta)
+    # the construction keeps a margin of 1e-3 from every boundary: no case may differ
+    assert int(mj.cell_state(th1, th2, V, D, ALPHA).case) == code
+    assert compare_cells(th1, th2, V, D, ALPHA, boundary_ok=False) == 0
+
+
+@needs_jit
+@HYP
+@given(
+    th1=st.floats(0.2, np.pi - 0.2),
+    th2=st.floats(0.2, np.pi - 0.2),
+    vfrac=st.floats(-0.2, 1.5),
+    log_d=st.floats(np.log(0.03), np.log(3.0)),
+    alpha=st.floats(0.02, 1.55),
+    on_touchdown=st.sampled_from(["zero", "raise"]),
+)
+def test_random_states_match(th1, th2, vfrac, log_d, alpha, on_touchdown):
+    """Anything: every case, crossing plates, touchdown, no meniscus; same outcome."""
+    d = float(np.exp(log_d))
+    A = float(K.polygon_area(K.Frame.of(np.array([th1]), np.array([th2])), 1.0, 1.0, d)[0])
+    V = vfrac * max(abs(A), 1e-3)
+    compare_cells(th1, th2, V, d, alpha, TOL, on_touchdown)
+
+
+@needs_jit
+@pytest.mark.parametrize("alpha_deg", [5.0, 10.0, 30.0, 60.0])
+def test_random_batch_reaches_cases_and_matches(alpha_deg):
+    """A fixed random batch (one vectorised reference call): its cases and every field."""
+    rng = np.random.default_rng(int(alpha_deg))
+    n = 3000
+    th1 = rng.uniform(0.8, np.pi - 0.8, n)
+    th2 = rng.uniform(0.8, np.pi - 0.8, n)
+    f = K.Frame.of(th1, th2)
+    keep = ~K.segments_cross(f, D, 0.0) & (K.polygon_area(f, 1.0, 1.0, D) > 0)
+    th1, th2 = th1[keep], th2[keep]
+    A = K.polygon_area(K.Frame.of(th1, th2), 1.0, 1.0, D)
+    V = rng.uniform(-0.1, 1.3, th1.size) * A
+    alpha = np.deg2rad(alpha_deg) * rng.uniform(0.9, 1.1, th1.size)  # per-cell alpha
+    assert compare_cells(th1, th2, V, D, alpha, TOL, "zero") == 0
+    cases = set(np.unique(ref.cell_state(th1, th2, V, D, alpha, on_touchdown="zero").case))
+    assert cases >= {C[k] for k in ("dry", "pinned_concave_up", "pinned_concave_down",
+                                    "slid_both", "slid_left", "slid_right", "touchdown")}
+
+
+@needs_jit
+def test_line_fallback_batch_matches():
+    rng = np.random.default_rng(11)
+    n = 3000
+    th1 = rng.uniform(1.2, np.pi - 1.2, n)
+    th2 = rng.uniform(1.2, np.pi - 1.2, n)
+    f = K.Frame.of(th1, th2)
+    keep = ~K.segments_cross(f, D, LINE_TOL.case_tol) & (K.polygon_area(f, 1.0, 1.0, D) > 0)
+    th1, th2 = th1[keep], th2[keep]
+    V = rng.uniform(0.5, 1.2, th1.size) * K.polygon_area(K.Frame.of(th1, th2), 1.0, 1.0, D)
+    r = ref.cell_state(th1, th2, V, D, ALPHA, LINE_TOL, on_touchdown="zero")
+    assert {C["line_slid_left"], C["line_slid_right"]} <= set(np.unique(r.case))
+    assert compare_cells(th1, th2, V, D, ALPHA, LINE_TOL, "zero") == 0
+
+
+@needs_jit
+def test_broadcasting_shapes_and_scalars():
+    V = np.linspace(0.1, 0.3, 5)[:, None]
+    alpha = np.deg2rad([5.0, 10.0, 20.0])[None, :]
+    assert compare_cells(np.pi / 2, 1.55, V, D, alpha, boundary_ok=False) == 0
+    s = mj.cell_state(np.pi / 2, 1.55, V, D, alpha)
+    assert s.M_left.shape == (5, 3) and s.case.dtype == np.int64
+    s = mj.cell_state(np.pi / 2, np.pi / 2, 0.2, D, ALPHA)
+    assert s.case.shape == () and isinstance(s.M_left, np.ndarray)
+    theta = 0.5 * np.pi + 0.01 * np.arange(12).reshape(3, 4)
+    assert compare_cells(theta, np.roll(theta, -1, axis=-1), np.full((3, 4), 0.9 * D), D, ALPHA) == 0
+
+
+# ------------------------------------------------------------------------------------------
+# periodic arrays
+# ------------------------------------------------------------------------------------------
+def _periodic_case(seed, N, per_cell=False):
+    rng = np.random.default_rng(seed)
+    theta = 0.5 * np.pi + 0.03 * rng.standard_normal(N)
+    V = D * rng.uniform(0.2, 1.15, N)
+    k = max(1, N // 8)
+    V[rng.choice(N, k, replace=False)] = 0.0  # dry
+    V[rng.choice(N, k, replace=False)] = -0.01  # "dry" by a negative volume
+    V[rng.choice(N, k, replace=False)] = 0.02 * D  # touchdown
+    d = D * rng.uniform(0.95, 1.05, N) if per_cell else D
+    alpha = ALPHA * rng.uniform(0.8, 1.2, N) if per_cell else ALPHA
+    return theta, V, d, alpha
+
+
+def compare_plate_moments(theta, V, d, alpha, tol=TOL, on_touchdown="zero"):
+    r, er = _outcome(ref.plate_moments, theta, V, d, alpha, tol, on_touchdown=on_touchdown)
+    j, ej = _outcome(mj.plate_moments, theta, V, d, alpha, tol, on_touchdown=on_touchdown)
+    if er is not None or ej is not None:
+        assert type(er) is type(ej) and str(er) == str(ej), (er, ej)
+        return None
+    (M0, c0), (M1, c1) = r, j
+    assert M1.shape == M0.shape and M1.dtype == M0.dtype
+    np.testing.assert_array_equal(c1.case, c0.case)
+    np.testing.assert_allclose(M1, M0, rtol=RTOL, atol=ATOL)
+    assert_fields_close(c0, c1)
+    return c0
+
+
+@needs_jit
+@pytest.mark.parametrize("N", [2, 3, 7, 100, 1000])
+@pytest.mark.parametrize("per_cell", [False, True])
+def test_plate_moments_periodic_with_dry_and_touchdown(N, per_cell):
+    theta, V, d, alpha = _periodic_case(N, N, per_cell)
+    cells = compare_plate_moments(theta, V, d, alpha)
+    assert C["dry"] in cells.case and C["touchdown"] in cells.case
+    if N >= 100:
+        assert {C["pinned_concave_up"], C["slid_both"]} <= set(cells.case)
+
+
+@needs_jit
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), N=st.integers(2, 40), spread=st.floats(0.0, 0.15))
+def test_plate_moments_hypothesis(seed, N, spread):
+    rng = np.random.default_rng(seed)
+    theta = 0.5 * np.pi + spread * rng.standard_normal(N)
+    V = D * rng.uniform(-0.1, 1.2, N)
+    compare_plate_moments(theta, V, D, ALPHA)  # errors (crossing plates...) must match too
+
+
+@needs_jit
+def test_array_model_backend():
+    from elastocap.lamellae_dynamics import ArrayModel
+
+    theta, V, _, _ = _periodic_case(5, 16)
+    wet = V > 0.03 * D
+    m_np = ArrayModel(16, D, ALPHA, k_b=3.0, eps=0.1)
+    m_jit = ArrayModel(16, D, ALPHA, k_b=3.0, eps=0.1, backend=mj)
+    (a0, b0, _), (a1, b1, _) = m_np.rates(theta, V, wet), m_jit.rates(theta, V, wet)
+    np.testing.assert_allclose(a1, a0, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(b1, b0, rtol=RTOL, atol=ATOL)
+    J0, J1 = m_np.jacobian(theta, V, wet), m_jit.jacobian(theta, V, wet)
+    np.testing.assert_allclose(J1.toarray(), J0.toarray(), rtol=1e-10, atol=1e-10)
+    assert m_jit.energy(theta, V, wet) == pytest.approx(m_np.energy(theta, V, wet), rel=1e-13)
+
+
+def test_derivatives_are_delegated():
+    assert mj.cell_state_derivatives is ref.cell_state_derivatives
+    assert mj.plate_moments_jacobian is ref.plate_moments_jacobian
+    assert mj.CASES is ref.CASES and mj.MeniscusTolerances is ref.MeniscusTolerances
+    assert mj.CellState is ref.CellState
+
+
+# ------------------------------------------------------------------------------------------
+# errors: same class, same message
+# ------------------------------------------------------------------------------------------
+def assert_same_error(fn_name, *args, expected=None, **kw):
+    _, er = _outcome(getattr(ref, fn_name), *args, **kw)
+    _, ej = _outcome(getattr(mj, fn_name), *args, **kw)
+    assert er is not None and ej is not None, (er, ej)
+    assert type(ej) is type(er), (er, ej)
+    assert str(ej) == str(er)
+    if expected is not None:
+        assert isinstance(er, expected)
+    return str(er)
+
+
+@needs_jit
+def test_crossing_plates_error():
+    msg = assert_same_error("cell_state", np.array([1.4, np.pi / 2]), np.array([1.75, np.pi / 2]), 0.2,
+                            D, ALPHA, expected=PhysicalLimitError)
+    assert "interpenetrate" in msg and "cell(s) 0" in msg
+    # many crossing cells: the "and N more" tail; plate_moments labels
+    theta = np.where(np.arange(40) % 2 == 0, 1.3, 1.85)
+    msg = assert_same_error("plate_moments", theta, np.full(40, 0.2), D, ALPHA, expected=PhysicalLimitError)
+    assert "more" in msg
+    # crossing takes precedence over every other error of other cells
+    assert_same_error("cell_state", np.array([1.4, np.pi / 2]), np.array([1.75, np.pi / 2]),
+                      np.array([0.2, 1.05 * D]), D, ALPHA, ref.MeniscusTolerances(max_iter=1),
+                      expected=PhysicalLimitError)
+
+
+@needs_jit
+def test_touchdown_error_with_raise_and_case_with_zero():
+    v_td = float(touchdown_volume(D, ALPHA)) * D
+    msg = assert_same_error("cell_state", np.pi / 2, np.pi / 2, np.array([0.2, v_td * 0.999]), D, ALPHA,
+                            expected=PhysicalLimitError)
+    assert "substrate" in msg and "cell(s) 1" in msg
+    theta, V, _, _ = _periodic_case(3, 20)
+    assert_same_error("plate_moments", theta, V, D, ALPHA, on_touchdown="raise", expected=PhysicalLimitError)
+    compare_plate_moments(theta, V, D, ALPHA, on_touchdown="zero")
+
+
+@needs_jit
+def test_no_meniscus_error():
+    args = (2.6563713602380243, 2.772263137172496, 0.007526601070109182, 3.0, ALPHA)
+    msg = assert_same_error("cell_state", *args, on_touchdown="zero", expected=PhysicalLimitError)
+    assert "contact-line rule" in msg
+
+
+@needs_jit
+def test_non_convergence_errors():
+    tol1 = ref.MeniscusTolerances(max_iter=1)
+    msg = assert_same_error("cell_state", np.pi / 2, np.pi / 2, np.array([0.5 * D, 1.05 * D]), D, ALPHA, tol1,
+                            expected=ConvergenceError)
+    assert "pinned" in msg and "cell(s) 1" in msg
+    # the one-side-slid solve (left and mirrored right cells) with too few iterations
+    tol3 = ref.MeniscusTolerances(max_iter=3)
+    th1 = np.array([1.58, np.pi / 2, np.pi - 1.7])
+    th2 = np.array([1.7, np.pi / 2, np.pi - 1.58])
+    V = np.array([0.18220338983050846, 0.5 * D, 0.18220338983050846])
+    msg = assert_same_error("cell_state", th1, th2, V, D, ALPHA, tol3, expected=ConvergenceError)
+    assert "one-side-slid" in msg and "cell(s) 0, 2" in msg
+
+
+@pytest.mark.parametrize("args, kw", [
+    ((np.nan, np.pi / 2, 0.2, D, ALPHA), {}),
+    ((np.pi / 2, np.inf, 0.2, D, ALPHA), {}),
+    ((np.pi / 2, np.pi / 2, np.nan, D, ALPHA), {}),
+    ((np.pi / 2, np.pi / 2, 0.2, np.nan, ALPHA), {}),
+    ((np.pi / 2, np.pi / 2, 0.2, -D, ALPHA), {}),
+    ((np.pi / 2, np.pi / 2, 0.2, D, 0.0), {}),
+    ((np.pi / 2, np.pi / 2, 0.2, D, np.array([ALPHA, 2.0])), {}),
+    ((np.pi / 2, np.pi / 2, 0.2, D, ALPHA), {"on_touchdown": "ignore"}),
+])
+def test_bad_input_cell_state(args, kw):
+    assert_same_error("cell_state", *args, expected=ValueError, **kw)
+
+
+@pytest.mark.parametrize("theta, V, d, alpha, kw", [
+    (np.array([1.5, np.nan, 1.6]), np.full(3, 0.2), D, ALPHA, {}),
+    (np.full(3, 1.5), np.array([0.2, np.inf, 0.2]), D, ALPHA, {}),
+    (np.full(3, 1.5), np.full(4, 0.2), D, ALPHA, {}),
+    (np.full(1, 1.5), np.full(1, 0.2), D, ALPHA, {}),
+    (np.full((2, 3), 1.5), np.full((2, 3), 0.2), D, ALPHA, {}),
+    (np.full(3, 1.5), np.full(3, 0.2), 0.0, ALPHA, {}),
+    (np.full(3, 1.5), np.full(3, 0.2), np.array([D, np.nan, D]), ALPHA, {}),
+    (np.full(3, 1.5), np.full(3, 0.2), D, np.pi / 2, {}),
+    (np.full(3, 1.5), np.full(3, 0.2), D, ALPHA, {"on_touchdown": "warn"}),
+])
+def test_bad_input_plate_moments(theta, V, d, alpha, kw):
+    assert_same_error("plate_moments", theta, V, d, alpha, expected=ValueError, **kw)
+
+
+# ------------------------------------------------------------------------------------------
+# fallback to numpy
+# ------------------------------------------------------------------------------------------
+@pytest.fixture
+def reload_meniscus_jit(monkeypatch):
+    """Reload elastocap.meniscus_jit under a patched environment; restore it afterwards."""
+    original = os.environ.get("ELASTOCAP_NO_JIT")
+    yield lambda: importlib.reload(mj)
+    if original is None:
+        monkeypatch.delenv("ELASTOCAP_NO_JIT", raising=False)
+    else:
+        monkeypatch.setenv("ELASTOCAP_NO_JIT", original)
+    importlib.reload(mj)
+
+
+def test_env_var_disables_jit(monkeypatch, reload_meniscus_jit):
+    monkeypatch.setenv("ELASTOCAP_NO_JIT", "1")
+    mod = reload_meniscus_jit()
+    assert not mod.available()
+    for name in ("plate_moments", "cell_state", "cell_state_derivatives", "plate_moments_jacobian"):
+        assert getattr(mod, name) is getattr(ref, name)
+    theta, V, _, _ = _periodic_case(1, 8)
+    M0, _ = ref.plate_moments(theta, V, D, ALPHA, on_touchdown="zero")
+    M1, _ = mod.plate_moments(theta, V, D, ALPHA, on_touchdown="zero")
+    np.testing.assert_array_equal(M1, M0)
+
+
+def test_env_var_zero_keeps_jit(monkeypatch, reload_meniscus_jit):
+    monkeypatch.setenv("ELASTOCAP_NO_JIT", "0")
+    mod = reload_meniscus_jit()
+    try:
+        import numba  # noqa: F401
+    except Exception:
+        pytest.skip("numba not importable")
+    assert mod.available()
+    assert mod.plate_moments is not ref.plate_moments
+
+
+def _run_python(code, **env):
+    e = dict(os.environ)
+    e.pop("ELASTOCAP_NO_JIT", None)
+    e.update(env)
+    out = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=ROOT, env=e,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+_PROBE = """
+    import json, sys, warnings
+    {prelude}
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        import elastocap.meniscus_jit as mj
+        import elastocap.meniscus as ref
+        import numpy as np
+        M, cells = mj.plate_moments(np.full(4, np.pi / 2), np.full(4, 0.2), 0.25, 0.17)
+        M0, _ = ref.plate_moments(np.full(4, np.pi / 2), np.full(4, 0.2), 0.25, 0.17)
+    mine = [str(x.message) for x in w if "meniscus_jit" in str(x.message)]
+    print(json.dumps({{"available": mj.available(), "warnings": mine,
+                      "same": bool(np.array_equal(M, M0)), "is_ref": mj.plate_moments is ref.plate_moments}}))
+"""
+
+
+def test_missing_numba_falls_back_with_one_warning():
+    res = _run_python(_PROBE.format(prelude="sys.modules['numba'] = None  # import numba -> ImportError"))
+    assert res["available"] is False and res["is_ref"] is True and res["same"] is True
+    assert len(res["warnings"]) == 1 and "numba" in res["warnings"][0]
+
+
+def test_env_var_in_a_fresh_process():
+    res = _run_python(_PROBE.format(prelude=""), ELASTOCAP_NO_JIT="1")
+    assert res == {"available": False, "warnings": [], "same": True, "is_ref": True}
