@@ -255,6 +255,15 @@ def run_drying_scene(ctx, theta0, V0, threshold: float, V_nominal: float, extra_
 # ------------------------------------------------------------------------------------------
 # this scene
 # ------------------------------------------------------------------------------------------
+def initial_state(ctx):
+    """(theta0, V0): vertical plates, V_n = V_over_d d, the defect cell ``defect`` smaller."""
+    e = ctx.exp
+    N, d = int(e.n_plates), float(ctx.groups["d"])
+    V0 = np.full(N, e.V_over_d * d)
+    V0[int(e.defect_cell)] *= 1.0 - float(e.defect)
+    return np.full(N, 0.5 * np.pi), V0
+
+
 def run(ctx):
     from pipeline.errors import ConfigError
 
@@ -266,11 +275,8 @@ def run(ctx):
         raise ConfigError(f"exp.defect_cell: must be a 0-based cell index in [0, {N - 1}], got {e.defect_cell}")
     if not 0 < e.V_over_d <= 1.2:
         raise ConfigError(f"exp.V_over_d: must be in (0, 1.2] (liquid between the plates), got {e.V_over_d}")
-    d = float(ctx.groups["d"])
     check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - max(float(e.defect), 0.0)), e.V_over_d)
-    V0 = np.full(N, e.V_over_d * d)
-    V0[int(e.defect_cell)] *= 1.0 - float(e.defect)
-    theta0 = np.full(N, 0.5 * np.pi)
+    theta0, V0 = initial_state(ctx)
     thr = float(e.bundle_threshold) if e.bundle_threshold is not None else 0.001 * 0.5 * np.pi
     extra = {"defect_cell": _var((), np.int32(e.defect_cell), "1", "0-based index of the defect cell"),
              "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures")}

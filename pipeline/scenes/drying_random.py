@@ -33,6 +33,17 @@ class DryingRandomExp(ExpBase):
     display_plates: int = 31  #: plates shown in snapshots and movies (paper's Movie 4: 31)
 
 
+def initial_state(ctx):
+    """(theta0, V0, u, w) from the run's seeded generator (the module docstring's formulas)."""
+    e = ctx.exp
+    N, d = int(e.n_plates), float(ctx.groups["d"])
+    u = ctx.rng.uniform(-1.0, 1.0, N)
+    w = ctx.rng.uniform(-1.0, 1.0, N)
+    theta0 = 0.5 * np.pi * (1.0 + e.amplitude * u)
+    V0 = e.V_over_d * d * (1.0 + e.amplitude * w)
+    return theta0, V0, u, w
+
+
 def run(ctx):
     from pipeline.errors import ConfigError
 
@@ -47,11 +58,7 @@ def run(ctx):
     from pipeline.scenes.drying import check_wet_volume
 
     check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - float(e.amplitude)), e.V_over_d)
-    d = float(ctx.groups["d"])
-    u = ctx.rng.uniform(-1.0, 1.0, N)
-    w = ctx.rng.uniform(-1.0, 1.0, N)
-    theta0 = 0.5 * np.pi * (1.0 + e.amplitude * u)
-    V0 = e.V_over_d * d * (1.0 + e.amplitude * w)
+    theta0, V0, u, w = initial_state(ctx)
     thr = float(e.bundle_threshold) if e.bundle_threshold is not None else float(e.amplitude) * 0.5 * np.pi
     extra = {"theta_initial_perturbation": _var(("plate",), u, "1", "u_n: theta_n(0) = pi/2 (1 + amplitude u_n)"),
              "volume_initial_perturbation": _var(("cell",), w, "1", "w_n: V_n(0) = V_over_d d (1 + amplitude w_n)"),
