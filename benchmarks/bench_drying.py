@@ -9,7 +9,8 @@ Usage::
 Tables
 ------
 1. ``+exp=drying`` with the default preset: the simulation alone (the scene's evaporation
-   constant and integration, from the composed configuration to the trajectory) and the
+   constant and integration, from the composed configuration to the trajectory; modules
+   already imported, the compiled meniscus kernels loaded on first use) and the
    end-to-end ``python -m pipeline run +exp=drying`` (start-up, imports, archive; figures
    off and on), wall seconds on this machine.
 2. Cost versus the number of plates N = 100, 1000, 10000, each run to its end (every cell
@@ -60,6 +61,9 @@ def simulate(overrides, t_end=None, settings_over=None, scene="drying"):
     e = ctx.exp
     mod = sys.modules[scenes.get(scene).run.__module__]
     theta0, V0 = mod.initial_state(ctx)[:2]
+    import scipy.integrate  # noqa: F401  imports are counted in the end-to-end time, not here
+    import elastocap.meniscus_jit  # noqa: F401
+
     t0 = time.perf_counter()
     er, _ = drying.evaporation(ctx, e.V_over_d * float(ctx.groups["d"]))
     model = drying.build_model(ctx, er.eps)
@@ -73,13 +77,24 @@ def simulate(overrides, t_end=None, settings_over=None, scene="drying"):
     return tr, time.perf_counter() - t0, model
 
 
-def end_to_end(extra):
+def end_to_end(extra, repeats: int = 3):
+    """Best wall time of the README's ``python -m pipeline run +exp=drying`` (plus ``extra``).
+
+    Run as the README runs it, without ``hydra.run.dir`` (the archive goes to Hydra's
+    ``outputs/`` below a scratch working directory), after one untimed run that fills the
+    numba cache and the OS file cache.
+    """
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    walls, rc = [], 0
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        res = subprocess.run([sys.executable, "-m", "pipeline", "run", "+exp=drying", f"hydra.run.dir={tmp}", *extra],
-                             cwd=ROOT, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-    return wall, res.returncode
+        for i in range(repeats + 1):
+            t0 = time.perf_counter()
+            res = subprocess.run([sys.executable, "-m", "pipeline", "run", "+exp=drying", *extra],
+                                 cwd=tmp, capture_output=True, text=True, env=env)
+            if i:
+                walls.append(time.perf_counter() - t0)
+            rc = rc or res.returncode
+    return min(walls), rc
 
 
 def table_main(quick: bool) -> list[str]:
@@ -93,7 +108,8 @@ def table_main(quick: bool) -> list[str]:
         if quick and extra == []:
             continue
         w, rc = end_to_end(extra)
-        rows.append(f"| {label} (`python -m pipeline run +exp=drying`) | {w:.2f} | exit status {rc} |")
+        rows.append(f"| {label} (`python -m pipeline run +exp=drying`) | {w:.2f} | best of 3 after a warm-up; "
+                    f"exit status {rc} |")
     return rows
 
 
