@@ -84,6 +84,29 @@ ROOT_TOL_RELAX = 1e3
 TERMINAL_CASE_NAMES = ("dry", "touchdown")
 
 
+def tip_gaps(theta, d) -> np.ndarray:
+    """Per cell n: the distance between plates n and n+1 near their tips (units L); 0 if they cross.
+
+    The smaller of the distances from each plate's tip to the other plate (a unit segment from
+    its hinge); plates that cross each other have gap 0.  Vectorised over the last axis
+    (plates of a periodic array).
+    """
+    th1 = np.asarray(theta, float)
+    th2 = np.roll(th1, -1, axis=-1)
+    c1, s1, c2, s2 = np.cos(th1), np.sin(th1), np.cos(th2), np.sin(th2)
+
+    def to_segment(px, py, ax, ux, uy):  # distance from P to the segment (ax, 0) + s (ux, uy), s in [0, 1]
+        sp = np.clip((px - ax) * ux + py * uy, 0.0, 1.0)
+        return np.hypot(px - ax - sp * ux, py - sp * uy)
+
+    gap = np.minimum(to_segment(c1, s1, d, c2, s2), to_segment(d + c2, s2, 0.0, c1, s1))
+    det = c1 * s2 - s1 * c2  # crossing strictly inside both segments (Cramer, cf. segments_cross)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = d * s2 / det, d * s1 / det
+    cross = (det != 0) & (a > 0) & (a < 1) & (b > 0) & (b < 1)
+    return np.where(cross, 0.0, gap)
+
+
 # ------------------------------------------------------------------------------------------
 # model
 # ------------------------------------------------------------------------------------------
@@ -368,6 +391,9 @@ class IntegratorSettings:
     #: with the dried volumes frozen, so that the many drying events of a long array do not each
     #: cost a restart
     restart_at_drying: bool = True
+    #: tips closer than this (units L) to the neighbouring plate are in contact: the run stops
+    #: there (status "contact"); the model has no contact mechanics to continue with
+    contact_gap: float = 1e-6
     first_step: Optional[float] = None
 
     @classmethod
@@ -407,9 +433,12 @@ class Trajectory:
     energy: np.ndarray  #: E_total at each output time
     dry_time: np.ndarray  #: per cell, NaN while wet
     touchdown_volume: np.ndarray  #: per cell, volume left when it dried (NaN while wet)
-    status: str  #: "t_end", "steady", "all_dry"
+    status: str  #: "t_end", "steady", "all_dry", "contact"
     t_stop: float
     stats: dict = field(default_factory=dict)
+    #: cells whose plates touch at the stop (status "contact"), and their gaps (units L)
+    contact_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    contact_gaps: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 class _Rhs:
@@ -643,6 +672,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
             out_t.extend(float(v) for v in t_grid[j:k])
             out_y.extend(r.copy() for r in ys)
 
+    contact, contact_gap = np.zeros(0, int), np.zeros(0)
     try:
         while t < t_limit() - 1e-12 * max(1.0, t_end):
             seg_end = min(t_limit(), (np.floor(t / seg + 1e-9) + 1) * seg)
@@ -656,10 +686,32 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                 t_old = stepper.t
                 stepper.step()
                 if stepper.status == "failed":
+                    last = getattr(rhs, "last_error", None)
+                    g_now = tip_gaps(y[:n], model.d)
+                    if isinstance(last, PhysicalLimitError) and "interpenetrate" in str(last) \
+                            and np.min(g_now) < CONTACT_FAILURE_GAP:
+                        # the tips snap together faster than any step can follow: contact
+                        status, t_stop = "contact", float(t)
+                        contact = np.flatnonzero(g_now < CONTACT_FAILURE_GAP)
+                        contact_gap = g_now[contact]
+                        raise _Stop
                     raise ConvergenceError(f"time stepping failed at t = {t_old:.6g} tau_m: "
-                                           f"{getattr(rhs, 'last_error', 'step size underflow')}")
+                                           f"{last if last is not None else 'step size underflow'}")
                 stats["n_steps"] += 1
                 t_new, y_new, sol = stepper.t, stepper.y, stepper.dense_output()
+                g_new = tip_gaps(y_new[:n], model.d)
+                if np.min(g_new) < s.contact_gap:  # --- plates touch: the run ends there
+                    t_c = _locate_contact(model.d, sol, t_old, t_new, s.contact_gap, s.event_tol)
+                    emit(sol, t_c)
+                    y = np.asarray(sol(t_c), float).copy()
+                    if t_c > out_t[-1] + 1e-12 * max(1.0, t_c):  # the contact state ends the output
+                        out_t.append(float(t_c))
+                        out_y.append(y.copy())
+                    g_c = tip_gaps(y[:n], model.d)
+                    contact = np.flatnonzero(g_c <= max(s.contact_gap, np.min(g_c)) * (1 + 1e-9))
+                    contact_gap = g_c[contact]
+                    status, t_stop, t = "contact", float(t_c), float(t_c)
+                    raise _Stop
                 if t_new < seg_end:  # a step not truncated by the segment end: keep its proposal
                     h = float(stepper.h_abs)
                 # the stepper's last evaluation is at (or within the Newton tolerance of) y_new: its
@@ -730,6 +782,10 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                     state["bdf_D"] = carry["D"]
                     state["bdf_meta"] = np.array([carry[k] for k in _BDF_CARRY], float)
                 checkpoint.save(state, {"stats_keys": keys, "t": float(t)})
+    except _Stop:
+        stats["nfev"] += rhs.nfev
+        stats["njev"] += rhs.njev
+        stats["n_failed_rhs"] += rhs.failed
     except ElastocapError as err:  # no convergence, or plates crossing: keep what was computed
         err.trajectory = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, "failed", t, stats)
         raise
@@ -738,7 +794,33 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         if stop_when_dry is not None and not wet.any() and t_limit() < t_end:
             status = "all_dry"
         t_stop = float(t)
-    return _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats)
+    tr = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats)
+    tr.contact_cells, tr.contact_gaps = np.asarray(contact, int), np.asarray(contact_gap, float)
+    return tr
+
+
+class _Stop(Exception):
+    """Internal: a terminal state of the whole run (contact) was reached."""
+
+
+#: when the stepper fails because every trial step crosses two plates and some tips are already
+#: closer than this (units L), the plates are snapping into contact faster than any step can
+#: follow: the run ends with status "contact" at the last accepted time, not as a failure
+CONTACT_FAILURE_GAP = 1e-2
+
+
+def _locate_contact(d, sol, t_a, t_b, gap, tol):
+    """First time in (t_a, t_b] at which the smallest tip gap of the dense output is below ``gap``."""
+    a, b = float(t_a), float(t_b)
+    n2 = np.asarray(sol(b)).size
+    while b - a > tol:
+        m = 0.5 * (a + b)
+        th = np.asarray(sol(m), float)[: n2 // 2]
+        if np.min(tip_gaps(th, d)) < gap:
+            b = m
+        else:
+            a = m
+    return b
 
 
 def _wet_on_grid(t, dry_time, wet_init):

@@ -73,6 +73,9 @@ class SolverConf:
     #: restart the BDF stepper at every drying event (order 1) instead of continuing it with the
     #: dried volumes frozen; False saves the restarts of long arrays (see benchmarks/bench_drying.py)
     restart_at_drying: bool = True
+    #: tips closer than this (units L) to the neighbouring plate count as touching: the lamella run
+    #: ends there (stop_reason = contact), since the model has no contact mechanics
+    contact_gap: float = 1e-6
     output_dt: float = 0.25  #: output interval in units of tau_m
     # volume grids (stability scenes)
     n_volumes: int = 1000

@@ -287,3 +287,31 @@ def test_jacobian_at_a_state_without_meniscus_falls_back_to_the_last_evaluated_s
     J = rhs.jac(0.0, y_cross)
     ref = m.jacobian(y_good[:n], y_good[n:], wet)
     np.testing.assert_array_equal(J.toarray(), ref.toarray())
+
+
+def test_tip_gaps_geometry():
+    # vertical plates: the tips are d apart
+    np.testing.assert_allclose(ld.tip_gaps(np.full(3, H), D), D)
+    # plate 0 leaning onto plate 1 (vertical) so that its tip lies on plate 1's face: gap 0
+    th = np.array([np.arccos(D), H, H])
+    assert ld.tip_gaps(th, D)[0] == pytest.approx(0.0, abs=1e-15)
+    # leaning further, the plates cross: gap 0 exactly; symmetric tips 0.01 apart: gap 0.01
+    assert ld.tip_gaps(np.array([np.arccos(D) - 0.2, H - 0.1, H]), D)[0] == 0.0
+    x = (D - 0.01) / 2  # each tip moved towards the other by x
+    th = np.array([np.arccos(x), np.pi - np.arccos(x)])
+    assert ld.tip_gaps(th, D)[0] == pytest.approx(0.01, rel=1e-9)
+
+
+def test_tips_snapping_together_end_the_run_with_status_contact():
+    # at V/d = 0.49 (inside the unstable range, near its lower end) a perturbed array collapses
+    # until two tips meet; the model has no contact mechanics, so the run stops there
+    m = model(6, alpha=np.deg2rad(10))
+    th = np.full(6, H)
+    th[0] *= 1.001
+    s = ld.IntegratorSettings(method="BDF")
+    tr = ld.integrate(m, th, np.full(6, 0.49 * D), 200.0, s)
+    assert tr.status == "contact" and tr.t_stop < 200.0
+    assert tr.contact_cells.size >= 1 and np.all(tr.contact_gaps <= s.contact_gap * (1 + 1e-9))
+    g = ld.tip_gaps(tr.theta[-1], D)
+    assert 0.95 * s.contact_gap < np.min(g) <= s.contact_gap  # located on the dense output
+    assert tr.t[-1] == pytest.approx(tr.t_stop) and np.all(np.isfinite(tr.theta))

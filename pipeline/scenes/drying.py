@@ -117,6 +117,7 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
     import xarray as xr
 
     from elastocap import meniscus
+    from elastocap.lamellae_dynamics import tip_gaps
     from pipeline.stages.bundles import analyse
 
     g = ctx.groups
@@ -150,6 +151,12 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
                                  "volume / L^2 left when the meniscus touched the substrate and the cell "
                                  "was declared dry (NaN: wet)"),
         "t_stop": _var((), np.float64(traj.t_stop), "1", "time (tau_m) at which the run stopped"),
+        "tip_gap_final": _var(("cell",), tip_gaps(traj.theta[-1], float(g["d"])), "1",
+                              "distance / L between the plates of the cell near their tips at the stop "
+                              "(0: crossing)"),
+        "in_contact": _var(("cell",), np.isin(np.arange(N), traj.contact_cells).astype(np.int8), "1",
+                           "1 if the cell's plates touch at the stop (stop_reason = contact): the model has "
+                           "no contact mechanics, so the run ends there"),
         "V_over_d_nominal": _var((), np.float64(V_nominal), "1", "nominal initial V/V_flat"),
         "bundle_threshold": _var((), np.float64(threshold), "rad",
                                  "bundle link threshold on theta_{n+1} - theta_n (Fig. 4 rule)"),
@@ -226,6 +233,11 @@ def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop
             ds = to_dataset(part) if (part is not None and to_dataset is not None and part.t.size) else None
             raise SolverFailure(str(err), dataset=ds) from err
     st = traj.stats
+    if traj.status == "contact":
+        log.warning("%s: the plates of cell(s) %s touch at t = %.4g tau_m (gap(s) %s L): the model has no "
+                    "contact mechanics, the run ends there (stop_reason = contact)", ctx.exp.scene,
+                    ", ".join(str(int(c)) for c in traj.contact_cells[:8]), traj.t_stop,
+                    ", ".join(f"{g:.2g}" for g in traj.contact_gaps[:8]))
     log.info("%s: %s at t = %.4g tau_m; %d steps, %d restarts (%d drying events), %d f-evals, %d jacobians",
              ctx.exp.scene, traj.status, traj.t_stop, st["n_steps"], st["n_restarts"], st["n_dry_events"],
              st["nfev"], st["njev"])
