@@ -1,4 +1,4 @@
-"""Benchmark of plate_moments: numpy reference (elastocap.meniscus) vs numba (elastocap.meniscus_jit).
+"""Benchmark of plate_moments and cell_state_derivatives: numpy (elastocap.meniscus) vs numba (meniscus_jit).
 
 Scenario (the dynamics' right-hand side): a periodic array of N plates, paper geometry
 (d = 0.25, alpha = 10 deg), plate tilts ~ N(0, spread) about the vertical and volumes
@@ -15,6 +15,10 @@ For each N (100, 1000, 10000) and implementation: the median wall time of one ca
 ``--repeat`` calls (scaled down for large N) after a warm-up call, the speed-up, and the
 largest |M_jit - M_numpy| over the array.  The time of the first jit call of the process
 (loading the on-disk cache, or compiling on a fresh machine) is printed separately.
+
+A second table times ``cell_state_derivatives`` (state plus the complex-step derivatives of
+M_left, M_right, arc_length; what ArrayModel's Jacobian calls) on the N cells of the same
+arrays, with the largest derivative difference relative to (1 + the largest derivative).
 
 Usage: ``python benchmarks/bench_meniscus.py [--repeat 200] [--sizes 100 1000 10000]``.
 Timings depend on the machine load; no assertion is made on them.
@@ -85,6 +89,29 @@ def main(argv=None):
             counts = ",".join(str(int(k)) for k in np.bincount(c0.case, minlength=10))
             print(f"| {mix} | {N} | {t_np * 1e6:.1f} | {t_jit * 1e6:.1f} | {t_np / t_jit:.1f}x | "
                   f"{dM:.1e}{same} | {counts} |")
+
+    print("\ncell_state_derivatives (cells n, n+1 of the same arrays):\n")
+    print("| mix | N | numpy [us/call] | jit [us/call] | speed-up | max rel d(derivative) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    fields = ("dM_left", "dM_right", "darc_length")
+    for mix, spec in MIXES.items():
+        for N in args.sizes:
+            theta, V = make_state(N, **spec)
+            th_r = np.roll(theta, -1)
+            repeat = max(5, args.repeat * 100 // N)
+            kw = dict(on_touchdown="zero")
+            t_np = median_time(lambda: meniscus.cell_state_derivatives(theta, th_r, V, D, ALPHA, **kw),
+                               repeat)
+            t_jit = median_time(
+                lambda: meniscus_jit.cell_state_derivatives(theta, th_r, V, D, ALPHA, **kw), repeat)
+            r = meniscus.cell_state_derivatives(theta, th_r, V, D, ALPHA, **kw)
+            j = meniscus_jit.cell_state_derivatives(theta, th_r, V, D, ALPHA, **kw)
+            a = np.stack([getattr(r, f) for f in fields])
+            b = np.stack([getattr(j, f) for f in fields])
+            err = float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(a))))
+            same = "" if np.array_equal(r.state.case, j.state.case) else " (cases differ!)"
+            print(f"| {mix} | {N} | {t_np * 1e6:.1f} | {t_jit * 1e6:.1f} | {t_np / t_jit:.1f}x | "
+                  f"{err:.1e}{same} |")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,9 @@ cells named by ``meniscus._cell_label``) and the same numbers to round-off.
 :mod:`elastocap.meniscus` (Eqs. pin_V, bothdown_V/V2, Eq_S:leftdown_V / rightdown_V, the
 straight-line fallback of Appendix B and the touchdown test) without numpy's per-call
 overhead.  The derivatives (:func:`cell_state_derivatives`, :func:`plate_moments_jacobian`)
-are delegated to :mod:`elastocap.meniscus` (exact complex step).
+are the reference's exact complex step (theta_left, theta_right, V bumped by i h, the root
+solves replaced by one Newton step from the converged real root), evaluated cell by cell in
+complex128 by the same kernels.
 
 Fallback: if numba cannot be imported (a single ``RuntimeWarning`` is issued) or the
 environment variable ``ELASTOCAP_NO_JIT`` is set to anything but ``""``/``"0"`` when this
@@ -131,6 +133,27 @@ def _contact(d, alpha, size):
     return _contact_arrays(_ref._Contact.of(d, alpha, size))
 
 
+def _prepare(theta_left, theta_right, V, d, alpha):
+    """(shape, th1, th2, V, (d, alpha, cos alpha, sin alpha)) as meniscus._prepare.
+
+    Fast path for the common call (three float64 1-d arrays of one shape, scalar d and alpha,
+    as ArrayModel makes it): the same checks in the same order (finite theta_left,
+    theta_right, V, then d and alpha) without the broadcasting machinery; anything else goes
+    through meniscus._prepare.
+    """
+    if (type(theta_left) is np.ndarray and type(theta_right) is np.ndarray and type(V) is np.ndarray
+            and theta_left.ndim == 1 and theta_left.shape == theta_right.shape == V.shape
+            and theta_left.dtype == theta_right.dtype == V.dtype == np.float64
+            and np.ndim(d) == 0 and np.ndim(alpha) == 0):
+        for name, x in (("theta_left", theta_left), ("theta_right", theta_right), ("V", V)):
+            if not np.isfinite(x).all():
+                raise ValueError(f"{name} must be finite")
+        return (theta_left.shape, theta_left, theta_right, V,
+                _contact(d, alpha, theta_left.size))
+    shape, th1, th2, vol, ct = _ref._prepare(theta_left, theta_right, V, d, alpha)
+    return shape, th1, th2, vol, _contact_arrays(ct)
+
+
 def _raise_for_status(flags: int, status: np.ndarray, shape, tol) -> None:
     """Raise the exception meniscus._solve raises (first failing stage, same message)."""
     J = _jit
@@ -200,8 +223,7 @@ def _cell_state_jit(
 ) -> CellState:
     """Meniscus state of every cell (numba); same API and results as meniscus.cell_state."""
     _ref._check_on_touchdown(on_touchdown)
-    shape, th1, th2, vol, ct = _ref._prepare(theta_left, theta_right, V, d, alpha)
-    dd, aa, ca, sa = _contact_arrays(ct)
+    shape, th1, th2, vol, (dd, aa, ca, sa) = _prepare(theta_left, theta_right, V, d, alpha)
     n = vol.size
     tolv, max_iter = _tol_args(tol)
     out = np.empty((_jit.N_CELL_ROWS, n))
@@ -253,15 +275,107 @@ def _plate_moments_jit(
     return out[_jit.ROW_M], _state_of(out, ints[0], V.shape)
 
 
+def _cell_state_derivatives_jit(
+    theta_left,
+    theta_right,
+    V,
+    d,
+    alpha,
+    tol: MeniscusTolerances = MeniscusTolerances(),
+    *,
+    on_touchdown: str = "raise",
+) -> CellDerivatives:
+    """Cell state and exact partial derivatives (numba); same API and results as
+    meniscus.cell_state_derivatives (the same complex step, evaluated cell by cell)."""
+    _ref._check_on_touchdown(on_touchdown)
+    shape, th1, th2, vol, (dd, aa, ca, sa) = _prepare(theta_left, theta_right, V, d, alpha)
+    n = vol.size
+    tolv, max_iter = _tol_args(tol)
+    out = np.empty((_jit.N_CELL_ROWS, n))
+    ints = np.empty((2, n), dtype=np.int64)
+    dout = np.empty((3, n, 3))
+    flags = _jit.cells_derivatives_kernel(
+        np.ascontiguousarray(th1), np.ascontiguousarray(th2), np.sin(th1), np.cos(th1),
+        np.sin(th2), np.cos(th2), np.ascontiguousarray(vol), dd, aa, ca, sa, tolv, max_iter,
+        on_touchdown == "raise", float(tol.complex_step), _G_SERIES, _DG_SERIES, _GUESS_POLY,
+        out, ints[0], ints[1], dout,
+    )
+    if flags > 1:
+        _raise_for_status(flags, ints[1], shape, tol)
+    dshape = tuple(shape) + (3,)
+    return CellDerivatives(_state_of(out, ints[0], shape), dout[0].reshape(dshape),
+                           dout[1].reshape(dshape), dout[2].reshape(dshape))
+
+
+def _periodic_derivatives(theta, V, d, alpha, tol, on_touchdown):
+    """(dout (3, N, 3), CellState) of the N cells of a periodic array (numba)."""
+    _ref._check_on_touchdown(on_touchdown)
+    theta = np.asarray(theta, dtype=float)
+    V = np.asarray(V, dtype=float)
+    if theta.ndim != 1 or theta.shape != V.shape or theta.size < 2:
+        raise ValueError("theta and V must be 1-d arrays of the same length N >= 2")
+    if not (np.isfinite(theta).all() and np.isfinite(V).all()):
+        raise ValueError("theta and V must be finite")
+    n = theta.size
+    dd, aa, ca, sa = _contact(d, alpha, n)
+    tolv, max_iter = _tol_args(tol)
+    theta = np.ascontiguousarray(theta)
+    out = np.empty((_jit.N_CELL_ROWS, n))
+    ints = np.empty((2, n), dtype=np.int64)
+    dout = np.empty((3, n, 3))
+    flags = _jit.periodic_derivatives_kernel(
+        theta, np.sin(theta), np.cos(theta), np.ascontiguousarray(V), dd, aa, ca, sa, tolv,
+        max_iter, on_touchdown == "raise", float(tol.complex_step), _G_SERIES, _DG_SERIES,
+        _GUESS_POLY, out, ints[0], ints[1], dout,
+    )
+    if flags > 1:
+        _raise_for_status(flags, ints[1], V.shape, tol)
+    return dout, _state_of(out, ints[0], V.shape)
+
+
+def _plate_moments_jacobian_jit(
+    theta,
+    V,
+    d,
+    alpha,
+    tol: MeniscusTolerances = MeniscusTolerances(),
+    *,
+    on_touchdown: str = "raise",
+):
+    """Jacobians dM/dtheta and dM/dV of plate_moments (numba derivatives, same assembly and
+    results as meniscus.plate_moments_jacobian)."""
+    import scipy.sparse as sp
+
+    dout, _ = _periodic_derivatives(theta, V, d, alpha, tol, on_touchdown)
+    N = dout.shape[1]
+    dl, dr = dout[0], dout[1]
+    n = np.arange(N)
+    nm, np1 = np.roll(n, 1), np.roll(n, -1)  # n-1, n+1
+    # M[n] = ML_n(theta_n, theta_{n+1}, V_n) + MR_{n-1}(theta_{n-1}, theta_n, V_{n-1})
+    rows = np.concatenate([n, n, n, n])
+    cols = np.concatenate([n, np1, n, nm])
+    vals = np.concatenate([dl[:, 0], dl[:, 1], dr[nm, 1], dr[nm, 0]])
+    dM_dtheta = sp.coo_matrix((vals, (rows, cols)), shape=(N, N)).tocsr()
+    rows = np.concatenate([n, n])
+    cols = np.concatenate([n, nm])
+    vals = np.concatenate([dl[:, 2], dr[nm, 2]])
+    dM_dV = sp.coo_matrix((vals, (rows, cols)), shape=(N, N)).tocsr()
+    return dM_dtheta, dM_dV
+
+
 if _jit is not None:
     cell_state = _cell_state_jit
     plate_moments = _plate_moments_jit
-    cell_state.__doc__ = (_cell_state_jit.__doc__ or "") + "\n" + (_ref.cell_state.__doc__ or "")
-    plate_moments.__doc__ = (_plate_moments_jit.__doc__ or "") + "\n" + (_ref.plate_moments.__doc__ or "")
+    cell_state_derivatives = _cell_state_derivatives_jit
+    plate_moments_jacobian = _plate_moments_jacobian_jit
+    for _fn, _doc in ((cell_state, _ref.cell_state.__doc__),
+                      (plate_moments, _ref.plate_moments.__doc__),
+                      (cell_state_derivatives, _ref.cell_state_derivatives.__doc__),
+                      (plate_moments_jacobian, _ref.plate_moments_jacobian.__doc__)):
+        _fn.__doc__ = (_fn.__doc__ or "") + "\n" + (_doc or "")
+    del _fn, _doc
 else:
     cell_state = _ref.cell_state
     plate_moments = _ref.plate_moments
-
-#: derivatives: the exact complex step of the reference module
-cell_state_derivatives = _ref.cell_state_derivatives
-plate_moments_jacobian = _ref.plate_moments_jacobian
+    cell_state_derivatives = _ref.cell_state_derivatives
+    plate_moments_jacobian = _ref.plate_moments_jacobian

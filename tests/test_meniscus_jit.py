@@ -11,6 +11,9 @@ outcomes within ``BOUNDARY_DELTA`` (1e-9) of the input, i.e. the point lies on a
 implementations must agree exactly on the cases; the explicit boundary states
 (flat, depinning, touchdown volumes) exercise the allowance.
 
+The derivatives (``cell_state_derivatives``, ``plate_moments_jacobian``) are compared on the
+same states to 1e-10 relative plus 1e-11 times the cell's largest derivative (see DATOL).
+
 Reference states per case come from tests/test_meniscus.py (``draw_state``: an independent
 geometric construction) plus explicit states for the cases it does not construct (dry,
 flat, the straight-line fallbacks reached with a negative ``case_tol``, touchdown).
@@ -365,11 +368,252 @@ def test_array_model_backend():
     assert m_jit.energy(theta, V, wet) == pytest.approx(m_np.energy(theta, V, wet), rel=1e-13)
 
 
-def test_derivatives_are_delegated():
-    assert mj.cell_state_derivatives is ref.cell_state_derivatives
-    assert mj.plate_moments_jacobian is ref.plate_moments_jacobian
+def test_api_objects_are_shared_and_derivatives_jitted():
     assert mj.CASES is ref.CASES and mj.MeniscusTolerances is ref.MeniscusTolerances
-    assert mj.CellState is ref.CellState
+    assert mj.CellState is ref.CellState and mj.CellDerivatives is ref.CellDerivatives
+    if mj.available():
+        assert mj.cell_state_derivatives is not ref.cell_state_derivatives
+        assert mj.plate_moments_jacobian is not ref.plate_moments_jacobian
+    else:
+        assert mj.cell_state_derivatives is ref.cell_state_derivatives
+        assert mj.plate_moments_jacobian is ref.plate_moments_jacobian
+
+
+# ------------------------------------------------------------------------------------------
+# derivatives (complex step) against meniscus.cell_state_derivatives
+# ------------------------------------------------------------------------------------------
+#: derivatives agree to DRTOL relative plus DATOL times (1 + the largest of the cell's nine
+#: derivatives): a small derivative can be the difference of terms of the size of the others.
+#: DATOL is 1e-11, not 1e-12, because the reference does not reproduce itself better: at a
+#: nearly flat pinned cell (beta ~ 4e-4, alpha = 5 deg, in the random batch below) its d arc/dV
+#: (-6.1e-4; Im(beta / sin beta) loses ~1/beta^2 to cancellation) differs by 2.3e-12 between
+#: the cell alone and the cell in its batch (the batch iterates the root further).
+DRTOL = 1e-10
+DATOL = 1e-11
+DER_FIELDS = ("dM_left", "dM_right", "darc_length")
+
+
+def assert_derivatives_close(r, j, mask=None, what=""):
+    """CellDerivatives j equals r: state as assert_fields_close, derivatives to DRTOL/DATOL."""
+    assert isinstance(j, ref.CellDerivatives)
+    assert_fields_close(r.state, j.state, mask, what)
+    shape = np.shape(r.state.case) + (3,)
+    for name in DER_FIELDS:
+        a, b = getattr(r, name), getattr(j, name)
+        assert isinstance(b, np.ndarray) and b.dtype == a.dtype == np.float64, name
+        assert a.shape == b.shape == shape, (name, a.shape, b.shape)
+    a = np.stack([getattr(r, name) for name in DER_FIELDS], axis=-2)  # shape + (3, 3)
+    b = np.stack([getattr(j, name) for name in DER_FIELDS], axis=-2)
+    if mask is not None:
+        a, b = a[mask], b[mask]
+    assert np.all(np.isfinite(b)), what
+    scale = 1.0 + np.max(np.abs(a), axis=(-2, -1), keepdims=True)
+    bad = np.abs(b - a) > DRTOL * np.abs(a) + DATOL * scale
+    assert not bad.any(), (what, a[bad], b[bad])
+
+
+def compare_derivatives(th1, th2, V, d, alpha, tol=TOL, on_touchdown="raise", boundary_ok=True):
+    """Both cell_state_derivatives; same errors, same cases (or on a boundary, as
+    compare_cells), same state and derivatives on the cells of equal case.  Returns the
+    reference result (None on an error)."""
+    r, er = _outcome(ref.cell_state_derivatives, th1, th2, V, d, alpha, tol, on_touchdown=on_touchdown)
+    j, ej = _outcome(mj.cell_state_derivatives, th1, th2, V, d, alpha, tol, on_touchdown=on_touchdown)
+    if er is not None or ej is not None:
+        if er is not None and ej is not None and type(er) is type(ej) and str(er) == str(ej):
+            return None
+        # only a single cell on a boundary may differ (see compare_cells)
+        assert boundary_ok and np.size(V) == 1 and np.ndim(th1) == 0, (er, ej)
+        rs = None if r is None else r.state
+        js = None if j is None else j.state
+        near = reference_outcomes_near(th1, th2, V, d, alpha, tol, on_touchdown)
+        assert {_label((rs, er)), _label((js, ej))} <= near, (er, ej, near)
+        return None
+    differ = np.asarray(r.state.case) != np.asarray(j.state.case)
+    if differ.any():
+        assert boundary_ok, (r.state.case[differ], j.state.case[differ])
+        shape = differ.shape
+        bc = [np.broadcast_to(np.asarray(x, float), shape) for x in (th1, th2, V, d, alpha)]
+        for idx in zip(*np.nonzero(differ)):
+            near = reference_outcomes_near(*(float(x[idx]) for x in bc), tol, on_touchdown)
+            rc, jc = int(r.state.case[idx]), int(j.state.case[idx])
+            assert {rc, jc} <= near, (idx, rc, jc, near)
+    assert_derivatives_close(r, j, ~differ)
+    return r
+
+
+@needs_jit
+@pytest.mark.parametrize("code", sorted(EXPLICIT))
+def test_explicit_state_derivatives_match(code):
+    th1, th2, V, d, alpha, tol = EXPLICIT[code]
+    r = compare_derivatives(th1, th2, V, d, alpha, tol, "zero", boundary_ok=False)
+    assert int(r.state.case) == code
+    if code in (C["dry"], C["touchdown"]):
+        j = mj.cell_state_derivatives(th1, th2, V, d, alpha, tol, on_touchdown="zero")
+        for name in DER_FIELDS:
+            np.testing.assert_array_equal(getattr(j, name), np.zeros(3))
+    else:  # the derivatives are not trivially zero
+        assert np.abs(r.dM_left).max() > 0.1 and np.abs(r.darc_length).max() > 0.1
+
+
+@needs_jit
+@pytest.mark.parametrize("code", sorted(NATURAL_LINES))
+def test_line_fallback_derivatives_with_default_tolerances(code):
+    r = compare_derivatives(*NATURAL_LINES[code], TOL, "zero", boundary_ok=False)
+    assert int(r.state.case) == code
+
+
+@needs_jit
+def test_explicit_state_derivatives_as_one_batch():
+    for tol in (TOL, LINE_TOL):
+        rows = [v for v in EXPLICIT.values() if v[5] is tol]
+        th1, th2, V, d, alpha = (np.array([r[k] for r in rows], float) for k in range(5))
+        d = d * np.linspace(1.0, 1.0 + 1e-3, d.size)  # per-cell d
+        compare_derivatives(th1, th2, V, d, alpha, tol, "zero", boundary_ok=False)
+    # broadcast shapes: shape + (3,)
+    V = np.linspace(0.1, 0.3, 5)[:, None]
+    alpha = np.deg2rad([5.0, 10.0, 20.0])[None, :]
+    r = compare_derivatives(np.pi / 2, 1.55, V, D, alpha, boundary_ok=False)
+    assert r.dM_left.shape == (5, 3, 3)
+    j = mj.cell_state_derivatives(np.pi / 2, np.pi / 2, 0.2, D, ALPHA)
+    assert j.state.case.shape == () and j.dM_right.shape == (3,)
+
+
+@needs_jit
+@pytest.mark.parametrize("case", ARC_CASES)
+@HYP
+@given(t1=tilts, t2=tilts, p=params)
+def test_constructed_state_derivatives_match(case, t1, t2, p):
+    th1, th2, l1, l2, beta, V = draw_state(case, t1, t2, p)
+    r = compare_derivatives(th1, th2, V, D, ALPHA, boundary_ok=False)
+    assert int(r.state.case) == expected_code(case, beta)
+
+
+@needs_jit
+@HYP
+@given(
+    th1=st.floats(0.2, np.pi - 0.2),
+    th2=st.floats(0.2, np.pi - 0.2),
+    vfrac=st.floats(-0.2, 1.5),
+    log_d=st.floats(np.log(0.03), np.log(3.0)),
+    alpha=st.floats(0.02, 1.55),
+    on_touchdown=st.sampled_from(["zero", "raise"]),
+)
+def test_random_state_derivatives_match(th1, th2, vfrac, log_d, alpha, on_touchdown):
+    d = float(np.exp(log_d))
+    A = float(K.polygon_area(K.Frame.of(np.array([th1]), np.array([th2])), 1.0, 1.0, d)[0])
+    compare_derivatives(th1, th2, vfrac * max(abs(A), 1e-3), d, alpha, TOL, on_touchdown)
+
+
+@needs_jit
+@pytest.mark.parametrize("alpha_deg", [5.0, 10.0, 30.0, 60.0])
+def test_random_batch_derivatives_match(alpha_deg):
+    rng = np.random.default_rng(int(alpha_deg))
+    n = 3000
+    th1 = rng.uniform(0.8, np.pi - 0.8, n)
+    th2 = rng.uniform(0.8, np.pi - 0.8, n)
+    f = K.Frame.of(th1, th2)
+    keep = ~K.segments_cross(f, D, 0.0) & (K.polygon_area(f, 1.0, 1.0, D) > 0)
+    th1, th2 = th1[keep], th2[keep]
+    A = K.polygon_area(K.Frame.of(th1, th2), 1.0, 1.0, D)
+    V = rng.uniform(-0.1, 1.3, th1.size) * A
+    alpha = np.deg2rad(alpha_deg) * rng.uniform(0.9, 1.1, th1.size)
+    r = compare_derivatives(th1, th2, V, D, alpha, TOL, "zero")
+    assert set(np.unique(r.state.case)) >= {C[k] for k in (
+        "dry", "pinned_concave_up", "pinned_concave_down", "slid_both", "slid_left", "slid_right",
+        "touchdown")}
+
+
+@needs_jit
+def test_line_fallback_batch_derivatives_match():
+    rng = np.random.default_rng(11)
+    n = 3000
+    th1 = rng.uniform(1.2, np.pi - 1.2, n)
+    th2 = rng.uniform(1.2, np.pi - 1.2, n)
+    f = K.Frame.of(th1, th2)
+    keep = ~K.segments_cross(f, D, LINE_TOL.case_tol) & (K.polygon_area(f, 1.0, 1.0, D) > 0)
+    th1, th2 = th1[keep], th2[keep]
+    V = rng.uniform(0.5, 1.2, th1.size) * K.polygon_area(K.Frame.of(th1, th2), 1.0, 1.0, D)
+    r = compare_derivatives(th1, th2, V, D, ALPHA, LINE_TOL, "zero")
+    assert {C["line_slid_left"], C["line_slid_right"]} <= set(np.unique(r.state.case))
+
+
+@needs_jit
+def test_derivatives_with_another_complex_step_and_tolerances():
+    th1, th2, V, d, alpha, _ = EXPLICIT[C["slid_left"]]
+    for tol in (ref.MeniscusTolerances(complex_step=1e-25), ref.MeniscusTolerances(series_cutoff=0.1)):
+        compare_derivatives(th1, th2, V, d, alpha, tol, boundary_ok=False)
+
+
+def compare_jacobians(theta, V, d, alpha, tol=TOL, on_touchdown="zero"):
+    r, er = _outcome(ref.plate_moments_jacobian, theta, V, d, alpha, tol, on_touchdown=on_touchdown)
+    j, ej = _outcome(mj.plate_moments_jacobian, theta, V, d, alpha, tol, on_touchdown=on_touchdown)
+    if er is not None or ej is not None:
+        assert type(er) is type(ej) and str(er) == str(ej), (er, ej)
+        return False
+    for A0, A1 in zip(r, j):
+        assert A1.format == A0.format == "csr" and A1.shape == A0.shape
+        a0, a1 = A0.toarray(), A1.toarray()
+        scale = 1.0 + np.abs(a0).max()
+        assert np.all(np.abs(a1 - a0) <= DRTOL * np.abs(a0) + DATOL * scale)
+    return True
+
+
+@needs_jit
+@pytest.mark.parametrize("N", [2, 3, 7, 100, 1000])
+@pytest.mark.parametrize("per_cell", [False, True])
+def test_derivatives_periodic_with_dry_and_touchdown(N, per_cell):
+    theta, V, d, alpha = _periodic_case(N, N, per_cell)
+    r = compare_derivatives(theta, np.roll(theta, -1), V, d, alpha, TOL, "zero", boundary_ok=False)
+    assert C["dry"] in r.state.case and C["touchdown"] in r.state.case
+    assert compare_jacobians(theta, V, d, alpha)
+
+
+@needs_jit
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), N=st.integers(2, 40), spread=st.floats(0.0, 0.15))
+def test_jacobian_hypothesis(seed, N, spread):
+    rng = np.random.default_rng(seed)
+    theta = 0.5 * np.pi + spread * rng.standard_normal(N)
+    V = D * rng.uniform(-0.1, 1.2, N)
+    compare_jacobians(theta, V, D, ALPHA)  # errors (crossing plates...) must match too
+
+
+@needs_jit
+def test_derivative_errors():
+    """cell_state_derivatives / plate_moments_jacobian raise what the reference raises."""
+    v_td = float(touchdown_volume(D, ALPHA)) * D
+    for fn in ("cell_state_derivatives",):
+        msg = assert_same_error(fn, np.array([1.4, np.pi / 2]), np.array([1.75, np.pi / 2]), 0.2,
+                                D, ALPHA, expected=PhysicalLimitError)
+        assert "interpenetrate" in msg
+        msg = assert_same_error(fn, np.pi / 2, np.pi / 2, np.array([0.2, v_td * 0.999]), D, ALPHA,
+                                expected=PhysicalLimitError)
+        assert "substrate" in msg and "cell(s) 1" in msg
+        assert_same_error(fn, 2.6563713602380243, 2.772263137172496, 0.007526601070109182, 3.0,
+                          ALPHA, on_touchdown="zero", expected=PhysicalLimitError)
+        assert_same_error(fn, np.pi / 2, np.pi / 2, np.array([0.5 * D, 1.05 * D]), D, ALPHA,
+                          ref.MeniscusTolerances(max_iter=1), expected=ConvergenceError)
+        msg = assert_same_error(fn, np.array([1.58, np.pi / 2, np.pi - 1.7]),
+                                np.array([1.7, np.pi / 2, np.pi - 1.58]),
+                                np.array([0.18220338983050846, 0.5 * D, 0.18220338983050846]), D,
+                                ALPHA, ref.MeniscusTolerances(max_iter=3), expected=ConvergenceError)
+        assert "one-side-slid" in msg and "cell(s) 0, 2" in msg
+        assert_same_error(fn, np.nan, np.pi / 2, 0.2, D, ALPHA, expected=ValueError)
+        assert_same_error(fn, np.pi / 2, np.pi / 2, 0.2, D, 0.0, expected=ValueError)
+        assert_same_error(fn, np.pi / 2, np.pi / 2, 0.2, D, ALPHA, on_touchdown="x", expected=ValueError)
+    theta = np.where(np.arange(40) % 2 == 0, 1.3, 1.85)
+    msg = assert_same_error("plate_moments_jacobian", theta, np.full(40, 0.2), D, ALPHA,
+                            expected=PhysicalLimitError)
+    assert "more" in msg
+    theta, V, _, _ = _periodic_case(3, 20)
+    assert_same_error("plate_moments_jacobian", theta, V, D, ALPHA, on_touchdown="raise",
+                      expected=PhysicalLimitError)
+    for args, kw in (((np.full(3, 1.5), np.full(4, 0.2), D, ALPHA), {}),
+                     ((np.full(1, 1.5), np.full(1, 0.2), D, ALPHA), {}),
+                     ((np.array([1.5, np.nan, 1.6]), np.full(3, 0.2), D, ALPHA), {}),
+                     ((np.full(3, 1.5), np.full(3, 0.2), D, np.pi / 2), {}),
+                     ((np.full(3, 1.5), np.full(3, 0.2), D, ALPHA), {"on_touchdown": "warn"})):
+        assert_same_error("plate_moments_jacobian", *args, expected=ValueError, **kw)
 
 
 # ------------------------------------------------------------------------------------------
