@@ -28,6 +28,34 @@ stability <=> K positive definite.  Bloch modes theta_n ~ exp(i n f) have
 lambda(pi) = k_b + 2 (k1 + k2) (dimer mode [1, -1, 1, ...]) and
 lambda(0) = lambda(2 pi) = k_b + 2 (k2 - k1) (uniform tilt) = k_b - 2 sin(beta) when pinned.
 
+Which Bloch mode goes unstable first
+------------------------------------
+The wavenumber enters lambda(f) only through the coupling term -2 k1 cos f, which is
+monotone in cos f on [0, pi]; so for every volume the softest mode is at an end of the band:
+
+* k1 < 0 (a tilt of plate n+1 pushes plate n the other way): minimum at f = pi, the dimer
+  mode, lambda_min = lambda(pi) = k_b + 2 (k1 + k2);
+* k1 > 0 (neighbours are dragged along): minimum at f = 0, the uniform tilt of all plates,
+  lambda_min = lambda(0) = k_b + 2 (k2 - k1);
+* k1 = 0: flat band, every f is equally soft.
+
+The band width is lambda(pi) - lambda(0) = 4 k1.  Intermediate wavenumbers are therefore never
+the first to go unstable (on a grid that lacks 0 or pi, the grid point nearest to the end that
+wins is), and f = 0 precedes f = pi exactly where lambda(0) reaches zero at a volume with
+k1 > 0.  That needs a soft hinge: lambda(0) = k_b - 2 sin(beta) >= k_b - 2 cos(alpha) on the
+pinned branch (beta <= pi/2 - alpha) and lambda(0) = k_b - 2 H cos(alpha) >=
+k_b - 2 cos(alpha) - d sin(alpha) on the slid branch (H = L + (d/2) tan(alpha), L <= 1), so the
+uniform tilt is stable at every volume when k_b > 2 cos(alpha) + d sin(alpha) (< 2.02 at
+d = 0.25).  For the paper's PDMS lamellae (k_b ~ 13.2-13.5) only the dimer mode matters and
+V* = 0.9393 d.  On the pinned branch k1 changes sign at V/d = 0.94132 (d = 0.25), where both
+modes have lambda = k_b - 2 sin(beta_0) = k_b - 1.8297; hinges softer than k_b = 1.8297 (and
+alpha small enough for the meniscus to be pinned there) therefore lose stability, on drying,
+to the uniform tilt first, in the pinned range above that volume where k1 = k2 + sin(beta) > 0
+(e.g. k_b = 0.1 at V/d = 0.99792 instead of the dimer's 0.94160; k_b = 1 at 0.97735 instead
+of 0.94146).  Near touchdown (slid, k1 > 0 for V/d < ~0.1) the uniform tilt also sets the lower
+end of the unstable range for k_b < ~0.39 (alpha = 10 deg).  :func:`critical_volumes`
+takes the minimum over all modes (or over a given set of wavenumbers) and reports the mode.
+
 Closed forms (vertical base state; "corrected" = derived here, "printed" = as in the paper)
 ----------------------------------------------------------------------------------------
 pinned (Eq. pin_k1k2 with Eq. pin_V_sym; printed = corrected, verified):
@@ -79,6 +107,9 @@ __all__ = [
     "bloch_eigenvalues",
     "array_stiffness_matrix",
     "critical_volumes",
+    "SoftestMode",
+    "softest_bloch_mode",
+    "bloch_mode_name",
     "primary_mode",
     "dimer_moment",
     "dimer_cubic_coefficient",
@@ -109,12 +140,15 @@ class Stiffness(NamedTuple):
 
 
 class CriticalVolumes(NamedTuple):
-    """Boundaries of the unstable volume range {V/d : lambda(pi) < 0} (arrays).
+    """Boundaries of the unstable volume range {V/d : min_f lambda(f) < 0} (arrays).
 
     ``upper`` is V*/d, ``lower`` the lower bound (NaN where the array is stable at every
     volume).  ``upper_at_depinning`` / ``lower_at_depinning`` flag boundaries that sit at the
-    stiffness jump of depinning instead of at a root of lambda(pi).  ``n_intervals`` counts
+    stiffness jump of depinning instead of at a root of lambda.  ``n_intervals`` counts
     the unstable intervals found on the scan (1 for the paper's parameters).
+    ``upper_mode_f`` / ``lower_mode_f`` are the Bloch wavenumbers (rad, in [0, pi]) of the
+    mode that is unstable just inside each boundary: pi for the dimer mode, 0 for the uniform
+    tilt (:func:`bloch_mode_name`); NaN where the boundary is NaN.
     """
 
     upper: np.ndarray
@@ -122,6 +156,16 @@ class CriticalVolumes(NamedTuple):
     upper_at_depinning: np.ndarray
     lower_at_depinning: np.ndarray
     n_intervals: np.ndarray
+    upper_mode_f: np.ndarray = None
+    lower_mode_f: np.ndarray = None
+
+
+class SoftestMode(NamedTuple):
+    """Softest Bloch mode of the vertical array at each volume (arrays of the problem shape)."""
+
+    f: np.ndarray  #: wavenumber (rad, in [0, pi]) of the lowest lambda(f); NaN below touchdown
+    eigenvalue: np.ndarray  #: min_f lambda(f); < 0: the vertical array is unstable
+    case: np.ndarray  #: meniscus case of the vertical state
 
 
 class PrimaryMode(NamedTuple):
@@ -330,6 +374,96 @@ def array_stiffness_matrix(
     return (k_b * sp.identity(n_plates, format="csr") - dM_dtheta).tocsr()
 
 
+def _fold_wavenumbers(f) -> np.ndarray:
+    """Wavenumbers folded into [0, pi] (lambda(f) is even and 2 pi periodic), flattened.
+
+    Values within 1e-9 of 0 or pi snap to them exactly (2 pi m / N is not always exact)."""
+    g = np.mod(np.asarray(f, float).reshape(-1), 2 * np.pi)
+    g = np.minimum(g, 2 * np.pi - g)
+    return np.where(g < 1e-9, 0.0, np.where(np.pi - g < 1e-9, np.pi, g))
+
+
+def _band_ends(f) -> tuple[float, float]:
+    """The two candidates for the softest mode among the wavenumbers ``f`` (None: all).
+
+    lambda(f) is monotone in cos f, so the minimum over any set is at the member nearest
+    to 0 (when k1 > 0) or nearest to pi (when k1 < 0).
+    """
+    if f is None:
+        return 0.0, np.pi
+    g = _fold_wavenumbers(f)
+    if g.size == 0 or not np.all(np.isfinite(g)):
+        raise ValueError("f: need at least one finite Bloch wavenumber")
+    return float(g.min()), float(g.max())
+
+
+def _lambda_at(f: float, k1, k2, k_b):
+    """lambda(f) for one folded wavenumber; the band ends use the exact two-term forms."""
+    if f == 0.0:
+        return k_b + 2 * (k2 - k1)
+    if f == np.pi:
+        return k_b + 2 * (k1 + k2)
+    return k_b + 2 * k2 - 2 * k1 * np.cos(f)
+
+
+def _lambda_min(route, V_over_d, d, alpha, k_b, tol, ends=(0.0, np.pi)):
+    """min over the band ends ``ends`` of lambda(f), the minimising f, and the case.
+
+    Where the dimer end is the softer one the value is bit for bit lambda(pi) as computed by
+    :func:`_lambda_pi` (np.minimum returns one of its arguments)."""
+    k1, k2, case = _stiffness(route, V_over_d, d, alpha, tol)
+    f_near0, f_nearpi = ends
+    lam_a = _lambda_at(f_near0, k1, k2, k_b)
+    if f_nearpi == f_near0:
+        return lam_a, np.where(np.isnan(lam_a), np.nan, f_near0), case
+    lam_b = _lambda_at(f_nearpi, k1, k2, k_b)
+    lam = np.minimum(lam_a, lam_b)
+    f_soft = np.where(np.isnan(lam), np.nan, np.where(lam_b < lam_a, f_nearpi, f_near0))
+    return lam, f_soft, case
+
+
+def softest_bloch_mode(
+    V_over_d, d, alpha, k_b, f=None, route: str = "model",
+    tol: MeniscusTolerances = MeniscusTolerances(),
+) -> SoftestMode:
+    """The stability verdict of the vertical array at each volume: min_f lambda(f) and its f.
+
+    Parameters
+    ----------
+    V_over_d, d, alpha, k_b : array_like
+        Broadcast together.
+    f : array_like, optional
+        Wavenumbers to minimise over (e.g. the 2N allowed ones of a 2N-plate array); default
+        all f in [0, pi], which gives the same as any set containing 0 and pi.
+    route : one of :data:`ROUTES`
+
+    Returns
+    -------
+    SoftestMode
+        ``eigenvalue < 0``: unstable, to the mode of wavenumber ``f`` (folded into [0, pi]).
+    """
+    if route not in ROUTES:
+        raise ValueError(f"route must be one of {ROUTES}")
+    V_over_d, d, alpha, k_b = np.broadcast_arrays(*(np.asarray(x, float) for x in (V_over_d, d, alpha, k_b)))
+    lam, f_soft, case = _lambda_min(route, V_over_d, d, alpha, k_b, tol, _band_ends(f))
+    return SoftestMode(f_soft, lam, case)
+
+
+def bloch_mode_name(f) -> str:
+    """Name of the Bloch mode of wavenumber f (rad): "uniform tilt" (0), "dimer" (pi), ...
+
+    NaN gives "none" (no threshold)."""
+    f = float(f)
+    if not np.isfinite(f):
+        return "none"
+    g = float(_fold_wavenumbers(f)[0])
+    if g == 0.0:
+        return "uniform tilt"
+    if g == np.pi:
+        return "dimer"
+    return f"Bloch wave f = {g / np.pi:.4g} pi (wavelength {2 * np.pi / g:.4g} plates)"
+
+
 def primary_mode(
     V_over_d: float, d: float, alpha: float, k_b: float, n_plates: int = 32,
     tol: MeniscusTolerances = MeniscusTolerances(),
@@ -350,22 +484,28 @@ def primary_mode(
 
 
 # ------------------------------------------------------------------------------------------
-# critical volumes: roots of lambda(pi)
+# critical volumes: roots of min_f lambda(f)
 # ------------------------------------------------------------------------------------------
 def _lambda_pi(route, V_over_d, d, alpha, k_b, tol):
     k1, k2, case = _stiffness(route, V_over_d, d, alpha, tol)
     return k_b + 2 * (k1 + k2), case
 
 
-def _refine_roots(route, lo, hi, d, alpha, k_b, tol, xtol, max_iter):
-    """Vectorised Illinois (regula falsi) on lambda(pi)(V/d) in [lo, hi], one branch each."""
-    flo, _ = _lambda_pi(route, lo, d, alpha, k_b, tol)
-    fhi, _ = _lambda_pi(route, hi, d, alpha, k_b, tol)
+def _refine_roots(route, lo, hi, d, alpha, k_b, tol, xtol, max_iter, ends=(np.pi, np.pi)):
+    """Vectorised Illinois (regula falsi) on min_f lambda(V/d) in [lo, hi], one branch each.
+
+    ``ends``: the band ends minimised over (:func:`_band_ends`); (pi, pi) is lambda(pi)."""
+
+    def lam(v):
+        return _lambda_min(route, v, d, alpha, k_b, tol, ends)[0]
+
+    flo = lam(lo)
+    fhi = lam(hi)
     side = np.zeros(lo.shape, dtype=int)
     for _ in range(max_iter):
         x = np.where(fhi != flo, (lo * fhi - hi * flo) / (fhi - flo), 0.5 * (lo + hi))
         x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
-        fx, _ = _lambda_pi(route, x, d, alpha, k_b, tol)
+        fx = lam(x)
         left = np.sign(fx) == np.sign(flo)
         lo, flo = np.where(left, x, lo), np.where(left, fx, flo)
         hi, fhi = np.where(left, hi, x), np.where(left, fhi, fx)
@@ -374,8 +514,10 @@ def _refine_roots(route, lo, hi, d, alpha, k_b, tol, xtol, max_iter):
         flo = np.where(~left & (side == -1), 0.5 * flo, flo)
         side = np.where(left, 1, -1)
         if np.all(hi - lo <= xtol):
-            return 0.5 * (lo + hi)
-    raise ConvergenceError(f"root of lambda(pi) not bracketed to {xtol} in {max_iter} iterations")
+            # the unstable end of each final bracket, where the mode is read off
+            neg_end = np.where(flo < 0, lo, hi)
+            return 0.5 * (lo + hi), neg_end
+    raise ConvergenceError(f"root of the lowest Bloch eigenvalue not bracketed to {xtol} in {max_iter} iterations")
 
 
 def critical_volumes(
@@ -388,16 +530,25 @@ def critical_volumes(
     n_scan: int = 120,
     xtol: float = 1e-12,
     max_iter: int = 100,
+    f=None,
 ) -> CriticalVolumes:
-    """Unstable range {V/d : lambda(pi) < 0} of the vertical array, vectorised over problems.
+    """Unstable range {V/d : min_f lambda(f) < 0} of the vertical array, vectorised over problems.
 
     ``d``, ``alpha``, ``k_b`` broadcast to the problem shape P (a stability diagram when they
-    are grids).  Each meniscus branch (pinned above the depinning volume, slid on both plates
+    are grids).  The stability verdict at each volume is the lowest Bloch eigenvalue over the
+    wavenumbers ``f`` (default: all, f in [0, pi]; this equals the minimum over the 2N allowed
+    wavenumbers 2 pi m / 2N of an even array, which contain 0 and pi).  Since lambda(f) is
+    monotone in cos f, only the band ends compete: the dimer mode f = pi where k1 < 0, the
+    uniform tilt f = 0 where k1 > 0 (module docstring).  Pass ``f=np.pi`` for the dimer
+    threshold alone (the pitchfork of Eq. critical_dynamics), ``f=0.0`` for the uniform tilt.
+
+    Each meniscus branch (pinned above the depinning volume, slid on both plates
     between touchdown and depinning) is scanned on ``n_scan`` volumes; sign changes of
-    lambda(pi) are refined by a vectorised Illinois iteration to ``xtol`` in V/d.  A sign
-    change across the depinning volume (the stiffness jumps there) puts the boundary at the
-    depinning volume itself.  If the array is unstable down to touchdown, ``lower`` is the
-    touchdown volume; if it is unstable at ``V_max_over_d``, ``upper`` is NaN.
+    the lowest eigenvalue are refined by a vectorised Illinois iteration to ``xtol`` in V/d.
+    A sign change across the depinning volume (the stiffness jumps there) puts the boundary at
+    the depinning volume itself.  If the array is unstable down to touchdown, ``lower`` is the
+    touchdown volume; if it is unstable at ``V_max_over_d``, ``upper`` is NaN.  The mode that
+    is unstable just inside each boundary is returned as ``upper_mode_f`` / ``lower_mode_f``.
 
     ``V_max_over_d`` defaults to 1 + pi d / 8, the volume at which the pinned vertical
     meniscus is a semicircle bulging above the tips (contact angle pi).  Beyond it the liquid
@@ -410,6 +561,7 @@ def critical_volumes(
     """
     if route not in ROUTES:
         raise ValueError(f"route must be one of {ROUTES}")
+    ends = _band_ends(f)
     d, alpha, k_b = np.broadcast_arrays(*(np.asarray(x, float) for x in (d, alpha, k_b)))
     shape = d.shape
     d, alpha, k_b = (x.reshape(-1, 1) for x in (d, alpha, k_b))
@@ -423,11 +575,13 @@ def critical_volumes(
     v_pin = v_dep + eps + (V_max_over_d - v_dep - eps) * s
     v_sld = v_td + eps + (v_dep - v_td - 2 * eps) * s
     grid = np.concatenate([v_sld, v_pin], axis=1)  # increasing in V
-    lam, _ = _lambda_pi(route, grid, d, alpha, k_b, tol)
+    lam, f_soft, _ = _lambda_min(route, grid, d, alpha, k_b, tol, ends)
     neg = lam < 0
     P = d.shape[0]
     upper = np.full(P, np.nan)
     lower = np.full(P, np.nan)
+    up_f = np.full(P, np.nan)
+    lo_f = np.full(P, np.nan)
     up_dep = np.zeros(P, bool)
     lo_dep = np.zeros(P, bool)
     # sign changes between neighbours; the pair (n_scan-1, n_scan) straddles depinning
@@ -438,23 +592,30 @@ def critical_volumes(
     idx = np.arange(grid.shape[1] - 1)
     up_idx = np.where(change & neg[:, :-1], idx, -1).max(axis=1)
     lo_idx = np.where(change & neg[:, 1:], idx, grid.shape[1]).min(axis=1)
-    for ids, out, flag in ((up_idx, upper, up_dep), (lo_idx, lower, lo_dep)):
+    # the unstable neighbour of each bracket: below the upper boundary, above the lower one
+    for ids, inside, out, out_f, flag in ((up_idx, 0, upper, up_f, up_dep), (lo_idx, 1, lower, lo_f, lo_dep)):
         ok = any_neg & (ids >= 0) & (ids < grid.shape[1] - 1)
         at_dep = ok & (ids == n_scan - 1)
         out[at_dep] = v_dep[at_dep, 0]
+        # the mode is that of the unstable side of the jump
+        j = np.flatnonzero(at_dep)
+        out_f[j] = f_soft[j, ids[j] + inside]
         flag[at_dep] = True
         root = np.flatnonzero(ok & ~at_dep)
         if root.size:
             lo = grid[root, ids[root]]
             hi = grid[root, ids[root] + 1]
-            out[root] = _refine_roots(
-                route, lo, hi, d[root, 0], alpha[root, 0], k_b[root, 0], tol, xtol, max_iter
+            out[root], neg_end = _refine_roots(
+                route, lo, hi, d[root, 0], alpha[root, 0], k_b[root, 0], tol, xtol, max_iter, ends
             )
+            _, f_end, _ = _lambda_min(route, neg_end, d[root, 0], alpha[root, 0], k_b[root, 0], tol, ends)
+            out_f[root] = f_end
     # unstable down to the touchdown volume: the range ends there
     lower = np.where(neg[:, 0], v_td[:, 0], lower)
+    lo_f = np.where(neg[:, 0], f_soft[:, 0], lo_f)
     return CriticalVolumes(
         upper.reshape(shape), lower.reshape(shape), up_dep.reshape(shape),
-        lo_dep.reshape(shape), n_int.reshape(shape),
+        lo_dep.reshape(shape), n_int.reshape(shape), up_f.reshape(shape), lo_f.reshape(shape),
     )
 
 
@@ -533,7 +694,7 @@ def dimer_asymptotic_amplitude(
     ``V_star_over_d`` defaults to the upper critical volume of the model.
     """
     if V_star_over_d is None:
-        V_star_over_d = float(critical_volumes(d, alpha, k_b, tol).upper)
+        V_star_over_d = float(critical_volumes(d, alpha, k_b, tol, f=np.pi).upper)
     g, _, _ = dimer_cubic_coefficient(V_star_over_d, d, alpha, tol)
     lam, _ = _lambda_pi("model", np.asarray(V_over_d, float), d, alpha, k_b, tol)
     return np.sqrt(np.maximum(-lam, 0.0) / g)

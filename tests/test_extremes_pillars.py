@@ -246,7 +246,7 @@ BIF = ("+exp=bifurcation", "exp.n_below=12", "exp.n_above=2", "solver=fast")
 @pytest.mark.parametrize("alpha_deg", [0.5, 10.0])
 def test_dimer_branch_1e8_below_the_critical_volume(alpha_deg):
     alpha = np.deg2rad(alpha_deg)
-    v_star = float(ls.critical_volumes(D_LAM, alpha, K_B).upper)
+    v_star = float(ls.critical_volumes(D_LAM, alpha, K_B, f=np.pi).upper)
     V = np.array([v_star - 1e-8, v_star - 1e-6])
     eq = ls.dimer_equilibrium_amplitude(V, D_LAM, alpha, K_B)
     asym = ls.dimer_asymptotic_amplitude(V, D_LAM, alpha, K_B, v_star)
@@ -294,7 +294,7 @@ def test_soft_hinges_uniform_tilt_is_what_the_two_plate_cell_does():
     """The reason for the soft-hinge failure above: lambda(0) < 0 at V*, and the 2-plate
     cell leans over (phi -> 0) although a dimer equilibrium exists."""
     alpha, k_b = np.deg2rad(10.0), 0.0883
-    v_star = float(ls.critical_volumes(D_LAM, alpha, k_b).upper)
+    v_star = float(ls.critical_volumes(D_LAM, alpha, k_b, f=np.pi).upper)
     _, lam = ls.bloch_eigenvalues(np.array([v_star]), D_LAM, alpha, k_b, f=np.array([0.0, np.pi]))
     assert lam[0, 0] < 0
     V = np.array([v_star - 2e-5])

@@ -18,6 +18,7 @@ from elastocap.lamellae_stability import (
     ROUTES,
     array_stiffness_matrix,
     bloch_eigenvalues,
+    bloch_mode_name,
     closed_form_stiffness,
     critical_volumes,
     depinning_volume,
@@ -28,9 +29,11 @@ from elastocap.lamellae_stability import (
     pinned_closed_form_k1k2,
     primary_mode,
     slid_closed_form_k1k2,
+    softest_bloch_mode,
     touchdown_volume,
     vertical_array_stiffness,
 )
+from elastocap.lamellae_dynamics import ArrayModel
 from elastocap.meniscus import CASE_CODES, cell_state, plate_moments
 
 REF = yaml.safe_load((Path(__file__).resolve().parents[1] / "data" / "reference" / "lamellae.yaml").read_text())
@@ -252,6 +255,146 @@ def test_stability_diagram_is_vectorised_and_consistent():
                 continue
             k1, k2, _ = vertical_array_stiffness(v, D, float(alphas[i, 0]))
             assert kbs[0, j] + 2 * (k1 + k2) == pytest.approx(0.0, abs=1e-7)
+
+
+# ------------------------------------------------------------------------------------------
+# every Bloch mode: which one goes unstable first (soft hinges: the uniform tilt)
+# ------------------------------------------------------------------------------------------
+F32 = 2 * np.pi * np.arange(1, 33) / 32  # the stability scene's grid for 32 plates
+
+
+def test_softest_mode_is_a_band_end_set_by_the_sign_of_k1():
+    """lambda(f) = k_b + 2 k2 - 2 k1 cos f: minimum at f = pi if k1 < 0, at f = 0 if k1 > 0."""
+    V = np.linspace(0.05, 1.09, 300)
+    k1, k2, _ = vertical_array_stiffness(V, D, ALPHA)
+    assert (k1 > 0).any() and (k1 < 0).any()  # both regimes occur on the wet range
+    f_fine = np.linspace(0.0, np.pi, 721)
+    for k_b in (0.1, 1.0, KB):
+        _, lam = bloch_eigenvalues(V, D, ALPHA, k_b, f=f_fine)
+        soft = softest_bloch_mode(V, D, ALPHA, k_b)
+        np.testing.assert_allclose(soft.eigenvalue, lam.min(axis=1), rtol=1e-12, atol=1e-11)
+        np.testing.assert_array_equal(soft.f, np.where(k1 > 0, 0.0, np.pi))
+        np.testing.assert_allclose(lam[:, -1] - lam[:, 0], 4 * k1, rtol=1e-12, atol=1e-10)  # band width
+        # the 2N allowed wavenumbers contain 0 and pi: same verdict
+        on_grid = softest_bloch_mode(V, D, ALPHA, k_b, f=F32)
+        np.testing.assert_array_equal(on_grid.eigenvalue, soft.eigenvalue)
+        np.testing.assert_array_equal(on_grid.f, soft.f)
+    assert bloch_mode_name(0.0) == bloch_mode_name(2 * np.pi) == "uniform tilt"
+    assert bloch_mode_name(np.pi) == bloch_mode_name(-np.pi) == "dimer"
+    assert bloch_mode_name(np.nan) == "none" and "wavelength 4 plates" in bloch_mode_name(np.pi / 2)
+
+
+def test_colleague_numbers_uniform_tilt_at_k_b_0_088():
+    """The extreme-value report: lambda(0) = -1.6 at V/d = 0.95 and -0.38 at 0.99 (k_b = 0.088)."""
+    soft = softest_bloch_mode([0.95, 0.99], D, ALPHA, 0.088)
+    np.testing.assert_allclose(soft.eigenvalue, [-1.626, -0.384], atol=2e-3)
+    np.testing.assert_array_equal(soft.f, 0.0)
+    # ... where the f = pi check alone says stable
+    _, lam_pi = bloch_eigenvalues([0.95, 0.99], D, ALPHA, 0.088, f=np.pi)
+    assert np.all(lam_pi > 0)
+
+
+@pytest.mark.parametrize("alpha_deg", [5.0, 10.0, 20.0, 40.0])
+def test_uniform_tilt_stable_at_every_volume_iff_k_b_above_2_cos_alpha_plus_d_sin_alpha(alpha_deg):
+    """The bound of the derivation is sharp: the last slid state below depinning (L -> 1)."""
+    a = np.deg2rad(alpha_deg)
+    bound = 2 * np.cos(a) + D * np.sin(a)
+    assert int(critical_volumes(D, a, 1.001 * bound, f=0.0).n_intervals) == 0
+    cv = critical_volumes(D, a, 0.999 * bound, f=0.0)
+    assert int(cv.n_intervals) == 1 and bool(cv.upper_at_depinning) and float(cv.upper_mode_f) == 0.0
+    # its lower end: lambda(0) = k_b - 2 (L cos a + (d/2) sin a) = 0 on the slid branch
+    L = (0.999 * bound - D * np.sin(a)) / (2 * np.cos(a))
+    V = L + D * np.tan(a) / 4 - D * (np.pi - 2 * a) / (8 * np.cos(a) ** 2)  # corrected Eq. down_V
+    assert float(cv.lower) == pytest.approx(V, abs=1e-9)
+
+
+@pytest.mark.parametrize("k_b, V_star, V_star_dimer, lower, lower_f", [
+    (0.1, 0.99791510207, 0.94160198883, None, 0.0),            # unstable down to touchdown
+    (1.0, 0.97735348157, 0.94145668098, 0.15743688200, np.pi),
+])
+def test_soft_hinges_go_unstable_to_the_uniform_tilt_first(k_b, V_star, V_star_dimer, lower, lower_f):
+    cv = critical_volumes(D, ALPHA, k_b)
+    dimer = critical_volumes(D, ALPHA, k_b, f=np.pi)
+    assert float(dimer.upper) == pytest.approx(V_star_dimer, abs=1e-10)  # what was reported before
+    assert float(dimer.upper_mode_f) == np.pi
+    assert float(cv.upper) == pytest.approx(V_star, abs=1e-10)
+    assert float(cv.upper_mode_f) == 0.0 and bloch_mode_name(cv.upper_mode_f) == "uniform tilt"
+    assert not bool(cv.upper_at_depinning) and int(cv.n_intervals) == 1
+    # closed form: pinned, lambda(0) = k_b - 2 sin(beta) = 0, V/d = 1 - (d/4) g(beta)
+    beta = np.arcsin(k_b / 2)
+    assert float(cv.upper) == pytest.approx(1 - D / 4 * (beta / np.sin(beta) ** 2 - 1 / np.tan(beta)), abs=1e-9)
+    _, lam = bloch_eigenvalues(float(cv.upper), D, ALPHA, k_b, f=np.array([0.0, np.pi]))
+    assert lam[0] == pytest.approx(0.0, abs=1e-8) and lam[1] > 1.0
+    # between the two thresholds: unstable to the uniform tilt although lambda(pi) > 0
+    V = np.linspace(float(dimer.upper) + 2e-3, float(cv.upper) - 1e-4, 25)
+    soft = softest_bloch_mode(V, D, ALPHA, k_b, f=F32)
+    assert np.all(soft.eigenvalue < 0) and np.all(soft.f == 0.0)
+    _, lam_pi = bloch_eigenvalues(V, D, ALPHA, k_b, f=np.pi)
+    assert np.all(lam_pi > 0)
+    # just above V*: stable to every mode
+    assert float(softest_bloch_mode(float(cv.upper) + 1e-4, D, ALPHA, k_b).eigenvalue) > 0
+    # the lower end and its mode (slid, near touchdown k1 > 0: the uniform tilt again for k_b = 0.1)
+    expect_lower = float(touchdown_volume(D, ALPHA)) if lower is None else lower
+    assert float(cv.lower) == pytest.approx(expect_lower, abs=1e-10)
+    assert float(cv.lower_mode_f) == lower_f
+    # the scene's grid of 2N allowed wavenumbers gives the same thresholds and modes
+    for a, b in zip(critical_volumes(D, ALPHA, k_b, f=F32), cv):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("route", ROUTES)
+@pytest.mark.parametrize("k_b", [KB, 13.2392, 13.4823])  # reference, default config, Eq. k as printed
+def test_paper_parameters_only_the_dimer_mode_matters(route, k_b):
+    """For the paper's stiff hinges the all-mode thresholds are bit for bit the f = pi ones."""
+    cv = critical_volumes(D, ALPHA, k_b, route=route)
+    dimer = critical_volumes(D, ALPHA, k_b, route=route, f=np.pi)
+    for a, b in zip(cv, dimer):
+        np.testing.assert_array_equal(a, b)
+    assert float(cv.upper_mode_f) == np.pi and float(cv.lower_mode_f) == np.pi
+    assert bloch_mode_name(cv.upper_mode_f) == "dimer"
+    ref = REF["V_star_over_d"]
+    assert float(cv.upper) == pytest.approx(ref["value"], abs=ref["tolerance"] if k_b != 13.2392 else 1e-4)
+    # the uniform tilt is stable at every volume (k_b > 2 cos(alpha) + d sin(alpha))
+    assert int(critical_volumes(D, ALPHA, k_b, route=route, f=0.0).n_intervals) == 0
+
+
+def _fd_hessian_total_energy(model, V_over_d, h):
+    """Central-difference Hessian of E_total at the vertical state (all perturbations at once)."""
+    n = model.n
+    eye = np.eye(n)
+    signs = ((1, 1), (1, -1), (-1, 1), (-1, -1))
+    theta = np.array([0.5 * np.pi + h * (si * eye[i] + sj * eye[j])
+                      for i in range(n) for j in range(n) for si, sj in signs])
+    E = model.energy(theta, np.full(theta.shape, V_over_d * D)).reshape(n, n, 4)
+    H = (E[..., 0] - E[..., 1] - E[..., 2] + E[..., 3]) / (4 * h * h)
+    return 0.5 * (H + H.T)
+
+
+@pytest.mark.parametrize("n", [4, 8])
+@pytest.mark.parametrize("k_b", [0.1, 1.0])
+def test_bloch_eigenvalues_are_the_fd_hessian_of_the_total_energy(n, k_b):
+    """Independent route: E_total of an n-plate periodic array (lamellae_dynamics.ArrayModel),
+    differentiated twice numerically (Richardson-extrapolated central differences), has the
+    Bloch eigenvalues lambda(2 pi m / n); its lowest eigenvector is the mode named by the verdict."""
+    model = ArrayModel(n=n, d=D, alpha=ALPHA, k_b=k_b)
+    f = 2 * np.pi * np.arange(n) / n
+    cv = critical_volumes(D, ALPHA, k_b)
+    for V_over_d in (0.5, 0.95, 0.99):  # slid (dimer unstable), pinned (tilt unstable), near flat
+        h = 1e-4
+        H = (4 * _fd_hessian_total_energy(model, V_over_d, h / 2) - _fd_hessian_total_energy(model, V_over_d, h)) / 3
+        w, vec = np.linalg.eigh(H)
+        _, lam = bloch_eigenvalues(V_over_d, D, ALPHA, k_b, f=f)
+        np.testing.assert_allclose(w, np.sort(lam), atol=1e-5)
+        soft = softest_bloch_mode(V_over_d, D, ALPHA, k_b, f=f)
+        assert w[0] == pytest.approx(float(soft.eigenvalue), abs=1e-5)
+        v = vec[:, 0] / vec[0, 0]
+        shape = np.ones(n) if float(soft.f) == 0.0 else np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+        np.testing.assert_allclose(v, shape, atol=1e-4)
+        # the verdict agrees with the critical volumes
+        assert (w[0] < 0) == bool(cv.lower < V_over_d < cv.upper)
+    # the cases of the verdict that this test is about
+    assert float(softest_bloch_mode(0.95, D, ALPHA, k_b).f) == 0.0
+    assert float(softest_bloch_mode(0.5, D, ALPHA, k_b).f) == np.pi
 
 
 # ------------------------------------------------------------------------------------------

@@ -26,11 +26,21 @@ def stability_figures(ds, outdir: Path) -> list[Path]:
         ax.plot(V, 2 * s.k1 + 2 * s.k2, label=f"2k1 + 2k2 ({r})", **styles.get(r, {}))
     ax.axhline(-k_b, color="tab:green", lw=1.2, label=f"-k_b = {-k_b:.3g}")
     m = ds.sel(route_name="model") if "model" in routes else ds.isel(route=0)
-    unstable = (m.lambda_pi < 0).values
+    if "model" in routes and bool((m.lambda_2pi < 0).any()):
+        # soft hinges: the uniform tilt (f = 0) is unstable where 2k2 - 2k1 < -k_b
+        ax.plot(V, 2 * m.k2 - 2 * m.k1, color="tab:cyan", lw=1.2, label="2k2 - 2k1 (model, uniform tilt)")
+    # unstable to any Bloch mode (archives before lambda_min existed: the dimer mode only)
+    lam_min = ds.lambda_min if "lambda_min" in ds else m.lambda_pi
+    unstable = (lam_min < 0).values
     ax.fill_between(V, 0, 1, where=unstable, transform=ax.get_xaxis_transform(), color="0.9",
-                    label="unstable (model)")
+                    label="unstable (model, any Bloch mode)")
     lo, hi = float(m.V_lower_over_d), float(m.V_star_over_d)
-    ax.set_title(f"vertical array unstable for V/d in ({lo:.4f}, {hi:.4f}); d = {float(ds.d):.3g}, "
+    first = ""
+    if "V_star_mode" in m:
+        meanings = m.V_star_mode.attrs["flag_meanings"].split()
+        codes = list(m.V_star_mode.attrs["flag_values"])
+        first = f", first to go: {meanings[codes.index(int(m.V_star_mode))].replace('_', ' ')}"
+    ax.set_title(f"vertical array unstable for V/d in ({lo:.4f}, {hi:.4f}){first}; d = {float(ds.d):.3g}, "
                  f"alpha = {np.rad2deg(float(ds.alpha)):.3g} deg", fontsize=9)
     ax.set_xlabel("V / d")
     ax.set_ylabel("2 k1 + 2 k2")
@@ -64,6 +74,18 @@ def stability_figures(ds, outdir: Path) -> list[Path]:
     a2.fill_between(kb, ds.diagram_k_b_lower, ds.diagram_k_b_upper, color="tab:red", alpha=0.25)
     a2.plot(kb, ds.diagram_k_b_upper, "k.-")
     a2.plot(kb, ds.diagram_k_b_lower, "k.--")
+    for a, x, name in ((a1, a_deg, "diagram_alpha"), (a2, kb, "diagram_k_b")):
+        # thresholds set by the uniform tilt (f = 0, soft hinges) rather than the dimer mode
+        for end in ("upper", "lower"):
+            if f"{name}_{end}_mode" in ds:
+                flags = ds[f"{name}_{end}_mode"]
+                code = list(flags.attrs["flag_values"])[flags.attrs["flag_meanings"].split().index("uniform_tilt")]
+                tilt = flags.values == code
+                if tilt.any():
+                    a.plot(x[tilt], ds[f"{name}_{end}"].values[tilt], "o", mfc="none", mec="tab:blue", ms=7,
+                           label="uniform tilt first" if end == "upper" else None)
+    if a2.get_legend_handles_labels()[0]:
+        a2.legend(fontsize=7)
     a2.set_xscale("log")
     a2.set_xlabel("hinge stiffness k_b")
     a2.set_title(f"alpha = {np.rad2deg(float(ds.alpha)):.3g} deg", fontsize=9)

@@ -46,7 +46,7 @@ def run(ctx):
     d, alpha, k_b = g["d"], g["alpha"], g["k_b"]
     tol = MeniscusTolerances(root_tol=float(ctx.solver.meniscus_root_tol),
                              max_iter=int(ctx.solver.meniscus_max_iter))
-    crit = ls.critical_volumes(d, alpha, k_b, tol)
+    crit = ls.critical_volumes(d, alpha, k_b, tol, f=np.pi)  # the dimer pitchfork
     v_star = float(crit.upper)
     if not np.isfinite(v_star):
         raise SolverFailure("the vertical array is stable at every volume for these parameters: "

@@ -3,19 +3,37 @@
 Builds only the meniscus model and the Bloch analysis: no integrator runs.  On a fine grid of
 V/d (``solver.n_volumes`` points) it archives k1, k2 (from the implemented moments and from the
 closed forms, corrected and as printed), lambda(pi), lambda(2 pi), the meniscus case, the
-Bloch spectrum lambda(f) of a 2N-plate array, the critical volumes (upper V*/d and the lower
-bound of the unstable range) from every route, the primary mode, and the stability diagram
-(both thresholds versus alpha and versus k_b).
+Bloch spectrum lambda(f) of a 2N-plate array, its lowest eigenvalue min_f lambda(f) and the
+softest wavenumber at each volume (the stability verdict), the critical volumes (upper V*/d and
+the lower bound of the unstable range, where min_f lambda(f) changes sign; f runs over the 2N
+allowed wavenumbers, which contain the uniform tilt f = 0 and the dimer mode f = pi) from every
+route together with the mode that goes unstable there, the primary mode, and the stability
+diagram (both thresholds and their modes versus alpha and versus k_b).  For the paper's stiff
+hinges the threshold mode is the dimer (f = pi); for k_b < 1.83 (alpha = 10 deg) the uniform
+tilt of all plates (f = 0) goes unstable first (elastocap.lamellae_stability, "Which Bloch
+mode goes unstable first").
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
+
+log = logging.getLogger("pipeline")
+
+#: categorical code of the Bloch mode that goes unstable at a threshold (flag variables)
+MODE_FLAGS = {0: "none", 1: "uniform_tilt", 2: "dimer", 3: "other_wavenumber"}
+
+
+def mode_codes(f) -> np.ndarray:
+    """Flag codes (:data:`MODE_FLAGS`) of threshold wavenumbers f (rad, folded to [0, pi]; NaN: none)."""
+    f = np.asarray(f, float)
+    return np.where(np.isnan(f), 0, np.where(f == 0.0, 1, np.where(f == np.pi, 2, 3))).astype(np.int8)
 
 
 @dataclass(frozen=True)
@@ -79,17 +97,31 @@ def run(ctx):
     lam_pi = k_b + 2 * (k1 + k2)
     lam_2pi = k_b + 2 * (k2 - k1)
     _, lam_f = ls.bloch_eigenvalues(V, d, alpha, k_b, f=f, route="model", tol=tol)
-    crit = {r: ls.critical_volumes(d, alpha, k_b, tol, route=r) for r in routes}
+    # the stability verdict: the lowest eigenvalue over the 2N allowed wavenumbers f (this grid
+    # contains f = 0 and f = pi, so it equals the minimum over the whole band)
+    soft = ls.softest_bloch_mode(V, d, alpha, k_b, f=f, route="model", tol=tol)
+    crit = {r: ls.critical_volumes(d, alpha, k_b, tol, route=r, f=f) for r in routes}
     upper = np.array([float(crit[r].upper) for r in routes])
     lower = np.array([float(crit[r].lower) for r in routes])
     up_dep = np.array([bool(crit[r].upper_at_depinning) for r in routes], np.int8)
     lo_dep = np.array([bool(crit[r].lower_at_depinning) for r in routes], np.int8)
     n_int = np.array([int(crit[r].n_intervals) for r in routes], np.int32)
+    up_f = np.array([float(crit[r].upper_mode_f) for r in routes])
+    lo_f = np.array([float(crit[r].lower_mode_f) for r in routes])
+    for i, r in enumerate(routes):
+        log.info("stability: route %s: unstable for V/d in (%.7g, %.7g), %d interval(s); at the upper "
+                 "threshold the %s mode (f = %.4g rad) goes unstable, at the lower one the %s mode (f = %.4g rad)",
+                 r, lower[i], upper[i], n_int[i], ls.bloch_mode_name(up_f[i]), up_f[i],
+                 ls.bloch_mode_name(lo_f[i]), lo_f[i])
     mode = ls.primary_mode(ex.mode_V_over_d, d, alpha, k_b, n_plates=ex.n_plates, tol=tol)
     a_grid = np.deg2rad(np.asarray(ex.alpha_deg_grid, float))
     kb_grid = np.asarray(ex.k_b_grid, float)
-    diag_a = ls.critical_volumes(d, a_grid, k_b, tol)
-    diag_k = ls.critical_volumes(d, alpha, kb_grid, tol)
+    diag_a = ls.critical_volumes(d, a_grid, k_b, tol, f=f)
+    diag_k = ls.critical_volumes(d, alpha, kb_grid, tol, f=f)
+    tilt_k = np.asarray(diag_k.upper_mode_f) == 0.0
+    if tilt_k.any():
+        log.info("stability: diagram: the uniform tilt (f = 0) goes unstable before the dimer mode for "
+                 "k_b in %s", [float(x) for x in kb_grid[tilt_k]])
     v_dep = float(ls.depinning_volume(d, alpha, tol))
 
     def var(dims, data, units, long_name, **attrs):
@@ -103,6 +135,14 @@ def run(ctx):
                            "at V/d = 1 + pi d/8, the largest volume scanned)"}
 
     codes = sorted(CASES)
+    mflags = sorted(MODE_FLAGS)
+
+    def mode_var(dims, fvals, where):
+        return var(dims, mode_codes(fvals), "1", f"Bloch mode that goes unstable at the {where}",
+                   flag_values=np.array(mflags, np.int8), flag_meanings=" ".join(MODE_FLAGS[c] for c in mflags),
+                   comment="the mode unstable just inside the threshold: uniform_tilt = Bloch wavenumber "
+                           "f = 0 (all plates lean together), dimer = f = pi (neighbours lean towards each "
+                           "other); none: no such threshold (the threshold is NaN)")
     ds = xr.Dataset(
         {
             "k1": var(("route", "V_over_d"), k1, "1", "capillary coupling spring k1 = dM_n/dtheta_{n+1}"),
@@ -110,14 +150,22 @@ def run(ctx):
             "lambda_pi": var(("route", "V_over_d"), lam_pi, "1", "Bloch eigenvalue lambda(pi), dimer mode"),
             "lambda_2pi": var(("route", "V_over_d"), lam_2pi, "1", "Bloch eigenvalue lambda(2 pi), uniform tilt"),
             "lambda_f": var(("V_over_d", "f"), lam_f, "1", "Bloch spectrum lambda(f) from the implemented moments"),
+            "lambda_min": var(("V_over_d",), soft.eigenvalue, "1",
+                              "lowest Bloch eigenvalue min_f lambda(f) over the f grid (implemented moments); "
+                              "< 0: the vertical array is unstable"),
+            "softest_mode_f": var(("V_over_d",), soft.f, "rad",
+                                  "Bloch wavenumber of the lowest eigenvalue (0: uniform tilt, pi: dimer)"),
             "case": var(("V_over_d",), case, "1", "meniscus case of the vertical array",
                         flag_values=np.array(codes, np.int8),
                         flag_meanings=" ".join(CASES[c] for c in codes)),
-            "V_star_over_d": var(("route",), upper, "1", "upper critical volume V*/d (lambda(pi) = 0)", **nan_note),
+            "V_star_over_d": var(("route",), upper, "1",
+                                 "upper critical volume V*/d (lowest Bloch eigenvalue min_f lambda(f) = 0)", **nan_note),
             "V_lower_over_d": var(("route",), lower, "1", "lower bound of the unstable volume range, V/d", **nan_note),
+            "V_star_mode": mode_var(("route",), up_f, "upper critical volume V*"),
+            "V_lower_mode": mode_var(("route",), lo_f, "lower bound of the unstable range"),
             "upper_at_depinning": var(("route",), up_dep, "1", "upper threshold sits at the depinning jump"),
             "lower_at_depinning": var(("route",), lo_dep, "1", "lower threshold sits at the depinning jump"),
-            "n_unstable_intervals": var(("route",), n_int, "1", "number of unstable V/d intervals (lambda(pi) < 0)"),
+            "n_unstable_intervals": var(("route",), n_int, "1", "number of unstable V/d intervals (min_f lambda(f) < 0)"),
             "diagram_alpha_n_intervals": var(("alpha_grid",), np.asarray(diag_a.n_intervals, np.int32), "1",
                                              "number of unstable V/d intervals versus critical contact angle"),
             "diagram_k_b_n_intervals": var(("k_b_grid",), np.asarray(diag_k.n_intervals, np.int32), "1",
@@ -131,6 +179,10 @@ def run(ctx):
             "diagram_alpha_lower": var(("alpha_grid",), diag_a.lower, "1", "lower unstable V/d versus critical contact angle", **nan_note),
             "diagram_k_b_upper": var(("k_b_grid",), diag_k.upper, "1", "V*/d versus hinge stiffness", **nan_note),
             "diagram_k_b_lower": var(("k_b_grid",), diag_k.lower, "1", "lower unstable V/d versus hinge stiffness", **nan_note),
+            "diagram_alpha_upper_mode": mode_var(("alpha_grid",), diag_a.upper_mode_f, "upper threshold versus alpha"),
+            "diagram_alpha_lower_mode": mode_var(("alpha_grid",), diag_a.lower_mode_f, "lower threshold versus alpha"),
+            "diagram_k_b_upper_mode": mode_var(("k_b_grid",), diag_k.upper_mode_f, "upper threshold versus k_b"),
+            "diagram_k_b_lower_mode": mode_var(("k_b_grid",), diag_k.lower_mode_f, "lower threshold versus k_b"),
             "k_b": var((), k_b, "1", "dimensionless hinge stiffness k/(sigma L)"),
             "d": var((), d, "1", "spacing D/L"),
             "alpha": var((), alpha, "rad", "critical (receding) contact angle"),
