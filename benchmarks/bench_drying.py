@@ -16,7 +16,7 @@ Tables
 2. Cost versus the number of plates N = 100, 1000, 10000, each run to its end (every cell
    dry, or the time limit ``exp.t_end``), for ``drying_random`` (perturbations everywhere:
    the same physics per plate at every N) and ``drying`` (one defect: its fronts need a time
-   proportional to N to cross the array).  ``solver.output_dt = 1`` for every N (10,000
+   proportional to N to cross the array; 100 and 1000 only).  ``solver.output_dt = 1`` for every N (10,000
    plates at 0.25 would not fit in memory; the output grid does not change the accuracy).
    The fitted exponent of wall time ~ N^p is printed per scene.
 
@@ -99,11 +99,14 @@ def end_to_end(extra, repeats: int = 3):
 
 def table_main(quick: bool) -> list[str]:
     tr, wall, _ = simulate([])
+    _, wall2, _ = simulate([])
     st = tr.stats
     rows = ["| what | wall (s) | notes |", "|---|---|---|",
-            f"| simulation, N = 100, default preset | {wall:.2f} | stopped: {tr.status} at t = {tr.t_stop:.4g} tau_m; "
+            f"| simulation, N = 100, default preset, first in the process | {wall:.2f} | includes loading the "
+            f"compiled meniscus kernels from numba's cache; stopped: {tr.status} at t = {tr.t_stop:.4g} tau_m; "
             f"{st['n_steps']} steps, {st['nfev']} right-hand sides, {st['njev']} Jacobians, "
-            f"{st['n_dry_events']} cells dried |"]
+            f"{st['n_dry_events']} cells dried |",
+            f"| simulation, the same again in the process | {wall2:.2f} | the integration alone |"]
     for extra, label in ((["figures=false"], "end to end, figures off"), ([], "end to end, figures on")):
         if quick and extra == []:
             continue
@@ -120,7 +123,10 @@ def table_scaling(quick: bool) -> tuple[list[str], dict]:
     exps = {}
     for scene in ("drying_random", "drying"):
         walls = []
-        for N in Ns:
+        # the defect scene's fronts take ~N/8 tau_m to cross the array, and global time steps are
+        # set by the front: its cost grows like N^2, so 10,000 plates (~20 min) are left out
+        sizes = Ns if scene == "drying_random" else tuple(N for N in Ns if N <= 1000)
+        for N in sizes:
             over = [f"exp.n_plates={N}", "solver.output_dt=1.0"] + ([f"exp.defect_cell={N - 2}"] if scene == "drying" else [])
             tr, wall, _ = simulate(over, scene=scene)
             walls.append(wall)
@@ -128,7 +134,7 @@ def table_scaling(quick: bool) -> tuple[list[str], dict]:
             rows.append(f"| {scene} | {N} | {wall:.2f} | {tr.status} at {tr.t_stop:.4g} tau_m | "
                         f"{int(np.isfinite(tr.dry_time).sum())} | {st['n_steps']} | {st['nfev']} | {st['njev']} |")
             print(rows[-1], flush=True)
-        p = float(np.polyfit(np.log(Ns), np.log(walls), 1)[0])
+        p = float(np.polyfit(np.log(sizes), np.log(walls), 1)[0])
         exps[scene] = p
         rows.append(f"| {scene}: fitted exponent p (wall ~ N^p) | {p:.2f} | | | | | | |")
     return rows, exps

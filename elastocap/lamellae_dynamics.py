@@ -183,6 +183,16 @@ class ArrayModel:
         """Case codes after which a cell is dry for good (dry, touchdown)."""
         return np.array([c for c, name in self.backend.CASES.items() if name in TERMINAL_CASE_NAMES])
 
+    def is_terminal(self, case) -> np.ndarray:
+        """Boolean mask of the cells whose case code is terminal (a table lookup, cheaper than isin)."""
+        table = getattr(self, "_terminal_table", None)
+        if table is None:
+            codes = self.terminal_cases
+            table = np.zeros(max(int(max(self.backend.CASES)), int(codes.max(initial=0))) + 1, bool)
+            table[codes] = True
+            object.__setattr__(self, "_terminal_table", table)
+        return table[np.asarray(case, np.intp)]
+
     # -- state helpers --------------------------------------------------------------------
     def effective_volume(self, V, wet):
         """Volume handed to the meniscus: 0 for cells that have dried for good."""
@@ -469,7 +479,7 @@ class _Rhs:
             # stays continuous, so the implicit solve has a solution on both sides of the event
             # (with dV/dt jumping to 0 it has none for steps across it and the step size collapses).
             # The step is then ended and the cell marked dry at the located event time.
-            term = self.wet & np.isin(case, self.terminal)
+            term = self.wet & self.model.is_terminal(case)
             live = self.wet & ~term
             self.last_arc[live] = np.asarray(st.arc_length)[live]
             if term.any():
@@ -544,7 +554,6 @@ def _make_stepper(settings: IntegratorSettings, rhs: _Rhs, t0, y0, t_bound, h, c
 def _locate_terminal(model, sol, cells, t_a, t_b, tol):
     """Per-cell first times in (t_a, t_b] at which the dense output is dry or touching down."""
     n = model.n
-    term = model.terminal_cases
     a = np.full(cells.size, float(t_a))
     b = np.full(cells.size, float(t_b))
     cols = np.arange(cells.size)
@@ -553,7 +562,7 @@ def _locate_terminal(model, sol, cells, t_a, t_b, tol):
         ym = np.asarray(sol(m), float).reshape(2 * n, cells.size)
         th_l, th_r, v = ym[cells, cols], ym[(cells + 1) % n, cols], ym[n + cells, cols]
         c = np.asarray(model._menisc("cell_state", th_l, th_r, v).case)
-        hit = np.isin(c, term) | (v <= 0)
+        hit = model.is_terminal(c) | (v <= 0)
         b = np.where(hit, m, b)
         a = np.where(hit, a, m)
     return b
@@ -719,7 +728,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                 c_new = rhs.case_at(y_new) if s.locate_case_switches else rhs.last_case
                 if c_new is None:
                     c_new = rhs.case_at(y_new)
-                newly = np.flatnonzero(wet & (np.isin(c_new, model.terminal_cases) | (y_new[n:] <= 0)))
+                newly = np.flatnonzero(wet & (model.is_terminal(c_new) | (y_new[n:] <= 0)))
                 if newly.size:  # --- cells dry out: terminal events
                     ts = _locate_terminal(model, sol, newly, t_old, t_new, s.event_tol)
                     emit(sol, t_new)
