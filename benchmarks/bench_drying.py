@@ -77,7 +77,7 @@ def simulate(overrides, t_end=None, settings_over=None, scene="drying"):
     return tr, time.perf_counter() - t0, model
 
 
-def end_to_end(extra, repeats: int = 3):
+def end_to_end(extra, repeats: int = 3, scene: str = "drying"):
     """Best wall time of the README's ``python -m pipeline run +exp=drying`` (plus ``extra``).
 
     Run as the README runs it, without ``hydra.run.dir`` (the archive goes to Hydra's
@@ -89,7 +89,7 @@ def end_to_end(extra, repeats: int = 3):
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats + 1):
             t0 = time.perf_counter()
-            res = subprocess.run([sys.executable, "-m", "pipeline", "run", "+exp=drying", *extra],
+            res = subprocess.run([sys.executable, "-m", "pipeline", "run", f"+exp={scene}", *extra],
                                  cwd=tmp, capture_output=True, text=True, env=env)
             if i:
                 walls.append(time.perf_counter() - t0)
@@ -113,6 +113,9 @@ def table_main(quick: bool) -> list[str]:
         w, rc = end_to_end(extra)
         rows.append(f"| {label} (`python -m pipeline run +exp=drying`) | {w:.2f} | best of 3 after a warm-up; "
                     f"exit status {rc} |")
+    w, rc = end_to_end(["figures=false"], scene="params")
+    rows.append(f"| start-up floor: end to end of `python -m pipeline run +exp=params` | {w:.2f} | imports (pint, "
+                f"hydra, xarray, dask via xarray), composition and validation, a small archive; no physics |")
     return rows
 
 
