@@ -269,7 +269,7 @@ class _Discretisation:
         self.free = np.nonzero(self.dof_tip < 0)[0]
         # cell data: gradients (nb, 2, ne, nq), values (nb, ne, nq), weights (ne, nq)
         self.dphi = np.array([bf[0].grad for bf in b.basis])
-        self.phi = np.array([bf[0].value for bf in b.basis])
+        self.phi = np.array([np.asarray(bf[0]) for bf in b.basis])  # DiscreteField is the values
         self.dx = b.dx
         self.edofs = b.element_dofs
         self.bvec = np.zeros(self.N)
@@ -277,8 +277,8 @@ class _Discretisation:
         self.area = float(self.dx.sum())
         # discrete hole areas a_k = -1/2 oint (x - c_k) . n_Omega ds (n_Omega into the disc)
         fb = self.fbasis
-        xq = fb.global_coordinates().value  # (2, nf, nq)
-        nrm = fb.normals.value
+        xq = np.asarray(fb.global_coordinates())  # (2, nf, nq)
+        nrm = np.asarray(fb.normals)
         ck = self.centres[self.tip_of_facet].T[:, :, None]
         integrand = -0.5 * np.sum((xq - ck) * nrm, axis=0) * fb.dx
         self.hole_area = np.bincount(self.tip_of_facet, weights=integrand.sum(axis=1),

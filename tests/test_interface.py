@@ -66,7 +66,7 @@ def _annulus_errors(order, k):
     d = _Discretisation(fake, None, s, mesh=m, centres=np.zeros((2, 2)))
     S, p, _ = _initial_linear(d, h, V)
     S, p, _ = _solve_core(d, S, p, h, V, s, check_limits=False)
-    x = d.basis.global_coordinates().value
+    x = np.asarray(d.basis.global_coordinates())
     Sq = np.einsum("ieq,ie->eq", d.phi, S[d.edofs])
     eS = np.sqrt(np.sum((Sq - exact(np.sqrt(x[0] ** 2 + x[1] ** 2))) ** 2 * d.dx))
     return s.mesh_size, eS, abs(p - 2 / Rs), d.volume(S, h) - V

@@ -44,7 +44,7 @@ def test_stability_primary_mode_is_the_dimer(stability):
     v = ds.primary_mode.values
     np.testing.assert_allclose(v, np.where(np.arange(v.size) % 2 == 0, 1.0, -1.0), atol=1e-8)
     lam = ds.lambda_f.sel(V_over_d=0.9, method="nearest")
-    assert float(lam.f[int(lam.argmin())]) == pytest.approx(np.pi)
+    assert float(lam.f[int(np.argmin(lam.values))]) == pytest.approx(np.pi)
 
 
 def test_stability_thresholds_are_sign_changes_of_lambda_pi(stability):
