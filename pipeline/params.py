@@ -9,13 +9,12 @@ core takes.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any
 
-import numpy as np
 import pint
 
 from pipeline.errors import ConfigError
-from pipeline.units import Q_, ureg
+from pipeline.units import Q_
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from elastocap.errors import ElastocapError
 from pipeline.errors import ConfigError, SolverFailure
