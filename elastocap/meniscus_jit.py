@@ -154,6 +154,19 @@ def _prepare(theta_left, theta_right, V, d, alpha):
     return shape, th1, th2, vol, _contact_arrays(ct)
 
 
+def _periodic_args(theta, V, d, alpha, tol, on_touchdown):
+    """Checked kernel arguments of a periodic array (the checks and messages of
+    ``meniscus._periodic_inputs``): contiguous float theta and V, contact arrays, tolerances."""
+    _ref._check_on_touchdown(on_touchdown)
+    theta = np.ascontiguousarray(theta, dtype=float)
+    V = np.ascontiguousarray(V, dtype=float)
+    if theta.ndim != 1 or theta.shape != V.shape or theta.size < 2:
+        raise ValueError("theta and V must be 1-d arrays of the same length N >= 2")
+    if not (np.isfinite(theta).all() and np.isfinite(V).all()):
+        raise ValueError("theta and V must be finite")
+    return (theta, V, _contact(d, alpha, theta.size), *_tol_args(tol))
+
+
 def _raise_for_status(flags: int, status: np.ndarray, shape, tol) -> None:
     """Raise the exception meniscus._solve raises (first failing stage, same message)."""
     J = _jit
@@ -252,21 +265,12 @@ def _plate_moments_jit(
     Same API and results as :func:`elastocap.meniscus.plate_moments`:
     ``M[n] = cells.M_left[n] + cells.M_right[n - 1]`` and the CellState of the N cells.
     """
-    _ref._check_on_touchdown(on_touchdown)
-    theta = np.asarray(theta, dtype=float)
-    V = np.asarray(V, dtype=float)
-    if theta.ndim != 1 or theta.shape != V.shape or theta.size < 2:
-        raise ValueError("theta and V must be 1-d arrays of the same length N >= 2")
-    if not (np.isfinite(theta).all() and np.isfinite(V).all()):
-        raise ValueError("theta and V must be finite")
+    theta, V, (dd, aa, ca, sa), tolv, max_iter = _periodic_args(theta, V, d, alpha, tol, on_touchdown)
     n = theta.size
-    dd, aa, ca, sa = _contact(d, alpha, n)
-    tolv, max_iter = _tol_args(tol)
-    theta = np.ascontiguousarray(theta)
     out = np.empty((_jit.N_CELL_ROWS + 1, n))
     ints = np.empty((2, n), dtype=np.int64)
     flags = _jit.periodic_kernel(
-        theta, np.sin(theta), np.cos(theta), np.ascontiguousarray(V), dd, aa, ca, sa, tolv,
+        theta, np.sin(theta), np.cos(theta), V, dd, aa, ca, sa, tolv,
         max_iter, on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY, out, ints[0],
         ints[1],
     )
@@ -309,22 +313,13 @@ def _cell_state_derivatives_jit(
 
 def _periodic_derivatives(theta, V, d, alpha, tol, on_touchdown):
     """(dout (3, N, 3), CellState) of the N cells of a periodic array (numba)."""
-    _ref._check_on_touchdown(on_touchdown)
-    theta = np.asarray(theta, dtype=float)
-    V = np.asarray(V, dtype=float)
-    if theta.ndim != 1 or theta.shape != V.shape or theta.size < 2:
-        raise ValueError("theta and V must be 1-d arrays of the same length N >= 2")
-    if not (np.isfinite(theta).all() and np.isfinite(V).all()):
-        raise ValueError("theta and V must be finite")
+    theta, V, (dd, aa, ca, sa), tolv, max_iter = _periodic_args(theta, V, d, alpha, tol, on_touchdown)
     n = theta.size
-    dd, aa, ca, sa = _contact(d, alpha, n)
-    tolv, max_iter = _tol_args(tol)
-    theta = np.ascontiguousarray(theta)
     out = np.empty((_jit.N_CELL_ROWS, n))
     ints = np.empty((2, n), dtype=np.int64)
     dout = np.empty((3, n, 3))
     flags = _jit.periodic_derivatives_kernel(
-        theta, np.sin(theta), np.cos(theta), np.ascontiguousarray(V), dd, aa, ca, sa, tolv,
+        theta, np.sin(theta), np.cos(theta), V, dd, aa, ca, sa, tolv,
         max_iter, on_touchdown == "raise", float(tol.complex_step), _G_SERIES, _DG_SERIES,
         _GUESS_POLY, out, ints[0], ints[1], dout,
     )

@@ -51,7 +51,15 @@ BOUNDARY_DELTA = 1e-9
 #: negative case_tol a cell can fail every arc candidate's test (never with case_tol >= 0)
 LINE_TOL = ref.MeniscusTolerances(case_tol=-0.01)
 
-needs_jit = pytest.mark.skipif(not mj.available(), reason="numba kernels unavailable (fallback in use)")
+#: the numpy fallback was asked for explicitly (numba is a core dependency: without this
+#: variable the jit must be in use, see test_numba_backend_is_in_use)
+NO_JIT_REQUESTED = os.environ.get("ELASTOCAP_NO_JIT", "") not in ("", "0")
+needs_jit = pytest.mark.skipif(NO_JIT_REQUESTED, reason="ELASTOCAP_NO_JIT set: the numpy fallback is in use")
+
+
+def test_numba_backend_is_in_use():
+    # numba is a core dependency: a broken install must fail here, not skip the jit tests
+    assert mj.available() != NO_JIT_REQUESTED
 HYP = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 
 
@@ -177,9 +185,8 @@ NATURAL_LINES = {
 def test_line_fallback_with_default_tolerances(code):
     args = NATURAL_LINES[code]
     assert int(ref.cell_state(*args, on_touchdown="zero").case) == code
-    if mj.available():
-        assert int(mj.cell_state(*args, on_touchdown="zero").case) == code
-        assert compare_cells(*args, TOL, "zero", boundary_ok=False) == 0
+    assert int(mj.cell_state(*args, on_touchdown="zero").case) == code
+    assert compare_cells(*args, TOL, "zero", boundary_ok=False) == 0
 
 
 def test_explicit_states_cover_every_case():
@@ -737,10 +744,6 @@ def test_env_var_disables_jit(monkeypatch, reload_meniscus_jit):
 def test_env_var_zero_keeps_jit(monkeypatch, reload_meniscus_jit):
     monkeypatch.setenv("ELASTOCAP_NO_JIT", "0")
     mod = reload_meniscus_jit()
-    try:
-        import numba  # noqa: F401
-    except Exception:
-        pytest.skip("numba not importable")
     assert mod.available()
     assert mod.plate_moments is not ref.plate_moments
 
