@@ -181,8 +181,8 @@ def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenanc
     """Write ``ds`` with ``provenance`` to ``path`` atomically.  Returns the final path.
 
     ``complevel`` is zlib's level (after the byte shuffle).  Level 1 is the default: on the
-    drying scene's 14 MB archive it writes in 0.8 s against 1.3 s at level 4, for a file 2.5%
-    larger (measured with benchmarks/bench_drying.py's data, 2026-12).
+    drying scene's time series, higher levels cost clearly more write time for a file only
+    slightly smaller.
     """
     path = Path(path)
     check_self_describing(ds)
