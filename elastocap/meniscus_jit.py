@@ -63,11 +63,14 @@ __all__ = [
 _DISABLED = os.environ.get("ELASTOCAP_NO_JIT", "").strip() not in ("", "0")
 
 _jit = None
+_BACKEND = "numpy"
 if not _DISABLED:
     try:
-        from elastocap import _meniscus_jit as _jit
+        from elastocap import _meniscus_aot
+
+        _jit, _BACKEND = _meniscus_aot.kernels()
     except Exception as _err:  # numba missing or broken: fall back to numpy, say so once
-        _jit = None
+        _jit, _BACKEND = None, "numpy"
         warnings.warn(
             f"elastocap.meniscus_jit: numba is unavailable ({type(_err).__name__}: {_err}); "
             "falling back to the numpy implementation elastocap.meniscus",
@@ -77,8 +80,15 @@ if not _DISABLED:
 
 
 def available() -> bool:
-    """True when the numba kernels are in use (False: delegating to elastocap.meniscus)."""
+    """True when compiled kernels are in use (False: delegating to elastocap.meniscus)."""
     return _jit is not None
+
+
+def backend() -> str:
+    """Which kernels are in use: ``"aot"`` (the ahead-of-time compiled module of
+    :mod:`elastocap._meniscus_aot`, no numba import), ``"jit"`` (numba's JIT,
+    :mod:`elastocap._meniscus_jit`) or ``"numpy"`` (:mod:`elastocap.meniscus`)."""
+    return _BACKEND
 
 
 # ------------------------------------------------------------------------------------------

@@ -60,6 +60,10 @@ needs_jit = pytest.mark.skipif(NO_JIT_REQUESTED, reason="ELASTOCAP_NO_JIT set: t
 def test_numba_backend_is_in_use():
     # numba is a core dependency: a broken install must fail here, not skip the jit tests
     assert mj.available() != NO_JIT_REQUESTED
+    aot_off = os.environ.get("ELASTOCAP_AOT", "").strip().lower() in ("0", "false", "no", "off")
+    expected = "numpy" if NO_JIT_REQUESTED else ("jit" if aot_off else "aot")
+    # the AOT build must succeed on the machines we test on (CI has a C compiler)
+    assert mj.backend() == expected
 HYP = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 
 
@@ -775,11 +779,155 @@ _PROBE = """
 
 
 def test_missing_numba_falls_back_with_one_warning():
-    res = _run_python(_PROBE.format(prelude="sys.modules['numba'] = None  # import numba -> ImportError"))
+    # without the AOT module (ELASTOCAP_AOT=0) the kernels need numba
+    res = _run_python(_PROBE.format(prelude="sys.modules['numba'] = None  # import numba -> ImportError"),
+                      ELASTOCAP_AOT="0")
     assert res["available"] is False and res["is_ref"] is True and res["same"] is True
     assert len(res["warnings"]) == 1 and "numba" in res["warnings"][0]
+
+
+@needs_jit
+def test_aot_module_runs_without_numba():
+    # the point of the AOT module: a run loads the compiled kernels without importing numba
+    assert mj.backend() == "aot" or os.environ.get("ELASTOCAP_AOT") is not None
+    prelude = "sys.modules['numba'] = None  # import numba -> ImportError"
+    res = _run_python(_PROBE.format(prelude=prelude).replace(
+        '"is_ref": mj.plate_moments is ref.plate_moments',
+        '"is_ref": mj.plate_moments is ref.plate_moments, "backend": mj.backend()'))
+    assert res == {"available": True, "warnings": [], "same": True, "is_ref": False, "backend": "aot"}
 
 
 def test_env_var_in_a_fresh_process():
     res = _run_python(_PROBE.format(prelude=""), ELASTOCAP_NO_JIT="1")
     assert res == {"available": False, "warnings": [], "same": True, "is_ref": True}
+
+
+# ------------------------------------------------------------------------------------------
+# the ahead-of-time compiled kernels (elastocap._meniscus_aot)
+# ------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def kernel_backends():
+    """{"aot": namespace, "jit": module}: both compiled forms of the same kernels."""
+    from elastocap import _meniscus_aot, _meniscus_jit
+
+    mod = _meniscus_aot.load()
+    if mod is None:
+        mod = _meniscus_aot._import(_meniscus_aot.build())
+    return {"aot": _meniscus_aot._namespace(mod), "jit": _meniscus_jit}
+
+
+def _run_all_kernels(monkeypatch, kernels, theta, V, d, alpha):
+    monkeypatch.setattr(mj, "_jit", kernels)
+    out = {}
+    M, cells = mj.plate_moments(theta, V, d, alpha, TOL, on_touchdown="zero")
+    out["M"], out["cells"] = M, cells
+    th2 = np.roll(theta, -1)
+    out["cell_state"] = mj.cell_state(theta, th2, V, d, alpha, TOL, on_touchdown="zero")
+    out["derivs"] = mj.cell_state_derivatives(theta, th2, V, d, alpha, TOL, on_touchdown="zero")
+    dth, dV = mj.plate_moments_jacobian(theta, V, d, alpha, TOL, on_touchdown="zero")
+    out["jac"] = (dth.toarray(), dV.toarray())
+    return out
+
+
+def _fields(obj):
+    import dataclasses
+
+    if dataclasses.is_dataclass(obj):
+        return [x for f in dataclasses.fields(obj) for x in _fields(getattr(obj, f.name))]
+    if isinstance(obj, tuple):
+        return [x for o in obj for x in _fields(o)]
+    return [np.asarray(obj)]
+
+
+@needs_jit
+@pytest.mark.parametrize("seed, N, per_cell", [(0, 8, False), (1, 64, False), (2, 64, True), (3, 500, False)])
+def test_aot_kernels_are_bitwise_the_jit_kernels(monkeypatch, kernel_backends, seed, N, per_cell):
+    theta, V, d, alpha = _periodic_case(seed, N, per_cell)
+    a = _run_all_kernels(monkeypatch, kernel_backends["aot"], theta, V, d, alpha)
+    j = _run_all_kernels(monkeypatch, kernel_backends["jit"], theta, V, d, alpha)
+    cases = set(np.unique(a["cells"].case).tolist())
+    assert len(cases) >= (3 if N <= 8 else 5)  # the batch exercises several meniscus cases
+    for key in a:
+        for x, y in zip(_fields(a[key]), _fields(j[key]), strict=True):
+            np.testing.assert_array_equal(x, y, err_msg=key)
+
+
+@needs_jit
+@HYP
+@pytest.mark.parametrize("case", ARC_CASES)
+@given(t1=tilts, t2=tilts, p=params)
+def test_aot_kernels_equal_jit_on_constructed_states(kernel_backends, case, t1, t2, p):
+    # single cells in the cases the independent construction of test_meniscus draws
+    th1, th2, _, _, _, V = draw_state(case, t1, t2, p)
+    args = (np.atleast_1d(th1).astype(float), np.atleast_1d(th2).astype(float),
+            np.atleast_1d(V).astype(float), D, ALPHA, TOL)
+    res = {}
+    for name, kern in kernel_backends.items():
+        saved = mj._jit
+        mj._jit = kern
+        try:
+            res[name] = (_outcome(mj.cell_state, *args, on_touchdown="zero"),
+                         _outcome(mj.cell_state_derivatives, *args, on_touchdown="zero"))
+        finally:
+            mj._jit = saved
+    for (ra, ea), (rj, ej) in zip(res["aot"], res["jit"]):
+        assert (ea is None) == (ej is None) and str(ea) == str(ej)
+        if ra is not None:
+            for x, y in zip(_fields(ra), _fields(rj), strict=True):
+                np.testing.assert_array_equal(x, y)
+
+
+def test_aot_key_tracks_the_kernel_sources(monkeypatch, tmp_path):
+    from elastocap import _meniscus_aot as aot
+
+    k0 = aot.key()
+    assert k0 == aot.key() and len(k0) == 16
+    fake = tmp_path / "_meniscus_jit.py"
+    fake.write_text((aot._HERE / "_meniscus_jit.py").read_text() + "\n# edited\n")
+    for name in aot._SOURCES[1:]:
+        (tmp_path / name).write_bytes((aot._HERE / name).read_bytes())
+    monkeypatch.setattr(aot, "_HERE", tmp_path)
+    assert aot.key() != k0  # an edited kernel never loads a stale compiled module
+    monkeypatch.setenv("ELASTOCAP_CACHE_DIR", str(tmp_path / "cache"))
+    assert aot.cache_dir() == tmp_path / "cache" and aot.load() is None
+
+
+def test_aot_build_failure_falls_back_to_jit_once(monkeypatch, tmp_path):
+    from elastocap import _meniscus_aot as aot
+    from elastocap import _meniscus_jit
+
+    monkeypatch.setenv("ELASTOCAP_CACHE_DIR", str(tmp_path))
+    calls = []
+
+    def broken(directory=None):
+        calls.append(directory)
+        raise RuntimeError("no C compiler")
+
+    monkeypatch.setattr(aot, "build", broken)
+    with pytest.warns(RuntimeWarning, match="ahead-of-time build .* failed .*no C compiler"):
+        kern, name = aot.kernels()
+    assert (kern, name) == (_meniscus_jit, "jit") and len(calls) == 1
+    marker = tmp_path / (aot.module_name() + ".failed")
+    assert "no C compiler" in marker.read_text()
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # recorded: neither retried nor warned again
+        assert aot.kernels() == (_meniscus_jit, "jit") and len(calls) == 1
+    monkeypatch.setenv("ELASTOCAP_AOT", "0")
+    marker.unlink()
+    assert aot.kernels() == (_meniscus_jit, "jit") and len(calls) == 1  # disabled: not tried
+
+
+@needs_jit
+def test_aot_build_into_a_fresh_directory(tmp_path):
+    # the real compiler path, as on a user's first run: a loadable module, stale ones removed
+    from elastocap import _meniscus_aot as aot
+
+    stale = tmp_path / ("_meniscus_aot_0123456789abcdef" + aot.module_path(tmp_path).name.split(".", 1)[1])
+    stale.write_bytes(b"old")
+    path = aot.build(tmp_path)
+    assert path == aot.module_path(tmp_path) and not stale.exists()
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no build debris left
+    mod = aot.load(tmp_path)
+    assert set(aot.KERNELS) <= set(dir(mod))
