@@ -88,3 +88,68 @@ def test_open_errors(tmp_path):
     trunc.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(ArchiveError):
         open_archive(trunc)
+
+
+# ------------------------------------------------------------------------------------------
+# pipeline.xarray_lean: no dask import where no dask object can exist, same answers otherwise
+# ------------------------------------------------------------------------------------------
+def test_writing_an_archive_imports_no_dask_array_nor_distributed(tmp_path):
+    import json
+    import subprocess
+    import sys
+    import textwrap
+    from pathlib import Path
+
+    code = textwrap.dedent(f"""
+        import json, sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_archive import provenance, sample_dataset
+        from pipeline import xarray_lean
+        from pipeline.archive import open_archive, write_archive
+        path = write_archive(sample_dataset(), {str(tmp_path / 'a.nc')!r}, provenance(), title="t")
+        open_archive(path)
+        print(json.dumps({{"installed": xarray_lean.install(),
+                          "dask.array": "dask.array" in sys.modules,
+                          "distributed": "distributed" in sys.modules}}))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         cwd=Path(__file__).resolve().parent.parent)
+    assert out.returncode == 0, out.stderr
+    # If xarray renamed the private names, install() says False: the probes are then eager again
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {
+        "installed": True, "dask.array": False, "distributed": False}
+
+
+def test_lazy_dask_probes_answer_as_xarray_does():
+    import dask
+    import dask.array as da
+    from xarray.backends import locks, writers
+    from xarray.namedarray import pycompat
+
+    from pipeline import xarray_lean
+
+    assert xarray_lean.install()
+    lazy, original = locks.get_dask_scheduler, locks.get_dask_scheduler.__wrapped__
+    assert writers.get_dask_scheduler is lazy
+    assert lazy() == original() == "threaded"
+    for scheduler, name in (("processes", "multiprocessing"), ("threads", "threaded"), ("sync", "threaded")):
+        with dask.config.set(scheduler=scheduler):
+            assert lazy() == original() == name
+    # once dask.array is imported, dask arrays are recognised as before
+    assert da.Array in pycompat.array_type("dask")
+    v = xr.Variable(("x",), da.ones(4, chunks=2))
+    assert isinstance(v._data, da.Array) and v.chunks == ((2, 2),)
+    assert pycompat.mod_version("dask") == pycompat.DuckArrayModule("dask").version
+
+
+def test_lazy_scheduler_probe_sees_a_distributed_client():
+    distributed = pytest.importorskip("distributed")
+    from xarray.backends import locks
+
+    from pipeline import xarray_lean
+
+    assert xarray_lean.install()
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=1,
+                            dashboard_address=None):
+        assert locks.get_dask_scheduler() == locks.get_dask_scheduler.__wrapped__() == "distributed"
+    assert locks.get_dask_scheduler() == "threaded"
