@@ -20,14 +20,29 @@ A second table times ``cell_state_derivatives`` (state plus the complex-step der
 M_left, M_right, arc_length; what ArrayModel's Jacobian calls) on the N cells of the same
 arrays, with the largest derivative difference relative to (1 + the largest derivative).
 
-Usage: ``python benchmarks/bench_meniscus.py [--repeat 200] [--sizes 100 1000 10000]``.
+With ``--startup`` it measures instead what a fresh process pays before its first meniscus
+solve, for each backend of :mod:`elastocap.meniscus_jit` (``aot``: the ahead-of-time
+compiled module; ``jit``: numba's JIT kernels from numba's on-disk cache,
+``ELASTOCAP_AOT=0``; ``numpy``: the reference, ``ELASTOCAP_NO_JIT=1``): the wall time of
+``import elastocap.meniscus_jit`` and of the first ``plate_moments`` call at N = 100, the
+best of ``--repeat`` fresh processes after one warm-up process (which fills the caches).
+``--doc FILE`` writes that table into FILE between the markers
+``<!-- BEGIN GENERATED: bench_meniscus --startup -->`` and its END.
+
+Usage: ``python benchmarks/bench_meniscus.py [--repeat 200] [--sizes 100 1000 10000]``,
+``python benchmarks/bench_meniscus.py --startup [--repeat 5] [--doc README.md]``.
 Timings depend on the machine load; no assertion is made on them.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -58,11 +73,68 @@ def median_time(fn, repeat):
     return float(np.median(times))
 
 
+_STARTUP_PROBE = """
+import json, sys, time
+t0 = time.perf_counter()
+import numpy as np
+t1 = time.perf_counter()
+import elastocap.meniscus_jit as mj
+t2 = time.perf_counter()
+theta = 0.5 * np.pi + 0.003 * np.random.default_rng(0).standard_normal(100)
+mj.plate_moments(theta, np.full(100, 0.95 * {d}), {d}, {alpha}, on_touchdown="zero")
+t3 = time.perf_counter()
+print(json.dumps(dict(backend=mj.backend(), numba="numba" in sys.modules, numpy=t1 - t0,
+                      imp=t2 - t1, first=t3 - t2)))
+"""
+BACKENDS = {"aot": {}, "jit": {"ELASTOCAP_AOT": "0"}, "numpy": {"ELASTOCAP_NO_JIT": "1"}}
+
+
+def startup_table(repeat: int) -> str:
+    """Markdown table: import and first-call wall time of each backend in fresh processes."""
+    root = Path(__file__).resolve().parent.parent
+    code = _STARTUP_PROBE.format(d=D, alpha=ALPHA)
+    rows = ["| backend | numba imported | import elastocap.meniscus_jit (s) | first plate_moments, N = 100 (s) "
+            "| total (s) |", "|---|---|---:|---:|---:|"]
+    for name, extra in BACKENDS.items():
+        env = {k: v for k, v in os.environ.items() if k not in ("ELASTOCAP_AOT", "ELASTOCAP_NO_JIT")}
+        env.update(extra)
+        best = None
+        for i in range(repeat + 1):  # the first process fills the caches (AOT build, numba cache)
+            out = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True,
+                                 text=True, check=True)
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            if i and (best is None or r["imp"] + r["first"] < best["imp"] + best["first"]):
+                best = r
+        if best["backend"] != name:
+            raise SystemExit(f"asked for backend {name}, got {best['backend']}")
+        rows.append(f"| {name} | {'yes' if best['numba'] else 'no'} | {best['imp']:.3f} | {best['first']:.3f} "
+                    f"| {best['imp'] + best['first']:.3f} |")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    rows.append("")
+    rows.append(f"Best of {repeat} fresh processes after a warm-up process (caches filled); load average "
+                f"{load:.2f}; numpy's own import excluded.  `python benchmarks/bench_meniscus.py --startup`.")
+    return "\n".join(rows)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=200, help="calls timed at N = 100 (fewer for larger N)")
+    ap.add_argument("--repeat", type=int, default=None,
+                    help="calls timed at N = 100 (fewer for larger N; default 200); with --startup: "
+                         "fresh processes per backend (default 5)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000])
+    ap.add_argument("--startup", action="store_true", help="time import + first call per backend instead")
+    ap.add_argument("--doc", help="with --startup: markdown file to write the table into (between markers)")
     args = ap.parse_args(argv)
+    if args.startup:
+        table = startup_table(args.repeat or 5)
+        print(table)
+        if args.doc:
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            from _splice import splice
+
+            splice(args.doc, "bench_meniscus --startup", table)
+        return
+    args.repeat = args.repeat or 200
 
     from elastocap import meniscus, meniscus_jit
 
