@@ -55,17 +55,54 @@ def compose(overrides: list[str]) -> DictConfig:
     ConfigError
         With a one-line message for unknown keys, unknown options, malformed overrides.
     """
+    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
+    return _compose(overrides, job_name="pipeline", return_hydra_config=False)
+
+
+def compose_with_hydra(overrides: list[str], job_name: str = "pipeline") -> DictConfig:
+    """Compose ``conf/config.yaml`` with all ``overrides``, ``hydra.*`` ones included; keep the hydra node.
+
+    This is the configuration ``hydra.main`` composes for a run (before it adds
+    ``hydra.mode=RUN``) when ``job_name`` is the task name Hydra derives from the task
+    function: same search path (``hydra.conf``, ``CONF_DIR``, structured configs), same
+    version base, RunMode.RUN.  :func:`job_config` of it is :func:`compose` of the same
+    overrides, so one composition serves both the checks and the run.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`compose`, and for bad ``hydra.*`` overrides.
+    """
+    return _compose(list(overrides), job_name=job_name, return_hydra_config=True)
+
+
+def job_config(full: DictConfig) -> DictConfig:
+    """The job part of a :func:`compose_with_hydra` config: what :func:`compose` returns.
+
+    A copy, with the hydra node removed the way Hydra's compose API removes it, so that
+    resolving it (``prepare`` does) leaves ``full`` untouched for the run.
+    """
+    import copy
+
+    from omegaconf import open_dict
+
+    cfg = copy.deepcopy(full)
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg
+
+
+def _compose(overrides: list[str], job_name: str, return_hydra_config: bool) -> DictConfig:
     from hydra import compose as hcompose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     from pipeline.config import register_configs
 
     register_configs()
-    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
     GlobalHydra.instance().clear()
     try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="pipeline"):
-            return hcompose(config_name="config", overrides=overrides)
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=job_name):
+            return hcompose(config_name="config", overrides=overrides, return_hydra_config=return_hydra_config)
     except Exception as err:  # hydra raises many exception types; all are input errors here
         raise ConfigError(hydra_error_message(err)) from None
     finally:

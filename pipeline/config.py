@@ -113,17 +113,31 @@ class Config:
     resume: bool = False  #: continue from the checkpoint in the run directory
 
 
+#: What :func:`register_configs` last stored: the ConfigStore and the scenes it registered
+_REGISTERED: dict = {}
+
+
 def register_configs() -> None:
-    """Register the schema with Hydra's ConfigStore (idempotent)."""
+    """Register the schema with Hydra's ConfigStore (idempotent; the work is done once).
+
+    Every composition calls this, and registering imports every scene and builds its
+    structured config (~0.1 s), so it is skipped while the ConfigStore (a process-wide
+    singleton that ``GlobalHydra.clear()`` keeps) already holds the same scenes: it is
+    redone only for another ConfigStore instance or another set of scenes (scene names and
+    the files of ``ELASTOCAP_SCENE_PATH`` scenes, which tests change within one process).
+    """
     from hydra.core.config_store import ConfigStore
 
+    from pipeline import scenes
+
     cs = ConfigStore.instance()
+    key = (tuple(scenes.available()), tuple(sorted((n, str(p)) for n, p in scenes._user_scenes().items())))
+    if _REGISTERED.get("store") is cs and _REGISTERED.get("scenes") == key:
+        return
     cs.store(name="base_config", node=Config)
     # Each scene's typed ``exp`` schema, so that ``exp.KEY=value`` overrides every field of it
     # (typed, misspelt keys rejected).  A scene YAML lists ``- /exp_schema/NAME@exp`` first.
-    from pipeline import scenes
-
-    for name in scenes.available():
+    for name in key[0]:
         try:
             schema = scenes.get(name).exp_schema
         except Exception:  # a scene that does not import must not break every other command
@@ -131,6 +145,7 @@ def register_configs() -> None:
         node = OmegaConf.structured(schema)
         OmegaConf.set_readonly(node, False)  # frozen dataclasses are read-only in OmegaConf
         cs.store(group="exp_schema", name=name, node=node)
+    _REGISTERED.update(store=cs, scenes=key)
 
 
 # key -> (dimension, range rule or None, reason)

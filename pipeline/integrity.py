@@ -21,9 +21,12 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 from pipeline.errors import ConfigError
+
+if TYPE_CHECKING:
+    from omegaconf import DictConfig
 
 # ----------------------------------------------------------------------------------------
 # preflight of `run`
@@ -96,21 +99,9 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
 
 def _check_hydra_overrides(overrides: list[str]):
     """Compose with the ``hydra.*`` overrides; return the (unresolved) hydra config node."""
-    from hydra import compose as hcompose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from pipeline.compose import compose_with_hydra
 
-    from pipeline.compose import CONF_DIR, hydra_error_message
-    from pipeline.config import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="pipeline"):
-            return hcompose(config_name="config", overrides=overrides, return_hydra_config=True).hydra
-    except Exception as err:
-        raise ConfigError(hydra_error_message(err)) from None
-    finally:
-        GlobalHydra.instance().clear()
+    return compose_with_hydra(overrides).hydra
 
 
 def _dir_pattern(hydra_node, key: str) -> str:
@@ -203,6 +194,39 @@ def _check_package(args, cfg, hydra_overrides: list[str]) -> None:
         raise ConfigError(f"--package: no package {pkg!r} in the {kind} config; it has: {keys}")
 
 
+#: Hydra flags of a plain single run: with only these, hydra.main would call Hydra.run
+PLAIN_RUN_FLAGS = ("-r", "--run")
+
+
+@dataclass
+class RunCheck:
+    """What :func:`preflight_run` found for a ``run`` command line."""
+
+    #: the nearest directory above the run (or sweep) directory that exists now (for
+    #: :func:`remove_new_run_dir`); None when Hydra will write nothing
+    existing: Optional[Path]
+    #: a plain single run's configuration, composed as ``hydra.main`` composes it (hydra node
+    #: included, ``hydra.mode`` not yet added), for running it without composing again;
+    #: None when ``hydra.main`` must run the command (-m, --cfg, other flags, ...)
+    config: Optional[DictConfig] = None
+    #: the overrides as Hydra's argument parser returns them
+    overrides: list = field(default_factory=list)
+
+
+def _compose_first_job(job: list[str], job_name: str):
+    """:func:`~pipeline.compose.compose_with_hydra` of ``job``; None if it fails.
+
+    On failure the checks go on as if it had not been tried (the job config first, the
+    ``hydra.*`` overrides after), so that bad input reports the same error first as before.
+    """
+    from pipeline.compose import compose_with_hydra
+
+    try:
+        return compose_with_hydra(job, job_name)
+    except ConfigError:
+        return None
+
+
 def preflight(flags: list[str], overrides: list[str]) -> Optional[Path]:
     """Check a ``run`` command line completely before Hydra runs; ConfigError on bad input.
 
@@ -217,7 +241,18 @@ def preflight(flags: list[str], overrides: list[str]) -> Optional[Path]:
         The nearest directory above the run (or sweep) directory that exists now (for
         :func:`remove_new_run_dir`); None when Hydra will write nothing.
     """
-    from pipeline.compose import compose
+    return preflight_run(flags, overrides).existing
+
+
+def preflight_run(flags: list[str], overrides: list[str], job_name: str = "pipeline") -> RunCheck:
+    """:func:`preflight`, also returning a plain single run's composed configuration.
+
+    ``job_name`` is the task name ``hydra.main`` gives the job (``hydra.job.name``, the log
+    file's name); the configuration kept for the run is composed with it.
+    """
+    from omegaconf import OmegaConf
+
+    from pipeline.compose import CONF_DIR, compose, job_config
     from pipeline.runner import prepare
 
     for i, f in enumerate(flags):  # run.py passes flags before overrides: a missing value must not eat one
@@ -226,15 +261,26 @@ def preflight(flags: list[str], overrides: list[str]) -> Optional[Path]:
             raise ConfigError(f"argument {f}: expected one argument ({example}); see python -m pipeline run --help")
     args = parse_hydra_flags([*flags, *overrides])
     if args.help or args.hydra_help or args.shell_completion:
-        return None  # Hydra prints help and exits
+        return RunCheck(None)  # Hydra prints help and exits
     multirun = bool(args.multirun)
     overrides = list(args.overrides)
     jobs = expand_sweep(overrides) if multirun else [list(overrides)]
+    hydra_overrides = [o for o in jobs[0] if o.lstrip("+~").startswith("hydra.")]
+    plain = not multirun and all(f in PLAIN_RUN_FLAGS for f in flags)
+    # Speed: the output directory check needs the hydra node, and a plain run needs the whole
+    # configuration; one composition of the first job with its hydra.* overrides gives both
+    # and its job config (job_config equals compose of the job).  Not with hydra.searchpath,
+    # which could make a job config compose that compose() (no hydra.* keys) rejects.
+    want_full = (plain or (bool(hydra_overrides) and not (args.cfg or args.info))) and not any(
+        o.lstrip("+~").startswith("hydra.searchpath") for o in hydra_overrides)
+    full = None
     cfg = None
     with tempfile.TemporaryDirectory() as tmp:
         for i, job in enumerate(jobs):
             try:
-                cfg = compose(job)
+                if i == 0 and want_full:
+                    full = _compose_first_job(job, job_name)
+                cfg = job_config(full) if i == 0 and full is not None else compose(job)
                 prepare(cfg, Path(tmp))
             except ConfigError as err:
                 if len(jobs) == 1:
@@ -247,21 +293,24 @@ def preflight(flags: list[str], overrides: list[str]) -> Optional[Path]:
                 if isinstance(err, ElastocapError):  # the physics rejects these inputs
                     raise ConfigError(f"{type(err).__name__}: {err}") from None
                 raise
-    hydra_overrides = [o for o in jobs[0] if o.lstrip("+~").startswith("hydra.")]
     if cfg is not None and args.cfg:
         _check_package(args, cfg, hydra_overrides)
     if args.cfg or args.info:
-        return None  # Hydra only prints; nothing will be written
+        return RunCheck(None)  # Hydra only prints; nothing will be written
     key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
-    if hydra_overrides:
+    if full is not None:
+        node = full.hydra
+    elif hydra_overrides:
         node = _check_hydra_overrides(hydra_overrides)
     else:
-        from omegaconf import OmegaConf
-
-        from pipeline.compose import CONF_DIR
-
         node = OmegaConf.load(CONF_DIR / "config.yaml").hydra
-    return check_writable(_dir_pattern(node, key[len("hydra."):]), key)
+    existing = check_writable(_dir_pattern(node, key[len("hydra."):]), key)
+    from hydra.types import RunMode
+
+    # Speed: a plain run keeps its composition for the job; hydra.main runs everything else
+    # (also hydra.mode=MULTIRUN given without -m, with which hydra.main sweeps)
+    keep = plain and full is not None and full.hydra.mode in (None, RunMode.RUN)
+    return RunCheck(existing, config=full if keep else None, overrides=overrides)
 
 
 # ----------------------------------------------------------------------------------------
