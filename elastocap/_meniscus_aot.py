@@ -30,6 +30,7 @@ only the start-up gets slower.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -142,6 +143,35 @@ def load(directory: Path | None = None) -> types.ModuleType | None:
         return None
 
 
+@contextlib.contextmanager
+def _releasing_the_gil():
+    """Compile the exported drivers with ``release_gil`` (what ``nogil=True`` is for the JIT).
+
+    pycc has no option for it, so its ``Flags`` are subclassed for the duration of the
+    build; the drivers touch no Python object, and :mod:`elastocap.meniscus_jit` runs large
+    batches on several threads.  If pycc's internals differ, the build proceeds without it
+    (the kernels are then correct but serialised by the GIL).
+    """
+    try:
+        from numba.pycc import compiler as pc
+
+        original = pc.Flags
+    except (ImportError, AttributeError):
+        yield
+        return
+
+    class Flags(original):
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            self.release_gil = True
+
+    pc.Flags = Flags
+    try:
+        yield
+    finally:
+        pc.Flags = original
+
+
 def build(directory: Path | None = None) -> Path:
     """Compile :data:`KERNELS` into the cache (atomically); return the module's path.
 
@@ -165,7 +195,7 @@ def build(directory: Path | None = None) -> Path:
         cc.verbose = False
         for name, sig in KERNELS.items():
             cc.export(name, sig)(getattr(J, name).py_func)
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _releasing_the_gil():
             warnings.simplefilter("ignore")
             cc.compile()
         built = tmp / target.name

@@ -234,6 +234,96 @@ def _state_of(out: np.ndarray, icase: np.ndarray, shape) -> CellState:
 
 
 # ------------------------------------------------------------------------------------------
+#: cells per thread below which a batch is not split (a thread costs tens of microseconds to
+#: start, a cell about a microsecond to solve)
+MIN_CELLS_PER_THREAD = 2048
+
+
+def num_threads() -> int:
+    """Threads for large batches: ``$ELASTOCAP_NUM_THREADS``, else the CPUs this process may use."""
+    env = os.environ.get("ELASTOCAP_NUM_THREADS", "").strip()
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            raise ValueError(f"ELASTOCAP_NUM_THREADS must be a positive integer, got {env!r}") from None
+        if n < 1:
+            raise ValueError(f"ELASTOCAP_NUM_THREADS must be a positive integer, got {env!r}")
+        return n
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on every platform
+        return max(1, os.cpu_count() or 1)
+
+
+def _chunks(n: int) -> list[tuple[int, int]]:
+    k = max(1, min(num_threads(), n // MIN_CELLS_PER_THREAD))
+    edges = [n * i // k for i in range(k + 1)]
+    return list(zip(edges[:-1], edges[1:]))
+
+
+def _run_cells(kernel, cells, contact, params, derivatives=False):
+    """Run a cells driver (``cells_kernel`` or ``cells_derivatives_kernel``) over every cell.
+
+    ``cells``: the seven per-cell vectors (th1, th2, s1, c1, s2, c2, V); ``contact``: (d,
+    alpha, cos alpha, sin alpha), each of size 1 or n; ``params``: the scalar and series
+    arguments between them and the outputs.  Large batches are cut into contiguous chunks
+    solved on threads (the kernels release the GIL); cells are independent, so the result is
+    bitwise that of one call.  Returns (flags, out, icase, status, dout or None).
+    """
+    n = cells[-1].shape[0]
+
+    def one(a, b):
+        m = b - a
+        out = np.empty((_jit.N_CELL_ROWS, m))
+        ints = np.empty((2, m), dtype=np.int64)
+        extra = (np.empty((3, m, 3)),) if derivatives else ()
+        sub = [x[a:b] for x in cells]
+        ct = [x if x.shape[0] == 1 else x[a:b] for x in contact]
+        flags = kernel(*sub, *ct, *params, out, ints[0], ints[1], *extra)
+        return flags, out, ints, (extra[0] if derivatives else None)
+
+    bounds = _chunks(n)
+    if len(bounds) == 1:
+        flags, out, ints, dout = one(0, n)
+        return flags, out, ints[0], ints[1], dout
+    import threading
+
+    results: list = [None] * len(bounds)
+    errors: list = []
+
+    def work(i, a, b):
+        try:
+            results[i] = one(a, b)
+        except BaseException as err:  # re-raised in the calling thread
+            errors.append(err)
+
+    threads = [threading.Thread(target=work, args=(i, a, b), daemon=True)
+               for i, (a, b) in enumerate(bounds[1:], start=1)]
+    for t in threads:
+        t.start()
+    work(0, *bounds[0])
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[0]
+    flags = 0
+    for r in results:
+        flags |= r[0]
+    out = np.concatenate([r[1] for r in results], axis=1)
+    ints = np.concatenate([r[2] for r in results], axis=1)
+    dout = np.concatenate([r[3] for r in results], axis=1) if derivatives else None
+    return flags, out, ints[0], ints[1], dout
+
+
+def _periodic_cells(theta):
+    """The seven per-cell vectors of a periodic array's cells (plates n, n + 1 mod N), with the
+    same sines and cosines the periodic drivers use."""
+    s, c = np.sin(theta), np.cos(theta)
+    return [theta, np.roll(theta, -1), s, c, np.roll(s, -1), np.roll(c, -1)]
+
+
+# ------------------------------------------------------------------------------------------
 def _cell_state_jit(
     theta_left,
     theta_right,
@@ -247,18 +337,15 @@ def _cell_state_jit(
     """Meniscus state of every cell (numba); same API and results as meniscus.cell_state."""
     _ref._check_on_touchdown(on_touchdown)
     shape, th1, th2, vol, (dd, aa, ca, sa) = _prepare(theta_left, theta_right, V, d, alpha)
-    n = vol.size
     tolv, max_iter = _tol_args(tol)
-    out = np.empty((_jit.N_CELL_ROWS, n))
-    ints = np.empty((2, n), dtype=np.int64)
-    flags = _jit.cells_kernel(
-        np.ascontiguousarray(th1), np.ascontiguousarray(th2), np.sin(th1), np.cos(th1),
-        np.sin(th2), np.cos(th2), np.ascontiguousarray(vol), dd, aa, ca, sa, tolv, max_iter,
-        on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY, out, ints[0], ints[1],
-    )
+    th1, th2 = np.ascontiguousarray(th1), np.ascontiguousarray(th2)
+    cells = [th1, th2, np.sin(th1), np.cos(th1), np.sin(th2), np.cos(th2), np.ascontiguousarray(vol)]
+    flags, out, icase, status, _ = _run_cells(
+        _jit.cells_kernel, cells, (dd, aa, ca, sa),
+        (tolv, max_iter, on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY))
     if flags > 1:
-        _raise_for_status(flags, ints[1], shape, tol)
-    return _state_of(out, ints[0], shape)
+        _raise_for_status(flags, status, shape, tol)
+    return _state_of(out, icase, shape)
 
 
 def _plate_moments_jit(
@@ -277,6 +364,14 @@ def _plate_moments_jit(
     """
     theta, V, (dd, aa, ca, sa), tolv, max_iter = _periodic_args(theta, V, d, alpha, tol, on_touchdown)
     n = theta.size
+    if len(_chunks(n)) > 1:  # large array: its cells on threads, then M as the driver sums it
+        flags, out, icase, status, _ = _run_cells(
+            _jit.cells_kernel, [*_periodic_cells(theta), V], (dd, aa, ca, sa),
+            (tolv, max_iter, on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY))
+        if flags > 1:
+            _raise_for_status(flags, status, V.shape, tol)
+        M = out[_jit.ROW_M_LEFT] + np.roll(out[_jit.ROW_M_RIGHT], 1)
+        return M, _state_of(out, icase, V.shape)
     out = np.empty((_jit.N_CELL_ROWS + 1, n))
     ints = np.empty((2, n), dtype=np.int64)
     flags = _jit.periodic_kernel(
@@ -303,21 +398,17 @@ def _cell_state_derivatives_jit(
     meniscus.cell_state_derivatives (the same complex step, evaluated cell by cell)."""
     _ref._check_on_touchdown(on_touchdown)
     shape, th1, th2, vol, (dd, aa, ca, sa) = _prepare(theta_left, theta_right, V, d, alpha)
-    n = vol.size
     tolv, max_iter = _tol_args(tol)
-    out = np.empty((_jit.N_CELL_ROWS, n))
-    ints = np.empty((2, n), dtype=np.int64)
-    dout = np.empty((3, n, 3))
-    flags = _jit.cells_derivatives_kernel(
-        np.ascontiguousarray(th1), np.ascontiguousarray(th2), np.sin(th1), np.cos(th1),
-        np.sin(th2), np.cos(th2), np.ascontiguousarray(vol), dd, aa, ca, sa, tolv, max_iter,
-        on_touchdown == "raise", float(tol.complex_step), _G_SERIES, _DG_SERIES, _GUESS_POLY,
-        out, ints[0], ints[1], dout,
-    )
+    th1, th2 = np.ascontiguousarray(th1), np.ascontiguousarray(th2)
+    cells = [th1, th2, np.sin(th1), np.cos(th1), np.sin(th2), np.cos(th2), np.ascontiguousarray(vol)]
+    flags, out, icase, status, dout = _run_cells(
+        _jit.cells_derivatives_kernel, cells, (dd, aa, ca, sa),
+        (tolv, max_iter, on_touchdown == "raise", float(tol.complex_step), _G_SERIES, _DG_SERIES,
+         _GUESS_POLY), derivatives=True)
     if flags > 1:
-        _raise_for_status(flags, ints[1], shape, tol)
+        _raise_for_status(flags, status, shape, tol)
     dshape = tuple(shape) + (3,)
-    return CellDerivatives(_state_of(out, ints[0], shape), dout[0].reshape(dshape),
+    return CellDerivatives(_state_of(out, icase, shape), dout[0].reshape(dshape),
                            dout[1].reshape(dshape), dout[2].reshape(dshape))
 
 
@@ -325,6 +416,14 @@ def _periodic_derivatives(theta, V, d, alpha, tol, on_touchdown):
     """(dout (3, N, 3), CellState) of the N cells of a periodic array (numba)."""
     theta, V, (dd, aa, ca, sa), tolv, max_iter = _periodic_args(theta, V, d, alpha, tol, on_touchdown)
     n = theta.size
+    if len(_chunks(n)) > 1:  # large array: its cells on threads
+        flags, out, icase, status, dout = _run_cells(
+            _jit.cells_derivatives_kernel, [*_periodic_cells(theta), V], (dd, aa, ca, sa),
+            (tolv, max_iter, on_touchdown == "raise", float(tol.complex_step), _G_SERIES,
+             _DG_SERIES, _GUESS_POLY), derivatives=True)
+        if flags > 1:
+            _raise_for_status(flags, status, V.shape, tol)
+        return dout, _state_of(out, icase, V.shape)
     out = np.empty((_jit.N_CELL_ROWS, n))
     ints = np.empty((2, n), dtype=np.int64)
     dout = np.empty((3, n, 3))

@@ -931,3 +931,45 @@ def test_aot_build_into_a_fresh_directory(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no build debris left
     mod = aot.load(tmp_path)
     assert set(aot.KERNELS) <= set(dir(mod))
+
+
+# ------------------------------------------------------------------------------------------
+# large batches on several threads
+# ------------------------------------------------------------------------------------------
+@needs_jit
+@pytest.mark.parametrize("threads", ["2", "3"])
+def test_threaded_batches_are_bitwise_one_thread(monkeypatch, threads):
+    monkeypatch.setattr(mj, "MIN_CELLS_PER_THREAD", 16)  # split even a small array
+    theta, V, d, alpha = _periodic_case(7, 200, per_cell=True)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "1")
+    assert len(mj._chunks(theta.size)) == 1
+    one = _run_all_kernels(monkeypatch, mj._jit, theta, V, d, alpha)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", threads)
+    assert len(mj._chunks(theta.size)) == int(threads)
+    many = _run_all_kernels(monkeypatch, mj._jit, theta, V, d, alpha)
+    for key in one:
+        for x, y in zip(_fields(one[key]), _fields(many[key]), strict=True):
+            np.testing.assert_array_equal(x, y, err_msg=key)
+
+
+@needs_jit
+def test_threaded_batch_raises_what_one_thread_raises(monkeypatch):
+    monkeypatch.setattr(mj, "MIN_CELLS_PER_THREAD", 4)
+    theta = np.full(32, 0.5 * np.pi)
+    theta[20], theta[21] = 0.5 * np.pi + 0.9, 0.5 * np.pi - 0.9  # tilted towards each other
+    theta[9] = 0.5 * np.pi + 0.9  # and a crossing in another chunk
+    V = np.full(32, 0.5 * D)
+    messages = []
+    for threads in ("1", "4"):
+        monkeypatch.setenv("ELASTOCAP_NUM_THREADS", threads)
+        with pytest.raises(PhysicalLimitError, match="interpenetrate") as err:
+            mj.plate_moments(theta, V, D, ALPHA)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1] and "cell(s) 8, 19, 21" in messages[0]
+
+
+@pytest.mark.parametrize("value", ["0", "-2", "two"])
+def test_num_threads_rejects_bad_values(monkeypatch, value):
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", value)
+    with pytest.raises(ValueError, match="ELASTOCAP_NUM_THREADS must be a positive integer"):
+        mj.num_threads()
