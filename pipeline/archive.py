@@ -179,13 +179,37 @@ def check_self_describing(ds: xr.Dataset) -> None:
         raise ValueError(f"variables without units/long_name attributes: {', '.join(missing)}")
 
 
+#: a large variable is zlib-compressed only if a sample of it shrinks at least this much.
+#: Integer, flag and piecewise-constant fields shrink 5-200x for almost no time; the float64
+#: mantissas of smooth time series (tilts, volumes, radii) shrink about 1.5x at the price of
+#: most of an archive's write time (benchmarks/bench_drying.py times the end-to-end run).
+MIN_COMPRESSION_RATIO = 2.0
+_SAMPLE_BYTES = 1 << 16  #: variables up to this size are always compressed (it costs nothing)
+
+
+def worth_compressing(values: np.ndarray, complevel: int = 1) -> bool:
+    """True if zlib at ``complevel`` after the byte shuffle shrinks ``values`` by
+    :data:`MIN_COMPRESSION_RATIO` or more, judged on 16 blocks spread over the array."""
+    a = np.ascontiguousarray(values).reshape(-1)
+    if a.nbytes <= _SAMPLE_BYTES:
+        return True
+    per = max(1, _SAMPLE_BYTES // (16 * a.itemsize))
+    starts = np.linspace(0, a.size - per, 16).astype(np.int64)
+    sample = np.concatenate([a[i:i + per] for i in starts])
+    shuffled = sample.view(np.uint8).reshape(-1, a.itemsize).T.tobytes()  # HDF5's shuffle
+    import zlib
+
+    return len(shuffled) >= MIN_COMPRESSION_RATIO * len(zlib.compress(shuffled, max(1, complevel)))
+
+
 def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenance,
                   title: str, complevel: int = 1) -> Path:
     """Write ``ds`` with ``provenance`` to ``path`` atomically.  Returns the final path.
 
-    ``complevel`` is zlib's level (after the byte shuffle).  Level 1 is the default: on the
-    drying scene's time series, higher levels cost clearly more write time for a file only
-    slightly smaller.
+    ``complevel`` is zlib's level (after the byte shuffle); level 1 is the default, as
+    higher levels cost clearly more write time for files only slightly smaller.  Every
+    numeric variable gets HDF5's fletcher32 checksum; it is compressed where that pays
+    (:func:`worth_compressing`), and ``complevel=0`` stores everything uncompressed.
     """
     path = Path(path)
     check_self_describing(ds)
@@ -207,7 +231,9 @@ def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenanc
     for name, var in ds.variables.items():
         enc: dict[str, Any] = {}
         if var.dtype.kind in "fiub" and var.ndim > 0:
-            enc = {"zlib": True, "complevel": complevel, "fletcher32": True, "shuffle": True}
+            enc = {"fletcher32": True}
+            if complevel > 0 and worth_compressing(var.values, complevel):
+                enc.update(zlib=True, complevel=complevel, shuffle=True)
         if var.dtype.kind == "f":
             enc["_FillValue"] = None if name in ds.coords else np.nan
         encoding[name] = enc

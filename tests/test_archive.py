@@ -153,3 +153,29 @@ def test_lazy_scheduler_probe_sees_a_distributed_client():
                             dashboard_address=None):
         assert locks.get_dask_scheduler() == locks.get_dask_scheduler.__wrapped__() == "distributed"
     assert locks.get_dask_scheduler() == "threaded"
+
+
+def test_compression_where_it_pays(tmp_path):
+    import netCDF4
+
+    from pipeline.archive import worth_compressing
+
+    rng = np.random.default_rng(0)
+    T, N = 2000, 50
+    noisy = 0.5 * np.pi + 1e-3 * np.cumsum(rng.standard_normal((T, N)), axis=0)  # smooth-ish floats
+    flags = (rng.random((T, N)) < 0.01).astype(np.int16)
+    steps = np.repeat(rng.uniform(0, 1, (T // 100, N)), 100, axis=0)  # piecewise constant floats
+    assert not worth_compressing(noisy) and worth_compressing(flags) and worth_compressing(steps)
+    assert worth_compressing(noisy[:10])  # small variables: always (costs nothing)
+    ds = xr.Dataset({name: (("time", "plate"), x, {"units": "1", "long_name": name})
+                     for name, x in (("noisy", noisy), ("flags", flags), ("steps", steps))})
+    for complevel, expect in ((1, {"noisy": False, "flags": True, "steps": True}),
+                              (0, {"noisy": False, "flags": False, "steps": False})):
+        path = write_archive(ds, tmp_path / f"c{complevel}.nc", provenance(), title="t", complevel=complevel)
+        with netCDF4.Dataset(path) as nc:
+            for name, zipped in expect.items():
+                filt = nc[name].filters()
+                assert filt["fletcher32"] and bool(filt["zlib"]) == zipped, (complevel, name)
+        back, _ = open_archive(path)
+        for name in expect:
+            np.testing.assert_array_equal(back[name].values, ds[name].values)  # lossless either way
