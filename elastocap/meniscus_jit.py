@@ -257,6 +257,8 @@ def num_threads() -> int:
 
 
 def _chunks(n: int) -> list[tuple[int, int]]:
+    if n < 2 * MIN_CELLS_PER_THREAD:  # the common small call: no thread count to look up
+        return [(0, n)]
     k = max(1, min(num_threads(), n // MIN_CELLS_PER_THREAD))
     edges = [n * i // k for i in range(k + 1)]
     return list(zip(edges[:-1], edges[1:]))

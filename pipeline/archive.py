@@ -66,13 +66,19 @@ def _package_versions() -> dict[str, str]:
 def git_state(repo: Path | None = None) -> tuple[str, bool]:
     """Return (commit, dirty) of the source tree, or ("unknown", True) outside git."""
     repo = repo or Path(__file__).resolve().parent.parent
+    procs = []
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True,
-                                text=True, timeout=10, check=True).stdout.strip()
-        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
-                                capture_output=True, text=True, timeout=10, check=True).stdout
-        return commit, bool(status.strip())
+        # both at once: each costs a few tens of milliseconds of every run's start-up
+        for args in (["rev-parse", "HEAD"], ["status", "--porcelain", "--untracked-files=no"]):
+            procs.append(subprocess.Popen(["git", *args], cwd=repo, stdout=subprocess.PIPE,
+                                          stderr=subprocess.DEVNULL, text=True))
+        outs = [p.communicate(timeout=10)[0] for p in procs]
+        if any(p.returncode != 0 for p in procs):
+            return "unknown", True
+        return outs[0].strip(), bool(outs[1].strip())
     except (OSError, subprocess.SubprocessError):
+        for p in procs:
+            p.kill()
         return "unknown", True
 
 
