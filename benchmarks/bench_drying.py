@@ -12,7 +12,7 @@ Tables
    constant and integration, from the composed configuration to the trajectory; modules
    already imported, the compiled meniscus kernels loaded on first use) and the
    end-to-end ``python -m pipeline run +exp=drying`` (start-up, imports, archive; figures
-   off and on), wall seconds on this machine.
+   off and on; best and median of 5), wall seconds on this machine.
 2. Cost versus the number of plates N = 100, 1000, 10000, each run to its end (every cell
    dry, or the time limit ``exp.t_end``), for ``drying_random`` (perturbations everywhere:
    the same physics per plate at every N) and ``drying`` (one defect: its fronts need a time
@@ -77,14 +77,17 @@ def simulate(overrides, t_end=None, settings_over=None, scene="drying"):
     return tr, time.perf_counter() - t0, model
 
 
-def end_to_end(extra, repeats: int = 3, scene: str = "drying"):
-    """Best wall time of the README's ``python -m pipeline run +exp=drying`` (plus ``extra``).
+def end_to_end(extra, repeats: int = 5, scene: str = "drying"):
+    """(best, median) wall time of the README's ``python -m pipeline run +exp=drying`` (plus ``extra``).
 
     Run as the README runs it, without ``hydra.run.dir`` (the archive goes to Hydra's
     ``outputs/`` below a scratch working directory), after one untimed run that fills the
-    numba cache and the OS file cache.
+    caches (compiled kernels, Python's bytecode, the OS file cache).  Python writes its
+    bytecode as it does by default (``PYTHONDONTWRITEBYTECODE`` is dropped from the
+    environment: with it every run would recompile the project's modules).
     """
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     walls, rc = [], 0
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats + 1):
@@ -94,7 +97,7 @@ def end_to_end(extra, repeats: int = 3, scene: str = "drying"):
             if i:
                 walls.append(time.perf_counter() - t0)
             rc = rc or res.returncode
-    return min(walls), rc
+    return min(walls), float(np.median(walls)), rc
 
 
 def table_main(quick: bool) -> list[str]:
@@ -102,21 +105,28 @@ def table_main(quick: bool) -> list[str]:
     _, wall2, _ = simulate([])
     st = tr.stats
     rows = ["| what | wall (s) | notes |", "|---|---|---|",
-            f"| simulation, N = 100, default preset, first in the process | {wall:.2f} | includes loading the "
-            f"compiled meniscus kernels from numba's cache; stopped: {tr.status} at t = {tr.t_stop:.4g} tau_m; "
+            f"| simulation, N = 100, default preset, first in the process | {wall:.2f} | the compiled meniscus "
+            f"kernels already loaded (backend {_backend()}); stopped: {tr.status} at t = {tr.t_stop:.4g} tau_m; "
             f"{st['n_steps']} steps, {st['nfev']} right-hand sides, {st['njev']} Jacobians, "
             f"{st['n_dry_events']} cells dried |",
             f"| simulation, the same again in the process | {wall2:.2f} | the integration alone |"]
     for extra, label in ((["figures=false"], "end to end, figures off"), ([], "end to end, figures on")):
         if quick and extra == []:
             continue
-        w, rc = end_to_end(extra)
-        rows.append(f"| {label} (`python -m pipeline run +exp=drying`) | {w:.2f} | best of 3 after a warm-up; "
-                    f"exit status {rc} |")
-    w, rc = end_to_end(["figures=false"], scene="params")
-    rows.append(f"| start-up floor: end to end of `python -m pipeline run +exp=params` | {w:.2f} | imports (pint, "
-                f"hydra, xarray, dask via xarray), composition and validation, a small archive; no physics |")
+        w, med, rc = end_to_end(extra)
+        rows.append(f"| {label} (`python -m pipeline run +exp=drying`) | {w:.2f} | best of 5 after a warm-up "
+                    f"(median {med:.2f}); exit status {rc} |")
+    w, med, rc = end_to_end(["figures=false"], scene="params")
+    rows.append(f"| start-up floor: end to end of `python -m pipeline run +exp=params` | {w:.2f} | best of 5 "
+                f"(median {med:.2f}): imports (pint, hydra, xarray with pandas, netCDF4), composition and "
+                f"validation, a small archive; no physics |")
     return rows
+
+
+def _backend() -> str:
+    from elastocap import meniscus_jit
+
+    return meniscus_jit.backend()
 
 
 def table_scaling(quick: bool) -> tuple[list[str], dict]:
