@@ -495,7 +495,8 @@ def dask_client(address: Optional[str] = None, n_workers: Optional[int] = None) 
     """A :class:`distributed.Client`: on ``address``, or on a new LocalCluster.
 
     The LocalCluster has ``n_workers`` processes (default: the number of CPUs) with one thread
-    each, no dashboard, and is closed on exit.
+    each and ``ELASTOCAP_NUM_THREADS`` set to their share of the CPUs (unless it is set
+    already), no dashboard, and is closed on exit.
     """
     from distributed import Client, LocalCluster
 
@@ -510,8 +511,12 @@ def dask_client(address: Optional[str] = None, n_workers: Optional[int] = None) 
             client.close()
         return
     n = int(n_workers or os.cpu_count() or 1)
+    # each worker process is one run at a time; its meniscus batches get the worker's share
+    # of the cores (elastocap.meniscus_jit.num_threads), not all of them each
+    env = {"ELASTOCAP_NUM_THREADS": os.environ.get("ELASTOCAP_NUM_THREADS")
+           or str(max(1, (os.cpu_count() or 1) // n))}
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                      silence_logs=logging.ERROR, env=env) as cluster, Client(cluster) as client:
         yield client
 
 

@@ -249,3 +249,17 @@ def test_cli_sweep_exit_status_1_when_a_run_fails(cli, tmp_path):
     assert "1 complete" in r.stdout and "1 error" in r.stdout
     assert "material.nu=0.7" in r.stderr and "must be in [0,0.5]" in r.stderr
     assert Path(r.stdout.strip().splitlines()[-1]).exists()
+
+
+def test_local_workers_get_their_share_of_the_cores(monkeypatch):
+    import os
+
+    from pipeline.sweep import dask_client
+
+    monkeypatch.delenv("ELASTOCAP_NUM_THREADS", raising=False)
+    with dask_client(n_workers=2) as client:
+        got = set(client.run(lambda: os.environ.get("ELASTOCAP_NUM_THREADS")).values())
+    assert got == {str(max(1, (os.cpu_count() or 1) // 2))}
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "3")  # the user's choice wins
+    with dask_client(n_workers=1) as client:
+        assert set(client.run(lambda: os.environ.get("ELASTOCAP_NUM_THREADS")).values()) == {"3"}
