@@ -98,10 +98,17 @@ _DG_SERIES = np.ascontiguousarray(_k._DG_SERIES, dtype=float)
 _GUESS_POLY = np.ascontiguousarray(_k._GUESS_POLY, dtype=float)
 
 
+_LAST_TOL: list = [None, None]  #: (the last frozen MeniscusTolerances seen, its kernel arguments)
+
+
 def _tol_args(tol):
     """(tolv float64[6], max_iter) of a MeniscusTolerances (or any object with its fields)."""
+    if tol is _LAST_TOL[0]:  # the model passes the same object on every call: no hashing
+        return _LAST_TOL[1]
     if type(tol) is MeniscusTolerances:  # frozen: safe to cache
-        return _tol_args_cached(tol)
+        args = _tol_args_cached(tol)
+        _LAST_TOL[:] = [tol, args]
+        return args
     return _tol_args_of(tol)
 
 
