@@ -56,6 +56,31 @@ def test_drying_small_with_figures(cli, tmp_path):
     for name in ("snapshots", "counts", "phi_std", "hierarchy"):
         assert (tmp_path / f"drying_{name}.png").stat().st_size > 1000
     assert (tmp_path / "drying_movie.gif").stat().st_size > 1000
+    from PIL import Image, ImageSequence
+
+    with Image.open(tmp_path / "drying_movie.gif") as gif:
+        frames = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(gif)]
+        assert gif.info["duration"] == pytest.approx(1000 / 12, abs=10)  # ms per frame (fps 12)
+        assert gif.info["loop"] == 0
+    assert len(frames) > 10 and not np.array_equal(frames[0], frames[-1])
+
+
+def test_write_gif_timing_and_palette(tmp_path):
+    from PIL import Image, ImageSequence
+
+    from pipeline.figures.lamellae import write_gif
+
+    colours = np.array([(255, 255, 255), (158, 202, 225), (200, 30, 30)], np.uint8)  # movie-like
+    frames = [colours[(np.arange(30)[None, :] // 3 + k + np.arange(20)[:, None] // 5) % 3] for k in range(5)]
+    write_gif(tmp_path / "m.gif", frames, fps=4)
+    with Image.open(tmp_path / "m.gif") as gif:
+        back = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(gif)]
+        assert gif.info["duration"] == 250
+    assert len(back) == 5
+    for a, b in zip(frames, back):
+        np.testing.assert_array_equal(a, b)  # the movie's flat colours survive the palette exactly
+    with pytest.raises(ValueError, match="no frames"):
+        write_gif(tmp_path / "e.gif", [], fps=4)
 
 
 def test_drying_random_small_is_seeded(cli, tmp_path):

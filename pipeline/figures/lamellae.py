@@ -288,10 +288,9 @@ def movie(ds, out: Path, n_frames: int = 120, fps: float = 12.0) -> Path:
     """Animated GIF of the displayed plates, non-uniform in time, dimensionless time on screen.
 
     One figure is drawn once; each frame only updates the plate segments, the arcs and the
-    liquid polygons (frame times: :func:`movie_indices`).
+    liquid polygons (frame times: :func:`movie_indices`).  Frames are shown ``1 / fps``
+    seconds each, in one palette (see :func:`write_gif`).
     """
-    import imageio.v2 as imageio
-
     plt = pyplot()
     idx = window(ds)
     ks = movie_indices(ds, n_frames)
@@ -303,7 +302,15 @@ def movie(ds, out: Path, n_frames: int = 120, fps: float = 12.0) -> Path:
     fig.subplots_adjust(left=0.01, right=0.99, bottom=0.02, top=0.8)
     draw_array(ax, ds, int(ks[0]), idx)  # axes limits, substrate line and the three collections
     liquid, arcs, plates = ax.collections[-3:]
+    substrate = ax.lines[-1]
     title = ax.set_title("", fontsize=8, loc="left")
+    # Speed: the static part is drawn once and restored for every frame (blitting); only the
+    # moving artists are drawn again, in their z-order (liquid under the substrate line).
+    moving = [liquid, substrate, arcs, plates, title]
+    for a in moving:
+        a.set_animated(True)
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
     frames = []
     for k in ks:
         pl, ar, po = _frame_geometry(ds, int(k), idx)
@@ -311,11 +318,32 @@ def movie(ds, out: Path, n_frames: int = 120, fps: float = 12.0) -> Path:
         arcs.set_segments(ar)
         liquid.set_verts(po)
         title.set_text(f"{_label(ds)}    t = {t[k]:7.2f} tau_m   largest bundle {ms[k]}")
-        fig.canvas.draw()
+        fig.canvas.restore_region(background)
+        for a in moving:
+            ax.draw_artist(a)
         frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     plt.close(fig)
-    imageio.mimsave(out, frames, duration=1.0 / fps, loop=0)
-    return out
+    return write_gif(out, frames, fps)
+
+
+def write_gif(out: Path, frames, fps: float, colors: int = 64) -> Path:
+    """Write RGB ``frames`` as a looping GIF showing each for ``1 / fps`` s.
+
+    One palette for the whole movie (median cut of the first, middle and last frames,
+    without dithering): the frames are flat colours and anti-aliased edges, and a palette per
+    frame (what generic GIF writers compute) cost ten times more and flickers.
+    """
+    from PIL import Image
+
+    frames = [np.ascontiguousarray(f, dtype=np.uint8) for f in frames]
+    if not frames:
+        raise ValueError("write_gif: no frames")
+    probe = np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]], axis=0)
+    palette = Image.fromarray(probe).quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    images[0].save(out, save_all=True, append_images=images[1:], duration=int(round(1000.0 / fps)),
+                   loop=0, optimize=False)
+    return Path(out)
 
 
 def scene_figures(ds, outdir) -> list[Path]:
