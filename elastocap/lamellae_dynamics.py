@@ -62,6 +62,7 @@ case on the dense output and the step is restarted at it.
 from __future__ import annotations
 
 import functools
+import os
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Optional
 
@@ -682,6 +683,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
             out_y.extend(r.copy() for r in ys)
 
     contact, contact_gap = np.zeros(0, int), np.zeros(0)
+    background = _BackgroundObservables(model, wet_init) if _BackgroundObservables.wanted(model) else None
     try:
         while t < t_limit() - 1e-12 * max(1.0, t_end):
             seg_end = min(t_limit(), (np.floor(t / seg + 1e-9) + 1) * seg)
@@ -692,6 +694,8 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
             c_old = rhs.case_at(y) if s.locate_case_switches else None
             cut = False
             while stepper.status == "running":
+                if background is not None:
+                    background.feed(out_t, out_y, dry_time)
                 t_old = stepper.t
                 stepper.step()
                 if stepper.status == "failed":
@@ -796,14 +800,19 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         stats["njev"] += rhs.njev
         stats["n_failed_rhs"] += rhs.failed
     except ElastocapError as err:  # no convergence, or plates crossing: keep what was computed
-        err.trajectory = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, "failed", t, stats)
+        err.trajectory = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, "failed", t, stats,
+                                 background)
+        raise
+    except BaseException:
+        if background is not None:
+            background.close()
         raise
     stats["n_meniscus_retries"] = model.retries
     if status == "t_end":
         if stop_when_dry is not None and not wet.any() and t_limit() < t_end:
             status = "all_dry"
         t_stop = float(t)
-    tr = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats)
+    tr = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats, background)
     tr.contact_cells, tr.contact_gaps = np.asarray(contact, int), np.asarray(contact_gap, float)
     return tr
 
@@ -875,12 +884,83 @@ def _first_steady(model, out_t, out_y, dry_time, wet_init, start, steady):
     return None
 
 
-def _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats) -> Trajectory:
-    """Evaluate the cell observables on the whole output grid in one vectorised call."""
+class _BackgroundObservables:
+    """The observables of finished output frames, computed on a second thread during the run.
+
+    Why: the observables of every output time and cell are solved by kernels that release
+    the GIL, and computed at the end they were a large part of a run's wall time while the
+    second core idled.  A frame is final once the step that emitted it has been checked for
+    drying events (``dry_time`` only gains times later than every frame already emitted), so
+    :meth:`feed`, called before each step, hands the frames emitted so far to one worker
+    thread in blocks of about :attr:`BLOCK_CELLS` cells; :meth:`collect` returns the blocks
+    for the first frames and :func:`_finish` computes the rest.  Frames and cells are
+    independent in :func:`observables`, so the result is bitwise that of one call.
+    """
+
+    BLOCK_CELLS = 32768
+
+    def __init__(self, model: ArrayModel, wet_init):
+        self.model, self.wet_init = model, np.asarray(wet_init, bool).copy()
+        self.frames = max(1, self.BLOCK_CELLS // max(1, model.n))
+        self.next, self.blocks, self.pool = 0, [], None
+
+    @staticmethod
+    def wanted(model: ArrayModel) -> bool:
+        b = model.backend
+        return bool(getattr(b, "releases_gil", lambda: False)()) and (os.cpu_count() or 1) > 1
+
+    def _work(self, t, Y, dry_time):
+        n = self.model.n
+        with self.model.backend.single_threaded():  # the main thread runs the stepper beside it
+            return observables(self.model, Y[:, :n], Y[:, n:], _wet_on_grid(t, dry_time, self.wet_init))
+
+    def feed(self, out_t, out_y, dry_time) -> None:
+        """Submit the frames emitted so far, in whole blocks (every one of them is final)."""
+        while len(out_t) - self.next >= self.frames:
+            a, b = self.next, self.next + self.frames
+            if self.pool is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="elastocap-observables")
+            t = np.array(out_t[a:b], float)
+            Y = np.array(out_y[a:b], float)
+            self.blocks.append((a, b, self.pool.submit(self._work, t, Y, np.array(dry_time, float))))
+            self.next = b
+
+    def collect(self, n_frames: int):
+        """(first frame not covered, list of observable dicts) of the blocks within ``n_frames``
+        (frames beyond it were dropped by the caller, e.g. at a steady state)."""
+        done, upto = [], 0
+        try:
+            for a, b, fut in self.blocks:
+                res = fut.result()  # re-raises what observables raised
+                if a >= n_frames:
+                    continue
+                if b > n_frames:
+                    res = {k: v[: n_frames - a] for k, v in res.items()}
+                done.append(res)
+                upto = min(b, n_frames)
+        finally:
+            self.close()
+        return upto, done
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+
+def _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats,
+            background: Optional[_BackgroundObservables] = None) -> Trajectory:
+    """Evaluate the cell observables on the whole output grid (the frames ``background`` has
+    not done, in one vectorised call)."""
     n = model.n
     t = np.asarray(out_t, float)
     Y = np.asarray(out_y, float).reshape(t.size, 2 * n)
-    o = observables(model, Y[:, :n], Y[:, n:], _wet_on_grid(t, dry_time, wet_init))
+    start, parts = background.collect(t.size) if background is not None else (0, [])
+    if start < t.size or not parts:
+        parts.append(observables(model, Y[start:, :n], Y[start:, n:], _wet_on_grid(t[start:], dry_time, wet_init)))
+    o = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
     return Trajectory(t=t, theta=o["theta"], V=o["V"], wet=o["wet"], case=o["case"], L_wet_left=o["L_wet_left"],
                       L_wet_right=o["L_wet_right"], arc_length=o["arc_length"], half_angle=o["half_angle"],
                       radius=o["radius"], max_rate=o["max_rate"], energy=o["energy"],

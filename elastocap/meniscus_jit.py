@@ -29,8 +29,10 @@ errors and the fallback is checked by ``tests/test_meniscus_jit.py``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import threading
 import warnings
 
 import numpy as np
@@ -98,16 +100,20 @@ _DG_SERIES = np.ascontiguousarray(_k._DG_SERIES, dtype=float)
 _GUESS_POLY = np.ascontiguousarray(_k._GUESS_POLY, dtype=float)
 
 
-_LAST_TOL: list = [None, None]  #: (the last frozen MeniscusTolerances seen, its kernel arguments)
+#: (the last frozen MeniscusTolerances seen, its kernel arguments), replaced as one tuple so
+#: that threads never see the object of one pair with the arguments of another
+_LAST_TOL: tuple = (None, None)
 
 
 def _tol_args(tol):
     """(tolv float64[6], max_iter) of a MeniscusTolerances (or any object with its fields)."""
-    if tol is _LAST_TOL[0]:  # the model passes the same object on every call: no hashing
-        return _LAST_TOL[1]
+    global _LAST_TOL
+    last = _LAST_TOL
+    if tol is last[0]:  # the model passes the same object on every call: no hashing
+        return last[1]
     if type(tol) is MeniscusTolerances:  # frozen: safe to cache
         args = _tol_args_cached(tol)
-        _LAST_TOL[:] = [tol, args]
+        _LAST_TOL = (tol, args)
         return args
     return _tol_args_of(tol)
 
@@ -263,10 +269,30 @@ def num_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+_LOCAL = threading.local()
+
+
+@contextlib.contextmanager
+def single_threaded():
+    """Within this context, this thread's meniscus calls use no extra threads (for callers
+    that already run meniscus work beside the main thread)."""
+    old = getattr(_LOCAL, "threads", None)
+    _LOCAL.threads = 1
+    try:
+        yield
+    finally:
+        _LOCAL.threads = old
+
+
+def releases_gil() -> bool:
+    """True when the kernels in use run without holding the GIL (compiled backends)."""
+    return _jit is not None
+
+
 def _chunks(n: int) -> list[tuple[int, int]]:
     if n < 2 * MIN_CELLS_PER_THREAD:  # the common small call: no thread count to look up
         return [(0, n)]
-    k = max(1, min(num_threads(), n // MIN_CELLS_PER_THREAD))
+    k = max(1, min(getattr(_LOCAL, "threads", None) or num_threads(), n // MIN_CELLS_PER_THREAD))
     edges = [n * i // k for i in range(k + 1)]
     return list(zip(edges[:-1], edges[1:]))
 
@@ -296,8 +322,6 @@ def _run_cells(kernel, cells, contact, params, derivatives=False):
     if len(bounds) == 1:
         flags, out, ints, dout = one(0, n)
         return flags, out, ints[0], ints[1], dout
-    import threading
-
     results: list = [None] * len(bounds)
     errors: list = []
 

@@ -315,3 +315,56 @@ def test_tips_snapping_together_end_the_run_with_status_contact():
     g = ld.tip_gaps(tr.theta[-1], D)
     assert 0.95 * s.contact_gap < np.min(g) <= s.contact_gap  # located on the dense output
     assert tr.t[-1] == pytest.approx(tr.t_stop) and np.all(np.isfinite(tr.theta))
+
+
+# ------------------------------------------------------------------------------------------
+# output observables computed on a second thread during the run
+# ------------------------------------------------------------------------------------------
+def _trajectory_arrays(tr):
+    import dataclasses
+
+    return {f.name: getattr(tr, f.name) for f in dataclasses.fields(tr)
+            if isinstance(getattr(tr, f.name), np.ndarray)}
+
+
+@pytest.mark.parametrize("block_cells", [40, 64, 1000])
+@pytest.mark.parametrize("scenario", ["drying", "steady"])
+def test_background_observables_are_bitwise_the_serial_ones(monkeypatch, block_cells, scenario):
+    n = 8
+    if scenario == "drying":  # drying events while frames are in flight
+        er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 3.0, tol=TOL)
+        m, V0 = model(n, eps=er.eps), np.full(n, 0.92 * D)
+        V0[3] *= 0.98
+        run = dict(t_end=60.0, kw=dict(stop_when_dry=1.0))
+    else:  # a steady state drops the frames after it, some of them already computed
+        m, V0 = model(n), np.full(n, 0.96 * D)
+        run = dict(t_end=400.0, kw=dict(steady=lambda t, th, V, w, r: r < 1e-7))
+    th0 = H + 1e-3 * np.sin(np.arange(n))
+    s = ld.IntegratorSettings(output_dt=0.05)
+    assert ld._BackgroundObservables.wanted(m)  # the compiled kernels release the GIL
+    monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", block_cells)
+    bg = ld.integrate(m, th0, V0, run["t_end"], s, **run["kw"])
+    monkeypatch.setattr(ld._BackgroundObservables, "wanted", staticmethod(lambda model: False))
+    serial = ld.integrate(m, th0, V0, run["t_end"], s, **run["kw"])
+    assert bg.status == serial.status
+    if scenario == "drying":
+        assert np.isfinite(bg.dry_time).any()  # cells dried while frames were in flight
+    else:
+        assert bg.status == "steady"
+    assert bg.t.size > max(1, block_cells // n)  # at least one block went to the thread
+    a, b = _trajectory_arrays(bg), _trajectory_arrays(serial)
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_background_observables_reraise_what_observables_raises(monkeypatch):
+    m = model(6)
+    monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", 6)
+
+    def broken(*args, **kw):
+        raise ZeroDivisionError("in the observables")
+
+    monkeypatch.setattr(ld, "observables", broken)
+    with pytest.raises(ZeroDivisionError, match="in the observables"):
+        ld.integrate(m, H + 1e-3 * np.arange(6), np.full(6, 0.96 * D), 2.0, ld.IntegratorSettings(output_dt=0.1))
