@@ -1,3 +1,4 @@
+import logging
 import os
 import subprocess
 import sys
@@ -64,3 +65,19 @@ def toy_scene(tmp_path, monkeypatch):
     (d / "toy.py").write_text(TOY_SCENE)
     monkeypatch.setenv("ELASTOCAP_SCENE_PATH", str(d))
     return d
+
+
+@pytest.fixture
+def isolated(tmp_path, monkeypatch):
+    """An empty working directory, and the logging configuration restored afterwards (Hydra sets it)."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    yield work
+    for h in list(root.handlers):
+        if h not in saved[0]:
+            root.removeHandler(h)
+            h.close()
+    root.setLevel(saved[1])

@@ -10,7 +10,6 @@ composition is what ``compose()`` returns, and what the run directory holds.
 from __future__ import annotations
 
 import json
-import logging
 import re
 
 import pytest
@@ -47,22 +46,6 @@ def run(ctx):
 
 SCENE = Scene(name="probe", title="probe scene for tests", run=run, exp_schema=ProbeExp, geometry_kind="any")
 '''
-
-
-@pytest.fixture
-def isolated(tmp_path, monkeypatch):
-    """An empty working directory, and the logging configuration restored afterwards (Hydra sets it)."""
-    work = tmp_path / "work"
-    work.mkdir()
-    monkeypatch.chdir(work)
-    root = logging.getLogger()
-    saved = (list(root.handlers), root.level)
-    yield work
-    for h in list(root.handlers):
-        if h not in saved[0]:
-            root.removeHandler(h)
-            h.close()
-    root.setLevel(saved[1])
 
 
 @pytest.fixture

@@ -8,7 +8,6 @@ traceback reaches the user.
 
 from __future__ import annotations
 
-import logging
 import os
 import shutil
 import subprocess
@@ -86,22 +85,6 @@ def check(case: dict, status, err: str, tmp: Path, files: dict, fixtures_before:
         assert len(lines) == 1, f"{case['id']}: expected one line on stderr, got:\n{err}"
     assert _listing(tmp) == [], f"{case['id']}: left on disk: {_listing(tmp)}"
     assert _listing(files["_root"]) == fixtures_before, f"{case['id']}: changed the fixture files"
-
-
-@pytest.fixture
-def isolated(tmp_path, monkeypatch):
-    """An empty working directory, and the logging configuration restored afterwards (Hydra sets it)."""
-    work = tmp_path / "work"
-    work.mkdir()
-    monkeypatch.chdir(work)
-    root = logging.getLogger()
-    saved = (list(root.handlers), root.level)
-    yield work
-    for h in list(root.handlers):
-        if h not in saved[0]:
-            root.removeHandler(h)
-            h.close()
-    root.setLevel(saved[1])
 
 
 @pytest.mark.parametrize("case", CORPUS, ids=[c["id"] for c in CORPUS])
