@@ -62,7 +62,6 @@ case on the dense output and the step is restarted at it.
 from __future__ import annotations
 
 import functools
-import os
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Optional
 
@@ -906,8 +905,11 @@ class _BackgroundObservables:
 
     @staticmethod
     def wanted(model: ArrayModel) -> bool:
+        """With kernels that release the GIL and more than one thread allowed for meniscus work
+        (``meniscus_jit.num_threads``: ``ELASTOCAP_NUM_THREADS``, 1 in each of n local dask
+        workers on n cores)."""
         b = model.backend
-        return bool(getattr(b, "releases_gil", lambda: False)()) and (os.cpu_count() or 1) > 1
+        return bool(getattr(b, "releases_gil", lambda: False)()) and getattr(b, "num_threads", lambda: 1)() > 1
 
     def _work(self, t, Y, dry_time):
         n = self.model.n

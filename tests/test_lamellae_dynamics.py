@@ -341,6 +341,7 @@ def test_background_observables_are_bitwise_the_serial_ones(monkeypatch, block_c
         run = dict(t_end=400.0, kw=dict(steady=lambda t, th, V, w, r: r < 1e-7))
     th0 = H + 1e-3 * np.sin(np.arange(n))
     s = ld.IntegratorSettings(output_dt=0.05)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")  # whatever the machine: a second thread allowed
     assert ld._BackgroundObservables.wanted(m)  # the compiled kernels release the GIL
     monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", block_cells)
     bg = ld.integrate(m, th0, V0, run["t_end"], s, **run["kw"])
@@ -360,6 +361,7 @@ def test_background_observables_are_bitwise_the_serial_ones(monkeypatch, block_c
 
 def test_background_observables_reraise_what_observables_raises(monkeypatch):
     m = model(6)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")
     monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", 6)
 
     def broken(*args, **kw):
@@ -368,3 +370,12 @@ def test_background_observables_reraise_what_observables_raises(monkeypatch):
     monkeypatch.setattr(ld, "observables", broken)
     with pytest.raises(ZeroDivisionError, match="in the observables"):
         ld.integrate(m, H + 1e-3 * np.arange(6), np.full(6, 0.96 * D), 2.0, ld.IntegratorSettings(output_dt=0.1))
+
+
+def test_background_observables_follow_the_thread_limit(monkeypatch):
+    m = model(4)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "1")  # e.g. one of n dask workers on n cores
+    assert not ld._BackgroundObservables.wanted(m)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")
+    assert ld._BackgroundObservables.wanted(m)
+    assert not ld._BackgroundObservables.wanted(model(4, backend=meniscus))  # numpy holds the GIL
