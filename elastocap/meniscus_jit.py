@@ -349,11 +349,18 @@ def _run_cells(kernel, cells, contact, params, derivatives=False):
     return flags, out, ints[0], ints[1], dout
 
 
-def _periodic_cells(theta):
-    """The seven per-cell vectors of a periodic array's cells (plates n, n + 1 mod N), with the
-    same sines and cosines the periodic drivers use."""
+def _cell_vectors(th1, th2, vol):
+    """The seven per-cell vectors of the cells drivers: th1, th2, their sines and cosines, V."""
+    th1, th2 = np.ascontiguousarray(th1), np.ascontiguousarray(th2)
+    return [th1, th2, np.sin(th1), np.cos(th1), np.sin(th2), np.cos(th2), np.ascontiguousarray(vol)]
+
+
+def _periodic_cell_vectors(theta, V):
+    """The same for the N cells of a periodic array (cell n between plates n and n + 1 mod N),
+    with the sines and cosines the periodic drivers use.  (Only for arrays split over threads:
+    for small ones the rolls and the separate sum cost more than the periodic drivers.)"""
     s, c = np.sin(theta), np.cos(theta)
-    return [theta, np.roll(theta, -1), s, c, np.roll(s, -1), np.roll(c, -1)]
+    return [theta, np.roll(theta, -1), s, c, np.roll(s, -1), np.roll(c, -1), V]
 
 
 # ------------------------------------------------------------------------------------------
@@ -371,10 +378,8 @@ def _cell_state_jit(
     _ref._check_on_touchdown(on_touchdown)
     shape, th1, th2, vol, (dd, aa, ca, sa) = _prepare(theta_left, theta_right, V, d, alpha)
     tolv, max_iter = _tol_args(tol)
-    th1, th2 = np.ascontiguousarray(th1), np.ascontiguousarray(th2)
-    cells = [th1, th2, np.sin(th1), np.cos(th1), np.sin(th2), np.cos(th2), np.ascontiguousarray(vol)]
     flags, out, icase, status, _ = _run_cells(
-        _jit.cells_kernel, cells, (dd, aa, ca, sa),
+        _jit.cells_kernel, _cell_vectors(th1, th2, vol), (dd, aa, ca, sa),
         (tolv, max_iter, on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY))
     if flags > 1:
         _raise_for_status(flags, status, shape, tol)
@@ -399,7 +404,7 @@ def _plate_moments_jit(
     n = theta.size
     if len(_chunks(n)) > 1:  # large array: its cells on threads, then M as the driver sums it
         flags, out, icase, status, _ = _run_cells(
-            _jit.cells_kernel, [*_periodic_cells(theta), V], (dd, aa, ca, sa),
+            _jit.cells_kernel, _periodic_cell_vectors(theta, V), (dd, aa, ca, sa),
             (tolv, max_iter, on_touchdown == "raise", _G_SERIES, _DG_SERIES, _GUESS_POLY))
         if flags > 1:
             _raise_for_status(flags, status, V.shape, tol)
@@ -432,10 +437,8 @@ def _cell_state_derivatives_jit(
     _ref._check_on_touchdown(on_touchdown)
     shape, th1, th2, vol, (dd, aa, ca, sa) = _prepare(theta_left, theta_right, V, d, alpha)
     tolv, max_iter = _tol_args(tol)
-    th1, th2 = np.ascontiguousarray(th1), np.ascontiguousarray(th2)
-    cells = [th1, th2, np.sin(th1), np.cos(th1), np.sin(th2), np.cos(th2), np.ascontiguousarray(vol)]
     flags, out, icase, status, dout = _run_cells(
-        _jit.cells_derivatives_kernel, cells, (dd, aa, ca, sa),
+        _jit.cells_derivatives_kernel, _cell_vectors(th1, th2, vol), (dd, aa, ca, sa),
         (tolv, max_iter, on_touchdown == "raise", float(tol.complex_step), _G_SERIES, _DG_SERIES,
          _GUESS_POLY), derivatives=True)
     if flags > 1:
@@ -451,7 +454,7 @@ def _periodic_derivatives(theta, V, d, alpha, tol, on_touchdown):
     n = theta.size
     if len(_chunks(n)) > 1:  # large array: its cells on threads
         flags, out, icase, status, dout = _run_cells(
-            _jit.cells_derivatives_kernel, [*_periodic_cells(theta), V], (dd, aa, ca, sa),
+            _jit.cells_derivatives_kernel, _periodic_cell_vectors(theta, V), (dd, aa, ca, sa),
             (tolv, max_iter, on_touchdown == "raise", float(tol.complex_step), _G_SERIES,
              _DG_SERIES, _GUESS_POLY), derivatives=True)
         if flags > 1:
