@@ -58,13 +58,18 @@ SCENE = Scene(name="toy", title="toy scene for tests", run=run, exp_schema=ToyEx
 '''
 
 
-@pytest.fixture
-def toy_scene(tmp_path, monkeypatch):
+def write_user_scene(tmp_path, monkeypatch, name: str, source: str):
+    """Put scene ``name`` (module text ``source``) on ELASTOCAP_SCENE_PATH; return its directory."""
     d = tmp_path / "user_scenes"
-    d.mkdir()
-    (d / "toy.py").write_text(TOY_SCENE)
+    d.mkdir(exist_ok=True)
+    (d / f"{name}.py").write_text(source)
     monkeypatch.setenv("ELASTOCAP_SCENE_PATH", str(d))
     return d
+
+
+@pytest.fixture
+def toy_scene(tmp_path, monkeypatch):
+    return write_user_scene(tmp_path, monkeypatch, "toy", TOY_SCENE)
 
 
 @pytest.fixture

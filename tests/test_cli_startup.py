@@ -16,6 +16,8 @@ import pytest
 import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from conftest import write_user_scene
+
 #: Test-only scene: writes what the job sees of Hydra to probe.json; ``exp.boom`` makes it fail.
 PROBE_SCENE = '''
 import json
@@ -50,11 +52,7 @@ SCENE = Scene(name="probe", title="probe scene for tests", run=run, exp_schema=P
 
 @pytest.fixture
 def probe_scene(tmp_path, monkeypatch):
-    d = tmp_path / "user_scenes"
-    d.mkdir()
-    (d / "probe.py").write_text(PROBE_SCENE)
-    monkeypatch.setenv("ELASTOCAP_SCENE_PATH", str(d))
-    return d
+    return write_user_scene(tmp_path, monkeypatch, "probe", PROBE_SCENE)
 
 
 @pytest.fixture
