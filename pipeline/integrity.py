@@ -2,7 +2,7 @@
 
 Two parts:
 
-* :func:`preflight` checks a ``python -m pipeline run`` command line *before* Hydra
+* :func:`preflight_run` checks a ``python -m pipeline run`` command line *before* Hydra
   creates any directory: every configuration of a ``-m`` sweep (an empty sweep is an
   error), the ``hydra.*`` overrides, ``--package``, and that the run (or sweep) directory
   can be written.  Bad input raises :class:`~pipeline.errors.ConfigError` (exit status 2)
@@ -148,7 +148,7 @@ def remove_new_run_dir(run_dir: Path, existing: Optional[Path]) -> None:
     """Remove a run directory Hydra created for a job that then stopped on bad input.
 
     Only when ``run_dir`` lies strictly below ``existing`` (the nearest directory that
-    existed before the command, from :func:`preflight`) and holds nothing but Hydra's
+    existed before the command, from :func:`preflight_run`) and holds nothing but Hydra's
     ``.hydra/`` files and the job's log; empty parents are removed up to ``existing``.
     """
     run_dir = Path(os.path.abspath(run_dir))
@@ -227,28 +227,23 @@ def _compose_first_job(job: list[str], job_name: str):
         return None
 
 
-def preflight(flags: list[str], overrides: list[str]) -> Optional[Path]:
+def preflight_run(flags: list[str], overrides: list[str], job_name: str = "pipeline") -> RunCheck:
     """Check a ``run`` command line completely before Hydra runs; ConfigError on bad input.
 
     Parameters
     ----------
     flags, overrides
         As split by :func:`pipeline.commands.run.split_args`.
+    job_name
+        The task name ``hydra.main`` gives the job (``hydra.job.name``, the log file's
+        name); the configuration kept for a plain run is composed with it.
 
     Returns
     -------
-    Path or None
-        The nearest directory above the run (or sweep) directory that exists now (for
-        :func:`remove_new_run_dir`); None when Hydra will write nothing.
-    """
-    return preflight_run(flags, overrides).existing
-
-
-def preflight_run(flags: list[str], overrides: list[str], job_name: str = "pipeline") -> RunCheck:
-    """:func:`preflight`, also returning a plain single run's composed configuration.
-
-    ``job_name`` is the task name ``hydra.main`` gives the job (``hydra.job.name``, the log
-    file's name); the configuration kept for the run is composed with it.
+    RunCheck
+        ``existing``: the nearest directory above the run (or sweep) directory that exists
+        now (for :func:`remove_new_run_dir`; None when Hydra will write nothing), and for a
+        plain single run its composed configuration.
     """
     from omegaconf import OmegaConf
 
