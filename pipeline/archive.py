@@ -186,9 +186,10 @@ def check_self_describing(ds: xr.Dataset) -> None:
 
 
 #: a large variable is zlib-compressed only if a sample of it shrinks at least this much.
-#: Integer, flag and piecewise-constant fields shrink 5-200x for almost no time; the float64
-#: mantissas of smooth time series (tilts, volumes, radii) shrink about 1.5x at the price of
-#: most of an archive's write time (benchmarks/bench_drying.py times the end-to-end run).
+#: Integer, flag and piecewise-constant fields shrink many times over for almost no time;
+#: the float64 mantissas of smooth time series (tilts, volumes, radii) shrink well under 2x
+#: at the price of most of an archive's write time (benchmarks/bench_drying.py times the
+#: end-to-end run).
 MIN_COMPRESSION_RATIO = 2.0
 _SAMPLE_BYTES = 1 << 16  #: variables up to this size are always compressed (it costs nothing)
 

@@ -331,7 +331,7 @@ def write_gif(out: Path, frames, fps: float, colors: int = 64) -> Path:
 
     One palette for the whole movie (median cut of the first, middle and last frames,
     without dithering): the frames are flat colours and anti-aliased edges, and a palette per
-    frame (what generic GIF writers compute) cost ten times more and flickers.
+    frame (what generic GIF writers compute) costs far more time.
     """
     from PIL import Image
 
