@@ -53,7 +53,7 @@ def _ctx(scene, overrides):
 
 def simulate(overrides, t_end=None, settings_over=None, scene="drying"):
     """(trajectory, wall seconds, model) of a drying scene from its own initial state, to its end."""
-    from elastocap.lamellae_dynamics import integrate
+    from elastocap.lamellae.dynamics import integrate
     from pipeline import scenes
     from pipeline.scenes import drying
 
@@ -62,7 +62,7 @@ def simulate(overrides, t_end=None, settings_over=None, scene="drying"):
     mod = sys.modules[scenes.get(scene).run.__module__]
     theta0, V0 = mod.initial_state(ctx)[:2]
     import scipy.integrate  # noqa: F401  imports are counted in the end-to-end time, not here
-    import elastocap.meniscus_jit  # noqa: F401
+    import elastocap.lamellae.meniscus_jit  # noqa: F401
 
     t0 = time.perf_counter()
     er, _ = drying.evaporation(ctx, e.V_over_d * float(ctx.groups["d"]))
@@ -124,7 +124,8 @@ def table_main(quick: bool) -> list[str]:
 
 
 def _backend() -> str:
-    from elastocap import meniscus_jit
+    from elastocap.lamellae import meniscus_jit
+
 
     return meniscus_jit.backend()
 

@@ -1,4 +1,4 @@
-"""Benchmark of the pinned CMC interface solve (elastocap.interface).
+"""Benchmark of the pinned CMC interface solve (elastocap.pillars.interface).
 
 Scenario (the dynamics' inner step): a 14 x 14 pillar array (paper geometry, rho = 0.075,
 ell = 2.25) at V/V_flat = 0.97 (inside the pinned-surface existence range, see
@@ -27,9 +27,9 @@ import time
 
 import numpy as np
 
-from elastocap.interface import (PRESETS, PillarArray, flat_volume, make_mesh,
+from elastocap.pillars.interface import (PRESETS, PillarArray, flat_volume, make_mesh,
                                  solve_interface)
-from elastocap.mesh import moved_mesh, pillar_bases
+from elastocap.pillars.mesh import moved_mesh, pillar_bases
 
 
 def _best(fn, repeat):

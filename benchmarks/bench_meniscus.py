@@ -1,4 +1,4 @@
-"""Benchmark of plate_moments and cell_state_derivatives: numpy (elastocap.meniscus) vs numba (meniscus_jit).
+"""Benchmark of plate_moments and cell_state_derivatives: numpy (elastocap.lamellae.meniscus) vs numba (meniscus_jit).
 
 Scenario (the dynamics' right-hand side): a periodic array of N plates, paper geometry
 (d = 0.25, alpha = 10 deg), plate tilts ~ N(0, spread) about the vertical and volumes
@@ -21,10 +21,10 @@ M_left, M_right, arc_length; what ArrayModel's Jacobian calls) on the N cells of
 arrays, with the largest derivative difference relative to (1 + the largest derivative).
 
 With ``--startup`` it measures instead what a fresh process pays before its first meniscus
-solve, for each backend of :mod:`elastocap.meniscus_jit` (``aot``: the ahead-of-time
+solve, for each backend of :mod:`elastocap.lamellae.meniscus_jit` (``aot``: the ahead-of-time
 compiled module; ``jit``: numba's JIT kernels from numba's on-disk cache,
 ``ELASTOCAP_AOT=0``; ``numpy``: the reference, ``ELASTOCAP_NO_JIT=1``): the wall time of
-``import elastocap.meniscus_jit`` and of the first ``plate_moments`` call at N = 100, the
+``import elastocap.lamellae.meniscus_jit`` and of the first ``plate_moments`` call at N = 100, the
 best of ``--repeat`` fresh processes after one warm-up process (which fills the caches).
 ``--doc FILE`` writes that table into FILE between the markers
 ``<!-- BEGIN GENERATED: bench_meniscus --startup -->`` and its END.
@@ -78,7 +78,7 @@ import json, sys, time
 t0 = time.perf_counter()
 import numpy as np
 t1 = time.perf_counter()
-import elastocap.meniscus_jit as mj
+import elastocap.lamellae.meniscus_jit as mj
 t2 = time.perf_counter()
 theta = 0.5 * np.pi + 0.003 * np.random.default_rng(0).standard_normal(100)
 mj.plate_moments(theta, np.full(100, 0.95 * {d}), {d}, {alpha}, on_touchdown="zero")
@@ -93,7 +93,7 @@ def startup_table(repeat: int) -> str:
     """Markdown table: import and first-call wall time of each backend in fresh processes."""
     root = Path(__file__).resolve().parent.parent
     code = _STARTUP_PROBE.format(d=D, alpha=ALPHA)
-    rows = ["| backend | numba imported | import elastocap.meniscus_jit (s) | first plate_moments, N = 100 (s) "
+    rows = ["| backend | numba imported | import elastocap.lamellae.meniscus_jit (s) | first plate_moments, N = 100 (s) "
             "| total (s) |", "|---|---|---:|---:|---:|"]
     for name, extra in BACKENDS.items():
         env = {k: v for k, v in os.environ.items() if k not in ("ELASTOCAP_AOT", "ELASTOCAP_NO_JIT")}
@@ -136,7 +136,8 @@ def main(argv=None):
         return
     args.repeat = args.repeat or 200
 
-    from elastocap import meniscus, meniscus_jit
+    from elastocap.lamellae import meniscus, meniscus_jit
+
 
     if not meniscus_jit.available():
         print("numba backend unavailable (ELASTOCAP_NO_JIT set or numba missing): both columns are numpy")

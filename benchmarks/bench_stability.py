@@ -19,7 +19,7 @@ import numpy as np
 
 
 def stability_physics(n_volumes: int, d: float, alpha: float, k_b: float, n_plates: int = 32):
-    from elastocap import lamellae_stability as ls
+    from elastocap.lamellae import stability as ls
 
     V = np.linspace(0.3, 1.2, n_volumes)
     st = ls.vertical_array_stiffness(V, d, alpha)
@@ -41,8 +41,8 @@ def best_of(fn, repeat):
 
 
 def main(argv=None) -> int:
-    from elastocap import lamellae_stability as ls
-    from elastocap.meniscus import MeniscusTolerances
+    from elastocap.lamellae import stability as ls
+    from elastocap.lamellae.meniscus import MeniscusTolerances
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-volumes", type=int, default=1000)

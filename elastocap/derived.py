@@ -459,7 +459,7 @@ def pillar_bending_stiffness(E: Real, R: Real, L: Real) -> Real:
 
     Appendix D (printed 17.22 N/m for R = 1.5 um, L = 9 um, E = 1 GPa; the formula gives
     16.36 N/m, see errata).  Same as the dimensionless elastica slope 3 of
-    :mod:`elastocap.elastica`.
+    :mod:`elastocap.pillars.elastica`.
 
     Parameters
     ----------

@@ -512,7 +512,7 @@ def dask_client(address: Optional[str] = None, n_workers: Optional[int] = None) 
         return
     n = int(n_workers or os.cpu_count() or 1)
     # each worker process is one run at a time; its meniscus batches get the worker's share
-    # of the cores (elastocap.meniscus_jit.num_threads), not all of them each
+    # of the cores (elastocap.lamellae.meniscus_jit.num_threads), not all of them each
     env = {"ELASTOCAP_NUM_THREADS": os.environ.get("ELASTOCAP_NUM_THREADS")
            or str(max(1, (os.cpu_count() or 1) // n))}
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,

@@ -16,7 +16,7 @@ is in use (a sweep on a dask cluster, lazily opened archives).
 It touches two private names of xarray (``namedarray.pycompat._cached_duck_array_modules``
 and ``backends.*.get_dask_scheduler``); if a future xarray renames them, :func:`install`
 does nothing and returns False (the imports simply come back), and
-``tests/test_archive.py`` notices.
+``tests/pipeline/test_archive.py`` notices.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 # Paper statements about the pillar elastica (Sec. III.B, Eq. 2Drod; Appendix D), checked by
-# tests/test_elastica.py (elastocap/elastica.py).  Same fields as derived.yaml:
+# tests/pillars/test_elastica.py (elastocap/pillars/elastica.py).  Same fields as derived.yaml:
 #   value, units, source, tolerance (float = relative; "N decades" = order of magnitude),
 #   computed (optional, our value), reproduced (optional), ratio (optional), note (optional).
 # Dimensionless quantities: lengths in units of L, forces in units of EI/L^2, EI = pi E R^4/4.

@@ -1,5 +1,5 @@
-# Reference values for elastocap/meniscus.py and elastocap/lamellae_stability.py, checked by
-# tests/test_lamellae_stability.py (and tests/test_meniscus.py).  See docs/errata/lamellae.md.
+# Reference values for elastocap/lamellae/meniscus.py and elastocap/lamellae/stability.py, checked by
+# tests/lamellae/test_lamellae_stability.py (and tests/lamellae/test_meniscus.py).  See docs/errata/lamellae.md.
 #
 # Fields of each entry:
 #   value      the number (the paper's claim unless the entry says "ours")

@@ -1,6 +1,6 @@
 # Paper statements about the pillar array's liquid interface and its stability (Sec. III,
-# Figs. 6-7), and our values (elastocap/interface.py, elastocap/pillars_stability.py).
-# Checked by tests/test_pillars_stability.py (geometry groups) and explained in
+# Figs. 6-7), and our values (elastocap/pillars/interface.py, elastocap/pillars/stability.py).
+# Checked by tests/pillars/test_pillars_stability.py (geometry groups) and explained in
 # docs/errata/pillars-interface.md.  Same fields as derived.yaml:
 #   value, units, source, tolerance (float = relative), computed (optional, our value),
 #   reproduced (optional), ratio (optional), note (optional).

@@ -99,7 +99,7 @@ def _run_composed(cfg, task_name: str, overrides: list[str]) -> None:
     ``Hydra.run``).  These are the steps of Hydra 1.3's ``_run_hydra``, ``_run_app`` and
     ``Hydra.run`` (hydra/_internal/utils.py, hydra.py) for a plain run, on ``cfg`` instead
     of a new composition: the same run directory, ``.hydra/`` files, logging, HydraConfig
-    in the job, callbacks and error reporting (tests/test_cli_startup.py compares them).
+    in the job, callbacks and error reporting (tests/pipeline/test_cli_startup.py compares them).
     """
     import logging
 

@@ -34,9 +34,9 @@ def run(ctx):
     import xarray as xr
     from scipy.optimize import curve_fit
 
-    from elastocap import lamellae_stability as ls
-    from elastocap.dimer import DimerSettings, dimer_coarsening_eigenvalue, simulate_dimers
-    from elastocap.meniscus import MeniscusTolerances
+    from elastocap.lamellae import stability as ls
+    from elastocap.lamellae.dimer import DimerSettings, dimer_coarsening_eigenvalue, simulate_dimers
+    from elastocap.lamellae.meniscus import MeniscusTolerances
     from pipeline.errors import ConfigError, SolverFailure
 
     ex = ctx.exp

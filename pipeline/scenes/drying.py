@@ -8,7 +8,7 @@ except cell ``defect_cell`` whose volume is ``(1 - defect)`` times that.  Indice
 Evaporation ``dV_n/dt = -eps s_n`` (Eq. dvdt, sign corrected) with
 ``eps = c_e tau_m / tau_e``: ``tau_e`` is the drying time ``exp.drying_time`` (paper: about
 7 s) and ``c_e = int_0^V0 dV / s(V)`` the vertical-array integral that makes the uniform
-vertical array dry in exactly ``tau_e`` (:func:`elastocap.lamellae_dynamics.evaporation_rate`).
+vertical array dry in exactly ``tau_e`` (:func:`elastocap.lamellae.dynamics.evaporation_rate`).
 The run ends ``t_after_dry`` after the last cell is dry, or at ``t_end`` (recorded as
 ``stop_reason``).
 
@@ -48,8 +48,9 @@ class DryingExp(ExpBase):
 # shared helpers
 # ------------------------------------------------------------------------------------------
 def build_model(ctx, eps: float):
-    from elastocap import meniscus
-    from elastocap.lamellae_dynamics import ArrayModel
+    from elastocap.lamellae import meniscus
+
+    from elastocap.lamellae.dynamics import ArrayModel
 
     g = ctx.groups
     tol = meniscus.MeniscusTolerances(root_tol=float(ctx.solver.meniscus_root_tol),
@@ -62,10 +63,10 @@ def check_wet_volume(ctx, key: str, V_over_d: float, given) -> None:
     """ConfigError unless an initial cell volume ``V_over_d`` lies above the touchdown volume.
 
     Below the touchdown volume of the vertical cell the meniscus would reach the substrate (the
-    liquid splits into corner drops, :func:`elastocap.lamellae_stability.touchdown_volume`), so
+    liquid splits into corner drops, :func:`elastocap.lamellae.stability.touchdown_volume`), so
     there is no meniscus between the plates to start from.
     """
-    from elastocap.lamellae_stability import touchdown_volume
+    from elastocap.lamellae.stability import touchdown_volume
     from pipeline.errors import ConfigError
 
     d, alpha = float(ctx.groups["d"]), float(ctx.groups["alpha"])
@@ -77,15 +78,16 @@ def check_wet_volume(ctx, key: str, V_over_d: float, given) -> None:
 
 
 def settings(ctx):
-    from elastocap.lamellae_dynamics import IntegratorSettings
+    from elastocap.lamellae.dynamics import IntegratorSettings
 
     return IntegratorSettings.from_mapping(ctx.solver)
 
 
 def evaporation(ctx, V0: float):
     """(EvaporationRate | None, tau_e in s) from exp.drying_time, or None without evaporation."""
-    from elastocap import meniscus
-    from elastocap.lamellae_dynamics import evaporation_rate
+    from elastocap.lamellae import meniscus
+
+    from elastocap.lamellae.dynamics import evaporation_rate
     from pipeline.errors import ConfigError
     from pipeline.units import parse_quantity
 
@@ -116,8 +118,9 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
     """The archive dataset of one dynamics run (trajectory, bundles, summaries)."""
     import xarray as xr
 
-    from elastocap import meniscus
-    from elastocap.lamellae_dynamics import tip_gaps
+    from elastocap.lamellae import meniscus
+
+    from elastocap.lamellae.dynamics import tip_gaps
     from pipeline.stages.bundles import analyse
 
     g = ctx.groups
@@ -216,7 +219,7 @@ def check_output_size(t_end: float, output_dt: float, n: int) -> float:
 def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop_when_dry=None, to_dataset=None):
     """Integrate with progress and checkpointing; a failure becomes SolverFailure with the partial data."""
     from elastocap.errors import ElastocapError
-    from elastocap.lamellae_dynamics import integrate
+    from elastocap.lamellae.dynamics import integrate
     from pipeline.errors import SolverFailure
     from pipeline.progress import Progress
 

@@ -1,12 +1,12 @@
 """Scene ``pillars_interface``: the static liquid surface pinned on a pillar array (Sec. III.B, Fig. 6a-b).
 
-Solves Eqs. (2Dinterface)-(2DliquidVol) once (:func:`elastocap.interface.solve_interface`)
+Solves Eqs. (2Dinterface)-(2DliquidVol) once (:func:`elastocap.pillars.interface.solve_interface`)
 for an ``exp.nx x exp.ny`` block of pillars between mirror walls at the prescribed liquid
 volume ``exp.V_over_Vflat``, with the tips at given horizontal displacements and
 elevations, and archives the surface, the pressure, the pull of the surface on every tip
 and the range of volumes over which a pinned surface exists for this arrangement.
 
-Units (those of :mod:`elastocap.interface`): lengths by the spacing ``D``, pressure by
+Units (those of :mod:`elastocap.pillars.interface`): lengths by the spacing ``D``, pressure by
 ``sigma/D``, forces by ``sigma D``; the archive has the pressure in Pa and the forces in N
 as well (``sigma``, ``D`` from the configuration).
 
@@ -24,8 +24,8 @@ Tip displacements ``exp.tip_displacements``: a list of ``nx*ny`` pairs ``[X, Y]`
 A pillar left without a partner (odd ``nx`` or ``ny``) stays vertical.
 
 Tip elevations ``exp.tip_heights``: ``null`` takes them from the elastica
-(:func:`elastocap.elastica.tip_force_and_height`, via
-:func:`elastocap.pillars_stability.elastic_forces_and_heights`) at the given displacement;
+(:func:`elastocap.pillars.elastica.tip_force_and_height`, via
+:func:`elastocap.pillars.stability.elastic_forces_and_heights`) at the given displacement;
 a number (all tips) or a list of ``nx*ny`` numbers (units of ``D``) overrides that.
 
 Volume: ``exp.V_over_Vflat`` ``null`` is the paper's Fig. 6b value, 0.85.  With the paper's
@@ -45,7 +45,7 @@ in the archive unless a volume adjustment needs it).
 
 The solver knobs ``solver.mesh_size``, ``element_order``, ``newton_tol``,
 ``newton_max_iter``, ``newton_damping`` and ``continuation_steps`` are applied on top of
-:data:`elastocap.interface.PRESETS` ``[solver.preset]`` (:func:`interface_settings`); the
+:data:`elastocap.pillars.interface.PRESETS` ``[solver.preset]`` (:func:`interface_settings`); the
 settings used are recorded in the archive (``extra_interface_settings``).
 
 This module also holds the helpers the pillar scenes share.
@@ -104,14 +104,14 @@ class PillarsInterfaceExp(ExpBase):
 # helpers shared by the pillar scenes
 # ------------------------------------------------------------------------------------------
 def interface_settings(ctx):
-    """:class:`elastocap.interface.InterfaceSolverSettings` from ``ctx.solver``.
+    """:class:`elastocap.pillars.interface.InterfaceSolverSettings` from ``ctx.solver``.
 
     Starts from ``PRESETS[solver.preset]`` (the plain defaults when the preset has no
     interface entry, e.g. ``reference``) and applies the knobs ``mesh_size``,
     ``element_order``, ``newton_tol``, ``newton_max_iter``, ``newton_damping`` (->
     ``damping``) and ``continuation_steps``.  Bad values raise ConfigError.
     """
-    from elastocap.interface import PRESETS, InterfaceSolverSettings
+    from elastocap.pillars.interface import PRESETS, InterfaceSolverSettings
 
     sv = ctx.solver
     base = PRESETS.get(str(sv.get("preset", "default")), InterfaceSolverSettings())
@@ -148,7 +148,7 @@ def warn_saturated_mesh(settings, mesh, scene: str) -> float:
     coarser mesh than the tip circles allow (the size grows from the tips with a fixed
     grading, so beyond ~0.3-0.45 D a larger mesh_size has no effect; the archive records
     both)."""
-    from elastocap.mesh import max_edge_length
+    from elastocap.pillars.mesh import max_edge_length
 
     edge = max_edge_length(mesh)
     if settings.mesh_size > MESH_SIZE_SATURATION * edge:
@@ -187,7 +187,7 @@ def check_array_size(ex) -> tuple[int, int]:
 
 
 def make_array(ctx, nx: int, ny: int, rho: float | None = None, ell: float | None = None):
-    from elastocap.interface import PillarArray
+    from elastocap.pillars.interface import PillarArray
 
     pg = pillar_groups(ctx)
     rho = pg["rho"] if rho is None else rho
@@ -282,7 +282,7 @@ def tip_heights(ex, array, X, B: float, elastica: bool = True) -> tuple[np.ndarr
     from omegaconf import ListConfig, OmegaConf
 
     from elastocap.errors import ElastocapError
-    from elastocap.pillars_stability import elastic_forces_and_heights
+    from elastocap.pillars.stability import elastic_forces_and_heights
 
     n = array.n_pillars
     if elastica:
@@ -334,7 +334,7 @@ def existence_record(ex_lim: dict) -> dict:
 
 def compute_existence(array, X, h, settings, volume_tol: float, step: float = 0.005) -> dict:
     from elastocap.errors import ElastocapError
-    from elastocap.interface import existence_limit
+    from elastocap.pillars.interface import existence_limit
 
     try:
         return existence_record(existence_limit(array, X, h, settings, step=step,
@@ -366,7 +366,7 @@ def _validate(ex):
 def _sample(sol, ppd: int):
     """S on a regular grid, NaN inside the tips; the thin slivers between the polygonal
     cells and the tip circles (outside any straight cell) get the tip height."""
-    from elastocap.mesh import pillar_bases
+    from elastocap.pillars.mesh import pillar_bases
 
     a = sol.array
     x, y, Z = sol.sample_grid(a.nx * ppd + 1, a.ny * ppd + 1)
@@ -387,8 +387,8 @@ def run(ctx):
     import xarray as xr
 
     from elastocap.errors import NoPinnedSurfaceError
-    from elastocap.interface import flat_volume, pressure_bound, solve_interface
-    from elastocap.mesh import check_tip_positions, make_mesh, pillar_bases
+    from elastocap.pillars.interface import flat_volume, pressure_bound, solve_interface
+    from elastocap.pillars.mesh import check_tip_positions, make_mesh, pillar_bases
     from elastocap.errors import PhysicalLimitError
 
     quiet_skfem()

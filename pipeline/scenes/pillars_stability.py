@@ -2,7 +2,7 @@
 
 For an ``exp.nx x exp.ny`` block of vertical pillars between mirror walls (2x2 by default;
 the mirror walls make it the infinite square lattice for the modes that fit in the block)
-the scene computes, with :mod:`elastocap.pillars_stability`:
+the scene computes, with :mod:`elastocap.pillars.stability`:
 
 * the Jacobian ``J = dF/dX = J_sigma - k_b I`` of all tip forces at the vertical state and
   its eigenvalues (positive = unstable) on a grid of ``exp.n_volumes`` liquid volumes
@@ -107,8 +107,8 @@ class _Spectra:
     def __call__(self, v: float) -> Optional[dict]:
         """Spectrum at V/V_flat = v, or None without a pinned surface there."""
         from elastocap.errors import NoPinnedSurfaceError
-        from elastocap.interface import flat_volume
-        from elastocap.pillars_stability import stability_spectrum
+        from elastocap.pillars.interface import flat_volume
+        from elastocap.pillars.stability import stability_spectrum
 
         v = float(v)
         if v not in self.cache:
@@ -162,7 +162,7 @@ def _table(ctx, nx, ny, settings, base_row):
     """Critical volume against R/D and L/(2R) (module docstring)."""
     from scipy.optimize import brentq
 
-    from elastocap.pillars_stability import bending_stiffness
+    from elastocap.pillars.stability import bending_stiffness
 
     ex = ctx.exp
     E = float(ctx.inputs["material.E"].to("Pa").magnitude)
@@ -221,9 +221,9 @@ def _table(ctx, nx, ny, settings, base_row):
 def run(ctx):
     import xarray as xr
 
-    from elastocap.interface import flat_volume
-    from elastocap.mesh import pillar_bases
-    from elastocap.pillars_stability import dimer_patterns, elastic_stiffness_factor, primary_mode
+    from elastocap.pillars.interface import flat_volume
+    from elastocap.pillars.mesh import pillar_bases
+    from elastocap.pillars.stability import dimer_patterns, elastic_stiffness_factor, primary_mode
     from pipeline.progress import Progress
 
     quiet_skfem()
@@ -234,7 +234,7 @@ def run(ctx):
     ctx.extra["interface_settings"] = settings_record(settings)
     array = make_array(ctx, nx, ny)
     n = array.n_pillars
-    from elastocap.mesh import make_mesh
+    from elastocap.pillars.mesh import make_mesh
 
     warn_saturated_mesh(settings, make_mesh(array, np.zeros((n, 2)), settings, symmetric=True),
                         "pillars_stability")

@@ -10,7 +10,7 @@ allowed wavenumbers, which contain the uniform tilt f = 0 and the dimer mode f =
 route together with the mode that goes unstable there, the primary mode, and the stability
 diagram (both thresholds and their modes versus alpha and versus k_b).  For the paper's stiff
 hinges the threshold mode is the dimer (f = pi); for k_b < 1.83 (alpha = 10 deg) the uniform
-tilt of all plates (f = 0) goes unstable first (elastocap.lamellae_stability, "Which Bloch
+tilt of all plates (f = 0) goes unstable first (elastocap.lamellae.stability, "Which Bloch
 mode goes unstable first").
 """
 
@@ -50,7 +50,7 @@ class StabilityExp(ExpBase):
 
 
 def _tol(ctx):
-    from elastocap.meniscus import MeniscusTolerances
+    from elastocap.lamellae.meniscus import MeniscusTolerances
 
     return MeniscusTolerances(root_tol=float(ctx.solver.meniscus_root_tol),
                               max_iter=int(ctx.solver.meniscus_max_iter))
@@ -59,8 +59,8 @@ def _tol(ctx):
 def run(ctx):
     import xarray as xr
 
-    from elastocap import lamellae_stability as ls
-    from elastocap.meniscus import CASES
+    from elastocap.lamellae import stability as ls
+    from elastocap.lamellae.meniscus import CASES
     from pipeline.errors import ConfigError
 
     ex = ctx.exp
@@ -127,7 +127,7 @@ def run(ctx):
     def var(dims, data, units, long_name, **attrs):
         return xr.Variable(dims, data, attrs={"units": units, "long_name": long_name, **attrs})
 
-    # a threshold is NaN when it does not exist (elastocap.lamellae_stability.critical_volumes):
+    # a threshold is NaN when it does not exist (elastocap.lamellae.stability.critical_volumes):
     # no unstable range at all (n_unstable_intervals = 0, e.g. very stiff hinges), or for the
     # upper one, still unstable at the largest volume scanned, V/d = 1 + pi d / 8
     nan_note = {"comment": "NaN: no such threshold (the vertical array is stable at every volume, "

@@ -4,7 +4,7 @@
 ``controlled``, ``drying`` or ``drying_random``:
 
 * ``bundle_id(time, plate)``, ``bundle_size(time, plate)``, ``bundle_count(time, size)``
-  (rule: :mod:`elastocap.bundles`, threshold from the archive unless overridden);
+  (rule: :mod:`elastocap.lamellae.bundles`, threshold from the archive unless overridden);
 * ``phi_std(time)``: standard deviation over plates of the deflection ``phi = theta - pi/2``
   (Fig. 4b);
 * ``front_dimer_{right,left}(time)``, ``front_quadrimer_{right,left}(time)``: distance in
@@ -61,7 +61,8 @@ def analyse(ds, threshold: float | None = None, origin: float | None = None):
     """Bundle analysis of a dynamics dataset (needs ``theta(time, plate)``); returns a Dataset."""
     import xarray as xr
 
-    from elastocap import bundles as bd
+    from elastocap.lamellae import bundles as bd
+
 
     theta = np.asarray(ds["theta"].values, float)
     t = np.asarray(ds["t"].values, float)
@@ -225,8 +226,9 @@ def model_facts(d: float, alpha: float, k_b: float, volumes) -> list[str]:
     """Markdown lines: depinning and touchdown volumes of the vertical array, and the growth rate
     of the fastest mode of the vertical array at each volume (largest eigenvalue of the
     linearised dynamics at fixed volumes, 1/tau_m; > 0 unstable)."""
-    from elastocap import meniscus
-    from elastocap.lamellae_dynamics import ArrayModel, evaporation_rate
+    from elastocap.lamellae import meniscus
+
+    from elastocap.lamellae.dynamics import ArrayModel, evaporation_rate
 
     tol = meniscus.MeniscusTolerances(root_tol=1e-12)
     er = evaporation_rate(d, alpha, 0.999 * d, 1.0, tol)

@@ -1,4 +1,4 @@
-# Corpus of bad input, everywhere a user can type (tests/test_reliability_bad_input.py).
+# Corpus of bad input, everywhere a user can type (tests/pipeline/test_reliability_bad_input.py).
 #
 # Every entry must end with exit status 2 (or `status`), a message on stderr that contains
 # `message`, no traceback, one line (unless `one_line: false`), and nothing left on disk.

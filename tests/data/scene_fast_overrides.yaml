@@ -1,5 +1,5 @@
 # One small, fast run of every scene (a few seconds each), used by the reliability tests
-# (tests/test_reliability_cf.py: each scene's archive must pass the CF checker).
+# (tests/pipeline/test_reliability_cf.py: each scene's archive must pass the CF checker).
 # A new scene in pipeline/scenes needs a line here; the test says so when one is missing.
 # `++key=value` sets a key whether or not the scene's conf/exp YAML lists it.
 params: []

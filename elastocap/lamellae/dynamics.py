@@ -1,0 +1,971 @@
+"""Overdamped dynamics of a periodic array of hinged plates, with evaporating menisci.
+
+Paper: Wei et al., Sec. II.B Eq. (1storder), Sec. II.D Eq. (dvdt), Appendix C (damping).
+
+Scaling (all quantities dimensionless)
+--------------------------------------
+* lengths by the plate height ``L``: spacing ``d = D/L``; volumes per unit depth by ``L^2``;
+* moments per unit depth by ``sigma L``; energies per unit depth by ``sigma L^2``
+  (the same number as the moment unit times one radian);
+* hinge stiffness ``k_b = k / (sigma L)`` (Eq. k, Sec. II.C);
+* time by ``tau_m`` (Appendix C: the damping is ``C = tau_m k``, the solid's internal
+  viscosity dominates the fluid's).
+
+Equations
+---------
+Plate ``n`` (hinge at ``x = n d``, tilt ``theta_n`` from the horizontal, ``pi/2`` vertical)
+has the elastic energy ``k_b/2 (theta_n - pi/2)^2``; cell ``n`` (liquid between plates ``n``
+and ``n+1 mod N``) has the capillary energy ``E_cell`` of :mod:`elastocap.lamellae.meniscus`.  The
+capillary moment on plate ``n`` is the generalised force ``M_n = -dE/dtheta_n`` at fixed
+volumes (counter-clockwise positive, :func:`elastocap.lamellae.meniscus.plate_moments`).  The
+overdamped balance "damping torque = elastic torque + capillary torque" reads
+
+    C dtheta_n/dt = -k (theta_n - pi/2) + sigma L M_n
+    =>  dtheta_n/dt = -(theta_n - pi/2) + M_n / k_b                      (Eq. 1storder)
+
+so that ``dE_total/dt = -k_b |dtheta/dt|^2 <= 0`` at fixed volumes with
+``E_total = k_b/2 sum (theta_n - pi/2)^2 + sum E_cell``.  The paper prints ``+ sigma L M_n``
+on the left-hand side, which with its own Eq. (pin_M1) (the torque of the line tension and
+the Laplace pressure) would drive the array *up* the energy (docs/errata/lamellae-dynamics.md).
+
+Evaporation (Eq. dvdt, sign corrected: the volume decreases)
+
+    dV_n/dt = -eps * s_n   while the cell is wet,      V_n = 0 once dry,
+
+with ``s_n = 2 r_n beta_n`` the length of the liquid-air interface of cell ``n`` and
+``eps = c_e tau_m / tau_e``.  A cell dries when its meniscus touches the substrate (the
+meniscus model's ``touchdown``; the liquid would split into corner drops) or its volume
+reaches zero: a terminal event.  The meniscus returns zero moment and zero interface for
+such a cell, so the step that crosses the event integrates the true discontinuous right-hand
+side under error control (inside that step the cell's volume keeps its last wet rate, so the
+implicit stage equations have a solution); the event time is then located by bisection on the
+step's dense output to ``event_tol``, the cell is marked dry for good, its remaining volume is
+recorded (``touchdown_volume``) and set to 0, and the stepper is restarted.
+:func:`evaporation_rate` gives ``eps`` such that the vertical array of uniform cells dries
+in a prescribed time.
+
+Integration
+-----------
+Stiff implicit integration (scipy's Radau or BDF steppers, driven step by step) with the
+sparse Jacobian ``[[-I + dM/dtheta / k_b, dM/dV / k_b], [-eps ds/dtheta, -eps ds/dV]]``
+(cyclic tridiagonal blocks).  The integration runs in fixed segments (``segment_length``);
+the stepper is restarted at every segment boundary from the saved ``(t, y, wet, h)`` so a
+run resumed from a checkpoint at a boundary reproduces the uninterrupted run bit for bit.
+
+Meniscus case switches (pinned <-> slid) are continuous in the moment (the cell energy is a
+minimum over the wetted length subject to ``l <= 1``, so ``M = -dE/dtheta`` is continuous by
+the envelope theorem; only the stiffness jumps).  By default the error-controlled step
+handles the kink; with ``locate_case_switches`` every switch is located by bisection of the
+case on the dense output and the step is restarted at it.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+from elastocap.errors import ConvergenceError, ElastocapError, PhysicalLimitError
+
+#: FD step (relative) of the Jacobian's forward differences (``ArrayModel.derivatives="fd"``)
+_FD_REL = 1.5e-8
+
+#: menisci with an arc shorter than this many spacings get exact Jacobian derivatives
+NARROW_ARC = 0.2
+
+#: When a meniscus root solve does not converge at the requested ``root_tol`` (it can stall at
+#: round-off for ill-conditioned cells), the call is repeated once with ``root_tol`` times this
+#: factor; the number of such retries is counted (``ArrayModel.retries``) and archived.
+ROOT_TOL_RELAX = 1e3
+
+#: meniscus case names after which a cell is dry for good (terminal events)
+TERMINAL_CASE_NAMES = ("dry", "touchdown")
+
+
+def tip_gaps(theta, d) -> np.ndarray:
+    """Per cell n: the distance between plates n and n+1 near their tips (units L); 0 if they cross.
+
+    The smaller of the distances from each plate's tip to the other plate (a unit segment from
+    its hinge); plates that cross each other have gap 0.  Vectorised over the last axis
+    (plates of a periodic array).
+    """
+    th1 = np.asarray(theta, float)
+    th2 = np.roll(th1, -1, axis=-1)
+    c1, s1, c2, s2 = np.cos(th1), np.sin(th1), np.cos(th2), np.sin(th2)
+
+    def to_segment(px, py, ax, ux, uy):  # distance from P to the segment (ax, 0) + s (ux, uy), s in [0, 1]
+        sp = np.clip((px - ax) * ux + py * uy, 0.0, 1.0)
+        return np.hypot(px - ax - sp * ux, py - sp * uy)
+
+    gap = np.minimum(to_segment(c1, s1, d, c2, s2), to_segment(d + c2, s2, 0.0, c1, s1))
+    det = c1 * s2 - s1 * c2  # crossing strictly inside both segments (Cramer, cf. segments_cross)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = d * s2 / det, d * s1 / det
+    cross = (det != 0) & (a > 0) & (a < 1) & (b > 0) & (b < 1)
+    return np.where(cross, 0.0, gap)
+
+
+# ------------------------------------------------------------------------------------------
+# model
+# ------------------------------------------------------------------------------------------
+def _default_backend():
+    """The numba backend (:mod:`elastocap.lamellae.meniscus_jit`; it falls back to numpy by itself)."""
+    from elastocap.lamellae import meniscus_jit
+
+
+    return meniscus_jit
+
+
+@dataclass(frozen=True)
+class ArrayModel:
+    """A periodic array of ``n`` hinged plates (``n`` cells) in dimensionless form.
+
+    Parameters
+    ----------
+    n : int
+        Number of plates (= number of cells, periodic).
+    d : float
+        Spacing D/L.
+    alpha : float
+        Critical (receding) contact angle, radians.
+    k_b : float
+        Dimensionless hinge stiffness k/(sigma L).
+    eps : float
+        Evaporation rate constant (0: fixed volumes).
+    tol : object
+        Meniscus tolerances (``elastocap.lamellae.meniscus.MeniscusTolerances``); None: its defaults.
+    derivatives : {"fd", "exact"}
+        How the Jacobian's meniscus derivatives are computed (see ``_cell_derivatives``).
+    backend : object
+        Provides ``plate_moments``, ``plate_moments_jacobian`` and ``cell_state`` with the
+        API of :mod:`elastocap.lamellae.meniscus`; default :mod:`elastocap.lamellae.meniscus_jit` (the same
+        numbers to round-off, compiled), :mod:`elastocap.lamellae.meniscus` is the numpy reference.
+    """
+
+    n: int
+    d: float
+    alpha: float
+    k_b: float
+    eps: float = 0.0
+    tol: Any = None
+    backend: Any = None
+    derivatives: str = "fd"
+
+    def __post_init__(self):
+        if self.derivatives not in ("fd", "exact"):
+            raise ValueError(f"derivatives: expected 'fd' or 'exact', got {self.derivatives!r}")
+        if self.backend is None:
+            object.__setattr__(self, "backend", _default_backend())
+        if self.tol is None:
+            object.__setattr__(self, "tol", self.backend.MeniscusTolerances())
+        object.__setattr__(self, "_retries", [0])
+
+    @property
+    def retries(self) -> int:
+        """How many meniscus calls were repeated with a relaxed root tolerance."""
+        return self._retries[0]
+
+    def _menisc(self, name, *args):
+        """Call backend function ``name`` (touchdown reported as a case, not raised)."""
+        fn = getattr(self.backend, name)
+        try:
+            return fn(*args, self.d, self.alpha, self.tol, on_touchdown="zero")
+        except ConvergenceError:
+            import dataclasses
+
+            self._retries[0] += 1
+            loose = dataclasses.replace(self.tol, root_tol=self.tol.root_tol * ROOT_TOL_RELAX)
+            return fn(*args, self.d, self.alpha, loose, on_touchdown="zero")
+
+    @property
+    def terminal_cases(self) -> np.ndarray:
+        """Case codes after which a cell is dry for good (dry, touchdown)."""
+        return np.array([c for c, name in self.backend.CASES.items() if name in TERMINAL_CASE_NAMES])
+
+    def is_terminal(self, case) -> np.ndarray:
+        """Boolean mask of the cells whose case code is terminal (a table lookup, cheaper than isin)."""
+        table = getattr(self, "_terminal_table", None)
+        if table is None:
+            codes = self.terminal_cases
+            table = np.zeros(max(int(max(self.backend.CASES)), int(codes.max(initial=0))) + 1, bool)
+            table[codes] = True
+            object.__setattr__(self, "_terminal_table", table)
+        return table[np.asarray(case, np.intp)]
+
+    # -- state helpers --------------------------------------------------------------------
+    def effective_volume(self, V, wet):
+        """Volume handed to the meniscus: 0 for cells that have dried for good."""
+        return np.where(wet, V, 0.0)
+
+    def cell_subset(self, theta, V, cells):
+        """CellState of the listed cells only (theta, V: full arrays; touchdown reported, not raised)."""
+        n = self.n
+        return self._menisc("cell_state", theta[cells], theta[(cells + 1) % n], V[cells])
+
+    def cells(self, theta, V, wet=None):
+        """CellState of every cell (cell n between plates n and n+1 mod N)."""
+        theta = np.asarray(theta, float)
+        wet = np.ones(theta.shape[-1], bool) if wet is None else wet
+        Ve = self.effective_volume(np.asarray(V, float), wet)
+        return self._menisc("cell_state", theta, np.roll(theta, -1, axis=-1), Ve)
+
+    def rates(self, theta, V, wet):
+        """(dtheta/dt, dV/dt, CellState) at one state."""
+        Ve = self.effective_volume(V, wet)
+        M, st = self._menisc("plate_moments", theta, Ve)
+        dth = -(theta - 0.5 * np.pi) + M / self.k_b
+        dV = np.where(wet, -self.eps * np.asarray(st.arc_length), 0.0) if self.eps else np.zeros_like(V)
+        return dth, dV, st
+
+    def energy(self, theta, V, wet=None):
+        """E_total = k_b/2 sum (theta - pi/2)^2 + sum E_cell (units sigma L^2 per depth)."""
+        theta = np.asarray(theta, float)
+        wet = np.ones(theta.shape[-1], bool) if wet is None else wet
+        st = self.cells(theta, V, wet)
+        e_cell = np.where(wet, np.asarray(st.energy), 0.0)
+        return 0.5 * self.k_b * np.sum((theta - 0.5 * np.pi) ** 2, axis=-1) + np.sum(e_cell, axis=-1)
+
+    def _cell_derivatives(self, theta, Ve):
+        """Per-cell derivatives (N, 3) of M_left, M_right, arc w.r.t. (theta_n, theta_n+1, V_n).
+
+        ``derivatives="exact"``: the backend's ``cell_state_derivatives`` (complex step, exact to
+        round-off within each cell's case).  ``"fd"``: forward differences of ``cell_state``,
+        three extra calls in all (every cell's left angle, right angle and volume are bumped
+        at once, the cells being independent), relative error ~1e-8, enough for the Newton
+        iterations of the implicit stepper (the residual decides convergence).  Cells where
+        differences are unreliable get the exact derivatives: a bump that changes the
+        meniscus case or would put a tip through its neighbour, and narrow menisci (arc
+        length below ``NARROW_ARC`` d: tips nearly touching, where the derivatives vary on
+        the scale of the neck and reach ~1/neck^2; there forward differences stalled BDF).
+        """
+        b, th_r = self.backend, np.roll(theta, -1)
+        has_exact = hasattr(b, "cell_state_derivatives")
+        if self.derivatives == "exact" and has_exact:
+            der = self._menisc("cell_state_derivatives", theta, th_r, Ve)
+            return np.asarray(der.dM_left), np.asarray(der.dM_right), np.asarray(der.darc_length)
+        n = theta.shape[0]
+        names = ("M_left", "M_right", "arc_length")
+        base = self._menisc("cell_state", theta, th_r, Ve)
+        base_v = [np.asarray(getattr(base, f)) for f in names]
+        base_case = np.asarray(base.case)
+        wet = Ve > 0
+        h = _FD_REL * np.maximum(1.0, np.abs(theta))
+        h_r, hv = np.roll(h, -1), _FD_REL * np.maximum(self.d, np.abs(Ve))
+        out = [np.zeros((n, 3)) for _ in names]
+        redo = wet & (base_v[2] < NARROW_ARC * self.d)
+        for k, step in enumerate((h, h_r, hv)):
+            args = [theta, th_r, Ve]
+            args[k] = np.where(wet, args[k] + step, args[k])  # dry cells stay dry (zero derivatives)
+            try:
+                st = self._menisc("cell_state", *args)
+            except PhysicalLimitError:
+                if not has_exact:
+                    raise
+                redo[:] = True
+                break
+            for j, f in enumerate(names):
+                out[j][:, k] = (np.asarray(getattr(st, f)) - base_v[j]) / step
+            redo |= np.asarray(st.case) != base_case
+        if redo.any():
+            if not has_exact:
+                return out[0], out[1], out[2]
+            idx = np.flatnonzero(redo)
+            der = self._menisc("cell_state_derivatives", theta[idx], th_r[idx], Ve[idx])
+            out[0][idx], out[1][idx], out[2][idx] = der.dM_left, der.dM_right, der.darc_length
+        return out[0], out[1], out[2]
+
+    def jacobian(self, theta, V, wet):
+        """Sparse (2N x 2N) Jacobian of (dtheta/dt, dV/dt) with respect to (theta, V).
+
+        Blocks: ``[[-I + dM/dtheta / k_b, dM/dV / k_b], [-eps ds/dtheta, -eps ds/dV]]``, all
+        cyclic (tri)diagonal; rows and columns of dry cells vanish.
+        """
+        import scipy.sparse as sp
+
+        n = self.n
+        w = np.asarray(wet, float)
+        Ve = self.effective_volume(V, wet)
+        dl, dr, ds = self._cell_derivatives(theta, Ve)
+        nm = np.roll(np.arange(n), 1)
+        wm = w[nm]
+        e = -self.eps * w
+        # M[n] = ML_n(theta_n, theta_n+1, V_n) + MR_n-1(theta_n-1, theta_n, V_n-1); the order of
+        # the values follows _jacobian_pattern
+        vals = np.concatenate([(w * dl[:, 0]) / self.k_b, (w * dl[:, 1]) / self.k_b, (wm * dr[nm, 1]) / self.k_b,
+                               (wm * dr[nm, 0]) / self.k_b, np.full(n, -1.0), (w * dl[:, 2]) / self.k_b,
+                               (wm * dr[nm, 2]) / self.k_b, e * ds[:, 0], e * ds[:, 1], e * ds[:, 2]])
+        rows, cols = _jacobian_pattern(n)
+        return sp.coo_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n)).tocsc()  # sums duplicates
+
+
+@functools.lru_cache(maxsize=8)
+def _jacobian_pattern(n: int):
+    """(rows, cols) of the Jacobian's entries in the order ArrayModel.jacobian lists the values."""
+    idx = np.arange(n)
+    nm, np1 = np.roll(idx, 1), np.roll(idx, -1)
+    rows = np.concatenate([idx, idx, idx, idx, idx, idx, idx, n + idx, n + idx, n + idx])
+    cols = np.concatenate([idx, np1, idx, nm, idx, n + idx, n + nm, idx, np1, n + idx])
+    rows.setflags(write=False)
+    cols.setflags(write=False)
+    return rows, cols
+
+
+# ------------------------------------------------------------------------------------------
+# evaporation constant for a prescribed drying time
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EvaporationRate:
+    eps: float  #: dV/dt = -eps * s, time in tau_m
+    c_e: float  #: int_{V_td}^{V0} dV / s(V) for the vertical array (units L)
+    tau_e_over_tau_m: float  #: drying time of the vertical array / tau_m
+    switch_volume: float  #: volume at which the vertical meniscus depins (NaN if none)
+    touchdown_volume: float  #: volume at which the vertical meniscus reaches the substrate (0 if never)
+
+
+def evaporation_rate(d, alpha, V0, drying_time, tol=None, backend=None, n_quad: int = 48) -> EvaporationRate:
+    """``eps`` such that a vertical array of uniform cells of volume ``V0`` dries in ``drying_time``.
+
+    For vertical plates every cell is the same, so ``dV/dt = -eps s(V)`` integrates to the
+    drying time ``T = (1/eps) int_{V_td}^{V0} dV / s(V)``, where ``V_td`` is the volume at which
+    the meniscus reaches the substrate (the film ruptures and the cell is dry; 0 if it never
+    does):  ``eps = c_e / T`` with ``c_e = int_{V_td}^{V0} dV / s(V)``, by Gauss-Legendre
+    quadrature on the pinned and the slid branch separately (``s(V)`` has a kink at the
+    depinning volume).  In the paper's notation ``eps = c_e tau_m / tau_e`` with ``tau_e`` the
+    drying time.
+
+    Parameters
+    ----------
+    d, alpha : float
+        Spacing D/L and critical contact angle (rad).
+    V0 : float
+        Initial cell volume (units L^2).
+    drying_time : float
+        Drying time in units of tau_m.
+    """
+    model = ArrayModel(n=1, d=d, alpha=alpha, k_b=1.0, tol=tol, backend=backend)
+    term = model.terminal_cases
+
+    def case(V):
+        th = np.full(1, 0.5 * np.pi)
+        return int(np.asarray(model.cell_subset(th, np.atleast_1d(float(V)), np.array([0])).case)[0])
+
+    def boundary(lo, hi, pred):
+        for _ in range(100):
+            m = 0.5 * (lo + hi)
+            if pred(m):
+                hi = m
+            else:
+                lo = m
+        return 0.5 * (lo + hi)
+
+    V0 = float(V0)
+    if case(V0) in term:
+        raise PhysicalLimitError(f"V0 = {V0!r}: the vertical cell is already dry or touching down (at or below "
+                                 f"the touchdown volume the meniscus reaches the substrate), so it cannot dry")
+    v_td = boundary(0.0, V0, lambda v: case(v) not in term)  # smallest volume that is still wet
+    c_top = case(V0)
+    c_bot = case(v_td * (1 + 1e-9) + 1e-15)
+    v_sw = float("nan")
+    pieces = [(v_td, V0)]
+    if c_top != c_bot:
+        v_sw = boundary(v_td, V0, lambda v: case(v) == c_top)
+        pieces = [(v_td, v_sw), (v_sw, V0)]
+    x, w = np.polynomial.legendre.leggauss(n_quad)
+    c_e = 0.0
+    for a, b in pieces:
+        V = 0.5 * (b - a) * x + 0.5 * (a + b)
+        th = np.full(V.size, 0.5 * np.pi)
+        st = model._menisc("cell_state", th, th, V)
+        c_e += 0.5 * (b - a) * np.sum(w / np.asarray(st.arc_length))
+    return EvaporationRate(eps=c_e / float(drying_time), c_e=float(c_e), tau_e_over_tau_m=float(drying_time),
+                           switch_volume=v_sw, touchdown_volume=float(v_td))
+
+
+# ------------------------------------------------------------------------------------------
+# integrator
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class IntegratorSettings:
+    """Accuracy knobs (names as in ``pipeline.config.SolverConf`` where they exist)."""
+
+    method: str = "Radau"  #: "Radau" or "BDF" (scipy steppers)
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    max_step: float = 10.0  #: tau_m (the error control sets the step wherever anything happens)
+    event_tol: float = 1e-9  #: time tolerance of located events, tau_m
+    output_dt: float = 0.25  #: tau_m
+    segment_length: float = 50.0  #: tau_m between stepper restarts / checkpoint boundaries
+    locate_case_switches: bool = False  #: restart the step at every meniscus case switch
+    #: restart the stepper when cells dry (order 1, fresh history); False (BDF only): continue it
+    #: with the dried volumes frozen, so that the many drying events of a long array do not each
+    #: cost a restart
+    restart_at_drying: bool = True
+    #: tips closer than this (units L) to the neighbouring plate are in contact: the run stops
+    #: there (status "contact"); the model has no contact mechanics to continue with
+    contact_gap: float = 1e-6
+    first_step: Optional[float] = None
+
+    @classmethod
+    def from_mapping(cls, m, **overrides) -> "IntegratorSettings":
+        """Pick the known keys from a mapping (a SolverConf DictConfig) plus overrides."""
+        kw = {}
+        for f in fields(cls):
+            if f.name in overrides:
+                kw[f.name] = overrides[f.name]
+            else:
+                try:
+                    v = m.get(f.name) if hasattr(m, "get") else None
+                except Exception:  # omegaconf struct access of an unknown key
+                    v = None
+                if v is not None:
+                    kw[f.name] = v
+        if "method" in kw:
+            kw["method"] = str(kw["method"])
+        return cls(**kw)
+
+
+@dataclass
+class Trajectory:
+    """Output of :func:`integrate` on the output grid (rows: times)."""
+
+    t: np.ndarray
+    theta: np.ndarray
+    V: np.ndarray
+    wet: np.ndarray
+    case: np.ndarray
+    L_wet_left: np.ndarray
+    L_wet_right: np.ndarray
+    arc_length: np.ndarray
+    half_angle: np.ndarray  #: meniscus half-angle beta (> 0 sagging), per cell
+    radius: np.ndarray  #: meniscus radius, per cell
+    max_rate: np.ndarray  #: max_n |dtheta_n/dt| at each output time
+    energy: np.ndarray  #: E_total at each output time
+    dry_time: np.ndarray  #: per cell, NaN while wet
+    touchdown_volume: np.ndarray  #: per cell, volume left when it dried (NaN while wet)
+    status: str  #: "t_end", "steady", "all_dry", "contact"
+    t_stop: float
+    stats: dict = field(default_factory=dict)
+    #: cells whose plates touch at the stop (status "contact"), and their gaps (units L)
+    contact_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    contact_gaps: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class _Rhs:
+    """f(t, y) for the stepper, with counters and a cache of the last cell state."""
+
+    def __init__(self, model: ArrayModel, wet: np.ndarray):
+        self.model, self.wet, self.n = model, wet, model.n
+        self.nfev = self.njev = 0
+        self.failed = 0
+        self.last_y = None
+        self.last_case = None
+        self.terminal = model.terminal_cases
+        self.last_arc = np.zeros(model.n)
+
+    def __call__(self, t, y):
+        n = self.n
+        self.nfev += 1
+        try:
+            dth, dV, st = self.model.rates(y[:n], y[n:], self.wet)
+        except (ElastocapError, ArithmeticError, ValueError) as err:  # no meniscus: let the step shrink
+            self.failed += 1
+            self.last_error = err
+            return np.full(2 * n, np.nan)
+        case = np.asarray(st.case)
+        if self.model.eps:
+            # A cell still marked wet whose meniscus reports dry/touchdown (a stage state of the step
+            # that crosses the event) keeps evaporating at its last wet rate: the volume equation
+            # stays continuous, so the implicit solve has a solution on both sides of the event
+            # (with dV/dt jumping to 0 it has none for steps across it and the step size collapses).
+            # The step is then ended and the cell marked dry at the located event time.
+            term = self.wet & self.model.is_terminal(case)
+            live = self.wet & ~term
+            self.last_arc[live] = np.asarray(st.arc_length)[live]
+            if term.any():
+                dV = dV.copy()
+                dV[term] = -self.model.eps * self.last_arc[term]
+        self.last_y, self.last_case = y.copy(), case
+        return np.concatenate([dth, dV])
+
+    def case_at(self, y):
+        """Cases at state y (from the cache when the stepper's last evaluation was there)."""
+        if self.last_y is not None and np.array_equal(self.last_y, y):
+            return self.last_case
+        n = self.n
+        return np.asarray(self.model.cells(y[:n], y[n:], self.wet).case)
+
+    def jac(self, t, y):
+        """Jacobian at y; where there is no meniscus at y (a predictor state with crossing
+        plates, say), the Jacobian at the last state the right-hand side was evaluated at
+        (it only steers the Newton iteration; the residual decides convergence)."""
+        self.njev += 1
+        n = self.n
+        try:
+            J = self.model.jacobian(y[:n], y[n:], self.wet)
+        except (ElastocapError, ArithmeticError, ValueError):
+            if self.last_y is None:
+                raise
+            J = self.model.jacobian(self.last_y[:n], self.last_y[n:], self.wet)
+        return J
+
+
+#: BDF stepper attributes carried across a segment boundary (and through a checkpoint)
+_BDF_CARRY = ("order", "n_equal_steps", "h_abs", "h_abs_old", "error_norm_old")
+
+
+def _bdf_carry(stepper) -> Optional[dict]:
+    """The multistep history of a BDF stepper (None for other steppers).
+
+    At a segment boundary that is not an event, the next segment's stepper continues with
+    this history (order, scaled differences D, step-size controller state) instead of
+    restarting at order 1: the restart's explicit first-order predictor overshoots in the
+    stiff late phase of drying (tips nearly touching a neighbour's face), where it led to
+    predictor states with crossing plates and repeated step rejections.
+    """
+    if not hasattr(stepper, "D") or not hasattr(stepper, "order"):
+        return None
+    out = {k: (np.nan if getattr(stepper, k) is None else float(getattr(stepper, k))) for k in _BDF_CARRY}
+    out["D"] = np.array(stepper.D, float, copy=True)
+    return out
+
+
+def _make_stepper(settings: IntegratorSettings, rhs: _Rhs, t0, y0, t_bound, h, carry: Optional[dict] = None):
+    from scipy.integrate import BDF, Radau
+
+    cls = {"radau": Radau, "bdf": BDF}.get(settings.method.lower())
+    if cls is None:
+        raise ValueError(f"method: expected 'Radau' or 'BDF', got {settings.method!r}")
+    kw = dict(rtol=settings.rtol, atol=settings.atol, max_step=settings.max_step, jac=rhs.jac)
+    if h is not None and np.isfinite(h) and h > 0:
+        kw["first_step"] = float(min(h, t_bound - t0, settings.max_step))
+    st = cls(rhs, t0, y0, t_bound, **kw)
+    if carry is not None and cls is BDF and np.shape(carry["D"]) == st.D.shape:
+        st.D[...] = carry["D"]
+        st.order = int(carry["order"])
+        st.n_equal_steps = int(carry["n_equal_steps"])
+        st.h_abs = float(carry["h_abs"])
+        st.h_abs_old = None if np.isnan(carry["h_abs_old"]) else float(carry["h_abs_old"])
+        st.error_norm_old = None if np.isnan(carry["error_norm_old"]) else float(carry["error_norm_old"])
+        st.LU = None
+    return st
+
+
+def _locate_terminal(model, sol, cells, t_a, t_b, tol):
+    """Per-cell first times in (t_a, t_b] at which the dense output is dry or touching down."""
+    n = model.n
+    a = np.full(cells.size, float(t_a))
+    b = np.full(cells.size, float(t_b))
+    cols = np.arange(cells.size)
+    while np.max(b - a) > tol:
+        m = 0.5 * (a + b)
+        ym = np.asarray(sol(m), float).reshape(2 * n, cells.size)
+        th_l, th_r, v = ym[cells, cols], ym[(cells + 1) % n, cols], ym[n + cells, cols]
+        c = np.asarray(model._menisc("cell_state", th_l, th_r, v).case)
+        hit = model.is_terminal(c) | (v <= 0)
+        b = np.where(hit, m, b)
+        a = np.where(hit, a, m)
+    return b
+
+
+def _locate_switch(model, sol, t_a, t_b, c_a, c_b, wet, tol):
+    """Earliest meniscus case switch in (t_a, t_b) (bisection on the case); None if none."""
+    n = model.n
+    sw = np.flatnonzero(c_a != c_b)
+    if sw.size == 0:
+        return None
+    a, b = float(t_a), float(t_b)
+    while b - a > tol:
+        m = 0.5 * (a + b)
+        ym = np.asarray(sol(m), float)
+        cm = np.asarray(model.cell_subset(ym[:n], model.effective_volume(ym[n:], wet), sw).case)
+        if np.any(cm != c_a[sw]):
+            b = m
+        else:
+            a = m
+    if b >= t_b - tol:  # the switch is at the step end: nothing to cut
+        return None
+    return b
+
+
+def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorSettings | None = None, *,
+              wet0=None, steady: Optional[Callable] = None, stop_when_dry: Optional[float] = None,
+              progress: Optional[Callable[[float], None]] = None, checkpoint: Any = None,
+              resume: bool = False) -> Trajectory:
+    """Integrate the plate array from ``(theta0, V0)`` at t = 0 to ``t_end`` (tau_m).
+
+    Drying is terminal per cell: when a wet cell's meniscus reaches the substrate
+    (``touchdown``) or its volume reaches 0, the time is located on the step's dense output
+    to ``event_tol`` (recorded in ``dry_time``), the remaining volume is recorded in
+    ``touchdown_volume`` and set to 0, and the stepper is restarted with the cell dry for good.
+    The meniscus model itself returns zero moments and zero interface length for such a cell
+    (``on_touchdown="zero"``), so the step that crosses the event is the error-controlled
+    integration of the true, discontinuous right-hand side, not of a smoothed one.
+
+    Parameters
+    ----------
+    model : ArrayModel
+    theta0, V0 : array (N,)
+        Initial tilts (rad) and cell volumes (units L^2).
+    t_end : float
+        Time limit (tau_m).
+    settings : IntegratorSettings
+    wet0 : bool array, optional
+        Initially wet cells (default: ``V0 > 0``).
+    steady : callable, optional
+        ``steady(t, theta, V, wet, max_rate) -> bool``, evaluated at the output times of each
+        finished segment; the run stops at the first output time where it holds ("steady").
+    stop_when_dry : float, optional
+        Stop this long (tau_m) after the last cell has dried (status "all_dry").
+    progress : callable, optional
+        Called with the current time after each step.
+    checkpoint : object, optional
+        Duck-typed checkpointer (``due()``, ``save(state, meta)``, ``load()``); saved at
+        segment boundaries when due.
+    resume : bool
+        Continue from ``checkpoint.load()`` if it returns a state.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    ConvergenceError
+        If the stepper fails (step size underflow); the partial trajectory is attached as
+        ``err.trajectory``.
+    """
+    s = settings or IntegratorSettings()
+    n = model.n
+    wet = (np.asarray(V0) > 0) if wet0 is None else np.asarray(wet0, bool).copy()
+    wet_init = wet.copy()
+    y = np.concatenate([np.asarray(theta0, float), np.where(wet, np.asarray(V0, float), 0.0)])
+    dt_out = float(s.output_dt)
+    t_grid = dt_out * np.arange(int(np.floor(t_end / dt_out + 1e-9)) + 1)
+    seg = max(float(s.segment_length), dt_out)
+    stats = dict(n_steps=0, n_restarts=0, n_dry_events=0, n_switch_events=0, nfev=0, njev=0, n_segments=0,
+                 n_failed_rhs=0)
+    out_t, out_y = [0.0], [y.copy()]
+    dry_time = np.where(wet, np.nan, 0.0)
+    td_volume = np.where(wet, np.nan, 0.0)
+    t, h = 0.0, s.first_step
+    carry = None
+    loaded = checkpoint.load() if (checkpoint is not None and resume) else None
+    if loaded is not None:
+        st, meta = loaded
+        t, y, h = float(st["t"]), np.asarray(st["y"], float).copy(), float(st["h"])
+        wet, wet_init = np.asarray(st["wet"], bool).copy(), np.asarray(st["wet_init"], bool).copy()
+        dry_time = np.asarray(st["dry_time"], float).copy()
+        td_volume = np.asarray(st["touchdown_volume"], float).copy()
+        out_t = [float(v) for v in np.asarray(st["out_t"])]
+        out_y = [r.copy() for r in np.asarray(st["out_y"], float)]
+        stats.update({k: int(v) for k, v in zip(meta.get("stats_keys", []), np.asarray(st["stats"]))})
+        if "bdf_D" in st:
+            carry = {k: float(v) for k, v in zip(_BDF_CARRY, np.asarray(st["bdf_meta"], float))}
+            carry["D"] = np.asarray(st["bdf_D"], float).copy()
+    n_checked = len(out_t)
+    status, t_stop = "t_end", float(t_end)
+
+    def t_limit():
+        if stop_when_dry is not None and not wet.any():
+            return min(float(t_end), float(np.nanmax(dry_time)) + float(stop_when_dry))
+        return float(t_end)
+
+    def emit(sol, t_b):
+        j = len(out_t)
+        k = j
+        while k < t_grid.size and t_grid[k] <= t_b + 1e-12 * max(1.0, t_b):
+            k += 1
+        if k > j:
+            ys = np.asarray(sol(t_grid[j:k]), float).T.reshape(k - j, 2 * n)
+            out_t.extend(float(v) for v in t_grid[j:k])
+            out_y.extend(r.copy() for r in ys)
+
+    contact, contact_gap = np.zeros(0, int), np.zeros(0)
+    background = _BackgroundObservables(model, wet_init) if _BackgroundObservables.wanted(model) else None
+    try:
+        while t < t_limit() - 1e-12 * max(1.0, t_end):
+            seg_end = min(t_limit(), (np.floor(t / seg + 1e-9) + 1) * seg)
+            rhs = _Rhs(model, wet)
+            stepper = _make_stepper(s, rhs, t, y, seg_end, h, carry)
+            carry = None
+            stats["n_segments"] += 1
+            c_old = rhs.case_at(y) if s.locate_case_switches else None
+            cut = False
+            while stepper.status == "running":
+                if background is not None:
+                    background.feed(out_t, out_y, dry_time)
+                t_old = stepper.t
+                stepper.step()
+                if stepper.status == "failed":
+                    last = getattr(rhs, "last_error", None)
+                    g_now = tip_gaps(y[:n], model.d)
+                    if isinstance(last, PhysicalLimitError) and "interpenetrate" in str(last) \
+                            and np.min(g_now) < CONTACT_FAILURE_GAP:
+                        # the tips snap together faster than any step can follow: contact
+                        status, t_stop = "contact", float(t)
+                        contact = np.flatnonzero(g_now < CONTACT_FAILURE_GAP)
+                        contact_gap = g_now[contact]
+                        raise _Stop
+                    raise ConvergenceError(f"time stepping failed at t = {t_old:.6g} tau_m: "
+                                           f"{last if last is not None else 'step size underflow'}")
+                stats["n_steps"] += 1
+                t_new, y_new, sol = stepper.t, stepper.y, stepper.dense_output()
+                g_new = tip_gaps(y_new[:n], model.d)
+                if np.min(g_new) < s.contact_gap:  # --- plates touch: the run ends there
+                    t_c = _locate_contact(model.d, sol, t_old, t_new, s.contact_gap, s.event_tol)
+                    emit(sol, t_c)
+                    y = np.asarray(sol(t_c), float).copy()
+                    if t_c > out_t[-1] + 1e-12 * max(1.0, t_c):  # the contact state ends the output
+                        out_t.append(float(t_c))
+                        out_y.append(y.copy())
+                    g_c = tip_gaps(y[:n], model.d)
+                    contact = np.flatnonzero(g_c <= max(s.contact_gap, np.min(g_c)) * (1 + 1e-9))
+                    contact_gap = g_c[contact]
+                    status, t_stop, t = "contact", float(t_c), float(t_c)
+                    raise _Stop
+                if t_new < seg_end:  # a step not truncated by the segment end: keep its proposal
+                    h = float(stepper.h_abs)
+                # the stepper's last evaluation is at (or within the Newton tolerance of) y_new: its
+                # cases flag the cells that dried during the step; the time itself is located below
+                c_new = rhs.case_at(y_new) if s.locate_case_switches else rhs.last_case
+                if c_new is None:
+                    c_new = rhs.case_at(y_new)
+                newly = np.flatnonzero(wet & (model.is_terminal(c_new) | (y_new[n:] <= 0)))
+                if newly.size:  # --- cells dry out: terminal events
+                    ts = _locate_terminal(model, sol, newly, t_old, t_new, s.event_tol)
+                    emit(sol, t_new)
+                    y = y_new.copy()
+                    td_volume[newly] = np.asarray(sol(ts), float).reshape(2 * n, newly.size)[n + newly,
+                                                                                          np.arange(newly.size)]
+                    td_volume[newly] = np.maximum(td_volume[newly], 0.0)
+                    wet = wet.copy()
+                    wet[newly] = False
+                    y[n + newly] = 0.0
+                    dry_time[newly] = ts
+                    stats["n_dry_events"] += int(newly.size)
+                    if s.restart_at_drying or not hasattr(stepper, "D"):
+                        stats["n_restarts"] += 1
+                        t, cut = t_new, True
+                        break
+                    # BDF continues: the dried cells' volumes become 0 with a constant history (their
+                    # exact future: dV/dt = 0 from now on), their plates already felt zero moments
+                    # since the touchdown inside this error-controlled step (see _Rhs.__call__)
+                    rhs.wet = wet
+                    stepper.D[:, n + newly] = 0.0
+                    stepper.y = y.copy()
+                    stepper.J = rhs.jac(t_new, stepper.y)
+                    stepper.LU = None
+                    y_new = stepper.y
+                if s.locate_case_switches:
+                    t_cut = _locate_switch(model, sol, t_old, t_new, c_old, c_new, wet, s.event_tol)
+                    if t_cut is not None:
+                        emit(sol, t_cut)
+                        y = np.asarray(sol(t_cut), float).copy()
+                        stats["n_switch_events"] += 1
+                        stats["n_restarts"] += 1
+                        t, cut = t_cut, True
+                        break
+                    c_old = c_new
+                emit(sol, t_new)
+                t, y = t_new, y_new.copy()
+                if progress is not None:
+                    progress(t)
+            stats["nfev"] += rhs.nfev
+            stats["njev"] += rhs.njev
+            stats["n_failed_rhs"] += rhs.failed
+            if cut:
+                continue
+            carry = _bdf_carry(stepper)  # a plain segment boundary: keep the multistep history
+            if steady is not None and len(out_t) > n_checked:
+                k = _first_steady(model, out_t, out_y, dry_time, wet_init, n_checked, steady)
+                n_checked = len(out_t)
+                if k is not None:
+                    del out_t[k + 1:], out_y[k + 1:]
+                    status, t_stop = "steady", out_t[k]
+                    break
+            if checkpoint is not None and t < t_limit() - 1e-12 and checkpoint.due():
+                keys = sorted(stats)
+                state = {"t": np.array(t), "y": y, "wet": wet, "wet_init": wet_init,
+                         "h": np.array(h if h else np.nan), "dry_time": dry_time,
+                         "touchdown_volume": td_volume, "out_t": np.array(out_t), "out_y": np.array(out_y),
+                         "stats": np.array([float(stats[k]) for k in keys])}
+                if carry is not None:
+                    state["bdf_D"] = carry["D"]
+                    state["bdf_meta"] = np.array([carry[k] for k in _BDF_CARRY], float)
+                checkpoint.save(state, {"stats_keys": keys, "t": float(t)})
+    except _Stop:
+        stats["nfev"] += rhs.nfev
+        stats["njev"] += rhs.njev
+        stats["n_failed_rhs"] += rhs.failed
+    except ElastocapError as err:  # no convergence, or plates crossing: keep what was computed
+        err.trajectory = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, "failed", t, stats,
+                                 background)
+        raise
+    except BaseException:
+        if background is not None:
+            background.close()
+        raise
+    stats["n_meniscus_retries"] = model.retries
+    if status == "t_end":
+        if stop_when_dry is not None and not wet.any() and t_limit() < t_end:
+            status = "all_dry"
+        t_stop = float(t)
+    tr = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats, background)
+    tr.contact_cells, tr.contact_gaps = np.asarray(contact, int), np.asarray(contact_gap, float)
+    return tr
+
+
+class _Stop(Exception):
+    """Internal: a terminal state of the whole run (contact) was reached."""
+
+
+#: when the stepper fails because every trial step crosses two plates and some tips are already
+#: closer than this (units L), the plates are snapping into contact faster than any step can
+#: follow: the run ends with status "contact" at the last accepted time, not as a failure
+CONTACT_FAILURE_GAP = 1e-2
+
+
+def _locate_contact(d, sol, t_a, t_b, gap, tol):
+    """First time in (t_a, t_b] at which the smallest tip gap of the dense output is below ``gap``."""
+    a, b = float(t_a), float(t_b)
+    n2 = np.asarray(sol(b)).size
+    while b - a > tol:
+        m = 0.5 * (a + b)
+        th = np.asarray(sol(m), float)[: n2 // 2]
+        if np.min(tip_gaps(th, d)) < gap:
+            b = m
+        else:
+            a = m
+    return b
+
+
+def _wet_on_grid(t, dry_time, wet_init):
+    """(T, N) wet mask: initially wet and not yet dried."""
+    with np.errstate(invalid="ignore"):
+        dried = np.asarray(t)[:, None] >= dry_time[None, :]
+    return wet_init[None, :] & ~dried
+
+
+def observables(model: ArrayModel, theta, V, wet) -> dict:
+    """Cell observables, plate rates and total energy on a (T, N) grid in one vectorised call."""
+    th = np.atleast_2d(np.asarray(theta, float))
+    T = th.shape[0]
+    n = model.n
+    W = np.broadcast_to(np.asarray(wet, bool), th.shape)
+    Vv = np.where(W, np.atleast_2d(np.asarray(V, float)), 0.0)
+    Ve = model.effective_volume(Vv, W)
+    st = model._menisc("cell_state", th.ravel(), np.roll(th, -1, axis=1).ravel(), Ve.ravel())
+
+    def grid(x):
+        return np.asarray(x).reshape(T, n)
+
+    M = np.where(W, grid(st.M_left), 0.0) + np.roll(np.where(W, grid(st.M_right), 0.0), 1, axis=1)
+    rate = -(th - 0.5 * np.pi) + M / model.k_b
+    energy = (0.5 * model.k_b * np.sum((th - 0.5 * np.pi) ** 2, axis=1)
+              + np.sum(np.where(W, grid(st.energy), 0.0), axis=1))
+    return dict(theta=th, V=Vv, wet=np.array(W), case=grid(st.case).astype(np.int16),
+                L_wet_left=grid(st.L_wet_left), L_wet_right=grid(st.L_wet_right),
+                arc_length=np.where(W, grid(st.arc_length), 0.0), half_angle=grid(st.half_angle),
+                radius=grid(st.radius), M=M, rate=rate,
+                max_rate=np.max(np.abs(rate), axis=1), energy=energy)
+
+
+def _first_steady(model, out_t, out_y, dry_time, wet_init, start, steady):
+    """Index of the first output time at or after ``start`` where ``steady`` holds."""
+    n = model.n
+    ys = np.asarray(out_y[start:], float)
+    W = _wet_on_grid(np.asarray(out_t[start:]), dry_time, wet_init)
+    obs = observables(model, ys[:, :n], ys[:, n:], W)
+    for i in range(ys.shape[0]):
+        if steady(out_t[start + i], ys[i, :n], obs["V"][i], W[i], float(obs["max_rate"][i])):
+            return start + i
+    return None
+
+
+class _BackgroundObservables:
+    """The observables of finished output frames, computed on a second thread during the run.
+
+    Why: the observables of every output time and cell are solved by kernels that release
+    the GIL, and computed at the end they were a large part of a run's wall time while the
+    second core idled.  A frame is final once the step that emitted it has been checked for
+    drying events (``dry_time`` only gains times later than every frame already emitted), so
+    :meth:`feed`, called before each step, hands the frames emitted so far to one worker
+    thread in blocks of about :attr:`BLOCK_CELLS` cells; :meth:`collect` returns the blocks
+    for the first frames and :func:`_finish` computes the rest.  Frames and cells are
+    independent in :func:`observables`, so the result is bitwise that of one call.
+    """
+
+    BLOCK_CELLS = 32768
+
+    def __init__(self, model: ArrayModel, wet_init):
+        self.model, self.wet_init = model, np.asarray(wet_init, bool).copy()
+        self.frames = max(1, self.BLOCK_CELLS // max(1, model.n))
+        self.next, self.blocks, self.pool = 0, [], None
+
+    @staticmethod
+    def wanted(model: ArrayModel) -> bool:
+        """With kernels that release the GIL and more than one thread allowed for meniscus work
+        (``meniscus_jit.num_threads``: ``ELASTOCAP_NUM_THREADS``, 1 in each of n local dask
+        workers on n cores)."""
+        b = model.backend
+        return bool(getattr(b, "releases_gil", lambda: False)()) and getattr(b, "num_threads", lambda: 1)() > 1
+
+    def _work(self, t, Y, dry_time):
+        n = self.model.n
+        with self.model.backend.single_threaded():  # the main thread runs the stepper beside it
+            return observables(self.model, Y[:, :n], Y[:, n:], _wet_on_grid(t, dry_time, self.wet_init))
+
+    def feed(self, out_t, out_y, dry_time) -> None:
+        """Submit the frames emitted so far, in whole blocks (every one of them is final)."""
+        while len(out_t) - self.next >= self.frames:
+            a, b = self.next, self.next + self.frames
+            if self.pool is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="elastocap-observables")
+            t = np.array(out_t[a:b], float)
+            Y = np.array(out_y[a:b], float)
+            self.blocks.append((a, b, self.pool.submit(self._work, t, Y, np.array(dry_time, float))))
+            self.next = b
+
+    def collect(self, n_frames: int):
+        """(first frame not covered, list of observable dicts) of the blocks within ``n_frames``
+        (frames beyond it were dropped by the caller, e.g. at a steady state)."""
+        done, upto = [], 0
+        try:
+            for a, b, fut in self.blocks:
+                res = fut.result()  # re-raises what observables raised
+                if a >= n_frames:
+                    continue
+                if b > n_frames:
+                    res = {k: v[: n_frames - a] for k, v in res.items()}
+                done.append(res)
+                upto = min(b, n_frames)
+        finally:
+            self.close()
+        return upto, done
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+
+def _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats,
+            background: Optional[_BackgroundObservables] = None) -> Trajectory:
+    """Evaluate the cell observables on the whole output grid (the frames ``background`` has
+    not done, in one vectorised call)."""
+    n = model.n
+    t = np.asarray(out_t, float)
+    Y = np.asarray(out_y, float).reshape(t.size, 2 * n)
+    start, parts = background.collect(t.size) if background is not None else (0, [])
+    if start < t.size or not parts:
+        parts.append(observables(model, Y[start:, :n], Y[start:, n:], _wet_on_grid(t[start:], dry_time, wet_init)))
+    o = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+    return Trajectory(t=t, theta=o["theta"], V=o["V"], wet=o["wet"], case=o["case"], L_wet_left=o["L_wet_left"],
+                      L_wet_right=o["L_wet_right"], arc_length=o["arc_length"], half_angle=o["half_angle"],
+                      radius=o["radius"], max_rate=o["max_rate"], energy=o["energy"],
+                      dry_time=np.asarray(dry_time).copy(), touchdown_volume=np.asarray(td_volume).copy(),
+                      status=status, t_stop=float(t_stop), stats=dict(stats))

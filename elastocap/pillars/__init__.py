@@ -1,0 +1,49 @@
+r"""Pillars: a square array of elastic pillars whose tips pin a liquid surface (paper Sec. III).
+
+Dimensionless statement (as in :mod:`.interface`).  Lengths are in units of the pillar
+spacing ``D`` (tip radius ``rho = R/D``, pillar length ``ell = L/D``, tip displacements
+``X`` and elevations ``h``), volumes in ``D^3`` (usually quoted as ``V/Vflat``), the
+liquid pressure in ``sigma / D``, forces in ``sigma D``, energies in ``sigma D^2``; the
+pillar's bending enters through the single group ``B = EI / (L^2 sigma D)``.
+
+Modules, with the paper's equations they hold:
+
+- :mod:`.elastica`: the large-deflection elastica of one pillar, tip force and tip height
+  (Eq. 2Drod and its errata).
+- :mod:`.mesh`: the multiply connected domain between the tips, triangulated.
+- :mod:`.interface`: the constant-mean-curvature surface pinned on the tip edges, by
+  finite elements (Eq. 3Dinterface, the volume constraint), pressure and tip forces.
+- :mod:`.stability`: the Jacobian of the tip forces of the vertical array, critical volume
+  and primary mode.
+
+Public names are importable from this package; the submodules are loaded on first use.
+Nothing here imports :mod:`elastocap.lamellae`.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_PUBLIC = {
+    "elastica": ("ElasticaTolerances", "ElasticaTable", "tip_force_and_height",
+                 "tip_force_jacobian", "elastica_exact", "elastica_shooting"),
+    "mesh": ("PillarArray", "pillar_bases", "make_mesh", "moved_mesh", "check_tip_positions",
+             "tip_cutoff"),
+    "interface": ("InterfaceSolverSettings", "InterfaceSolution", "solve_interface",
+                  "existence_limit", "flat_volume", "pressure_bound"),
+    "stability": ("stability_spectrum", "critical_volume", "primary_mode", "elastic_forces_and_heights"),
+}
+_WHERE = {name: mod for mod, names in _PUBLIC.items() for name in names}
+# tip_force_jacobian exists in both elastica and stability; the package name means the
+# elastica's (one pillar); the array's is elastocap.pillars.stability.tip_force_jacobian.
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -1,0 +1,382 @@
+"""Plate-array dynamics (elastocap.lamellae.dynamics): EOM sign, Jacobian, evaporation, events, regimes."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from elastocap.lamellae import dynamics as ld
+from elastocap.lamellae import meniscus
+
+
+D, ALPHA, KB = 0.25, np.pi / 6, 13.239187996469552  # the paper's PDMS lamellae, alpha = 30 deg
+TOL = meniscus.MeniscusTolerances(root_tol=1e-12)
+H = 0.5 * np.pi
+
+
+def model(n, eps=0.0, **kw):
+    return ld.ArrayModel(n=n, d=D, alpha=kw.pop("alpha", ALPHA), k_b=kw.pop("k_b", KB), eps=eps, tol=TOL, **kw)
+
+
+# ------------------------------------------------------------------------------------------
+# a tiny stand-in meniscus (smooth tip-gap energy) to test the driver on its own
+# ------------------------------------------------------------------------------------------
+class StandIn:
+    """E_cell = g (1 + Q (1 - V/d)^2), g the tip gap; M = -dE/dtheta; dry for V <= 0."""
+
+    CASES = {0: "dry", 1: "wet", 9: "touchdown"}
+    Q = 6.0
+
+    @dataclass(frozen=True)
+    class MeniscusTolerances:
+        root_tol: float = 1e-12
+
+    @dataclass
+    class State:
+        case: np.ndarray
+        M_left: np.ndarray
+        M_right: np.ndarray
+        L_wet_left: np.ndarray
+        L_wet_right: np.ndarray
+        radius: np.ndarray
+        half_angle: np.ndarray
+        arc_length: np.ndarray
+        energy: np.ndarray
+
+    @classmethod
+    def cell_state(cls, tl, tr, V, d, alpha, tol, on_touchdown="raise"):
+        tl, tr, V = np.broadcast_arrays(*(np.asarray(x, float) for x in (tl, tr, V)))
+        cx, cy = d + np.cos(tr) - np.cos(tl), np.sin(tr) - np.sin(tl)
+        g = np.hypot(cx, cy)
+        f = 1 + cls.Q * (1 - V / d) ** 2
+        wet = V > 0
+        dgl = (cx * np.sin(tl) - cy * np.cos(tl)) / g
+        dgr = (-cx * np.sin(tr) + cy * np.cos(tr)) / g
+        one = np.where(wet, 1.0, 0.0)
+        return cls.State(case=np.where(wet, 1, 0), M_left=np.where(wet, -f * dgl, 0.0),
+                         M_right=np.where(wet, -f * dgr, 0.0), L_wet_left=one, L_wet_right=one, radius=0 * g + 1,
+                         half_angle=0 * g, arc_length=np.where(wet, g * f, 0.0), energy=np.where(wet, g * f, 0.0))
+
+    @classmethod
+    def plate_moments(cls, theta, V, d, alpha, tol, on_touchdown="raise"):
+        st = cls.cell_state(theta, np.roll(theta, -1), V, d, alpha, tol)
+        return st.M_left + np.roll(st.M_right, 1), st
+
+
+def test_standin_driver_relaxes_to_vertical_and_stops_steady():
+    m = ld.ArrayModel(n=6, d=D, alpha=ALPHA, k_b=3.0, backend=StandIn, tol=StandIn.MeniscusTolerances())
+    th0 = H + 0.02 * np.array([1, -1, 0.5, 0, -0.3, 0.2])
+    tr = ld.integrate(m, th0, np.full(6, 0.2), 200.0, ld.IntegratorSettings(output_dt=0.5),
+                      steady=lambda t, th, V, w, r: r < 1e-8)
+    assert tr.status == "steady" and tr.t_stop < 200
+    assert np.all(np.diff(tr.energy) <= 1e-12)
+    # the FD Jacobian path of the driver (no cell_state_derivatives in the stand-in)
+    J = m.jacobian(tr.theta[3], tr.V[3], np.ones(6, bool)).toarray()
+    assert J.shape == (12, 12) and np.all(np.isfinite(J))
+
+
+# ------------------------------------------------------------------------------------------
+# the real meniscus
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("v_over_d", [0.97, 0.8])
+def test_energy_decreases_at_fixed_volume(v_over_d):
+    """EOM sign: along trajectories dE_total/dt = -k_b |dtheta/dt|^2 <= 0 (paper's printed sign raises E)."""
+    n = 8
+    m = model(n)
+    rng = np.random.default_rng(1)
+    th0 = H + 0.01 * rng.uniform(-1, 1, n)
+    V0 = np.full(n, v_over_d * D)
+    tr = ld.integrate(m, th0, V0, 6.0, ld.IntegratorSettings(output_dt=0.05, rtol=1e-8, atol=1e-11))
+    dE = np.diff(tr.energy)
+    assert np.all(dE <= 1e-10 * np.abs(tr.energy[:-1]).max())
+    assert tr.energy[-1] < tr.energy[0]
+    # and quantitatively: dE/dt = -k_b sum (dtheta/dt)^2 at an output time
+    k = 20
+    obs = ld.observables(m, tr.theta[k], tr.V[k], tr.wet[k])
+    rate = obs["rate"][0]
+    dt = 1e-3 / max(1e-12, np.abs(rate).max()) * 1e-2
+    E2 = m.energy(tr.theta[k] + dt * rate, tr.V[k])
+    E1 = m.energy(tr.theta[k] - dt * rate, tr.V[k])
+    assert (E2 - E1) / (2 * dt) == pytest.approx(-KB * np.sum(rate ** 2), rel=1e-3)
+    # the paper's printed sign would climb the energy
+    assert (m.energy(tr.theta[k] - dt * rate, tr.V[k]) - m.energy(tr.theta[k], tr.V[k])) > 0
+
+
+def _full_rates(m, y, wet):
+    dth, dV, _ = m.rates(y[: m.n], y[m.n:], wet)
+    return np.concatenate([dth, dV])
+
+
+@pytest.mark.parametrize("v_over_d", [0.97, 0.85, 0.6])
+@pytest.mark.parametrize("jac", ["exact", "fd"])
+def test_jacobian_matches_finite_differences(v_over_d, jac):
+    n = 6
+    m = model(n, eps=0.05, derivatives=jac)
+    rng = np.random.default_rng(4)
+    th = H + 0.04 * rng.uniform(-1, 1, n)
+    V = v_over_d * D * (1 + 0.03 * rng.uniform(-1, 1, n))
+    wet = np.ones(n, bool)
+    wet[4] = False
+    V[4] = 0.0
+    y = np.concatenate([th, V])
+    J = m.jacobian(th, V, wet).toarray()
+    Jfd = np.zeros_like(J)
+    for j in range(2 * n):
+        h = 1e-7
+        e = np.zeros(2 * n)
+        e[j] = h
+        Jfd[:, j] = (_full_rates(m, y + e, wet) - _full_rates(m, y - e, wet)) / (2 * h)
+    cases = np.asarray(m.cells(th, V, wet).case)
+    assert len(set(cases.tolist())) >= 2  # mixed meniscus cases in the sample
+    np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-6)
+    assert sp.issparse(m.jacobian(th, V, wet))
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_jacobian_of_short_arrays_sums_the_periodic_neighbours(n):
+    # for N = 2 plate n's left and right neighbour are the same plate: their entries add up
+    m = model(n, eps=0.05, derivatives="exact")
+    th = H + np.array([0.01, -0.02, 0.015])[:n]
+    V = 0.9 * D * np.ones(n)
+    wet = np.ones(n, bool)
+    y = np.concatenate([th, V])
+    J = m.jacobian(th, V, wet).toarray()
+    Jfd = np.zeros_like(J)
+    for j in range(2 * n):
+        e = np.zeros(2 * n)
+        e[j] = 1e-7
+        Jfd[:, j] = (_full_rates(m, y + e, wet) - _full_rates(m, y - e, wet)) / 2e-7
+    np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-6)
+
+
+def test_evaporation_rate_dries_vertical_array_in_the_requested_time():
+    T = 40.0
+    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, T, tol=TOL)
+    assert er.touchdown_volume > 0 and er.eps > 0
+    # closed form for the slid vertical meniscus: s = d (pi - 2 alpha) / (2 cos alpha) is constant
+    s = D * (np.pi - 2 * ALPHA) / (2 * np.cos(ALPHA))
+    assert er.c_e == pytest.approx((0.92 * D - er.touchdown_volume) / s, rel=1e-10)
+    n = 4  # stiff hinges keep the (capillary-unstable) uniform array vertical
+    tr = ld.integrate(model(n, eps=er.eps, k_b=1e4), np.full(n, H), np.full(n, 0.92 * D), 100.0,
+                      ld.IntegratorSettings(output_dt=0.5), stop_when_dry=2.0)
+    assert tr.status == "all_dry"
+    np.testing.assert_allclose(tr.dry_time, T, rtol=1e-6)
+
+
+def test_evaporation_bookkeeping_and_dry_cells_stay_dry():
+    n = 6
+    er = ld.evaporation_rate(D, ALPHA, 0.9 * D, 30.0, tol=TOL)
+    m = model(n, eps=er.eps, k_b=300.0)  # stiff enough that no bundle traps liquid
+    rng = np.random.default_rng(7)
+    th0 = H + 0.01 * rng.uniform(-1, 1, n)
+    V0 = 0.9 * D * (1 + 0.05 * rng.uniform(-1, 1, n))
+    tr = ld.integrate(m, th0, V0, 80.0, ld.IntegratorSettings(output_dt=0.05, rtol=1e-9, atol=1e-12),
+                      stop_when_dry=3.0)
+    assert tr.status == "all_dry" and np.isfinite(tr.dry_time).all()
+    # V_n(0) - V_n(t) = int_0^t eps s_n dt while wet (trapezoid on the output grid)
+    evap = np.concatenate([np.zeros((1, n)), np.cumsum(0.5 * np.diff(tr.t)[:, None]
+                                                        * (tr.arc_length[1:] + tr.arc_length[:-1]), axis=0)])
+    wet = tr.wet
+    lhs = (V0 - tr.V)[wet]
+    np.testing.assert_allclose(lhs, (er.eps * evap)[wet], atol=2e-6)
+    # what dried: evaporated up to the rupture plus the volume left at touchdown
+    for c in range(n):
+        k = np.searchsorted(tr.t, tr.dry_time[c])  # first output after drying
+        assert V0[c] == pytest.approx(er.eps * evap[k - 1, c] + tr.V[k - 1, c], abs=2e-6)
+        assert 0 < tr.touchdown_volume[c] < tr.V[k - 1, c] + 1e-6
+    # dry cells: volume exactly 0, no moment, no interface, for every later time
+    after = tr.t[:, None] >= tr.dry_time[None, :]
+    assert np.all(tr.V[after] == 0.0) and np.all(~tr.wet[after])
+    assert np.all(tr.arc_length[after] == 0.0)
+    assert np.all(tr.case[after] == 0)
+
+
+@pytest.mark.parametrize("tau_e_over_tau_m, max_tilt", [(300.0, None), (3.0, None), (0.03, 0.01)])
+def test_three_regimes_run(tau_e_over_tau_m, max_tilt):
+    """t_m << t_e, t_m ~ t_e and t_m >> t_e all integrate to the dry state."""
+    n = 8
+    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, tau_e_over_tau_m, tol=TOL)
+    V0 = np.full(n, 0.92 * D)
+    V0[3] *= 0.98
+    # (stop before the liquid trapped in bundles pulls the tips across each other: the meniscus
+    # model has no state for crossing plates, see docs/lamellae-dynamics.md)
+    t_end = min(2 * tau_e_over_tau_m + 5, 60.0)
+    tr = ld.integrate(model(n, eps=er.eps), np.full(n, H), V0, t_end,
+                      ld.IntegratorSettings(output_dt=min(0.25, tau_e_over_tau_m / 20)), stop_when_dry=2.0)
+    assert tr.t[-1] > 0
+    if tau_e_over_tau_m < 1:
+        # evaporation is so fast that the array does not coarsen
+        assert tr.status == "all_dry"
+        assert np.nanmax(tr.dry_time) < 2 * tau_e_over_tau_m
+        assert np.max(np.abs(tr.theta - H)) < max_tilt
+    else:
+        assert tr.status in ("all_dry", "t_end")
+        assert np.max(np.abs(tr.theta - H)) > 1e-3  # the defect triggers bundling before drying
+
+
+class MemoryCheckpoint:
+    """A checkpointer that saves at every segment boundary and can be 'killed' after k saves."""
+
+    def __init__(self, kill_after=None):
+        self.saved, self.kill_after = None, kill_after
+        self.n = 0
+
+    def due(self):
+        return True
+
+    def save(self, state, meta):
+        self.saved = ({k: np.array(v, copy=True) for k, v in state.items()}, dict(meta))
+        self.n += 1
+        if self.kill_after is not None and self.n >= self.kill_after:
+            raise KeyboardInterrupt
+
+    def load(self):
+        return self.saved
+
+
+@pytest.mark.parametrize("method", ["Radau", "BDF"])
+def test_resume_from_checkpoint_reproduces_the_uninterrupted_run(method):
+    n = 6
+    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 20.0, tol=TOL)
+    m = model(n, eps=er.eps)
+    V0 = np.full(n, 0.92 * D)
+    V0[2] *= 0.98
+    s = ld.IntegratorSettings(method=method, segment_length=5.0)
+    full = ld.integrate(m, np.full(n, H), V0, 24.0, s, stop_when_dry=2.0)
+    ck = MemoryCheckpoint(kill_after=2)
+    with pytest.raises(KeyboardInterrupt):
+        ld.integrate(m, np.full(n, H), V0, 24.0, s, stop_when_dry=2.0, checkpoint=ck)
+    assert ck.saved[1]["t"] == pytest.approx(10.0)
+    # BDF continues across a segment boundary with its multistep history, which the checkpoint keeps
+    assert ("bdf_D" in ck.saved[0]) == (method == "BDF")
+    ck.kill_after = None
+    resumed = ld.integrate(m, np.full(n, H), V0, 24.0, s, stop_when_dry=2.0, checkpoint=ck, resume=True)
+    assert resumed.t.size == full.t.size
+    np.testing.assert_array_equal(resumed.theta, full.theta)
+    np.testing.assert_array_equal(resumed.V, full.V)
+    np.testing.assert_array_equal(resumed.dry_time, full.dry_time)
+
+
+def test_locate_case_switches_agrees_with_default():
+    n = 8
+    m = model(n)
+    th0 = np.full(n, H)
+    th0[0] *= 1.001
+    V0 = np.full(n, 0.9 * D)
+    a = ld.integrate(m, th0, V0, 6.0, ld.IntegratorSettings(rtol=1e-8, atol=1e-11))
+    b = ld.integrate(m, th0, V0, 6.0, ld.IntegratorSettings(rtol=1e-8, atol=1e-11, locate_case_switches=True))
+    assert b.stats["n_switch_events"] > 0
+    np.testing.assert_allclose(a.theta, b.theta, atol=2e-5)
+
+
+def test_jacobian_at_a_state_without_meniscus_falls_back_to_the_last_evaluated_state():
+    # BDF asks for the Jacobian at its predictor; a long predicted step can put two plates
+    # across each other, where no meniscus exists.  The Jacobian then comes from the last
+    # state the right-hand side was evaluated at, instead of stopping the run.
+    n = 4
+    m = model(n)
+    wet = np.ones(n, bool)
+    y_good = np.concatenate([np.full(n, H), np.full(n, 0.9 * D)])
+    y_cross = y_good.copy()
+    y_cross[0], y_cross[1] = H - 0.6, H + 0.6  # plate 0 leans right, plate 1 left: they cross
+    rhs = ld._Rhs(m, wet)
+    with pytest.raises(meniscus.PhysicalLimitError):
+        m.jacobian(y_cross[:n], y_cross[n:], wet)
+    assert np.all(np.isnan(rhs(0.0, y_cross)))  # the RHS reports "no state" by NaN, the step shrinks
+    rhs(0.0, y_good)
+    J = rhs.jac(0.0, y_cross)
+    ref = m.jacobian(y_good[:n], y_good[n:], wet)
+    np.testing.assert_array_equal(J.toarray(), ref.toarray())
+
+
+def test_tip_gaps_geometry():
+    # vertical plates: the tips are d apart
+    np.testing.assert_allclose(ld.tip_gaps(np.full(3, H), D), D)
+    # plate 0 leaning onto plate 1 (vertical) so that its tip lies on plate 1's face: gap 0
+    th = np.array([np.arccos(D), H, H])
+    assert ld.tip_gaps(th, D)[0] == pytest.approx(0.0, abs=1e-15)
+    # leaning further, the plates cross: gap 0 exactly; symmetric tips 0.01 apart: gap 0.01
+    assert ld.tip_gaps(np.array([np.arccos(D) - 0.2, H - 0.1, H]), D)[0] == 0.0
+    x = (D - 0.01) / 2  # each tip moved towards the other by x
+    th = np.array([np.arccos(x), np.pi - np.arccos(x)])
+    assert ld.tip_gaps(th, D)[0] == pytest.approx(0.01, rel=1e-9)
+
+
+def test_tips_snapping_together_end_the_run_with_status_contact():
+    # at V/d = 0.49 (inside the unstable range, near its lower end) a perturbed array collapses
+    # until two tips meet; the model has no contact mechanics, so the run stops there
+    m = model(6, alpha=np.deg2rad(10))
+    th = np.full(6, H)
+    th[0] *= 1.001
+    s = ld.IntegratorSettings(method="BDF")
+    tr = ld.integrate(m, th, np.full(6, 0.49 * D), 200.0, s)
+    assert tr.status == "contact" and tr.t_stop < 200.0
+    assert tr.contact_cells.size >= 1 and np.all(tr.contact_gaps <= s.contact_gap * (1 + 1e-9))
+    g = ld.tip_gaps(tr.theta[-1], D)
+    assert 0.95 * s.contact_gap < np.min(g) <= s.contact_gap  # located on the dense output
+    assert tr.t[-1] == pytest.approx(tr.t_stop) and np.all(np.isfinite(tr.theta))
+
+
+# ------------------------------------------------------------------------------------------
+# output observables computed on a second thread during the run
+# ------------------------------------------------------------------------------------------
+def _trajectory_arrays(tr):
+    import dataclasses
+
+    return {f.name: getattr(tr, f.name) for f in dataclasses.fields(tr)
+            if isinstance(getattr(tr, f.name), np.ndarray)}
+
+
+@pytest.mark.parametrize("block_cells", [40, 64, 1000])
+@pytest.mark.parametrize("scenario", ["drying", "steady"])
+def test_background_observables_are_bitwise_the_serial_ones(monkeypatch, block_cells, scenario):
+    n = 8
+    if scenario == "drying":  # drying events while frames are in flight
+        er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 3.0, tol=TOL)
+        m, V0 = model(n, eps=er.eps), np.full(n, 0.92 * D)
+        V0[3] *= 0.98
+        run = dict(t_end=60.0, kw=dict(stop_when_dry=1.0))
+    else:  # a steady state drops the frames after it, some of them already computed
+        m, V0 = model(n), np.full(n, 0.96 * D)
+        run = dict(t_end=400.0, kw=dict(steady=lambda t, th, V, w, r: r < 1e-7))
+    th0 = H + 1e-3 * np.sin(np.arange(n))
+    s = ld.IntegratorSettings(output_dt=0.05)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")  # whatever the machine: a second thread allowed
+    assert ld._BackgroundObservables.wanted(m)  # the compiled kernels release the GIL
+    monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", block_cells)
+    bg = ld.integrate(m, th0, V0, run["t_end"], s, **run["kw"])
+    monkeypatch.setattr(ld._BackgroundObservables, "wanted", staticmethod(lambda model: False))
+    serial = ld.integrate(m, th0, V0, run["t_end"], s, **run["kw"])
+    assert bg.status == serial.status
+    if scenario == "drying":
+        assert np.isfinite(bg.dry_time).any()  # cells dried while frames were in flight
+    else:
+        assert bg.status == "steady"
+    assert bg.t.size > max(1, block_cells // n)  # at least one block went to the thread
+    a, b = _trajectory_arrays(bg), _trajectory_arrays(serial)
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_background_observables_reraise_what_observables_raises(monkeypatch):
+    m = model(6)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")
+    monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", 6)
+
+    def broken(*args, **kw):
+        raise ZeroDivisionError("in the observables")
+
+    monkeypatch.setattr(ld, "observables", broken)
+    with pytest.raises(ZeroDivisionError, match="in the observables"):
+        ld.integrate(m, H + 1e-3 * np.arange(6), np.full(6, 0.96 * D), 2.0, ld.IntegratorSettings(output_dt=0.1))
+
+
+def test_background_observables_follow_the_thread_limit(monkeypatch):
+    m = model(4)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "1")  # e.g. one of n dask workers on n cores
+    assert not ld._BackgroundObservables.wanted(m)
+    monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")
+    assert ld._BackgroundObservables.wanted(m)
+    assert not ld._BackgroundObservables.wanted(model(4, backend=meniscus))  # numpy holds the GIL

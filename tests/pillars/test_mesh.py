@@ -1,0 +1,128 @@
+"""Meshing of the multiply connected pillar-array domain (elastocap.pillars.mesh)."""
+
+import numpy as np
+import pytest
+import skfem
+from scipy.spatial import cKDTree
+
+from elastocap.errors import PhysicalLimitError
+from elastocap.pillars.interface import InterfaceSolverSettings
+from elastocap.pillars.mesh import (PillarArray, locate_points, make_annulus_mesh, make_mesh,
+                            moved_mesh, pillar_bases, tip_segments)
+
+ARRAY = PillarArray(2, 2)
+COARSE = InterfaceSolverSettings(mesh_size=0.25, min_tip_segments=12, element_order=1)
+
+
+def _area(mesh, order):
+    b = skfem.Basis(mesh, skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2(),
+                    intorder=4)
+    return float(b.dx.sum())
+
+
+def test_bases_and_numbering():
+    b = pillar_bases(PillarArray(3, 2))
+    assert b.shape == (6, 2)
+    np.testing.assert_allclose(b[0], [0.5, 0.5])
+    np.testing.assert_allclose(b[1], [1.5, 0.5])  # k = j * nx + i
+    np.testing.assert_allclose(b[3], [0.5, 1.5])
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_tags_nodes_on_circles_and_area(order):
+    s = InterfaceSolverSettings(mesh_size=0.2, min_tip_segments=16, element_order=order)
+    X = np.array([[0.05, 0.0], [0.0, -0.1], [0.02, 0.03], [-0.1, 0.1]])
+    m = make_mesh(ARRAY, X, s)
+    assert isinstance(m, skfem.MeshTri)
+    c = pillar_bases(ARRAY) + X
+    nt = tip_segments(ARRAY, s)
+    b = skfem.Basis(m, skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2())
+    for k in range(4):
+        f = m.boundaries[f"tip{k}"]
+        assert len(f) == nt
+        d = b.get_dofs(facets=f).all()
+        r = np.linalg.norm(b.doflocs[:, d] - c[k][:, None], axis=0)
+        np.testing.assert_allclose(r, ARRAY.tip_radius, atol=1e-14)
+    nw = sum(len(m.boundaries[n]) for n in ("left", "right", "bottom", "top"))
+    assert nw == len(m.boundaries["walls"])
+    assert nw + 4 * nt == len(m.boundary_facets())
+    exact = ARRAY.domain_area
+    # inscribed polygons: area excess N rho^2 (pi - n sin(2pi/n)/2); P2 curved: tiny
+    poly = 4 - 4 * 0.5 * nt * ARRAY.tip_radius ** 2 * np.sin(2 * np.pi / nt)
+    if order == 1:
+        assert abs(_area(m, 1) - poly) < 1e-12
+    else:
+        assert abs(_area(m, 2) - exact) < 1e-2 * abs(poly - exact)
+
+
+def test_overlap_and_wall_crossing_raise():
+    X = np.zeros((4, 2))
+    X[0] = [0.45, 0.0]
+    X[1] = [-0.45, 0.0]
+    with pytest.raises(PhysicalLimitError):
+        make_mesh(ARRAY, X, COARSE)
+    X = np.zeros((4, 2))
+    X[0] = [-0.45, 0.0]
+    with pytest.raises(PhysicalLimitError):
+        make_mesh(ARRAY, X, COARSE)
+
+
+def test_narrow_gap_meshes():
+    # tips 10% of a diameter apart (the paper's repulsion range)
+    rho = ARRAY.tip_radius
+    g = 0.5 - 1.1 * rho
+    X = np.array([[g, g], [-g, g], [g, -g], [-g, -g]])
+    m = make_mesh(ARRAY, X, COARSE)
+    assert m.nelements > 0
+    assert abs(_area(m, 1) - ARRAY.domain_area) < 0.01
+
+
+def test_symmetric_mesh_is_symmetric():
+    s = InterfaceSolverSettings(mesh_size=0.2, min_tip_segments=16, element_order=2)
+    m = make_mesh(ARRAY, np.zeros((4, 2)), s, symmetric=True)
+    p = m.doflocs
+    tree = cKDTree(p.T)
+    for q in (np.vstack([2 - p[0], p[1]]), np.vstack([p[0], 2 - p[1]]), p[::-1]):
+        d, _ = tree.query(q.T)
+        assert d.max() < 1e-12
+    assert abs(_area(m, 2) - ARRAY.domain_area) < 1e-5
+    with pytest.raises(ValueError):
+        make_mesh(ARRAY, np.full((4, 2), 0.01), s, symmetric=True)
+
+
+def test_moved_mesh_translates_tip_rigidly():
+    s = InterfaceSolverSettings(mesh_size=0.2, min_tip_segments=16, element_order=2)
+    m = make_mesh(ARRAY, np.zeros((4, 2)), s)
+    c = pillar_bases(ARRAY)
+    d = np.array([0.01, -0.02])
+    m2 = moved_mesh(m, ARRAY, c, 1, d)
+    assert m2.t.shape == m.t.shape and np.all(m2.t == m.t)
+    b = skfem.Basis(m, skfem.ElementTriP2())
+    tip1 = b.get_dofs("tip1").all()
+    shift = m2.doflocs[:, tip1] - m.doflocs[:, tip1]
+    np.testing.assert_allclose(shift, np.repeat(d[:, None], len(tip1), axis=1), atol=1e-15)
+    for k in (0, 2, 3):
+        dk = b.get_dofs(f"tip{k}").all()
+        np.testing.assert_array_equal(m2.doflocs[:, dk], m.doflocs[:, dk])
+    walls = b.get_dofs("walls").all()
+    np.testing.assert_array_equal(m2.doflocs[:, walls], m.doflocs[:, walls])
+    # a fresh mesh with the displaced tip has the same tip area
+    assert abs(_area(m2, 2) - _area(m, 2)) < 1e-12
+
+
+def test_locate_points():
+    m = make_mesh(ARRAY, np.zeros((4, 2)), COARSE)
+    x = np.array([[0.0, 1.0, 0.5, 1.99], [0.0, 1.0, 0.5, 0.3]])
+    cells, bary = locate_points(m.p, m.t, x)
+    assert cells[2] == -1  # inside tip 0
+    assert np.all(cells[[0, 1, 3]] >= 0)
+    rec = np.einsum("kj,dkj->dj", bary[:, [0, 1, 3]], m.p[:, m.t[:, cells[[0, 1, 3]]]])
+    np.testing.assert_allclose(rec, x[:, [0, 1, 3]], atol=1e-12)
+
+
+def test_annulus_mesh():
+    s = InterfaceSolverSettings(mesh_size=0.2, tip_size_ratio=1.0, min_tip_segments=12,
+                                element_order=2)
+    m = make_annulus_mesh(0.2, 1.0, s)
+    assert abs(_area(m, 2) - np.pi * (1 - 0.04)) < 1e-4
+    assert set(m.boundaries) == {"tip0", "tip1"}
