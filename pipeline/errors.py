@@ -16,6 +16,16 @@ class ConfigError(PipelineError):
     exit_status = 2
 
 
+class SceneImportError(PipelineError):
+    """A scene module of the package does not import (a bug, not bad input): exit status 1.
+
+    Raised by :func:`pipeline.scenes.get` (and so by every composition, which registers every
+    scene's schema) instead of silently leaving the scene out.
+    """
+
+    exit_status = 1
+
+
 class ArchiveError(PipelineError):
     """An archive is unreadable, truncated, or fails its integrity checks."""
 

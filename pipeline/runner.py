@@ -18,6 +18,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from elastocap.errors import ElastocapError
+from pipeline.config import custom, text
 from pipeline.errors import ConfigError, SolverFailure
 
 log = logging.getLogger("pipeline")
@@ -27,9 +28,10 @@ log = logging.getLogger("pipeline")
 class ExpBase:
     """Fields every scene's ``exp`` schema has (scene schemas subclass this)."""
 
-    scene: str = ""
-    components: list = field(default_factory=list)  #: model components the scene uses
-    description: str = ""
+    scene: str = text("", "the scene's name (pipeline/scenes/NAME.py)")
+    #: model components the scene uses (checked against Scene.components in prepare)
+    components: list = custom(None, lambda k, v: None, "a subset of the scene's components", factory=list)
+    description: str = text("", "what the scene reproduces, recorded in the archive")
 
 
 @dataclass
@@ -86,6 +88,10 @@ def prepare(cfg: DictConfig, run_dir: Path) -> Prepared:
     from pipeline.checkpoint import Checkpointer
 
     ctx.checkpoint = Checkpointer(run_dir, cfg.get("checkpoint_interval", 30.0), config=config)
+    # Inputs: the scene's own checks (relations between keys, memory estimates) run here too,
+    # before Hydra creates a directory (preflight calls prepare for every job)
+    if scene.check is not None:
+        scene.check(ctx)
     return Prepared(scene=scene, ctx=ctx, config=config)
 
 

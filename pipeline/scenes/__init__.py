@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Optional
 
-from pipeline.errors import ConfigError
+from pipeline.errors import ConfigError, SceneImportError
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,11 @@ class Scene:
     #: against a tight reference run (``python -m pipeline accuracy``); None: a generic
     #: max relative difference over the variables both archives share
     accuracy_metrics: Optional[Callable[[Any, Any], dict]] = None
+    #: ctx -> None: checks of the scene's inputs that the per-key rules of its schema cannot
+    #: express (relations between keys, a memory estimate before anything is allocated);
+    #: raises ConfigError.  Runs in ``prepare``, i.e. before Hydra creates any directory, for
+    #: every job of ``run -m``, ``sweep``, ``accuracy`` and ``report``.  Must be cheap (no solve).
+    check: Optional[Callable[[Any], None]] = None
 
 
 _HERE = Path(__file__).resolve().parent
@@ -72,7 +77,11 @@ def get(name: str) -> Scene:
     if name not in available():
         raise ConfigError(f"exp: unknown scene {name!r}; available: {', '.join(available())}")
     if name in _builtin():
-        return importlib.import_module(f"pipeline.scenes.{name}").SCENE
+        try:
+            return importlib.import_module(f"pipeline.scenes.{name}").SCENE
+        except Exception as err:  # noqa: BLE001 - fail loudly, naming the scene (issue #18 item 1)
+            raise SceneImportError(f"scene {name!r} (pipeline/scenes/{name}.py) does not import: "
+                                   f"{type(err).__name__}: {err}") from err
     path = _user_scenes()[name]
     modname = f"elastocap_user_scenes.{name}"
     mod = sys.modules.get(modname)
@@ -80,7 +89,12 @@ def get(name: str) -> Scene:
         spec = importlib.util.spec_from_file_location(modname, path)
         mod = importlib.util.module_from_spec(spec)
         sys.modules[modname] = mod
-        spec.loader.exec_module(mod)
+        try:
+            spec.loader.exec_module(mod)
+        except Exception as err:  # noqa: BLE001 - a user's scene file is input: exit status 2
+            sys.modules.pop(modname, None)
+            msg = " ".join(f"{type(err).__name__}: {err}".split())
+            raise ConfigError(f"exp: the scene file {path} (on ELASTOCAP_SCENE_PATH) does not import: {msg}") from None
     if not isinstance(getattr(mod, "SCENE", None), Scene):
         raise ConfigError(f"exp: {path} (on ELASTOCAP_SCENE_PATH) defines no SCENE = Scene(...)")
     return mod.SCENE

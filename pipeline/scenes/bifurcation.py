@@ -14,20 +14,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.config import num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 
 
 @dataclass(frozen=True)
 class BifurcationExp(ExpBase):
-    n_below: int = 24  #: volumes below V* in the sweep
-    n_above: int = 4  #: volumes above V* in the sweep
-    V_span_over_d: float = 0.25  #: sweep V/d from V* - span to V*
-    fit_window_over_d: float = 0.002  #: fit on V* - window <= V < V* (both cells stay pinned there)
-    n_tile: int = 8  #: periodic domain in which dimer stability is judged
-    phi0: float = 1e-3  #: initial antisymmetric tilt (rad)
-    t_end: float = 4000.0  #: longest simulation (tau_m)
-    steady_tol: float = 1e-11  #: |dtheta/dt| counted as steady (1/tau_m)
+    n_below: int = num(24, ">=6", "the fit of the bifurcation needs at least 6 volumes below V*")  #: volumes below V* in the sweep
+    n_above: int = num(4, ">=0", "volumes above V* (0: none)")  #: volumes above V* in the sweep
+    V_span_over_d: float = num(0.25, "(0,1]", "a span of V/d below V*, positive and below the flat volume")  #: sweep V/d from V* - span to V*
+    fit_window_over_d: float = num(0.002, "(0,1]", "a window of V/d below V*, positive")  #: fit on V* - window <= V < V* (both cells stay pinned there)
+    n_tile: int = num(8, ">=2", "a periodic domain of at least two plates")  #: periodic domain in which dimer stability is judged
+    phi0: float = num(1e-3, "(0,0.5]", "a small, positive antisymmetric tilt (rad)")  #: initial antisymmetric tilt (rad)
+    t_end: float = num(4000.0, ">0", "a positive simulation time (tau_m)")  #: longest simulation (tau_m)
+    steady_tol: float = num(1e-11, ">0", "a positive rate threshold (1/tau_m)")  #: |dtheta/dt| counted as steady (1/tau_m)
 
 
 def run(ctx):

@@ -19,6 +19,7 @@ from typing import Optional
 
 import numpy as np
 
+from pipeline.config import num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 from pipeline.scenes.drying import accuracy_metrics, _var, run_dynamics, trajectory_dataset
@@ -28,15 +29,15 @@ COMPONENTS = ("meniscus_full", "hinge_elasticity", "viscoelastic_damping")
 
 @dataclass(frozen=True)
 class ControlledExp(ExpBase):
-    n_plates: int = 32
-    V_over_d: float = 0.92  #: V_n / V_flat, fixed
-    perturbed_plate: int = 0  #: 0-based index of the tilted plate
-    perturbation: float = 0.001  #: relative tilt perturbation of that plate
-    t_end: float = 600.0  #: time limit, tau_m
-    steady_rate: float = 1e-7  #: rad / tau_m
-    steady_margin: float = 1e-6  #: required stability margin of the linearised dynamics (1/tau_m)
-    bundle_threshold: Optional[float] = None  #: rad; default perturbation * pi/2 (Fig. 4 rule)
-    display_plates: int = 32
+    n_plates: int = num(32, ">=2", "a periodic array needs at least two plates")
+    V_over_d: float = num(0.92, "(0,1.2]", "liquid between the plates")  #: V_n / V_flat, fixed
+    perturbed_plate: int = num(0, ">=0", "a 0-based plate index below exp.n_plates")  #: 0-based index of the tilted plate
+    perturbation: float = num(0.001, "(0,0.5]", "a small positive relative tilt; 0 leaves the symmetric state unperturbed")  #: relative tilt perturbation of that plate
+    t_end: float = num(600.0, ">0", "a positive time limit (tau_m)")  #: time limit, tau_m
+    steady_rate: float = num(1e-7, ">0", "a positive rate threshold (rad/tau_m)")  #: rad / tau_m
+    steady_margin: float = num(1e-6, ">=0", "a stability margin (1/tau_m) is not negative")  #: required stability margin of the linearised dynamics (1/tau_m)
+    bundle_threshold: Optional[float] = num(None, "(0,1.5707963267948966)", "a tilt between 0 and pi/2 rad")  #: rad; default perturbation * pi/2 (Fig. 4 rule)
+    display_plates: int = num(32, ">=1", "at least one plate is shown")
 
 
 def make_steady(model, rate_tol: float, margin: float):

@@ -23,6 +23,7 @@ from typing import Optional
 
 import numpy as np
 
+from pipeline.config import custom, drying_time_rule, num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 
@@ -33,15 +34,15 @@ COMPONENTS = ("meniscus_full", "hinge_elasticity", "viscoelastic_damping", "evap
 
 @dataclass(frozen=True)
 class DryingExp(ExpBase):
-    n_plates: int = 100
-    V_over_d: float = 0.92  #: initial V_n / V_flat with V_flat = d (vertical plates, flat meniscus)
-    defect_cell: int = 98  #: 0-based cell index (the paper's 1-based V_99)
-    defect: float = 0.02  #: relative volume deficit of the defect cell
-    drying_time: str = "7 s"  #: tau_e: time in which the uniform vertical array dries
-    t_end: float = 1000.0  #: time limit, tau_m (about 3.2 drying times)
-    t_after_dry: float = 5.0  #: keep integrating this long after the last cell is dry, tau_m
-    bundle_threshold: Optional[float] = None  #: rad; default 0.001 * pi/2 (the Fig. 4 rule)
-    display_plates: int = 32  #: plates shown in snapshots and movies (paper: 32)
+    n_plates: int = num(100, ">=2", "a periodic array needs at least two plates")
+    V_over_d: float = num(0.92, "(0,1.2]", "liquid between the plates")  #: initial V_n / V_flat with V_flat = d (vertical plates, flat meniscus)
+    defect_cell: int = num(98, ">=0", "a 0-based cell index below exp.n_plates")  #: 0-based cell index (the paper's 1-based V_99)
+    defect: float = num(0.02, "[0,1)", "a relative volume deficit; 1 would empty the cell")  #: relative volume deficit of the defect cell
+    drying_time: str = custom("7 s", drying_time_rule, "tau_e: a positive time, or empty for material.tau_e")  #: tau_e: time in which the uniform vertical array dries
+    t_end: float = num(1000.0, ">0", "a positive time limit (tau_m)")  #: time limit, tau_m (about 3.2 drying times)
+    t_after_dry: float = num(5.0, ">=0", "a time after the last cell dried (tau_m) is not negative")  #: keep integrating this long after the last cell is dry, tau_m
+    bundle_threshold: Optional[float] = num(None, "(0,1.5707963267948966)", "a tilt between 0 and pi/2 rad")  #: rad; default 0.001 * pi/2 (the Fig. 4 rule)
+    display_plates: int = num(32, ">=1", "at least one plate is shown")  #: plates shown in snapshots and movies (paper: 32)
 
 
 # ------------------------------------------------------------------------------------------

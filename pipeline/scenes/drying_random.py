@@ -16,6 +16,7 @@ from typing import Optional
 
 import numpy as np
 
+from pipeline.config import custom, drying_time_rule, num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 from pipeline.scenes.drying import accuracy_metrics, COMPONENTS, _var, run_drying_scene
@@ -23,14 +24,14 @@ from pipeline.scenes.drying import accuracy_metrics, COMPONENTS, _var, run_dryin
 
 @dataclass(frozen=True)
 class DryingRandomExp(ExpBase):
-    n_plates: int = 100
-    V_over_d: float = 0.92  #: mean initial V_n / V_flat
-    amplitude: float = 0.05  #: maximum relative perturbation of theta_n and V_n
-    drying_time: str = "7 s"  #: tau_e: time in which the unperturbed vertical array dries
-    t_end: float = 1000.0  #: time limit, tau_m (about 3.2 drying times)
-    t_after_dry: float = 5.0  #: keep integrating this long after the last cell is dry, tau_m
-    bundle_threshold: Optional[float] = None  #: rad; default amplitude * pi/2
-    display_plates: int = 31  #: plates shown in snapshots and movies (paper's Movie 4: 31)
+    n_plates: int = num(100, ">=2", "a periodic array needs at least two plates")
+    V_over_d: float = num(0.92, "(0,1.2]", "liquid between the plates")  #: mean initial V_n / V_flat
+    amplitude: float = num(0.05, "[0,0.5)", "a perturbation, not a new state")  #: maximum relative perturbation of theta_n and V_n
+    drying_time: str = custom("7 s", drying_time_rule, "tau_e: a positive time, or empty for material.tau_e")  #: tau_e: time in which the unperturbed vertical array dries
+    t_end: float = num(1000.0, ">0", "a positive time limit (tau_m)")  #: time limit, tau_m (about 3.2 drying times)
+    t_after_dry: float = num(5.0, ">=0", "a time after the last cell dried (tau_m) is not negative")  #: keep integrating this long after the last cell is dry, tau_m
+    bundle_threshold: Optional[float] = num(None, "(0,1.5707963267948966)", "a tilt between 0 and pi/2 rad")  #: rad; default amplitude * pi/2
+    display_plates: int = num(31, ">=1", "at least one plate is shown")  #: plates shown in snapshots and movies (paper's Movie 4: 31)
 
 
 def initial_state(ctx):

@@ -61,6 +61,7 @@ from typing import Any, Optional
 import numpy as np
 
 from pipeline.errors import ConfigError, SolverFailure
+from pipeline.config import custom, flag, heights_rule, num, tips_rule
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 
@@ -74,30 +75,30 @@ COMPONENT_NAMES = np.array(["x", "y"], dtype=object)
 
 @dataclass(frozen=True)
 class PillarsInterfaceExp(ExpBase):
-    nx: int = 2  #: pillars along x
-    ny: int = 2  #: pillars along y
+    nx: int = num(2, ">=1", "at least one pillar along x")  #: pillars along x
+    ny: int = num(2, ">=1", "at least one pillar along y")  #: pillars along y
     #: liquid volume V/V_flat; null: the paper's Fig. 6b value 0.85 (adjusted if needed)
-    V_over_Vflat: Optional[float] = None
+    V_over_Vflat: Optional[float] = num(None, ">0", "a positive liquid volume fraction")
     #: move a volume without pinned surface to the nearest one that has one; null: only
     #: when V_over_Vflat is null (the paper's default), fail for an explicit request
-    adjust_volume: Optional[bool] = None
+    adjust_volume: Optional[bool] = flag(None, "move the volume to the nearest one with a pinned surface")
     #: distance (in V/V_flat) kept from the existence limit when the volume is adjusted
-    limit_margin: float = 0.001
+    limit_margin: float = num(0.001, "[0,0.05)", "a small distance from the existence limit (V/V_flat)")
     #: list of nx*ny [X, Y] (units of D), or one of ARRANGEMENTS
-    tip_displacements: Any = "vertical"
-    arrangement_gap: float = 0.1  #: tip-to-tip gap in clusters, in tip diameters
-    arrangement_fraction: float = 1.0  #: fraction of the way to the clustered position
+    tip_displacements: Any = custom("vertical", tips_rule, "an arrangement name or a list of [X, Y] pairs (units of D)")
+    arrangement_gap: float = num(0.1, ">=0", "a tip-to-tip gap is not negative (tip diameters)")  #: tip-to-tip gap in clusters, in tip diameters
+    arrangement_fraction: float = num(1.0, "[0,1]", "a fraction of the way to the clustered position")  #: fraction of the way to the clustered position
     #: null: elastica heights; a number or a list of nx*ny numbers (units of D)
-    tip_heights: Any = None
+    tip_heights: Any = custom(None, heights_rule, "null, a number or a list of numbers (units of D)")
     #: lattice-symmetric mesh for vertical tips (exactly symmetric S, zero forces); null: auto
-    symmetric_mesh: Optional[bool] = None
+    symmetric_mesh: Optional[bool] = flag(None, "a lattice-symmetric mesh for vertical tips")
     #: archive the existence range of the arrangement (also off without the component
     #: existence_limit; a volume adjustment computes it regardless)
-    compute_existence_limit: bool = True
-    existence_volume_tol: float = 2e-4  #: resolution of the existence limits in V/V_flat
-    existence_step: float = 0.005  #: continuation step in V/V_flat when locating the limits
-    grid_points_per_spacing: int = 40  #: sampling of S on the regular grid
-    archive_mesh: bool = True  #: archive the triangulation (for the Fig. 6a plot)
+    compute_existence_limit: bool = flag(True, "archive the existence range")
+    existence_volume_tol: float = num(2e-4, "(0,0.1]", "a positive resolution of the existence limits (V/V_flat)")  #: resolution of the existence limits in V/V_flat
+    existence_step: float = num(0.005, "(0,0.5]", "a positive continuation step (V/V_flat)")  #: continuation step in V/V_flat when locating the limits
+    grid_points_per_spacing: int = num(40, "[2,10000]", "at least two samples per spacing")  #: sampling of S on the regular grid
+    archive_mesh: bool = flag(True, "archive the triangulation")  #: archive the triangulation (for the Fig. 6a plot)
 
 
 # ------------------------------------------------------------------------------------------

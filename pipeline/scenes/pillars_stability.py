@@ -36,6 +36,7 @@ from typing import Optional
 import numpy as np
 
 from pipeline.errors import ConfigError, SolverFailure
+from pipeline.config import flag, items, num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 from pipeline.scenes.pillars_interface import (check_array_size, compute_existence, interface_settings,
@@ -47,22 +48,22 @@ log = logging.getLogger("pipeline")
 
 @dataclass(frozen=True)
 class PillarsStabilityExp(ExpBase):
-    nx: int = 2
-    ny: int = 2
-    V_min: float = 0.945  #: lowest V/V_flat of the eigenvalue grid
-    V_max: float = 0.995  #: highest V/V_flat of the eigenvalue grid
-    n_volumes: int = 6  #: grid points (each costs one Jacobian: 4 N + 1 interface solves)
-    mode_V_over_Vflat: Optional[float] = None  #: null: the lowest pinned grid volume
-    critical_xtol: float = 5e-5  #: tolerance of the critical V/V_flat
-    fd_delta: float = 1e-4  #: finite-difference tip displacement (units of D)
-    degeneracy_tol: float = 2e-2  #: relative gap within which eigenvalues form one eigenspace
-    compute_existence_limit: bool = True
-    existence_volume_tol: float = 2e-4
-    existence_step: float = 0.005
-    radius_grid: list = field(default_factory=list)  #: R/D values of the table (at the configured L, D)
-    aspect_grid: list = field(default_factory=list)  #: L/(2R) values of the table (at the configured R, D)
-    table_xtol: float = 1e-3  #: tolerance of the table's critical volumes
-    table_margin: float = 0.002  #: V/V_flat kept above the existence limit in the table's search
+    nx: int = num(2, ">=1", "at least one pillar along x")
+    ny: int = num(2, ">=1", "at least one pillar along y")
+    V_min: float = num(0.945, ">0", "a positive liquid volume fraction (V/V_flat)")  #: lowest V/V_flat of the eigenvalue grid
+    V_max: float = num(0.995, ">0", "a positive liquid volume fraction (V/V_flat)")  #: highest V/V_flat of the eigenvalue grid
+    n_volumes: int = num(6, ">=2", "a volume grid needs at least two points")  #: grid points (each costs one Jacobian: 4 N + 1 interface solves)
+    mode_V_over_Vflat: Optional[float] = num(None, ">0", "a positive liquid volume fraction (V/V_flat)")  #: null: the lowest pinned grid volume
+    critical_xtol: float = num(5e-5, "(0,0.1]", "a positive tolerance (V/V_flat)")  #: tolerance of the critical V/V_flat
+    fd_delta: float = num(1e-4, "(0,0.1]", "a small positive finite-difference step (units of D)")  #: finite-difference tip displacement (units of D)
+    degeneracy_tol: float = num(2e-2, "(0,1)", "a relative gap between 0 and 1")  #: relative gap within which eigenvalues form one eigenspace
+    compute_existence_limit: bool = flag(True, "archive the existence range")
+    existence_volume_tol: float = num(2e-4, "(0,0.1]", "a positive resolution of the existence limits (V/V_flat)")
+    existence_step: float = num(0.005, "(0,0.5]", "a positive continuation step (V/V_flat)")
+    radius_grid: list = items(list, "(0,0.5)", "R/D of pillars that do not overlap")  #: R/D values of the table (at the configured L, D)
+    aspect_grid: list = items(list, ">0", "positive aspect ratios L/(2R)")  #: L/(2R) values of the table (at the configured R, D)
+    table_xtol: float = num(1e-3, "(0,0.1]", "a positive tolerance (V/V_flat)")  #: tolerance of the table's critical volumes
+    table_margin: float = num(0.002, "[0,0.1]", "a small margin above the existence limit (V/V_flat)")  #: V/V_flat kept above the existence limit in the table's search
 
 
 def _validate(ex):

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.config import custom, items, num, routes_rule
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 
@@ -38,15 +39,15 @@ def mode_codes(f) -> np.ndarray:
 
 @dataclass(frozen=True)
 class StabilityExp(ExpBase):
-    n_plates: int = 32  #: 2N plates of the periodic array for the spectrum and the mode
-    V_over_d_min: float = 0.3
-    V_over_d_max: float = 1.2
-    routes: list = field(default_factory=lambda: ["model", "corrected", "printed"])
-    alpha_deg_grid: list = field(default_factory=lambda: [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0,
-                                                          40.0, 45.0, 50.0, 55.0, 60.0])
-    k_b_grid: list = field(default_factory=lambda: [1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 13.5, 20.0,
-                                                    30.0, 50.0])
-    mode_V_over_d: float = 0.9  #: volume at which the primary mode is reported
+    n_plates: int = num(32, ">=2", "2N plates of a periodic array (even, checked by the scene)")  #: 2N plates of the periodic array for the spectrum and the mode
+    V_over_d_min: float = num(0.3, ">0", "a positive liquid volume V/d")
+    V_over_d_max: float = num(1.2, ">0", "a positive liquid volume V/d")
+    routes: list = custom(None, routes_rule, "routes of the stability analysis", factory=lambda: ["model", "corrected", "printed"])
+    alpha_deg_grid: list = items(lambda: [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0,
+                                                          40.0, 45.0, 50.0, 55.0, 60.0], "(0,90)", "contact angles of a wetting liquid, deg")
+    k_b_grid: list = items(lambda: [1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 13.5, 20.0,
+                                                    30.0, 50.0], ">0", "hinge stiffnesses are positive")
+    mode_V_over_d: float = num(0.9, ">0", "a positive liquid volume V/d")  #: volume at which the primary mode is reported
 
 
 def _tol(ctx):
