@@ -79,8 +79,8 @@ def screen(key: str, text: str, want: str, example: str) -> None:
         raise ConfigError(f"{key}: {text!r} has a comma; write the decimal point as '.' and no thousands "
                           f"separator (e.g. {example})")
     if not _NUMBER_START.match(text):
-        raise ConfigError(f"{key}: expected {want} as a number with units (e.g. {example}), got {text!r}, "
-                          f"which has no number in front")
+        raise ConfigError(f"{key}: expected {want} with units (e.g. {example}), got {text!r}, which is "
+                          f"not a quantity (a number with units; a bare unit is not read as 1 of it)")
     exps = list(_EXPONENT.finditer(text))
     for m in exps:
         digits = m.group(2).strip("()+- ")

@@ -65,10 +65,10 @@
   message: "material.nu: expected a float, got 'half'"
 - id: alpha_above_90
   args: [run, +exp=params, "material.alpha=95 deg"]
-  message: "material.alpha: must be in [0,90) deg (a wetting liquid recedes at a contact angle below 90 deg)"
+  message: "material.alpha: must be in (0,90) deg (a wetting liquid recedes at a contact angle in (0, 90) deg), got 95 deg"
 - id: alpha_negative
   args: [run, +exp=params, "material.alpha=-5 deg"]
-  message: "material.alpha: must be in [0,90) deg"
+  message: "material.alpha: must be in (0,90) deg"
 - id: alpha_wrong_dimension
   args: [run, +exp=params, "material.alpha=30 m"]
   message: "material.alpha: expected an angle or dimensionless number"
@@ -77,25 +77,25 @@
   message: "material.tau_e: must be > 0 (drying takes a positive time)"
 - id: geometry_kind_unknown
   args: [run, +exp=params, geometry.kind=hexagons]
-  message: "geometry.kind: expected 'lamellae' or 'pillars', got 'hexagons'"
+  message: "geometry.kind: expected one of 'lamellae', 'pillars' (the two array types of the paper), got 'hexagons'"
 
 # --- scene parameters ------------------------------------------------------------------------
 - id: n_plates_one
   args: [run, +exp=controlled, exp.n_plates=1]
-  message: "exp.n_plates: need at least 2 plates for a periodic array, got 1"
+  message: "exp.n_plates: must be >= 2 (a periodic array needs at least two plates), got 1"
   subprocess: true
 - id: n_plates_zero_drying
   args: [run, +exp=drying, exp.n_plates=0]
-  message: "exp.n_plates: need at least 2 plates"
+  message: "exp.n_plates: must be >= 2 (a periodic array needs at least two plates), got "
 - id: n_plates_not_an_integer
   args: [run, +exp=controlled, exp.n_plates=two]
   message: "exp.n_plates"
 - id: volume_fraction_negative
   args: [run, +exp=controlled, exp.V_over_d=-0.5]
-  message: "exp.V_over_d: must be in (0, 1.2] (liquid between the plates), got -0.5"
+  message: "exp.V_over_d: must be in (0,1.2] (liquid between the plates), got -0.5"
 - id: volume_fraction_negative_random
   args: [run, +exp=drying_random, exp.V_over_d=-0.1]
-  message: "exp.V_over_d: must be in (0, 1.2]"
+  message: "exp.V_over_d: must be in (0,1.2] (liquid between the plates)"
 - id: unknown_scene_parameter
   args: [run, +exp=params, exp.n_plates=3]
   message: "exp.n_plates: unknown configuration key"
@@ -139,7 +139,7 @@
   message: "resume: expected"
 - id: checkpoint_interval_negative
   args: [run, +exp=params, checkpoint_interval=-1]
-  message: "checkpoint_interval: must be a number of seconds >= 0 (0 turns checkpointing off), got -1.0"
+  message: "checkpoint_interval: must be in [0,1e9] (seconds of wall time between checkpoints; 0 turns them off), got -1.0"
 - id: hydra_unknown_key
   args: [run, +exp=params, hydra.foo=1]
   message: "hydra.foo: unknown configuration key"
@@ -295,7 +295,7 @@
   args: [run, +exp=mine]
   conf:
     exp/mine.yaml: "# @package _global_\nexp:\n  scene: controlled\n  n_plates: 1\n"
-  message: "exp.n_plates: need at least 2 plates"
+  message: "exp.n_plates: must be >= 2 (a periodic array needs at least two plates), got "
 - id: file_missing_default
   args: [run, +exp=params, material=mine]
   conf:
