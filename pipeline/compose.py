@@ -8,7 +8,107 @@ from omegaconf import DictConfig
 
 from pipeline.errors import ConfigError
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+def _find_conf_dir() -> Path:
+    """The configuration directory: ``pipeline/conf`` inside an installed wheel (the build copies
+    the top-level ``conf/`` there, see pyproject.toml), else the source tree's ``conf/``."""
+    here = Path(__file__).resolve().parent
+    packaged = here / "conf"
+    return packaged if (packaged / "config.yaml").is_file() else here.parent / "conf"
+
+
+CONF_DIR = _find_conf_dir()
+
+#: groups whose choice a command line may make once (``material=A material=B`` is refused)
+def _groups() -> set[str]:
+    return {p.name for p in CONF_DIR.iterdir() if p.is_dir()} | {"exp"}
+
+
+#: characters Hydra's override grammar cannot read in an unquoted value, and why they appear
+_NEEDS_QUOTES = {"^": "kg/m^3", "(": "kg/(m*s)", ")": "kg/(m*s)", "'": "", '"': "", "{": "", "}": "",
+                 "$": "", "=": "", "\\": "", "#": "", "|": "", "&": "", ";": "", "<": "", ">": "",
+                 "!": "", "?": "", "`": "", "%": ""}
+
+
+def _split_kv(o: str) -> tuple[str, str] | None:
+    if "=" not in o:
+        return None
+    k, v = o.split("=", 1)
+    return k, v
+
+
+def _quote_hint(key: str, value: str) -> str:
+    inner = value.replace("'", "\\'")
+    return f"\"{key}='{inner}'\" (the double quotes for the shell, the single ones for Hydra)"
+
+
+def prepare_overrides(overrides: list[str]) -> list[str]:
+    """Check and normalise command-line overrides before Hydra's override parser sees them.
+
+    * A value with a non-ASCII character (``40 µm``, ``40 μm``, ``10°``), which Hydra's grammar
+      cannot read unquoted, is quoted for it (``material.alpha='10°'``; pint reads the symbols,
+      :func:`pipeline.units.normalise`); inside a sweep list the symbols are spelt in ASCII.
+    * An unquoted value Hydra cannot read (``^``, ``(``...) is one line saying how to quote it.
+    * A word without ``=`` right after ``KEY=VALUE`` is the rest of a value the shell split at
+      a space: one line saying how to quote it.
+    * ``exp=NAME`` without a ``+exp=`` says to write ``+exp=NAME``.
+    * A group chosen twice (``material=A material=B``) is refused (Hydra keeps the last silently).
+
+    Returns the overrides to give Hydra; raises ConfigError (one line).
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from pipeline.units import _SYMBOLS
+
+    parser = OverridesParser.create()
+    out: list[str] = []
+    chosen: dict[str, str] = {}
+    groups = _groups()
+    has_plus_exp = any(o.startswith("+exp=") for o in overrides)
+    for i, o in enumerate(overrides):
+        kv = _split_kv(o)
+        if kv is None:
+            prev = _split_kv(overrides[i - 1]) if i else None
+            if prev is not None and o and not o.startswith(("+", "~")):
+                raise ConfigError(f"{o!r}: not an override KEY=VALUE; if it is the rest of the value "
+                                  f"{prev[0]}={prev[1]!r}, the shell split it at a space: write "
+                                  f"{_quote_hint(prev[0], prev[1] + ' ' + o)}")
+            out.append(o)  # Hydra's parser reports it ("missing EQUAL")
+            continue
+        key, value = kv
+        bare = key.lstrip("+~")
+        if key == "exp" and not has_plus_exp:
+            raise ConfigError(f"exp={value}: the scene group has no default, so it is added with a '+': "
+                              f"write +exp={value}")
+        if bare in groups and not key.startswith("~"):
+            if bare in chosen and chosen[bare] != o:
+                raise ConfigError(f"{bare}: chosen twice ({chosen[bare]} and {o}); give one choice")
+            chosen[bare] = o
+        if any(ord(c) > 127 for c in value) and value[:1] not in ("'", '"'):
+            if any(c in value for c in ",[]'\""):
+                for sym, rep in _SYMBOLS.items():
+                    value = value.replace(sym, rep)
+            if any(ord(c) > 127 for c in value) or not any(c in value for c in ",[]"):
+                if "'" in value:
+                    raise ConfigError(f"{bare}: the value {value!r} has a non-ASCII character and a quote; "
+                                      f"quote it for Hydra: {_quote_hint(key, value)}")
+                value = f"'{value}'"
+            o = f"{key}={value}"
+        try:
+            parser.parse_override(o)
+        except Exception as err:  # noqa: BLE001 - Hydra's grammar errors
+            bad = next((c for c in value if c in _NEEDS_QUOTES), None) if value[:1] not in ("'", '"') else None
+            if bad is not None:
+                alt = " (or write powers as **, e.g. kg/m**3)" if bad == "^" else ""
+                raise ConfigError(f"{bare}: Hydra cannot read {bad!r} in an unquoted value ({value!r}); "
+                                  f"quote it: {_quote_hint(key, value)}{alt}") from None
+            raise ConfigError(hydra_error_message(err)) from None
+        out.append(o)
+    return out
+
+
+def is_searchpath(override: str) -> bool:
+    """``hydra.searchpath=[...]``: extra configuration directories (a user's own configs)."""
+    return override.lstrip("+~").startswith("hydra.searchpath")
 
 
 def hydra_error_message(err: BaseException) -> str:
@@ -55,7 +155,7 @@ def compose(overrides: list[str]) -> DictConfig:
     ConfigError
         With a one-line message for unknown keys, unknown options, malformed overrides.
     """
-    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra.")]
+    overrides = [o for o in overrides if not o.lstrip("+~").startswith("hydra.") or is_searchpath(o)]
     return _compose(overrides, job_name="pipeline", return_hydra_config=False)
 
 

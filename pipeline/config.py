@@ -377,8 +377,7 @@ def interpolation_message(key: str, cfg: Any, err: BaseException) -> str:
     except Exception:  # noqa: BLE001
         pass
     first = " ".join(str(err).split("full_key")[0].split())
-    return (f"{key}: cannot resolve the interpolation {raw!r} ({first}); give a plain value, or quote it "
-            f"to keep the text: {key}=\\${{...}}")
+    return f"{key}: cannot resolve the interpolation {raw!r} ({first}); give a plain value"
 
 
 def _unknown_key(key: str) -> ConfigError:

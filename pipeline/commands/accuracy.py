@@ -48,6 +48,9 @@ def main(argv: list[str]) -> int:
         else:
             overrides.append(a)
         i += 1
+    from pipeline.compose import prepare_overrides
+
+    overrides = prepare_overrides(overrides)
     exp = [o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0].lstrip("+") in ("exp", "exp.scene")]
     if len(exp) != 1:
         from pipeline import scenes

@@ -34,7 +34,10 @@ def split_args(argv: list[str]) -> tuple[list[str], list[str]]:
         else:
             overrides.append(a)
         i += 1
-    return flags, overrides
+    from pipeline.compose import prepare_overrides
+
+    # Inputs: unit symbols quoted for Hydra, unreadable values and repeated choices refused
+    return flags, prepare_overrides(overrides)
 
 
 #: Reliability: the nearest directory above the run directory that existed before Hydra ran

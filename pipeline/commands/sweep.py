@@ -62,6 +62,9 @@ def parse(argv: list[str]) -> dict:
         else:
             opts["overrides"].append(a)
         i += 1
+    from pipeline.compose import prepare_overrides
+
+    opts["overrides"] = prepare_overrides(opts["overrides"])
     if opts["sweep_id"] is not None and (not opts["sweep_id"] or "/" in opts["sweep_id"]):
         raise ConfigError(f"--id: expected a directory name without '/', got {opts['sweep_id']!r}")
     return opts
