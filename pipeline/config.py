@@ -549,3 +549,66 @@ def routes_rule(key: str, value: Any) -> None:
     routes = ("model", "corrected", "printed", "printed_fixed_volume")  # elastocap.lamellae.stability.ROUTES
     if not isinstance(value, (list, tuple)) or not value or any(r not in routes for r in value):
         raise ConfigError(f"{key}: expected a non-empty list of {', '.join(routes)}, got {value!r}")
+
+
+# ----------------------------------------------------------------------------------------
+# memory before allocation (issue #15 item 7): scenes' check hooks estimate from the config
+# ----------------------------------------------------------------------------------------
+def memory_limit() -> float:
+    """Bytes a run may plan to hold: ``ELASTOCAP_MAX_MEMORY_GB``, else half of the physical memory."""
+    import os
+
+    env = os.environ.get("ELASTOCAP_MAX_MEMORY_GB")
+    if env:
+        try:
+            return float(env) * 1e9
+        except ValueError:
+            raise ConfigError(f"ELASTOCAP_MAX_MEMORY_GB: expected a number of GB, got {env!r}") from None
+    try:
+        return 0.5 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 8e9
+
+
+def memory_guard(key: str, need_bytes: float, what: str, hint: str) -> None:
+    """ConfigError when ``need_bytes`` (an estimate made before allocating) exceeds :func:`memory_limit`."""
+    limit = memory_limit()
+    if not need_bytes <= limit:
+        raise ConfigError(f"{key}: {what} would need about {need_bytes / 1e9:.3g} GB of memory, more than the "
+                          f"{limit / 1e9:.3g} GB allowed (half the RAM; ELASTOCAP_MAX_MEMORY_GB sets it); {hint}")
+
+
+#: bytes per plate of the lamella integrator's state: state, BDF history (6 x 2N), the sparse
+#: Jacobian and its LU factors (~10 nonzeros per row of 2N rows, values and indices), meniscus
+#: work vectors; an upper estimate of the measured peak (tests/pipeline/test_units_config.py)
+LAMELLA_BYTES_PER_PLATE = 4096
+#: float64 series the lamella scenes archive per plate and output time (drying._SERIES_PER_PLATE)
+LAMELLA_SERIES_PER_PLATE = 14
+
+
+def lamella_memory_guard(ctx, n_plates: int, t_end: float) -> None:
+    """The lamella dynamics' state, Jacobian and output grid for ``n_plates`` fit in memory."""
+    dt = float(ctx.solver.output_dt)
+    frames = math.floor(t_end / dt + 1e-9) + 1
+    state = float(LAMELLA_BYTES_PER_PLATE) * n_plates
+    output = 8.0 * LAMELLA_SERIES_PER_PLATE * n_plates * frames
+    memory_guard("exp.n_plates", state + output,
+                 f"{n_plates} plates ({state / 1e9:.3g} GB of solver state) and {frames} output times "
+                 f"({output / 1e9:.3g} GB)",
+                 "use fewer plates, a larger solver.output_dt (it only samples the output) or a shorter exp.t_end")
+
+
+#: bytes per degree of freedom of the pillar finite elements: sparse matrix (~25-50 nonzeros
+#: per row for P1/P2, values and indices), its sparse LU with fill-in, and the work vectors
+PILLAR_BYTES_PER_DOF = 8192
+
+
+def pillar_memory_guard(ctx, n_pillars: int) -> None:
+    """The pillar interface mesh of ``n_pillars`` cells at ``solver.mesh_size`` fits in memory."""
+    h = float(ctx.solver.mesh_size)
+    order = int(ctx.solver.element_order)
+    # ~2/h^2 triangles per unit cell of side D; P1 ~ 1 node per triangle/2, P2 ~ 4x the P1 nodes
+    dofs = n_pillars * (2.0 / (h * h)) * (0.5 if order == 1 else 2.0) + 100.0
+    memory_guard("exp.nx", PILLAR_BYTES_PER_DOF * dofs,
+                 f"{n_pillars} pillars at solver.mesh_size={h:g} ({dofs:.3g} finite-element unknowns)",
+                 "use fewer pillars or a larger solver.mesh_size")

@@ -188,9 +188,19 @@ def figures(ds, outdir):
     return bifurcation_figure(ds, outdir)
 
 
+def check(ctx) -> None:
+    """Inputs before anything runs: the dimer simulation fits in memory."""
+    from pipeline.config import memory_guard
+
+    ex = ctx.exp
+    n = int(ex.n_tile)
+    memory_guard("exp.n_tile", 2048.0 * n + 8.0 * 64 * n * n * (int(ex.n_below) + int(ex.n_above)),
+                 f"the dimer runs on {n} plates", "use a smaller exp.n_tile or fewer volumes")
+
+
 SCENE = Scene(name="bifurcation", title="elastocap: supercritical dimer bifurcation of lamellae",
               run=run, exp_schema=BifurcationExp, geometry_kind="lamellae",
-              components=("meniscus_full", "two_plate_periodic_cell", "integrator"), figures=figures)
+              components=("meniscus_full", "two_plate_periodic_cell", "integrator"), check=check, figures=figures)
 
 
 def _claims():

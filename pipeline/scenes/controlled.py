@@ -96,6 +96,17 @@ def figures(ds, outdir):
     return lamellae.scene_figures(ds, outdir)
 
 
+def check(ctx) -> None:
+    """Inputs before anything runs: the perturbed plate exists, the state and output fit in memory."""
+    from pipeline.config import lamella_memory_guard
+    from pipeline.errors import ConfigError
+
+    e = ctx.exp
+    if not 0 <= int(e.perturbed_plate) < int(e.n_plates):
+        raise ConfigError(f"exp.perturbed_plate: must be a 0-based plate index in [0, {int(e.n_plates) - 1}], got {e.perturbed_plate}")
+    lamella_memory_guard(ctx, int(e.n_plates), float(e.t_end))
+
+
 SCENE = Scene(name="controlled", title="elastocap: coarsening of a plate array at controlled liquid volume",
-              run=run, exp_schema=ControlledExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures,
+              run=run, exp_schema=ControlledExp, geometry_kind="lamellae", components=COMPONENTS, check=check, figures=figures,
               accuracy_metrics=accuracy_metrics)

@@ -343,6 +343,17 @@ def accuracy_metrics(ds_run, ds_ref) -> dict:
     return out
 
 
+def check(ctx) -> None:
+    """Inputs before anything runs: the defect cell exists, the state and output fit in memory."""
+    from pipeline.config import lamella_memory_guard
+    from pipeline.errors import ConfigError
+
+    e = ctx.exp
+    if not 0 <= int(e.defect_cell) < int(e.n_plates):
+        raise ConfigError(f"exp.defect_cell: must be a 0-based cell index in [0, {int(e.n_plates) - 1}], got {e.defect_cell}")
+    lamella_memory_guard(ctx, int(e.n_plates), float(e.t_end))
+
+
 SCENE = Scene(name="drying", title="elastocap: drying-induced coalescence of a plate array with one defect cell",
-              run=run, exp_schema=DryingExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures,
+              run=run, exp_schema=DryingExp, geometry_kind="lamellae", components=COMPONENTS, check=check, figures=figures,
               accuracy_metrics=accuracy_metrics)

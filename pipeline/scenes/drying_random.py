@@ -74,6 +74,13 @@ def figures(ds, outdir):
     return lamellae.scene_figures(ds, outdir)
 
 
+def check(ctx) -> None:
+    """Inputs before anything runs: the state and output fit in memory."""
+    from pipeline.config import lamella_memory_guard
+
+    lamella_memory_guard(ctx, int(ctx.exp.n_plates), float(ctx.exp.t_end))
+
+
 SCENE = Scene(name="drying_random", title="elastocap: drying of a plate array with random initial perturbations",
-              run=run, exp_schema=DryingRandomExp, geometry_kind="lamellae", components=COMPONENTS, figures=figures,
+              run=run, exp_schema=DryingRandomExp, geometry_kind="lamellae", components=COMPONENTS, check=check, figures=figures,
               accuracy_metrics=accuracy_metrics)

@@ -95,8 +95,8 @@ class PillarsInterfaceExp(ExpBase):
     #: archive the existence range of the arrangement (also off without the component
     #: existence_limit; a volume adjustment computes it regardless)
     compute_existence_limit: bool = flag(True, "archive the existence range")
-    existence_volume_tol: float = num(2e-4, "(0,0.1]", "a positive resolution of the existence limits (V/V_flat)")  #: resolution of the existence limits in V/V_flat
-    existence_step: float = num(0.005, "(0,0.5]", "a positive continuation step (V/V_flat)")  #: continuation step in V/V_flat when locating the limits
+    existence_volume_tol: float = num(2e-4, "(0,0.01]", "a positive resolution of the existence limits (V/V_flat)")  #: resolution of the existence limits in V/V_flat
+    existence_step: float = num(0.005, "(0,0.05]", "a positive continuation step (V/V_flat)")  #: continuation step in V/V_flat when locating the limits
     grid_points_per_spacing: int = num(40, "[2,10000]", "at least two samples per spacing")  #: sampling of S on the regular grid
     archive_mesh: bool = flag(True, "archive the triangulation")  #: archive the triangulation (for the Fig. 6a plot)
 
@@ -671,8 +671,16 @@ def accuracy_metrics(ds_run, ds_ref) -> dict:
     return out
 
 
+def check(ctx) -> None:
+    """Inputs before anything runs: the parameters, the solver knobs, and the mesh fits in memory."""
+    from pipeline.config import pillar_memory_guard
+
+    _validate(ctx.exp)
+    pillar_memory_guard(ctx, int(ctx.exp.nx) * int(ctx.exp.ny))
+
+
 SCENE = Scene(name="pillars_interface",
               title="elastocap: liquid surface pinned on a pillar array (Sec. III.B, Fig. 6a-b)",
               run=run, exp_schema=PillarsInterfaceExp, geometry_kind="pillars",
               components=("pinned_interface", "elastica_heights", "existence_limit"),
-              figures=figures, accuracy_metrics=accuracy_metrics)
+              check=check, figures=figures, accuracy_metrics=accuracy_metrics)

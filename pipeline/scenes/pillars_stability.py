@@ -54,15 +54,15 @@ class PillarsStabilityExp(ExpBase):
     V_max: float = num(0.995, ">0", "a positive liquid volume fraction (V/V_flat)")  #: highest V/V_flat of the eigenvalue grid
     n_volumes: int = num(6, ">=2", "a volume grid needs at least two points")  #: grid points (each costs one Jacobian: 4 N + 1 interface solves)
     mode_V_over_Vflat: Optional[float] = num(None, ">0", "a positive liquid volume fraction (V/V_flat)")  #: null: the lowest pinned grid volume
-    critical_xtol: float = num(5e-5, "(0,0.1]", "a positive tolerance (V/V_flat)")  #: tolerance of the critical V/V_flat
-    fd_delta: float = num(1e-4, "(0,0.1]", "a small positive finite-difference step (units of D)")  #: finite-difference tip displacement (units of D)
-    degeneracy_tol: float = num(2e-2, "(0,1)", "a relative gap between 0 and 1")  #: relative gap within which eigenvalues form one eigenspace
+    critical_xtol: float = num(5e-5, "(0,0.01]", "a positive tolerance (V/V_flat)")  #: tolerance of the critical V/V_flat
+    fd_delta: float = num(1e-4, "(0,0.01]", "a small positive finite-difference step (units of D)")  #: finite-difference tip displacement (units of D)
+    degeneracy_tol: float = num(2e-2, "[0,1)", "a relative gap in [0, 1)")  #: relative gap within which eigenvalues form one eigenspace
     compute_existence_limit: bool = flag(True, "archive the existence range")
-    existence_volume_tol: float = num(2e-4, "(0,0.1]", "a positive resolution of the existence limits (V/V_flat)")
-    existence_step: float = num(0.005, "(0,0.5]", "a positive continuation step (V/V_flat)")
+    existence_volume_tol: float = num(2e-4, "(0,0.01]", "a positive resolution of the existence limits (V/V_flat)")
+    existence_step: float = num(0.005, "(0,0.05]", "a positive continuation step (V/V_flat)")
     radius_grid: list = items(list, "(0,0.5)", "R/D of pillars that do not overlap")  #: R/D values of the table (at the configured L, D)
     aspect_grid: list = items(list, ">0", "positive aspect ratios L/(2R)")  #: L/(2R) values of the table (at the configured R, D)
-    table_xtol: float = num(1e-3, "(0,0.1]", "a positive tolerance (V/V_flat)")  #: tolerance of the table's critical volumes
+    table_xtol: float = num(1e-3, "(0,0.01]", "a positive tolerance (V/V_flat)")  #: tolerance of the table's critical volumes
     table_margin: float = num(0.002, "[0,0.1]", "a small margin above the existence limit (V/V_flat)")  #: V/V_flat kept above the existence limit in the table's search
 
 
@@ -458,8 +458,16 @@ def accuracy_metrics(ds_run, ds_ref) -> dict:
     return out
 
 
+def check(ctx) -> None:
+    """Inputs before anything runs: the parameters, the solver knobs, and the mesh fits in memory."""
+    from pipeline.config import pillar_memory_guard
+
+    _validate(ctx.exp)
+    pillar_memory_guard(ctx, int(ctx.exp.nx) * int(ctx.exp.ny))
+
+
 SCENE = Scene(name="pillars_stability",
               title="elastocap: linear stability of the vertical pillar array (Sec. III.C)",
               run=run, exp_schema=PillarsStabilityExp, geometry_kind="pillars",
               components=("pinned_interface", "jacobian_stability", "existence_limit"),
-              figures=figures, accuracy_metrics=accuracy_metrics)
+              check=check, figures=figures, accuracy_metrics=accuracy_metrics)

@@ -209,9 +209,28 @@ def figures(ds, outdir):
     return stability_figures(ds, outdir)
 
 
+def check(ctx) -> None:
+    """Inputs before anything runs: an even plate count, an ordered volume range, memory."""
+    from pipeline.config import memory_guard
+    from pipeline.errors import ConfigError
+
+    ex = ctx.exp
+    if ex.n_plates % 2:
+        raise ConfigError(f"exp.n_plates: need an even number of plates >= 2 for the Bloch "
+                          f"spectrum of 2N plates, got {ex.n_plates}")
+    if not ex.V_over_d_min < ex.V_over_d_max:
+        raise ConfigError(f"exp.V_over_d_min, exp.V_over_d_max: need 0 < min < max, got "
+                          f"{ex.V_over_d_min}, {ex.V_over_d_max}")
+    n, nv = int(ex.n_plates), int(ctx.solver.n_volumes)
+    grid = len(ex.alpha_deg_grid) * len(ex.k_b_grid) + len(ex.routes)
+    # the dense 2N x 2N spectrum matrices, and ~16 float series per volume and grid point
+    memory_guard("exp.n_plates", 8.0 * 8 * n * n + 8.0 * 16 * nv * (grid + n),
+                 f"the spectrum of {n} plates over {nv} volumes", "use fewer plates or solver.n_volumes")
+
+
 SCENE = Scene(name="stability", title="elastocap: Bloch-wave stability of the vertical lamella array",
               run=run, exp_schema=StabilityExp, geometry_kind="lamellae",
-              components=("meniscus_full", "bloch_analysis"), figures=figures)
+              components=("meniscus_full", "bloch_analysis"), check=check, figures=figures)
 
 
 def _route_value(name: str, route: str):
