@@ -23,6 +23,9 @@ def main(argv: list[str] | None = None) -> int:
         print(_usage())
         return 0
     cmd, rest = argv[0], argv[1:]
+    import pipeline
+
+    pipeline.COMMAND_ARGV = list(argv)  # the provenance's pasteable command (pipeline.archive.command_line)
     if cmd not in COMMANDS:
         print(f"error: unknown command {cmd!r}; expected one of: {', '.join(COMMANDS)}", file=sys.stderr)
         return 2

@@ -44,6 +44,23 @@ _STRUCTURED_ATTRS = {"config": "yaml", "solver_settings": "yaml", "package_versi
                      "overrides": "json", "components": "json", "inputs": "json"}
 
 
+def command_line(scene: str, overrides) -> str:
+    """A command that can be pasted into a shell to make this archive again (issue #14).
+
+    A scene run: ``python -m pipeline run`` with its overrides (from any process: a sweep
+    worker too).  A stage, sweep index or accuracy table: the command line of this process.
+    """
+    import shlex
+
+    if scene and ":" not in scene:
+        return shlex.join(["python", "-m", "pipeline", "run", *[str(o) for o in overrides]])
+    import pipeline
+
+    argv = getattr(pipeline, "COMMAND_ARGV", None)
+    return shlex.join(["python", "-m", "pipeline", *argv] if argv is not None
+                      else [Path(sys.executable).name, *sys.argv])
+
+
 def _package_versions() -> dict[str, str]:
     from importlib import metadata
 
@@ -128,7 +145,7 @@ class Provenance:
             solver_settings: dict, components: list[str], inputs: dict | None = None) -> "Provenance":
         commit, dirty = git_state()
         return cls(scene=scene, config=config, overrides=list(overrides),
-                   command=" ".join([Path(sys.executable).name, *sys.argv]), seed=seed,
+                   command=command_line(scene, overrides), seed=seed,
                    solver_settings=solver_settings, components=list(components),
                    start_time=now_iso(), git_commit=commit, git_dirty=dirty,
                    package_versions=_package_versions(),
