@@ -29,7 +29,9 @@ import numpy as np
 from pipeline.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
-DOCS_DIR = ROOT / "docs" / "accuracy"
+from pipeline.compose import docs_dir as _docs_dir  # noqa: E402 - source tree or working directory
+
+DOCS_DIR = _docs_dir("accuracy")
 PRESETS = ("fast", "default", "accurate")
 REFERENCE = "reference"
 ACCURACY_SWEEP_ID = "accuracy"

@@ -17,6 +17,19 @@ def _find_conf_dir() -> Path:
 
 
 CONF_DIR = _find_conf_dir()
+#: the source tree (repository root) when running from one, else None (an installed wheel)
+SOURCE_ROOT = None if CONF_DIR.parent == Path(__file__).resolve().parent else CONF_DIR.parent
+
+
+def data_dir(*parts: str) -> Path:
+    """``data/...`` of the source tree, or the copy shipped in the wheel (``pipeline/data/...``)."""
+    packaged = Path(__file__).resolve().parent.joinpath("data", *parts)
+    return packaged if packaged.exists() or SOURCE_ROOT is None else SOURCE_ROOT.joinpath("data", *parts)
+
+
+def docs_dir(*parts: str) -> Path:
+    """Where generated docs go: the source tree's ``docs/``, else ``docs/`` of the working directory."""
+    return (SOURCE_ROOT / "docs" if SOURCE_ROOT is not None else Path("docs")).joinpath(*parts)
 
 #: groups whose choice a command line may make once (``material=A material=B`` is refused)
 def _groups() -> set[str]:
@@ -104,6 +117,27 @@ def prepare_overrides(overrides: list[str]) -> list[str]:
             raise ConfigError(hydra_error_message(err)) from None
         out.append(o)
     return out
+
+
+def config_dir_override(dirs: list[str], overrides: list[str]) -> list[str]:
+    """``--config-dir DIR`` (Hydra's flag; repeatable) as the override ``hydra.searchpath=[file://DIR]``.
+
+    A user's own configuration directory (``DIR/material/NAME.yaml``, ``DIR/geometry/...``,
+    ``DIR/exp/NAME.yaml``) is searched after the package's ``conf/``, so its files add options
+    to the groups (a package file of the same name wins).  ConfigError if a directory does not exist.
+    """
+    if not dirs:
+        return overrides
+    urls = []
+    for d in dirs:
+        path = Path(d).expanduser()
+        if not path.is_dir():
+            raise ConfigError(f"--config-dir: {d!r} is not a directory; expected a directory holding "
+                              f"GROUP/NAME.yaml files (material/, geometry/, exp/, solver/)")
+        urls.append("file://" + str(path.resolve()))
+    if any(is_searchpath(o) for o in overrides):
+        raise ConfigError("--config-dir: give either --config-dir DIR or hydra.searchpath=[...], not both")
+    return [*overrides, "hydra.searchpath=[" + ",".join(urls) + "]"]
 
 
 def is_searchpath(override: str) -> bool:

@@ -42,8 +42,10 @@ from typing import Any, Callable, Optional, Sequence
 from pipeline.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
-REFERENCE_DIR = ROOT / "data" / "reference"
-REPORT_PATH = ROOT / "docs" / "reproduction.md"
+from pipeline.compose import data_dir as _data_dir, docs_dir as _docs_dir  # noqa: E402 - source tree or wheel
+
+REFERENCE_DIR = _data_dir("reference")
+REPORT_PATH = _docs_dir("reproduction.md")
 RUNS_ROOT = Path("runs/sweeps")
 #: sweep id under which the report's own runs live: runs/sweeps/<scene>/report/<hash>/
 REPORT_SWEEP_ID = "report"

@@ -58,7 +58,9 @@ def main(argv: list[str]) -> int:
         raise ConfigError(f"exp: select one scene with +exp=NAME; NAME one of: {', '.join(scenes.available())}")
     rest = [o for o in overrides if o.split("=", 1)[0].lstrip("+") not in ("exp", "exp.scene")]
     presets = [p.strip() for p in opts["presets"].split(",") if p.strip()]
-    conf_solver = accuracy.ROOT / "conf" / "solver"
+    from pipeline.compose import CONF_DIR
+
+    conf_solver = CONF_DIR / "solver"
     for p in [*presets, opts["reference"]]:
         if not (conf_solver / f"{p}.yaml").exists():
             avail = ", ".join(sorted(q.stem for q in conf_solver.glob("*.yaml")))

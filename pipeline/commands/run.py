@@ -23,10 +23,20 @@ _FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp", "
 
 def split_args(argv: list[str]) -> tuple[list[str], list[str]]:
     """Separate Hydra flags from overrides."""
-    flags, overrides, i = [], [], 0
+    flags, overrides, config_dirs, i = [], [], [], 0
     while i < len(argv):
         a = argv[i]
-        if a.startswith("-"):
+        if a in ("--config-dir", "-cd") or a.startswith("--config-dir="):
+            # Inputs: a user's own config directory goes on Hydra's search path (an override, so
+            # that every composition, the checks' and the run's, sees it)
+            if "=" in a:
+                config_dirs.append(a.split("=", 1)[1])
+            elif i + 1 < len(argv):
+                config_dirs.append(argv[i + 1])
+                i += 1
+            else:
+                raise ConfigError(f"{a}: needs a directory")
+        elif a.startswith("-"):
             flags.append(a)
             if a in _FLAGS_WITH_VALUE and i + 1 < len(argv) and not argv[i + 1].startswith("-"):
                 flags.append(argv[i + 1])
@@ -37,7 +47,9 @@ def split_args(argv: list[str]) -> tuple[list[str], list[str]]:
     from pipeline.compose import prepare_overrides
 
     # Inputs: unit symbols quoted for Hydra, unreadable values and repeated choices refused
-    return flags, prepare_overrides(overrides)
+    from pipeline.compose import config_dir_override
+
+    return flags, prepare_overrides(config_dir_override(config_dirs, overrides))
 
 
 #: Reliability: the nearest directory above the run directory that existed before Hydra ran

@@ -29,6 +29,7 @@ USAGE = ("usage: python -m pipeline sweep +exp=NAME key=v1,v2 ... [dask.address=
 def parse(argv: list[str]) -> dict:
     opts = {"overrides": [], "force": False, "sweep_id": None, "root": "runs/sweeps", "address": None,
             "n_workers": None, "dry_run": False}
+    config_dirs: list[str] = []
     i = 0
     while i < len(argv):
         a = argv[i]
@@ -44,6 +45,14 @@ def parse(argv: list[str]) -> dict:
         elif a.startswith(("--id=", "--root=")):
             k, v = a[2:].split("=", 1)
             opts["sweep_id" if k == "id" else "root"] = v
+        elif a in ("--config-dir", "-cd") or a.startswith("--config-dir="):
+            if "=" in a:
+                config_dirs.append(a.split("=", 1)[1])
+            elif i + 1 < len(argv):
+                config_dirs.append(argv[i + 1])
+                i += 1
+            else:
+                raise ConfigError(f"{a}: needs a directory")
         elif a.startswith("-"):
             raise ConfigError(f"{a}: unknown option; {USAGE}")
         elif a.startswith("dask.address="):
@@ -62,9 +71,9 @@ def parse(argv: list[str]) -> dict:
         else:
             opts["overrides"].append(a)
         i += 1
-    from pipeline.compose import prepare_overrides
+    from pipeline.compose import config_dir_override, prepare_overrides
 
-    opts["overrides"] = prepare_overrides(opts["overrides"])
+    opts["overrides"] = prepare_overrides(config_dir_override(config_dirs, opts["overrides"]))
     if opts["sweep_id"] is not None and (not opts["sweep_id"] or "/" in opts["sweep_id"]):
         raise ConfigError(f"--id: expected a directory name without '/', got {opts['sweep_id']!r}")
     return opts
