@@ -65,6 +65,13 @@ def parse(argv: list[str]) -> dict:
                 raise ConfigError(f"dask.n_workers: expected an integer, got {v!r}") from None
             if opts["n_workers"] < 0:
                 raise ConfigError(f"dask.n_workers: expected >= 0, got {v!r}")
+        elif a.lstrip("+~").startswith("hydra.") and not a.lstrip("+~").startswith("hydra.searchpath"):
+            # Inputs: `sweep` runs on dask, not on Hydra's launcher, so Hydra's output keys would
+            # be ignored; refuse them with the option that does it (issue #14)
+            key = a.split("=", 1)[0].lstrip("+~")
+            raise ConfigError(f"{key}: `sweep` does not use Hydra's launcher; choose where its runs go with "
+                              f"--root DIR (runs in DIR/EXP/ID/NNN/) and --id ID, or use "
+                              f"`python -m pipeline run -m ...` for Hydra's multirun and hydra.sweep.dir")
         elif a.startswith("dask."):
             raise ConfigError(f"{a.split('=', 1)[0]}: unknown sweep argument; use dask.address=tcp://HOST:PORT "
                               "or dask.n_workers=N")
@@ -77,6 +84,30 @@ def parse(argv: list[str]) -> dict:
     if opts["sweep_id"] is not None and (not opts["sweep_id"] or "/" in opts["sweep_id"]):
         raise ConfigError(f"--id: expected a directory name without '/', got {opts['sweep_id']!r}")
     return opts
+
+
+def check_every_run(overrides: list[str]) -> int:
+    """Check every run of the sweep (rules of every key, the scene's check) before any runs.
+
+    As for ``run -m``: a bad value in any run is one line, exit status 2, nothing on disk
+    (issue #14).  Returns the number of runs checked.
+    """
+    import tempfile
+
+    from pipeline.runner import prepare
+    from pipeline.sweep import expand, fast_compose
+
+    e = expand(overrides)
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (ovr, swept) in enumerate(e.runs):
+            try:
+                prepare(fast_compose(ovr), Path(tmp))
+            except ConfigError as err:
+                if len(e.runs) == 1:
+                    raise
+                which = " ".join(f"{k}={v}" for k, v in swept.items())
+                raise ConfigError(f"{err} (sweep run {i} of {len(e.runs)}: {which})") from None
+    return len(e.runs)
 
 
 def main(argv: list[str]) -> int:
@@ -106,6 +137,7 @@ def main(argv: list[str]) -> int:
     except OSError as err:
         raise ConfigError(f"--root: the sweep directory {root} cannot be created or written "
                           f"({err.strerror}); expected a writable directory") from None
+    check_every_run(opts["overrides"])
     res = run_sweep(opts["overrides"], root=root, sweep_id=opts["sweep_id"], force=opts["force"],
                     address=opts["address"], n_workers=opts["n_workers"])
     bad = [r for r in res.records if not r.ok]
