@@ -3,7 +3,8 @@
 ``python -m pipeline accuracy +exp=NAME [overrides]`` runs the scene with the presets
 ``fast``, ``default`` and ``accurate`` (``conf/solver/*.yaml``) and with the tight
 ``reference`` preset, one after the other in this process (so that the wall times compare),
-reusing complete archives by config hash unless ``--force``.  Each preset's archive is
+reusing complete archives by config hash only when asked (the command's ``--reuse``, which says
+so on the terminal for each reused wall time; by default the command times its own runs).  Each preset's archive is
 compared with the reference's on the quantities the scene declares
 (``Scene.accuracy_metrics(ds_run, ds_ref) -> {name: error}``); a scene without the hook
 gets :func:`generic_metrics` (the largest relative difference over the variables both

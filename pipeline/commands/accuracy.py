@@ -10,7 +10,10 @@ scene's ``accuracy_metrics`` and writes an archive, ``docs/accuracy/<scene>.md``
 ``--reference NAME``   the reference preset (default: reference)
 ``--docs DIR``         where the table and plot go (default: docs/accuracy)
 ``--root DIR``         where runs are looked for and written (default: runs/sweeps)
-``--force``            rerun even if complete archives exist (fresh timings)
+``--reuse``            reuse complete archives with the same config hash (their wall times were
+                       measured elsewhere, e.g. on a busy sweep worker: each reuse is said on the
+                       terminal).  Default: every preset is run and timed here, one after the other
+``--force``            the default (kept for old command lines): run and time every preset here
 ``--readme FILE``      also write the compact table into FILE between the markers
                        ``<!-- BEGIN GENERATED: accuracy_<scene> -->`` and ``<!-- END GENERATED: accuracy_<scene> -->``
 """
@@ -29,7 +32,7 @@ def main(argv: list[str]) -> int:
         print(__doc__.strip())
         return 0
     opts = {"presets": ",".join(accuracy.PRESETS), "reference": accuracy.REFERENCE, "docs": str(accuracy.DOCS_DIR),
-            "root": "runs/sweeps", "force": False, "readme": None}
+            "root": "runs/sweeps", "force": True, "readme": None}
     overrides, i = [], 0
     while i < len(argv):
         a = argv[i]
@@ -43,6 +46,8 @@ def main(argv: list[str]) -> int:
                 raise ConfigError(f"{a}: needs a value")
         elif a in ("--force", "-f"):
             opts["force"] = True
+        elif a == "--reuse":
+            opts["force"] = False
         elif a.startswith("-"):
             raise ConfigError(f"{a}: unknown option; see python -m pipeline accuracy --help")
         else:
@@ -69,6 +74,12 @@ def main(argv: list[str]) -> int:
                                 runs_root=Path(opts["root"]), docs_dir=Path(opts["docs"]), force=opts["force"])
     if opts["readme"]:
         accuracy.splice_readme(Path(opts["readme"]), res)
+    import sys
+
+    for p, reused, path in zip(res.presets, res.reused, res.archives):
+        if reused:  # Inputs: a wall time measured elsewhere is never passed off as this run's
+            print(f"accuracy: the {p} wall time is reused from {path} (timed where that archive was made, "
+                  f"not here; run without --reuse to time it here)", file=sys.stderr)
     for i, p in enumerate(res.presets):
         errs = ", ".join(f"{m}={accuracy._fmt_err(e)}" for m, e in zip(res.metrics, res.errors[i]))
         print(f"{p:10s} {res.wall_time_s[i]:8.3g} s  {errs}")
