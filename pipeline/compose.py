@@ -81,7 +81,10 @@ def prepare_overrides(overrides: list[str]) -> list[str]:
         kv = _split_kv(o)
         if kv is None:
             prev = _split_kv(overrides[i - 1]) if i else None
-            if prev is not None and o and not o.startswith(("+", "~")):
+            import re
+
+            looks_like_key = re.fullmatch(r"[+~]?[A-Za-z_]\w*(\.\w+)+", o) is not None
+            if prev is not None and o and not looks_like_key and re.match(r"^[+-]?(\d|\.\d)", prev[1]):
                 raise ConfigError(f"{o!r}: not an override KEY=VALUE; if it is the rest of the value "
                                   f"{prev[0]}={prev[1]!r}, the shell split it at a space: write "
                                   f"{_quote_hint(prev[0], prev[1] + ' ' + o)}")
@@ -109,12 +112,17 @@ def prepare_overrides(overrides: list[str]) -> list[str]:
         try:
             parser.parse_override(o)
         except Exception as err:  # noqa: BLE001 - Hydra's grammar errors
-            bad = next((c for c in value if c in _NEEDS_QUOTES), None) if value[:1] not in ("'", '"') else None
+            evaluating = "while evaluating" in str(err)  # a sweep function: Hydra's own message is clear
+            bad = (next((c for c in value if c in _NEEDS_QUOTES), None)
+                   if value[:1] not in ("'", '"') and not evaluating else None)
             if bad is not None:
                 alt = " (or write powers as **, e.g. kg/m**3)" if bad == "^" else ""
                 raise ConfigError(f"{bare}: Hydra cannot read {bad!r} in an unquoted value ({value!r}); "
                                   f"quote it: {_quote_hint(key, value)}{alt}") from None
-            raise ConfigError(hydra_error_message(err)) from None
+            msg = hydra_error_message(err)
+            if not msg.startswith("malformed override"):
+                msg = f"malformed override {o!r}: " + msg.split(": ", 1)[-1]
+            raise ConfigError(msg) from None
         out.append(o)
     return out
 

@@ -70,6 +70,12 @@ def main(argv: list[str]) -> int:
         if not (conf_solver / f"{p}.yaml").exists():
             avail = ", ".join(sorted(q.stem for q in conf_solver.glob("*.yaml")))
             raise ConfigError(f"solver: unknown preset {p!r}; available: {avail}")
+    # Inputs: every preset's run is checked before any directory is made (issue #14)
+    from pipeline.commands.sweep import check_every_run
+    from pipeline.sweep import scene_override
+
+    for p in [*presets, opts["reference"]]:
+        check_every_run(["figures=false", scene_override(exp[0]), *rest, f"solver={p}"])
     res = accuracy.run_accuracy(exp[0], rest, presets=presets, reference=opts["reference"],
                                 runs_root=Path(opts["root"]), docs_dir=Path(opts["docs"]), force=opts["force"])
     if opts["readme"]:

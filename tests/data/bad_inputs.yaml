@@ -56,7 +56,6 @@
 - id: nu_above_half
   args: [run, +exp=params, material.nu=0.7]
   message: "material.nu: must be in [0,0.5] (an isotropic, stable elastic solid has 0 <= nu <= 0.5), got 0.7"
-  subprocess: true
 - id: nu_negative
   args: [run, +exp=params, material.nu=-0.1]
   message: "material.nu: must be in [0,0.5]"
@@ -124,7 +123,7 @@
   message: "malformed override: Error parsing override 'material.E' missing EQUAL"
 - id: override_unquoted_caret
   args: [run, +exp=params, "material.rho_liquid=786 kg/m^3"]
-  message: "malformed override"
+  message: "material.rho_liquid: Hydra cannot read '^' in an unquoted value ('786 kg/m^3'); quote it: \"material.rho_liquid='786 kg/m^3'\""
 - id: override_unbalanced_bracket
   args: [run, +exp=params, "material.E=[1,2"]
   message: "malformed override"
@@ -158,7 +157,6 @@
 - id: multirun_empty_sweep
   args: [run, -m, +exp=params, "seed=range(0)"]
   message: "seed: empty sweep ('seed=range(0)' gives no values); give at least one value"
-  subprocess: true
 - id: multirun_empty_choice
   args: [run, -m, +exp=params, "seed=choice()"]
   message: "empty choice is not legal"
@@ -195,9 +193,9 @@
 - id: unknown_flag
   args: [run, +exp=params, --fast]
   message: "unrecognized arguments: --fast"
-- id: config_dir_not_supported
-  args: [run, +exp=params, --config-dir, "{dir}"]
-  message: "--config-dir: not supported by the pipeline"
+- id: config_dir_missing
+  args: [run, +exp=params, --config-dir, "{tmp}/nosuch"]
+  message: "--config-dir: '{tmp}/nosuch' is not a directory"
 - id: unknown_command
   args: [simulate, +exp=params]
   message: "error: unknown command 'simulate'; expected one of: run, params"
@@ -301,3 +299,166 @@
   conf:
     material/mine.yaml: "defaults:\n  - nosuch_base\nname: mine\n"
   message: "Could not load 'material/nosuch_base'"
+
+# --- issue #14: every input checked before anything runs -------------------------------------------
+- id: t_end_negative
+  args: [run, +exp=drying, exp.t_end=-5]
+  message: "exp.t_end: must be > 0 (a positive time limit (tau_m)), got -5.0"
+- id: t_end_zero
+  args: [run, +exp=controlled, exp.t_end=0]
+  message: "exp.t_end: must be > 0"
+- id: solver_rtol_negative
+  args: [run, +exp=drying, solver.rtol=-1]
+  message: "solver.rtol: must be in (0,0.1]"
+- id: solver_output_dt_zero
+  args: [run, +exp=drying, solver.output_dt=0]
+  message: "solver.output_dt: must be > 0"
+- id: solver_max_step_zero
+  args: [run, +exp=drying, solver.max_step=0]
+  message: "solver.max_step: must be > 0 (a time step is positive)"
+- id: seed_negative
+  args: [run, +exp=drying_random, seed=-3]
+  message: "seed: must be an integer in [0, 2**63)"
+- id: alpha_zero
+  args: [run, +exp=drying, "material.alpha=0 deg"]
+  message: "material.alpha: must be in (0,90) deg"
+- id: multirun_scene_value_bad_in_second_job
+  args: [run, -m, +exp=drying, "exp.t_end=5,-5"]
+  message: "exp.t_end: must be > 0 (a positive time limit (tau_m)), got -5.0 (sweep job 1 of 2: exp.t_end=-5)"
+  subprocess: true
+- id: multirun_solver_value_bad_in_second_job
+  args: [run, -m, +exp=params, "solver.rtol=1e-6,-1"]
+  message: "(sweep job 1 of 2: solver.rtol=-1)"
+- id: exp_without_plus
+  args: [run, exp=drying]
+  message: "exp=drying: the scene group has no default, so it is added with a '+': write +exp=drying"
+- id: exp_without_plus_sweep
+  args: [sweep, exp=drying, "seed=1,2"]
+  message: "write +exp=drying"
+- id: sweep_hydra_sweep_dir
+  args: [sweep, +exp=params, "seed=1,2", "hydra.sweep.dir={tmp}/elsewhere"]
+  message: "hydra.sweep.dir: `sweep` does not use Hydra's launcher; choose where its runs go with --root DIR"
+- id: sweep_bad_value_in_one_run
+  args: [sweep, +exp=params, "material.nu=0.3,0.7"]
+  message: "material.nu: must be in [0,0.5] (an isotropic, stable elastic solid has 0 <= nu <= 0.5), got 0.7 (sweep run 1 of 2: material.nu=0.7)"
+- id: sweep_scene_value_bad_in_one_run
+  args: [sweep, +exp=controlled, "exp.t_end=5,0"]
+  message: "exp.t_end: must be > 0"
+- id: sweep_dask_workers_negative
+  args: [sweep, +exp=params, "seed=1,2", dask.n_workers=-1]
+  message: "dask.n_workers"
+- id: value_split_by_the_shell
+  args: [run, +exp=params, material.E=1.5, MPa]
+  message: "'MPa': not an override KEY=VALUE; if it is the rest of the value material.E='1.5', the shell split it at a space: write \"material.E='1.5 MPa'\""
+- id: override_unquoted_parenthesis
+  args: [run, +exp=params, "material.mu=1.96 mPa/(1/s)"]
+  message: "material.mu: Hydra cannot read '(' in an unquoted value"
+- id: params_unquoted_caret
+  args: [params, "material.rho_liquid=786 kg/m^3"]
+  message: "quote it: \"material.rho_liquid='786 kg/m^3'\""
+- id: accuracy_bad_value
+  args: [accuracy, +exp=params, material.nu=0.7, --root, "{tmp}/acc", --docs, "{tmp}/docs"]
+  message: "material.nu: must be in [0,0.5]"
+- id: figures_not_a_boolean
+  args: [run, +exp=params, figures=maybe]
+  message: "figures: expected"
+- id: model_hinge_shear_unknown
+  args: [run, +exp=params, model.hinge_shear=timoshenko]
+  message: "model.hinge_shear: expected one of 'cowper', 'paper', 'none'"
+- id: solver_method_unknown
+  args: [run, +exp=drying, solver.method=RK45]
+  message: "solver.method: expected one of 'BDF', 'Radau'"
+- id: display_plates_zero
+  args: [run, +exp=drying, exp.display_plates=0]
+  message: "exp.display_plates: must be >= 1"
+- id: defect_cell_outside
+  args: [run, +exp=drying, exp.defect_cell=100]
+  message: "exp.defect_cell: must be a 0-based cell index in [0, 99], got 100"
+
+# --- issue #15 item 4: parsing that would change a value silently ------------------------------------
+- id: E_decimal_comma
+  args: [run, +exp=params, "material.E='1,5 MPa'"]
+  message: "material.E: '1,5 MPa' has a comma; write the decimal point as '.'"
+  subprocess: true
+- id: E_bare_unit
+  args: [run, +exp=params, material.E=MPa]
+  message: "material.E: expected a pressure / elastic modulus with units (e.g. '1.5 MPa'), got 'MPa', which is not a quantity"
+- id: add_unknown_material_key
+  args: [run, +exp=params, +material.foo=1]
+  message: "material.foo: unknown configuration key"
+- id: add_unknown_top_level_key
+  args: [run, +exp=params, +foo=1]
+  message: "foo: unknown configuration key"
+- id: group_chosen_twice
+  args: [run, +exp=params, material=epoxy_ethanol, material=pdms_ipa]
+  message: "material: chosen twice (material=epoxy_ethanol and material=pdms_ipa); give one choice"
+- id: scene_chosen_twice
+  args: [run, +exp=params, exp=drying]
+  message: "exp: chosen twice (+exp=params and exp=drying)"
+
+# --- issue #15 item 5: names that would escape the run directory --------------------------------------
+- id: out_name_parent
+  args: [run, +exp=params, out_name=../x.nc]
+  message: "out_name: expected a plain file name ending in .nc"
+- id: out_name_absolute
+  args: [run, +exp=params, "out_name={tmp}/x.nc"]
+  message: "out_name: expected a plain file name ending in .nc"
+- id: out_name_replaces_the_log
+  args: [run, +exp=params, out_name=run.log]
+  message: "out_name: expected a plain file name ending in .nc"
+- id: out_name_hydra_dir
+  args: [run, +exp=params, out_name=.hydra]
+  message: "out_name: expected a plain file name ending in .nc"
+- id: out_name_hidden
+  args: [run, +exp=params, out_name=.x.nc]
+  message: "out_name: expected a plain file name ending in .nc"
+
+# --- issue #15 item 7: memory estimated before anything is allocated, every scene ----------------------
+- id: memory_drying
+  args: [run, +exp=drying, exp.n_plates=1000000000]
+  message: "exp.n_plates: 1000000000 plates"
+- id: memory_drying_1e8
+  args: [run, +exp=drying, exp.n_plates=100000000]
+  message: "exp.n_plates: 100000000 plates"
+- id: memory_drying_random
+  args: [run, +exp=drying_random, exp.n_plates=1000000000]
+  message: "exp.n_plates: 1000000000 plates"
+- id: memory_controlled
+  args: [run, +exp=controlled, exp.n_plates=1000000000]
+  message: "exp.n_plates: 1000000000 plates"
+- id: memory_stability
+  args: [run, +exp=stability, exp.n_plates=1000000]
+  message: "exp.n_plates: the spectrum of 1000000 plates"
+- id: memory_bifurcation
+  args: [run, +exp=bifurcation, exp.n_tile=100000000]
+  message: "exp.n_tile: the dimer runs on 100000000 plates"
+- id: memory_pillars_interface
+  args: [run, +exp=pillars_interface, exp.nx=100000, exp.ny=1000]
+  message: "exp.nx: 100000000 pillars"
+- id: memory_pillars_stability
+  args: [run, +exp=pillars_stability, exp.nx=100000, exp.ny=1000]
+  message: "exp.nx: 100000000 pillars"
+
+# --- issue #15 item 8: extreme values, a parser that must not hang, interpolations ----------------------
+- id: D_tiny
+  args: [run, +exp=params, "geometry.D=1e-300 um"]
+  message: "geometry.D: 1×10⁻³⁰⁰ µm is outside the magnitudes the derivation can represent"
+- id: L_huge
+  args: [run, +exp=params, "geometry.L=1e300 um"]
+  message: "geometry.L: 1×10³⁰⁰ µm is outside the magnitudes the derivation can represent"
+- id: loss_tangent_zero
+  args: [run, +exp=params, material.loss_tangent=0, "material.loss_omega=1 1/s", material.tau_m=null]
+  message: "material.loss_tangent: must be > 0"
+- id: E_exponent_tower
+  args: [run, +exp=params, "material.E=9**9**9 Pa"]
+  message: "material.E: '9**9**9 Pa' has a tower of exponents"
+  subprocess: true
+- id: E_interpolation_missing_key
+  args: [run, +exp=params, "material.E=${{nosuch.key}}"]
+  message: "material.E: cannot resolve the interpolation '${{nosuch.key}}'"
+- id: E_interpolation_unset_env
+  args: [run, +exp=params, "material.E=${{oc.env:ELASTOCAP_UNSET_VARIABLE}}"]
+  message: "material.E: cannot resolve the interpolation '${{oc.env:ELASTOCAP_UNSET_VARIABLE}}'"
+- id: exp_interpolation_missing_key
+  args: [run, +exp=drying, "exp.t_end=${{nosuch.key}}"]
+  message: "exp.t_end: "

@@ -31,7 +31,7 @@ def test_corpus_is_well_formed():
         assert set(c) <= {"id", "args", "message", "conf", "subprocess", "status", "one_line"}, c["id"]
         assert c["args"] and c["message"], c["id"]
         assert not (c.get("conf") and c.get("subprocess")), f"{c['id']}: conf cases run in-process only"
-    assert 6 <= sum(bool(c.get("subprocess")) for c in CORPUS) <= 10
+    assert 6 <= sum(bool(c.get("subprocess")) for c in CORPUS) <= 12
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,8 @@ def expand(case: dict, tmp: Path, files: dict) -> list[str]:
     if args[0] == "sweep":
         if "--root" not in args:
             args += ["--root", f"{tmp}/sweeps"]
-        args.append("dask.n_workers=0")
+        if not any(a.startswith("dask.n_workers=") for a in args):
+            args.append("dask.n_workers=0")
     return args
 
 
