@@ -406,51 +406,189 @@ def _hdf5_end_of_file(path: Path) -> Optional[int]:
     return struct.unpack("<Q", head[offset:offset + 8])[0]
 
 
-def _read_all_variables(path: Path, v: Verdict) -> Optional[int]:
-    """Read every variable in full with netCDF4 (HDF5 verifies the fletcher32 checksums)."""
-    import netCDF4
+def _open_failure(path: Path, err: Exception, v: Verdict) -> None:
+    """Classify a file netCDF4 cannot open: not HDF5 / truncated (2) or damaged (1)."""
+    size, eof = path.stat().st_size, _hdf5_end_of_file(path)
+    why = f"{type(err).__name__}: {err}"
+    if eof is None:
+        v.fail(UNREADABLE, f"not a readable NetCDF4/HDF5 file ({why}); not an archive")
+    elif size < eof:
+        v.fail(UNREADABLE, f"not a readable NetCDF4/HDF5 file: truncated, {size} of its {eof} bytes ({why})")
+    else:
+        v.fail(CORRUPT, f"the HDF5 structure is damaged: the file has its full length but cannot be "
+                        f"opened ({why})")
 
+
+def _groups(nc) -> list[tuple[str, object]]:
+    """``(path, group)`` of the root and every subgroup of an open netCDF4 dataset, sorted by path."""
+    out, stack = [], [("/", nc)]
+    while stack:
+        prefix, g = stack.pop()
+        out.append((prefix, g))
+        stack += [(f"{prefix}{name}/", g.groups[name]) for name in g.groups]
+    return sorted(out, key=lambda pg: pg[0])
+
+
+def _name_bad_variables(groups, v: Verdict) -> None:
+    """Read every variable raw (HDF5 verifies the fletcher32 checksums); name those that fail."""
+    for prefix, g in groups:
+        for name, var in g.variables.items():
+            try:
+                var.set_auto_maskandscale(False)
+                var[...]
+            except Exception as err:
+                where = name if prefix == "/" else f"{prefix}{name}"
+                v.fail(CORRUPT, f"variable {where!r} fails its HDF5 checksum or cannot be decoded "
+                                f"({type(err).__name__}: {err})")
+
+
+def tree_content_hash(datasets: dict) -> str:
+    """The content hash of an archive's groups: ``{"/": root, "/sub/": dataset, ...}``.
+
+    With the root group alone it is :func:`pipeline.archive.content_hash` of the root (what
+    ``write_archive`` stores as ``content_hash``); each subgroup enters with its path, so data
+    in any group, however deep, are covered (a group added to a written archive changes
+    the hash).
+    """
+    from pipeline.archive import content_hash
+
+    root = content_hash(datasets["/"])
+    subs = sorted(k for k in datasets if k != "/")
+    if not subs:
+        return root
+    import hashlib
+
+    h = hashlib.sha256(b"elastocap-groups\0" + root.encode())
+    for k in subs:
+        h.update(f"\0{k}\0{content_hash(datasets[k])}".encode())
+    return h.hexdigest()
+
+
+def _is_elastocap_file(attrs: dict) -> bool:
+    """A file written by elastocap's ``write_archive`` (even with its provenance removed)."""
+    return ("scene" in attrs or str(attrs.get("institution", "")) == "elastocap"
+            or str(attrs.get("source", "")).startswith("elastocap") or ATTRS_HASH in attrs
+            or "content_hash" in attrs)
+
+
+def _check(path: Path, v: Verdict):
+    """The integrity checks of an archive (no rerun): fill ``v``; return (ds, prov) or (None, None).
+
+    One pass over the file: every variable of every group is read in full through one
+    netCDF4 handle (so HDF5 verifies each chunk's fletcher32 checksum) while xarray decodes
+    it for the content hash; the attributes hash covers all attributes.  Only when reading
+    fails is each variable read again, to name the one that fails.
+    """
+    import netCDF4
+    import xarray as xr
+
+    from pipeline.archive import Provenance
+
+    if not path.exists():
+        v.fail(UNREADABLE, "no such file")
+        return None, None
+    if not path.is_file():
+        v.fail(UNREADABLE, "not a file")
+        return None, None
+    try:
+        with open(path, "rb") as fh:
+            fh.read(1)
+    except OSError as err:
+        v.fail(UNREADABLE, f"cannot be read ({err.strerror or err})")
+        return None, None
     try:
         nc = netCDF4.Dataset(path, "r")
     except Exception as err:  # OSError for non-HDF5, truncated, damaged files
-        size, eof = path.stat().st_size, _hdf5_end_of_file(path)
-        why = f"{type(err).__name__}: {err}"
-        if eof is None:
-            v.fail(UNREADABLE, f"not a readable NetCDF4/HDF5 file ({why}); not an archive")
-        elif size < eof:
-            v.fail(UNREADABLE, f"not a readable NetCDF4/HDF5 file: truncated, {size} of its {eof} bytes ({why})")
-        else:
-            v.fail(CORRUPT, f"the HDF5 structure is damaged: the file has its full length but cannot be "
-                            f"opened ({why})")
-        return None
-    n = 0
+        _open_failure(path, err, v)
+        return None, None
+    # Like open_archive, but through a handle we close even when decoding fails: a handle left
+    # in xarray's file cache would make HDF5 reuse stale metadata if the file is replaced.
     try:
-        nc.set_auto_maskandscale(False)
-        groups = [nc]
-        while groups:
-            g = groups.pop()
-            groups.extend(g.groups.values())
-            for name, var in g.variables.items():
-                try:
-                    var[...]
-                    n += 1
-                except Exception as err:
-                    v.fail(CORRUPT, f"variable {name!r} fails its HDF5 checksum or cannot be decoded "
-                                    f"({type(err).__name__}: {err})")
+        groups = _groups(nc)
+        datasets, n = {}, 0
         try:
-            stored = nc.getncattr(ATTRS_HASH) if ATTRS_HASH in nc.ncattrs() else None
-            actual = attributes_hash(nc)
+            for prefix, g in groups:
+                datasets[prefix] = xr.open_dataset(xr.backends.NetCDF4DataStore(g)).load()
+                n += len(datasets[prefix].variables)
+            missing = sum(len(g.variables) for _, g in groups) - n
+        except Exception as err:
+            _name_bad_variables(groups, v)
+            if not v.status:
+                v.fail(CORRUPT, f"the data cannot be decoded ({type(err).__name__}: {err})")
+            return None, None
+        if missing:  # variables xarray did not expose: read them raw, so the checksums are checked
+            _name_bad_variables(groups, v)
+            if v.status:
+                return None, None
+        try:
+            attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
+            stored_attrs_hash = attrs.get(ATTRS_HASH)
+            actual_attrs_hash = attributes_hash(nc)
         except Exception as err:  # e.g. a flipped byte made an attribute invalid UTF-8
             v.fail(CORRUPT, f"the attributes (provenance) cannot be decoded ({type(err).__name__}: {err})")
-        else:
-            if stored is None:
-                v.notes.append("attributes not covered (archive without attributes_hash)")
-            elif stored != actual:
-                v.fail(CORRUPT, f"attributes hash mismatch: the provenance or metadata were changed after "
-                                f"writing (stored {str(stored)[:16]}..., now {actual[:16]}...)")
+            return None, None
     finally:
         nc.close()
-    return n
+    ds = datasets["/"]
+    if not _is_elastocap_file(attrs):
+        v.fail(UNREADABLE, "a NetCDF file, but not an elastocap archive (no provenance)")
+        return None, None
+    # Reliability: an archive written by elastocap always carries both hashes; one without
+    # them was edited (a downgrade: delete the hash, then edit what it covered), so it is not OK.
+    if stored_attrs_hash is None:
+        v.fail(CORRUPT, f"no {ATTRS_HASH} attribute: the hash of the provenance was removed, so edits "
+                        "to the configuration, seed or units cannot be ruled out")
+    elif stored_attrs_hash != actual_attrs_hash:
+        v.fail(CORRUPT, f"attributes hash mismatch: the provenance or metadata were changed after "
+                        f"writing (stored {str(stored_attrs_hash)[:16]}..., now {actual_attrs_hash[:16]}...)")
+    if not attrs.get("content_hash"):
+        v.fail(CORRUPT, "no content_hash attribute: the provenance was removed or edited")
+    if "scene" not in attrs:
+        v.fail(CORRUPT, "no scene attribute: the provenance was removed or edited")
+    if v.status:
+        return None, None
+    try:
+        prov = Provenance.from_attrs(ds.attrs)
+    except Exception as err:
+        v.fail(CORRUPT, f"the provenance cannot be parsed ({type(err).__name__}: {err})")
+        return None, None
+    stored = prov.content_hash
+    actual = tree_content_hash(datasets)
+    if actual != stored:
+        extra = [k for k in datasets if k != "/"]
+        more = (f"; the file has group(s) {', '.join(extra)} besides the root" if extra else "")
+        v.fail(CORRUPT, f"content hash mismatch: the data were changed after writing "
+                        f"(stored {stored[:16]}..., data now {actual[:16]}...){more}")
+        return None, None
+    if v.status:
+        return None, None
+    status = f", status={prov.status}" + (f" ({prov.failure_reason})" if prov.failure_reason else "")
+    groups_txt = f" in {len(datasets)} groups" if len(datasets) > 1 else ""
+    v.notes.insert(0, f"{n} variables read{groups_txt}, checksums, content hash {stored[:16]}... and "
+                      f"attributes hash match{status}")
+    return ds, prov
+
+
+def archive_is_intact(path: str | os.PathLike) -> tuple[bool, str]:
+    """Cheap integrity check of an archive, for reusing it (sweeps, reports): ``(ok, reason)``.
+
+    ``ok`` is True only when the file opens, every variable of every group passes its HDF5
+    fletcher32 checksum, the content hash over all groups and the attributes hash both
+    match, and the provenance parses: the checks of ``python -m pipeline verify`` without
+    ``--rerun`` (one read of the file; no scene is run).  It says nothing about the run's
+    ``status`` (a failed run's archive is intact too): check ``status`` separately.
+
+    ``reason`` is one line: what failed (e.g. ``"variable 'theta' fails its HDF5 checksum
+    ..."``, ``"content hash mismatch: ..."``, ``"no such file"``), or for an intact archive
+    what was checked.  Never raises for a bad file.
+    """
+    v = Verdict(Path(path))
+    try:
+        _check(Path(path), v)
+    except Exception as err:  # pragma: no cover - defensive: a bad file is a reason, not a crash
+        v.fail(UNREADABLE, f"cannot be checked ({type(err).__name__}: {err})")
+    text = "; ".join(v.problems) if v.problems else "; ".join(v.notes)
+    return v.status == OK, text
 
 
 def verify(path: str | os.PathLike, rerun: bool = False, rtol: float = 0.0, atol: float = 0.0) -> Verdict:
@@ -471,56 +609,14 @@ def verify(path: str | os.PathLike, rerun: bool = False, rtol: float = 0.0, atol
     Returns
     -------
     Verdict
-        ``status`` 0 (intact), 1 (corrupt: checksum failure, content-hash mismatch, or
-        rerun mismatch), 2 (unreadable, not an archive, or the rerun is impossible).
+        ``status`` 0 (intact), 1 (corrupt: checksum failure, content-hash mismatch, a
+        missing hash in an archive written by elastocap, or rerun mismatch), 2 (unreadable,
+        not an archive, or the rerun is impossible).
     """
-    from pipeline.archive import Provenance, content_hash
-
     path = Path(path)
     v = Verdict(path)
-    if not path.exists():
-        return v.fail(UNREADABLE, "no such file")
-    if not path.is_file():
-        return v.fail(UNREADABLE, "not a file")
-    try:
-        with open(path, "rb") as fh:
-            fh.read(1)
-    except OSError as err:
-        return v.fail(UNREADABLE, f"cannot be read ({err.strerror or err})")
-    n = _read_all_variables(path, v)
-    if n is None or v.status:
-        return v
-    # Like open_archive, but through a handle we close even when decoding fails: a handle left
-    # in xarray's file cache would make HDF5 reuse stale metadata if the file is replaced.
-    import netCDF4
-    import xarray as xr
-
-    try:
-        nc = netCDF4.Dataset(path, "r")
-        try:
-            ds = xr.open_dataset(xr.backends.NetCDF4DataStore(nc)).load()
-        finally:
-            nc.close()
-    except Exception as err:
-        return v.fail(CORRUPT, f"the data cannot be decoded ({type(err).__name__}: {err})")
-    if "scene" not in ds.attrs:
-        return v.fail(UNREADABLE, "a NetCDF file, but not an elastocap archive (no provenance)")
-    try:
-        prov = Provenance.from_attrs(ds.attrs)
-    except Exception as err:
-        return v.fail(CORRUPT, f"the provenance cannot be parsed ({type(err).__name__}: {err})")
-    stored = prov.content_hash
-    if not stored:
-        return v.fail(CORRUPT, "no content_hash attribute: the provenance was removed or edited")
-    actual = content_hash(ds)
-    if actual != stored:
-        return v.fail(CORRUPT, f"content hash mismatch: the data were changed after writing "
-                               f"(stored {stored[:16]}..., data now {actual[:16]}...)")
-    status = f", status={prov.status}" + (f" ({prov.failure_reason})" if prov.failure_reason else "")
-    what = (f"checksums, content hash {stored[:16]}... and attributes hash" if not v.notes
-            else f"checksums and content hash {stored[:16]}...")
-    v.notes.insert(0, f"{n} variables read, {what} match{status}")
-    if rerun:
+    ds, prov = _check(path, v)
+    if ds is not None and rerun:
         _rerun(ds, prov, v, rtol, atol)
     return v
 

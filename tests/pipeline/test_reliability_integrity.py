@@ -268,3 +268,138 @@ def test_solver_failure_keeps_the_trajectory_up_to_the_failure(tmp_path, monkeyp
     assert ds.sizes["t"] == 81 and ds["t"].values[-1] == pytest.approx(0.8)
     full, _ = open_archive(produce(HINGE, tmp_path / "full"))
     np.testing.assert_array_equal(ds["theta"].values, full["theta"].values[:81])
+
+
+# ----------------------------------------------------------------------------------------
+# no downgrade (issue #15 item 3): a missing hash is not OK, every group is covered
+# ----------------------------------------------------------------------------------------
+
+def test_deleting_the_attributes_hash_then_editing_is_not_ok(copy):
+    """The downgrade of issue #15: edit ``seed``, delete ``attributes_hash``: was OK, now CORRUPT."""
+    from pipeline.commands.verify import main as verify_main
+
+    a = copy()
+    with netCDF4.Dataset(a, "r+") as nc:
+        nc.setncattr("seed", 12345)
+        nc.delncattr("attributes_hash")
+    v = verify(a)
+    assert v.status == 1
+    assert v.line().startswith(f"CORRUPT {a}: no attributes_hash attribute: the hash of the provenance was removed")
+    assert verify_main([str(a)]) == 1
+
+
+@pytest.mark.parametrize("deleted", [("attributes_hash",), ("content_hash",), ("attributes_hash", "content_hash"),
+                                     ("attributes_hash", "content_hash", "scene")])
+def test_an_elastocap_archive_without_its_hashes_is_not_ok(copy, deleted):
+    a = copy()
+    with netCDF4.Dataset(a, "r+") as nc:
+        for k in deleted:
+            nc.delncattr(k)
+    v = verify(a)
+    assert v.status == 1, v.line()
+    for k in set(deleted) & {"attributes_hash", "content_hash"}:
+        assert f"no {k} attribute" in v.line()
+
+
+def _add_group(path: Path, where: str = "extra", restamp: bool = False) -> None:
+    with netCDF4.Dataset(path, "r+") as nc:
+        g = nc
+        for name in where.split("/"):
+            g = g.createGroup(name)
+        g.createDimension("k", 3)
+        g.createVariable("x", "f8", ("k",))[:] = [1.0, 2.0, 3.0]
+    if restamp:
+        from pipeline.integrity import stamp_attributes_hash
+
+        stamp_attributes_hash(path)
+
+
+@pytest.mark.parametrize("where", ["extra", "a/b/c"])
+@pytest.mark.parametrize("restamp", [False, True], ids=["as-is", "attributes-hash-restamped"])
+def test_a_subgroup_added_with_data_is_covered(copy, where, restamp):
+    a = copy()
+    assert attrs_hash(a) == attrs_hash(copy("b.nc"))
+    _add_group(a, where, restamp)
+    v = verify(a)
+    assert v.status == 1, v.line()
+    assert v.line().startswith(f"CORRUPT {a}: content hash mismatch: the data were changed after writing")
+    assert "group(s) " in v.line() and v.line().endswith(f"/{where}/ besides the root")
+
+
+def test_tree_content_hash_of_the_root_alone_is_the_stored_hash(hinge):
+    from pipeline.integrity import tree_content_hash
+
+    ds, prov = open_archive(hinge)
+    assert tree_content_hash({"/": ds}) == prov.content_hash == content_hash(ds)
+    sub = ds[["theta"]]
+    assert tree_content_hash({"/": ds, "/g/": sub}) != prov.content_hash
+    assert tree_content_hash({"/": ds, "/g/": sub}) != tree_content_hash({"/": ds, "/h/": sub})
+
+
+def test_a_netcdf_file_not_from_elastocap_is_unreadable_not_ok(tmp_path):
+    p = tmp_path / "other.nc"
+    with netCDF4.Dataset(p, "w") as nc:
+        nc.createDimension("k", 2)
+        nc.createVariable("x", "f8", ("k",))[:] = [1.0, 2.0]
+    v = verify(p)
+    assert v.status == 2 and "not an elastocap archive" in v.line()
+
+
+# ----------------------------------------------------------------------------------------
+# archive_is_intact: the cheap check sweeps call before reusing an archive
+# ----------------------------------------------------------------------------------------
+
+def test_archive_is_intact_agrees_with_verify(hinge, copy, tmp_path):
+    from pipeline.integrity import archive_is_intact
+
+    ok, why = archive_is_intact(hinge)
+    assert ok and why == verify(hinge).line().split(": ", 1)[1]
+    cases = {}
+    edited = copy("edited.nc")
+    with netCDF4.Dataset(edited, "r+") as nc:
+        nc["theta"][5] = nc["theta"][5] + 1e-9
+    cases[edited] = "content hash mismatch"
+    seed = copy("seed.nc")
+    with netCDF4.Dataset(seed, "r+") as nc:
+        nc.setncattr("seed", 3)
+    cases[seed] = "attributes hash mismatch"
+    grp = copy("group.nc")
+    _add_group(grp)
+    cases[grp] = "content hash mismatch"
+    data = hinge.read_bytes()
+    trunc = tmp_path / "trunc.nc"
+    trunc.write_bytes(data[: len(data) // 2])
+    cases[trunc] = "truncated"
+    cases[tmp_path / "missing.nc"] = "no such file"
+    junk = tmp_path / "junk.nc"
+    junk.write_bytes(b"not an archive at all")
+    cases[junk] = "not an archive"
+    for p, what in cases.items():
+        ok, why = archive_is_intact(p)
+        assert not ok and what in why, (p, why)
+        assert why == verify(p).line().split(": ", 1)[1]
+
+
+def test_archive_is_intact_never_passes_a_changed_file(hinge, tmp_path):
+    """Flip one byte at 30 places: intact only where the data and attributes read back unchanged."""
+    from pipeline.integrity import archive_is_intact
+
+    original, original_attrs = read_all(hinge), attrs_hash(hinge)
+    data = bytes(hinge.read_bytes())
+    failed = 0
+    for pos in range(48, len(data), max(1, len(data) // 30)):
+        flipped = bytearray(data)
+        flipped[pos] ^= 0xA5
+        a = tmp_path / f"flip{pos}.nc"
+        a.write_bytes(bytes(flipped))
+        ok, why = archive_is_intact(a)
+        if ok:
+            now = read_all(a)
+            assert now.keys() == original.keys() and attrs_hash(a) == original_attrs, pos
+            for k in now:
+                np.testing.assert_array_equal(now[k], original[k], err_msg=f"byte {pos}: intact, but {k} changed")
+        else:
+            failed += 1
+            assert "\n" not in why and why, pos
+        a.unlink()
+    assert failed >= 10
