@@ -222,10 +222,11 @@ class Checkpointer:
         self._remove_stale_tmp()
 
     def _remove_stale_tmp(self) -> None:
-        """Temporary files of killed writers (this one's too, if a save was interrupted)."""
-        if self.run_dir.is_dir():
-            for p in self.run_dir.glob(f".{FILE_NAME}.tmp-*"):
-                p.unlink(missing_ok=True)
+        """Temporary files of killed writers (this one's too, if a save was interrupted); never
+        those of a live process (pipeline.runlock)."""
+        from pipeline.runlock import remove_dead_temporaries
+
+        remove_dead_temporaries(self.run_dir, f".{FILE_NAME}.tmp-*")
 
     def __repr__(self) -> str:
         return f"Checkpointer({str(self.run_dir)!r}, interval_s={self.interval_s}, enabled={self.enabled})"

@@ -156,7 +156,10 @@ def remove_new_run_dir(run_dir: Path, existing: Optional[Path]) -> None:
         return
     items = list(run_dir.iterdir())
     hydra_dir = run_dir / ".hydra"
-    if any(not (p == hydra_dir or (p.is_file() and p.suffix == ".log")) for p in items):
+    from pipeline.runlock import LOCK_NAME
+
+    if any(not (p == hydra_dir or (p.is_file() and (p.suffix == ".log" or p.name == LOCK_NAME)))
+           for p in items):
         return
     if hydra_dir.exists() and any(q.name not in _HYDRA_FILES or q.is_dir() for q in hydra_dir.iterdir()):
         return

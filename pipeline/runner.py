@@ -90,7 +90,20 @@ def prepare(cfg: DictConfig, run_dir: Path) -> Prepared:
 
 
 def execute(prep: Prepared, overrides: list[str]) -> Path:
-    """Run a prepared scene, write its archive and figures; return the archive path."""
+    """Run a prepared scene, write its archive and figures; return the archive path.
+
+    Reliability: the run holds its run directory (:func:`pipeline.runlock.run_dir_lock`)
+    from the first write to the last figure; a run directory another live run holds is
+    refused with :class:`~pipeline.runlock.RunDirBusy` (exit status 2, naming the holder),
+    before anything is touched.
+    """
+    from pipeline.runlock import run_dir_lock
+
+    with run_dir_lock(prep.ctx.run_dir):
+        return _execute_locked(prep, overrides)
+
+
+def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
     from pipeline.archive import Provenance, write_archive
 
     scene, ctx = prep.scene, prep.ctx
@@ -104,10 +117,12 @@ def execute(prep: Prepared, overrides: list[str]) -> Path:
     path = ctx.run_dir / out_name
     t0 = time.perf_counter()
     failure: Optional[SolverFailure] = None
-    # Reliability: temporary archives left by killed runs go; a checkpoint written under
-    # another configuration is refused (ConfigError, exit 2) before any work is done.
-    for stale in path.parent.glob(f".{path.name}.tmp-*"):
-        stale.unlink(missing_ok=True)
+    # Reliability: temporary archives left by killed runs go (only those of dead processes:
+    # a live writer's is never touched); a checkpoint written under another configuration
+    # is refused (ConfigError, exit 2) before any work is done.
+    from pipeline.runlock import remove_dead_temporaries
+
+    remove_dead_temporaries(path.parent, f".{path.name}.tmp-*")
     ckpt = ctx.checkpoint
     if ckpt is not None and ctx.cfg.get("resume", False):
         ckpt.check()

@@ -134,9 +134,23 @@ def _run_composed(cfg, task_name: str, overrides: list[str]) -> None:
         _ = ret.return_value  # raises the job's exception (run_and_report prints it, exit status 1)
 
     try:
-        run_and_report(run)
+        # Reliability: hold the run directory before Hydra writes .hydra/ and the log into it
+        # (a second run into a directory in use stops here: RunDirBusy, exit status 2)
+        from pipeline.runlock import run_dir_lock
+
+        with run_dir_lock(_run_dir_of(cfg)):
+            run_and_report(run)
     finally:
         GlobalHydra.instance().clear()
+
+
+def _run_dir_of(cfg) -> Path:
+    """``hydra.run.dir`` resolved as ``run_job`` resolves it (``${now:...}`` is cached per config)."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    HydraConfig.instance().set_config(cfg)
+    return Path(str(OmegaConf.select(cfg, "hydra.run.dir")))
 
 
 def main(argv: list[str]) -> int:

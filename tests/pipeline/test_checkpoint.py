@@ -243,12 +243,18 @@ def test_clear_and_stale_temporaries(tmp_path):
     ck = Checkpointer(tmp_path, 0.001)
     assert ck.load() is None and not ck.exists() and ck.age_s() is None
     ck.save({"a": np.ones(1)})
-    (tmp_path / ".checkpoint.npz.tmp-12345").write_bytes(b"half")
+    import subprocess
+
+    p = subprocess.Popen(["true"])
+    p.wait()  # reaped: its pid names a dead writer
+    dead, live = tmp_path / f".checkpoint.npz.tmp-{p.pid}", tmp_path / f".checkpoint.npz.tmp-{os.getppid()}"
+    dead.write_bytes(b"half")
+    live.write_bytes(b"a live writer's")
     assert ck.load() is not None
-    assert not (tmp_path / ".checkpoint.npz.tmp-12345").exists()
+    assert not dead.exists() and live.exists()  # only a dead process's temporary goes
     assert ck.age_s() is not None and ck.age_s() < 60
     ck.clear()
-    assert list(tmp_path.iterdir()) == []
+    assert list(tmp_path.iterdir()) == [live]
 
 
 def test_prepare_gives_every_run_a_checkpointer(tmp_path):
