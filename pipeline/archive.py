@@ -259,8 +259,14 @@ def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenanc
             os.fsync(dir_fd)
         finally:
             os.close(dir_fd)
-    except BaseException:
+    except BaseException as err:
+        from pipeline.diskspace import disk_full, is_disk_full
+
+        full = is_disk_full(err, tmp)  # before the unlink gives the space back
         tmp.unlink(missing_ok=True)
+        if full:  # Reliability: one line, not HDF5's traceback (pipeline/diskspace.py)
+            raise disk_full("the archive", path, int(ds.nbytes) + (64 << 10),
+                            "nothing partial was kept") from None
         raise
     return path
 

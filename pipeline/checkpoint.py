@@ -154,8 +154,16 @@ class Checkpointer:
                 os.fsync(fh.fileno())
             os.replace(tmp, self.path)
             _fsync_dir(self.run_dir)
-        except BaseException:
+        except BaseException as err:
+            from pipeline.diskspace import disk_full, is_disk_full
+
+            full = is_disk_full(err, tmp)  # before the unlink gives the space back
             tmp.unlink(missing_ok=True)
+            if full:  # Reliability: one line (pipeline/diskspace.py); the run stops, exit status 1
+                kept = ("the previous checkpoint was kept (resume=true continues from it)"
+                        if self.path.exists() else "no checkpoint was kept")
+                raise disk_full("the checkpoint", self.path,
+                                sum(a.nbytes for a in arrays.values()) + 1024, kept) from None
             raise
         self._last = time.monotonic()
         self.n_saved += 1

@@ -160,10 +160,17 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
     if ctx.cfg.get("figures", True) and scene.figures is not None:
         from pipeline.archive import open_archive
 
+        before = set(ctx.run_dir.iterdir())
         try:
             ds_read, _ = open_archive(path)
             for png in scene.figures(ds_read, ctx.run_dir) or []:
                 log.info("figure: %s", png)
+        except OSError as err:
+            from pipeline.diskspace import is_disk_full
+
+            if not is_disk_full(err, path):
+                raise
+            raise _figure_disk_full(err, ctx.run_dir, before, path) from None
         except KeyboardInterrupt:
             from pipeline.checkpoint import RunInterrupted
 
@@ -182,3 +189,41 @@ def _kept_after_interrupt(ctx: RunContext, path: Path) -> str:
                 f"the same command and hydra.run.dir={ctx.run_dir} resume=true")
     return (f"no archive was written and no checkpoint had been saved yet, so nothing of the "
             f"computation was kept (only the logs in {ctx.run_dir})")
+
+
+_FIGURE_SUFFIXES = (".png", ".gif", ".svg", ".pdf")
+
+
+def _figure_disk_full(err: OSError, run_dir: Path, before: set, archive: Path):
+    """Reliability: a figure write that ran out of space -> one line; no partial figure is left.
+
+    The figure being written is the innermost path with a figure suffix among the frames of
+    the traceback (the figure functions hold it as a local); its size is estimated by
+    rendering the figure being saved into memory at its own resolution.
+    """
+    import io
+    import traceback
+
+    from pipeline.diskspace import disk_full
+
+    target, needed = None, None
+    for frame, _ in traceback.walk_tb(err.__traceback__):
+        for value in list(frame.f_locals.values()):
+            if isinstance(value, (str, Path)) and str(value).endswith(_FIGURE_SUFFIXES):
+                target = Path(value)
+            elif needed is None and type(value).__name__ == "Figure" and hasattr(value, "savefig"):
+                try:
+                    buf = io.BytesIO()
+                    value.savefig(buf, format="png")
+                    needed = buf.tell()
+                except Exception:  # noqa: BLE001 - only an estimate
+                    needed = None
+    if target is None and getattr(err, "filename", None):
+        target = Path(err.filename)
+    for p in set(run_dir.iterdir()) - before:  # a figure left half-written by a failed save
+        if target is not None and p == target and p.exists():
+            p.unlink(missing_ok=True)
+    what = ("the figure", target) if target is not None else ("the figures into", run_dir)
+    return disk_full(*what, needed, f"the archive {archive} is complete and was kept; the figures were "
+                     f"not all rendered (free some space and run again with the same overrides to render them)",
+                     hint="figures=false skips them")

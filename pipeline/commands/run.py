@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pipeline.errors import ConfigError, SolverFailure
+from pipeline.errors import ConfigError, PipelineError, SolverFailure
 
 #: Hydra flags that take a value
 _FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
@@ -63,6 +63,9 @@ def _job(cfg) -> None:
         print(f"error: the run failed: {err}; the archive records it with status=failed", file=sys.stderr)
         print(run_dir / (cfg.get("out_name") or f"{cfg.exp.scene}.nc"))
         sys.exit(1)
+    except PipelineError as err:  # Reliability: e.g. DiskFull: one line, not Hydra's traceback
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(err.exit_status)
     print(path)
 
 

@@ -9,13 +9,16 @@ moment, resume it, and make it fail on purpose.
 Parameters: ``n_steps``, ``dt``, ``damping``, ``forcing``, ``sleep_s`` (wall time per step,
 to make the run long enough to interrupt), ``fail_at`` (step at which to fail; -1 never) and
 ``fail_kind`` (``"convergence"``: raise elastocap's ConvergenceError; ``"solver"``: raise
-SolverFailure with the trajectory so far).
+SolverFailure with the trajectory so far).  Its one figure (``figures=true``) is the angle
+over time above ``figure_noise_px`` x ``figure_noise_px`` pixels of seeded noise (0: none), so
+that the tests can make a PNG of a known, incompressible size (full-disk tests).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -32,6 +35,7 @@ class HingeExp(ExpBase):
     sleep_s: float = 0.0
     fail_at: int = -1
     fail_kind: str = "convergence"
+    figure_noise_px: int = 0
 
 
 def _rhs(y, k_b, c, f):
@@ -68,6 +72,8 @@ def run(ctx):
         ts, ys = list(state["ts"]), list(state["ys"])
         ctx.rng.bit_generator.state = meta["rng"]
         ctx.extra["resumed_from_step"] = step
+    if e.figure_noise_px:
+        ctx.extra["figure_noise_px"] = int(e.figure_noise_px)
     while step < e.n_steps:
         if step == e.fail_at:
             if e.fail_kind == "solver":
@@ -91,5 +97,22 @@ def run(ctx):
     return _dataset(ts, ys)
 
 
+def figures(ds, outdir):
+    from pipeline.figures import pyplot
+
+    plt = pyplot()
+    n = int(ds.attrs.get("extra_figure_noise_px", "0"))
+    fig, axes = plt.subplots(1, 2 if n else 1, figsize=(8 if n else 4, 4), squeeze=False)
+    axes[0, 0].plot(ds["t"].values, ds["theta"].values)
+    axes[0, 0].set_xlabel("t / tau_m")
+    axes[0, 0].set_ylabel("theta / rad")
+    if n:
+        axes[0, 1].imshow(np.random.default_rng(0).random((n, n)), interpolation="nearest")
+    out = Path(outdir) / "reltest_hinge_theta.png"
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return [out]
+
+
 SCENE = Scene(name="reltest_hinge", title="reliability test scene: randomly forced elastic hinge",
-              run=run, exp_schema=HingeExp, geometry_kind="lamellae", components=())
+              run=run, exp_schema=HingeExp, geometry_kind="lamellae", components=(), figures=figures)
