@@ -105,23 +105,27 @@ class Checkpointer:
     config : dict, optional
         The run's resolved configuration; its :func:`config_hash` is stored in every
         checkpoint and checked by :meth:`load`.
+    clock : callable, optional
+        Seconds as a float, for :meth:`due` (default ``time.monotonic``; tests pass their own
+        so that they need not sleep).
     """
 
     def __init__(self, run_dir: str | os.PathLike, interval_s: float, enabled: bool = True,
-                 config: Optional[dict] = None):
+                 config: Optional[dict] = None, clock=time.monotonic):
         self.run_dir = Path(run_dir)
         self.interval_s = check_interval(interval_s)
         self.enabled = bool(enabled) and self.interval_s > 0
         self.config_hash = config_hash(config) if config is not None else ""
         self.path = self.run_dir / FILE_NAME
-        self._last = time.monotonic()
+        self.clock = clock
+        self._last = clock()
         self.n_saved = 0
         self.last_meta: Optional[dict] = None  #: meta of the last checkpoint saved or loaded
 
     # -- timing -----------------------------------------------------------------------
     def due(self) -> bool:
         """True when saving is enabled and ``interval_s`` seconds passed since the last save."""
-        return self.enabled and time.monotonic() - self._last >= self.interval_s
+        return self.enabled and self.clock() - self._last >= self.interval_s
 
     # -- writing ----------------------------------------------------------------------
     def save(self, state: dict[str, np.ndarray], meta: Optional[dict] = None) -> Optional[Path]:
@@ -165,7 +169,7 @@ class Checkpointer:
                 raise disk_full("the checkpoint", self.path,
                                 sum(a.nbytes for a in arrays.values()) + 1024, kept) from None
             raise
-        self._last = time.monotonic()
+        self._last = self.clock()
         self.n_saved += 1
         self.last_meta = meta
         return self.path
@@ -187,7 +191,7 @@ class Checkpointer:
             return None
         arrays, header = got
         self.last_meta = header.get("meta", {})
-        self._last = time.monotonic()
+        self._last = self.clock()
         return arrays, header.get("meta", {})
 
     def check(self) -> None:

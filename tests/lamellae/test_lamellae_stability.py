@@ -7,7 +7,6 @@ does not give alpha, see docs/errata/lamellae.md).
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -158,14 +157,12 @@ def test_primary_mode_is_the_dimer():
     assert mode.f == 0.0 and mode.eigenvalue > 0
 
 
-def test_stability_of_1000_volumes_all_modes_is_fast():
+def test_stability_of_1000_volumes_all_modes():
+    """All 32 modes of 1000 volumes in one vectorised call (its wall time is a benchmark:
+    benchmarks/bench_stability.py)."""
     V = np.linspace(0.03, 1.3, 1000)
-    bloch_eigenvalues(V, D, ALPHA, KB)
-    t0 = time.perf_counter()
     f, lam = bloch_eigenvalues(V, D, ALPHA, KB, n_plates=32)
-    elapsed = time.perf_counter() - t0
     assert lam.shape == (1000, 32)
-    assert elapsed < 0.5  # measured ~4 ms; loose guard against regressions only
 
 
 # ------------------------------------------------------------------------------------------

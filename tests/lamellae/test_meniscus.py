@@ -10,7 +10,6 @@ densely sampled boundary; contact angles from the sampled arc's end tangents.
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -702,17 +701,5 @@ def test_segment_function_series_and_inverse():
     assert np.max(np.abs(K.inverse_seg_g_guess(G) / u_true - 1)) < 2e-4
 
 
-def test_speed_of_plate_moments():
-    """Loose guard only (the report gives the measured numbers)."""
-    N = 1000
-    theta = 0.5 * np.pi + 1e-3 * np.random.default_rng(0).standard_normal(N)
-    V = np.full(N, 0.9 * D)
-    plate_moments(theta, V, D, ALPHA)
-    t = min(_timed(lambda: plate_moments(theta, V, D, ALPHA)) for _ in range(5))
-    assert t < 0.02
-
-
-def _timed(fn):
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+# (the speed of plate_moments is a benchmark, not a test: benchmarks/bench_meniscus.py times
+# N = 100, 1000, 10000 with its error beside it)

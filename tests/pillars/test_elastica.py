@@ -7,7 +7,6 @@ closed form (Carlson) vs Legendre form vs solve_ivp shooting vs the weakly nonli
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -307,23 +306,5 @@ def test_bundling_range_covered(table):
     assert 3 * X_bundle < f < 3 * X_bundle * 1.2  # ~5 % stiffening at bundling
 
 
-def test_timing_196_pillars(table, capsys):
-    rng = np.random.default_rng(0)
-    Xv = rng.uniform(-0.4, 0.4, (196, 2))
-    el.tip_force_and_height(Xv, table)
-    n = 500
-    t0 = time.perf_counter()
-    for _ in range(n):
-        el.tip_force_and_height(Xv, table)
-    us_table = (time.perf_counter() - t0) / n * 1e6
-    t0 = time.perf_counter()
-    el.tip_force_and_height(Xv)
-    us_exact = (time.perf_counter() - t0) * 1e6
-    t0 = time.perf_counter()
-    for _ in range(50):
-        el.tip_force_jacobian(Xv, table)
-    us_jac = (time.perf_counter() - t0) / 50 * 1e6
-    with capsys.disabled():
-        print(f"\n[elastica timing, 196 pillars] table {us_table:.1f} us/call, "
-              f"jacobian {us_jac:.1f} us/call, exact {us_exact:.0f} us/call")
-    assert us_table < 1000.0  # generous: ~30 us on the development machine
+# (the wall time of tip_force_and_height / tip_force_jacobian for 196 pillars is a benchmark:
+# benchmarks/bench_elastica.py, with the table's error beside it)

@@ -43,9 +43,20 @@ def _default_sigint():  # background jobs may start with SIGINT ignored; a user'
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def start(args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "pipeline", *args], cwd=ROOT, env=ENV, text=True,
+def start(args, stop=None, **kw):
+    """``python -m pipeline ARGS`` as a real process; ``stop``: the test scene's event hooks
+    (e.g. ``{"AT": 100}`` sets RELTEST_HINGE_STOP_AT=100: the run stops itself there)."""
+    env = {**ENV, **{f"RELTEST_HINGE_STOP_{k}": str(v) for k, v in (stop or {}).items()}}
+    return subprocess.Popen([sys.executable, "-m", "pipeline", *args], cwd=ROOT, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_default_sigint, **kw)
+
+
+def wait_stopped(p: subprocess.Popen) -> None:
+    """Block until ``p`` has stopped itself (SIGSTOP from a test scene hook): the event, no timing."""
+    _, status = os.waitpid(p.pid, os.WUNTRACED)
+    if not os.WIFSTOPPED(status):
+        p.returncode = os.waitstatus_to_exitcode(status)
+        pytest.fail(f"the run exited ({p.returncode}) before the moment under test: {p.stderr.read()}")
 
 
 def run(args, timeout=120):
@@ -159,19 +170,37 @@ def test_save_load_round_trip(tmp_path):
     assert read_meta(ck.path)["config_hash"] == config_hash(CFG)
 
 
+class Clock:
+    """A clock the test advances (Checkpointer's ``clock``): no sleeping against an interval."""
+
+    def __init__(self):
+        self.t = 1000.0
+
+    def __call__(self):
+        return self.t
+
+
 def test_due_follows_the_interval(tmp_path):
-    ck = Checkpointer(tmp_path, 0.2)
+    clock = Clock()
+    ck = Checkpointer(tmp_path, 0.2, clock=clock)
     assert not ck.due()
-    time.sleep(0.25)
+    clock.t += 0.19
+    assert not ck.due()
+    clock.t += 0.01
     assert ck.due()
     ck.save({"a": np.zeros(1)})
-    assert not ck.due()
+    assert not ck.due()  # the interval counts from the last save
+    clock.t += 0.2
+    assert ck.due()
+    ck.load()
+    assert not ck.due()  # ... or from the last load
 
 
 def test_interval_zero_disables_saving_but_not_loading(tmp_path):
     Checkpointer(tmp_path, 0.001).save({"a": np.ones(2)}, {"k": 1})
-    off = Checkpointer(tmp_path, 0)
-    time.sleep(0.01)
+    clock = Clock()
+    off = Checkpointer(tmp_path, 0, clock=clock)
+    clock.t += 1e9
     assert not off.due()
     assert off.save({"a": np.zeros(2)}) is None
     state, meta = off.load()
@@ -273,43 +302,38 @@ def test_prepare_gives_every_run_a_checkpointer(tmp_path):
 # ----------------------------------------------------------------------------------------
 
 def test_sigkill_at_any_moment_then_resume_gives_the_same_data(tmp_path, reference):
-    """Kill -9 the same run again and again, resuming each time: once during start-up, then at
-    several moments of the computation (0.1 to 0.7 s after a fresh checkpoint).
+    """Kill -9 the same run again and again, resuming each time: once during start-up, then
+    right after checkpoints and between checkpoints, at growing steps.
 
-    After every kill there is no file under the final archive name, or a complete intact one,
-    and the checkpoint loads; the run finally completes with exactly the reference data.
+    Event-driven: the run stops itself at the moment (the test scene's hooks) and the test,
+    which waits for exactly that, kills it; so every kill lands where it should, however
+    loaded the machine.  After every kill there is no archive and the checkpoint loads; the
+    run finally completes with exactly the reference data.
     """
     from pipeline.archive import open_archive
     from pipeline.checkpoint import Checkpointer
 
     d = tmp_path / "run"
     final, ck = d / ARCHIVE, d / "checkpoint.npz"
-    kills, steps = 0, []
-    for i, delay in enumerate([None, 0.1, 0.3, 0.5, 0.7]):
-        p = start([*LONG, f"hydra.run.dir={d}", f"resume={'true' if i else 'false'}"])
-        if delay is None:  # during start-up: imports, composition, Hydra's set-up
-            time.sleep(0.5)
-        else:
-            before = ck.stat().st_mtime_ns if ck.exists() else 0
-            wait_for(lambda: final.exists() or (ck.exists() and ck.stat().st_mtime_ns != before), proc=p)
-            time.sleep(delay)
-        if p.poll() is None:
-            p.kill()
-            kills += 1
+    steps = []
+    moments = [None, {"AFTER_SAVE_FROM": 100}, {"AT": 377}, {"AFTER_SAVE_FROM": 600}, {"AT": 1013}]
+    for i, stop in enumerate(moments):
+        p = start([*LONG, f"hydra.run.dir={d}", f"resume={'true' if i else 'false'}"], stop=stop)
+        if stop is not None:
+            wait_stopped(p)
+        p.kill()  # without a stop: during start-up (imports, composition, Hydra's set-up)
         p.communicate(timeout=60)
-        assert archive_ok_or_absent(final)
+        assert p.returncode == -signal.SIGKILL
+        assert not final.exists() and archive_ok_or_absent(final)
         if ck.exists():
             Checkpointer(d, 1).load()  # loads (raises if torn)
             steps.append(read_meta(ck)["meta"]["step"])
-        if final.exists():
-            break
-    if not final.exists():
-        rc, out, err = run_here([*LONG, f"hydra.run.dir={d}", "resume=true"])
-        assert rc == 0, err
-    assert kills >= 3, f"only {kills} kills landed; the run was too short to test"
-    assert steps == sorted(steps) and len(set(steps)) >= 2, steps  # progress was kept across kills
+    # after the stops at the first save from step 100, at step 377, at the first save from 600, at 1013
+    assert len(steps) == 4 and 100 <= steps[0] <= steps[1] <= 377 and 600 <= steps[2] <= steps[3] <= 1013, steps
+    rc, out, err = run_here([*LONG, f"hydra.run.dir={d}", "resume=true"])
+    assert rc == 0, err
     _, prov = open_archive(final)
-    assert prov.status == "complete"
+    assert prov.status == "complete" and prov.extra["resumed_from_step"] == steps[-1]
     assert prov.content_hash == reference
     assert not ck.exists()  # cleared once the archive is written
     assert not list(d.glob(".*.tmp-*"))
@@ -391,13 +415,13 @@ def test_resume_refuses_a_checkpoint_of_another_config(tmp_path, monkeypatch):
 @pytest.mark.parametrize("interval", ["0.05", "600"])
 def test_ctrl_c_stops_cleanly_and_says_what_was_kept(tmp_path, interval):
     d = tmp_path / "run"
-    p = start([*long_run(6000 if interval == "600" else 1200, interval), f"hydra.run.dir={d}"])
-    if interval == "600":
-        assert wait_for(lambda: "reltest_hinge: computing" in _text(d / "run.log"), proc=p)
-        time.sleep(0.5)  # inside the scene's computation (6 s long)
-    else:
-        assert wait_for(lambda: (d / "checkpoint.npz").exists(), proc=p)
+    # event-driven: the run stops itself inside the computation (before any checkpoint with
+    # interval 600, right after the first one with 0.05); Ctrl-C is delivered when it continues
+    stop = {"AT": 100} if interval == "600" else {"AFTER_SAVE_FROM": 1}
+    p = start([*long_run(1200, interval), f"hydra.run.dir={d}"], stop=stop)
+    wait_stopped(p)
     p.send_signal(signal.SIGINT)
+    p.send_signal(signal.SIGCONT)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
     assert "Traceback" not in err
@@ -442,17 +466,17 @@ def test_controlled_scene_killed_and_resumed_gives_the_same_data(tmp_path):
 def test_sweep_killed_and_started_again_runs_only_what_is_missing(tmp_path):
     from pipeline.sweep import read_index
 
-    # ~3 s per run, so that the kill (right after the first archive appears) lands before the
-    # second run finishes even on a loaded machine (0.6 s runs let all three finish once)
-    args = ["sweep", "+exp.scene=reltest_hinge", "+exp.n_steps=300", "+exp.sleep_s=0.01", "figures=false",
+    # event-driven: the runs go one after the other in the sweep's process (dask.n_workers=0);
+    # the second (seed=1) stops itself half-way and is killed there, with the first complete
+    args = ["sweep", "+exp.scene=reltest_hinge", "+exp.n_steps=300", "figures=false",
             "seed=range(0,3)",
             "--root", str(tmp_path), "dask.n_workers=0"]
-    p = start(args)
-    assert wait_for(lambda: any(tmp_path.rglob(ARCHIVE)), timeout=120, proc=p)
+    p = start(args, stop={"SEED": 1, "AT": 150})
+    wait_stopped(p)
     p.kill()
     p.communicate()
     done = {a: a.stat().st_mtime_ns for a in tmp_path.rglob(ARCHIVE)}
-    assert 1 <= len(done) < 3
+    assert len(done) == 1
     for a in done:
         assert archive_ok_or_absent(a)
     rc, out, err = run_here(args)

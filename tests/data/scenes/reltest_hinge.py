@@ -12,10 +12,21 @@ to make the run long enough to interrupt), ``fail_at`` (step at which to fail; -
 SolverFailure with the trajectory so far).  Its one figure (``figures=true``) is the angle
 over time above ``figure_noise_px`` x ``figure_noise_px`` pixels of seeded noise (0: none), so
 that the tests can make a PNG of a known, incompressible size (full-disk tests).
+
+Event hooks for the process tests (environment variables, so that they do not enter the
+configuration and its hash): the run stops itself with SIGSTOP, once, at a defined moment,
+and the test (waiting for that with ``waitpid(WUNTRACED)``) kills, interrupts or continues
+it, instead of sleeping and hoping the run is where it should be:
+
+* ``RELTEST_HINGE_STOP_AT=K``: after step K (and its checkpoint, if one was due);
+* ``RELTEST_HINGE_STOP_AFTER_SAVE_FROM=K``: after the first checkpoint saved at a step >= K;
+* ``RELTEST_HINGE_STOP_SEED=S``: only in the run with ``seed=S`` (sweeps).
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,6 +83,9 @@ def run(ctx):
         ts, ys = list(state["ts"]), list(state["ys"])
         ctx.rng.bit_generator.state = meta["rng"]
         ctx.extra["resumed_from_step"] = step
+    stop_at = int(os.environ.get("RELTEST_HINGE_STOP_AT", "-1"))
+    stop_save = int(os.environ.get("RELTEST_HINGE_STOP_AFTER_SAVE_FROM", "-1"))
+    armed = os.environ.get("RELTEST_HINGE_STOP_SEED", str(ctx.cfg.seed)) == str(ctx.cfg.seed)
     if e.figure_noise_px:
         ctx.extra["figure_noise_px"] = int(e.figure_noise_px)
     while step < e.n_steps:
@@ -91,9 +105,13 @@ def run(ctx):
         ys.append(y.copy())
         if e.sleep_s:
             time.sleep(e.sleep_s)
+        saved = False
         if ck is not None and ck.due():
-            ck.save({"y": y, "ts": np.asarray(ts), "ys": np.asarray(ys)},
-                    {"step": step, "rng": ctx.rng.bit_generator.state})
+            saved = ck.save({"y": y, "ts": np.asarray(ts), "ys": np.asarray(ys)},
+                            {"step": step, "rng": ctx.rng.bit_generator.state}) is not None
+        if armed and (step == stop_at or (saved and 0 <= stop_save <= step)):
+            armed = False
+            os.kill(os.getpid(), signal.SIGSTOP)  # the test kills, interrupts or continues us
     return _dataset(ts, ys)
 
 
