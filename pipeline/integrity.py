@@ -7,11 +7,14 @@ Two parts:
   error), the ``hydra.*`` overrides, ``--package``, and that the run (or sweep) directory
   can be written.  Bad input raises :class:`~pipeline.errors.ConfigError` (exit status 2)
   and leaves nothing on disk.
-* :func:`verify` checks an archive: every variable is read in full (so HDF5 checks each
-  chunk's fletcher32 checksum), the data's SHA-256 content hash is recomputed and compared
-  with the stored one, and with ``rerun=True`` the embedded configuration is run again and
-  the data compared.  ``python -m pipeline verify`` (:mod:`pipeline.commands.verify`) is
-  its command line.
+* :func:`verify` checks an archive: every variable of every group is read in full (so HDF5
+  checks each chunk's fletcher32 checksum), the SHA-256 content hash of all groups
+  (:func:`tree_content_hash`) and the hash of all attributes are recomputed and compared
+  with the stored ones (an elastocap archive lacking either is CORRUPT), and with
+  ``rerun=True`` the embedded configuration is run again and the data compared.
+  ``python -m pipeline verify`` (:mod:`pipeline.commands.verify`) is its command line;
+  :func:`archive_is_intact` is the same check without the rerun as ``(ok, reason)``, for
+  code that reuses archives (sweeps).
 """
 
 from __future__ import annotations

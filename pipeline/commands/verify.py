@@ -1,9 +1,10 @@
 """``python -m pipeline verify ARCHIVE... [--rerun] [--rtol R] [--atol A]``: check archives.
 
-For each archive: read every variable in full (HDF5 verifies each chunk's fletcher32
-checksum), recompute the SHA-256 content hash of the data and compare it with the stored
-one; with ``--rerun``, run the embedded configuration again in a temporary directory and
-compare the data (identical by default; within ``--rtol``/``--atol`` if given).
+For each archive: read every variable of every group in full (HDF5 verifies each chunk's
+fletcher32 checksum), recompute the SHA-256 content hash of the data of all groups and the
+hash of all attributes and compare them with the stored ones (an elastocap archive without
+them is not OK); with ``--rerun``, run the embedded configuration again in a temporary
+directory and compare the data (identical by default; within ``--rtol``/``--atol`` if given).
 
 One line per archive: ``OK``, ``CORRUPT``, ``MISMATCH`` or ``UNREADABLE``, the path and the
 reason.  Exit status: 0 all intact, 1 corruption or a rerun mismatch, 2 an unreadable file,
