@@ -105,6 +105,7 @@ def execute(prep: Prepared, overrides: list[str]) -> Path:
 
 def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
     from pipeline.archive import Provenance, write_archive
+    from pipeline.diskspace import DiskFull
 
     scene, ctx = prep.scene, prep.ctx
     solver = OmegaConf.to_container(ctx.solver, resolve=True)
@@ -146,7 +147,13 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
             prov.status, prov.failure_reason = "failed", str(failure)
         prov.extra.update(ctx.extra)
         prov.extra["wall_time_s"] = round(time.perf_counter() - t0, 4)
-        write_archive(ds, path, prov, title=scene.title)
+        try:
+            write_archive(ds, path, prov, title=scene.title)
+        except DiskFull as err:  # Reliability: say that a checkpoint was kept
+            if ckpt is not None and ckpt.exists():
+                err.args = (f"{err}; the checkpoint {ckpt.path} was kept (resume=true continues from it "
+                            "once there is room)",)
+            raise
     except KeyboardInterrupt:
         # Reliability: Ctrl-C before the archive is complete: say what was kept.
         from pipeline.checkpoint import RunInterrupted

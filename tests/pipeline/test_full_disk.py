@@ -229,3 +229,21 @@ def test_disk_full_in_a_real_run_is_one_line_exit_1(tmp_path):
     assert p.returncode == 1, p.stderr
     one_error_line(p.stderr, f"error: no space left on device: cannot write the archive {tmp_path / ARCHIVE} (about ")
     assert contents(tmp_path) == ["run.log"]
+
+
+def test_archive_enospc_after_checkpoints_keeps_the_checkpoint(tmp_path, monkeypatch):
+    import xarray as xr
+
+    from pipeline.compose import compose
+    from pipeline.runner import execute, prepare
+
+    monkeypatch.setenv("ELASTOCAP_SCENE_PATH", str(SCENE_DIR))
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", _enospc)
+    overrides = ["+exp.scene=reltest_hinge", "+exp.n_steps=50", "checkpoint_interval=1e-9", "figures=false"]
+    with pytest.raises(DiskFull) as info:
+        execute(prepare(compose(overrides), tmp_path), overrides)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith(f"no space left on device: cannot write the archive {tmp_path / ARCHIVE}")
+    assert msg.endswith(f"; the checkpoint {tmp_path / 'checkpoint.npz'} was kept (resume=true continues from it "
+                        "once there is room)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.npz"]
