@@ -96,8 +96,22 @@ def prepare(cfg: DictConfig, run_dir: Path) -> Prepared:
 
 
 def execute(prep: Prepared, overrides: list[str]) -> Path:
-    """Run a prepared scene, write its archive and figures; return the archive path."""
+    """Run a prepared scene, write its archive and figures; return the archive path.
+
+    Reliability: the run holds its run directory (:func:`pipeline.runlock.run_dir_lock`)
+    from the first write to the last figure; a run directory another live run holds is
+    refused with :class:`~pipeline.runlock.RunDirBusy` (exit status 2, naming the holder),
+    before anything is touched.
+    """
+    from pipeline.runlock import run_dir_lock
+
+    with run_dir_lock(prep.ctx.run_dir):
+        return _execute_locked(prep, overrides)
+
+
+def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
     from pipeline.archive import Provenance, write_archive
+    from pipeline.diskspace import DiskFull
 
     scene, ctx = prep.scene, prep.ctx
     solver = OmegaConf.to_container(ctx.solver, resolve=True)
@@ -110,10 +124,12 @@ def execute(prep: Prepared, overrides: list[str]) -> Path:
     path = ctx.run_dir / out_name
     t0 = time.perf_counter()
     failure: Optional[SolverFailure] = None
-    # Reliability: temporary archives left by killed runs go; a checkpoint written under
-    # another configuration is refused (ConfigError, exit 2) before any work is done.
-    for stale in path.parent.glob(f".{path.name}.tmp-*"):
-        stale.unlink(missing_ok=True)
+    # Reliability: temporary archives left by killed runs go (only those of dead processes:
+    # a live writer's is never touched); a checkpoint written under another configuration
+    # is refused (ConfigError, exit 2) before any work is done.
+    from pipeline.runlock import remove_dead_temporaries
+
+    remove_dead_temporaries(path.parent, f".{path.name}.tmp-*")
     ckpt = ctx.checkpoint
     if ckpt is not None and ctx.cfg.get("resume", False):
         ckpt.check()
@@ -137,7 +153,13 @@ def execute(prep: Prepared, overrides: list[str]) -> Path:
             prov.status, prov.failure_reason = "failed", str(failure)
         prov.extra.update(ctx.extra)
         prov.extra["wall_time_s"] = round(time.perf_counter() - t0, 4)
-        write_archive(ds, path, prov, title=scene.title)
+        try:
+            write_archive(ds, path, prov, title=scene.title)
+        except DiskFull as err:  # Reliability: say that a checkpoint was kept
+            if ckpt is not None and ckpt.exists():
+                err.args = (f"{err}; the checkpoint {ckpt.path} was kept (resume=true continues from it "
+                            "once there is room)",)
+            raise
     except KeyboardInterrupt:
         # Reliability: Ctrl-C before the archive is complete: say what was kept.
         from pipeline.checkpoint import RunInterrupted
@@ -151,10 +173,17 @@ def execute(prep: Prepared, overrides: list[str]) -> Path:
     if ctx.cfg.get("figures", True) and scene.figures is not None:
         from pipeline.archive import open_archive
 
+        before = set(ctx.run_dir.iterdir())
         try:
             ds_read, _ = open_archive(path)
             for png in scene.figures(ds_read, ctx.run_dir) or []:
                 log.info("figure: %s", png)
+        except OSError as err:
+            from pipeline.diskspace import is_disk_full
+
+            if not is_disk_full(err, path):
+                raise
+            raise _figure_disk_full(err, ctx.run_dir, before, path) from None
         except KeyboardInterrupt:
             from pipeline.checkpoint import RunInterrupted
 
@@ -173,3 +202,41 @@ def _kept_after_interrupt(ctx: RunContext, path: Path) -> str:
                 f"the same command and hydra.run.dir={ctx.run_dir} resume=true")
     return (f"no archive was written and no checkpoint had been saved yet, so nothing of the "
             f"computation was kept (only the logs in {ctx.run_dir})")
+
+
+_FIGURE_SUFFIXES = (".png", ".gif", ".svg", ".pdf")
+
+
+def _figure_disk_full(err: OSError, run_dir: Path, before: set, archive: Path):
+    """Reliability: a figure write that ran out of space -> one line; no partial figure is left.
+
+    The figure being written is the innermost path with a figure suffix among the frames of
+    the traceback (the figure functions hold it as a local); its size is estimated by
+    rendering the figure being saved into memory at its own resolution.
+    """
+    import io
+    import traceback
+
+    from pipeline.diskspace import disk_full
+
+    target, needed = None, None
+    for frame, _ in traceback.walk_tb(err.__traceback__):
+        for value in list(frame.f_locals.values()):
+            if isinstance(value, (str, Path)) and str(value).endswith(_FIGURE_SUFFIXES):
+                target = Path(value)
+            elif needed is None and type(value).__name__ == "Figure" and hasattr(value, "savefig"):
+                try:
+                    buf = io.BytesIO()
+                    value.savefig(buf, format="png")
+                    needed = buf.tell()
+                except Exception:  # noqa: BLE001 - only an estimate
+                    needed = None
+    if target is None and getattr(err, "filename", None):
+        target = Path(err.filename)
+    for p in set(run_dir.iterdir()) - before:  # a figure left half-written by a failed save
+        if target is not None and p == target and p.exists():
+            p.unlink(missing_ok=True)
+    what = ("the figure", target) if target is not None else ("the figures into", run_dir)
+    return disk_full(*what, needed, f"the archive {archive} is complete and was kept; the figures were "
+                     f"not all rendered (free some space and run again with the same overrides to render them)",
+                     hint="figures=false skips them")

@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pipeline.errors import ConfigError, SolverFailure
+from pipeline.errors import ConfigError, PipelineError, SolverFailure
 
 #: Hydra flags that take a value
 _FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
@@ -78,6 +78,9 @@ def _job(cfg) -> None:
         print(f"error: the run failed: {err}; the archive records it with status=failed", file=sys.stderr)
         print(run_dir / (cfg.get("out_name") or f"{cfg.exp.scene}.nc"))
         sys.exit(1)
+    except PipelineError as err:  # Reliability: e.g. DiskFull: one line, not Hydra's traceback
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(err.exit_status)
     print(path)
 
 
@@ -149,9 +152,23 @@ def _run_composed(cfg, task_name: str, overrides: list[str]) -> None:
         _ = ret.return_value  # raises the job's exception (run_and_report prints it, exit status 1)
 
     try:
-        run_and_report(run)
+        # Reliability: hold the run directory before Hydra writes .hydra/ and the log into it
+        # (a second run into a directory in use stops here: RunDirBusy, exit status 2)
+        from pipeline.runlock import run_dir_lock
+
+        with run_dir_lock(_run_dir_of(cfg)):
+            run_and_report(run)
     finally:
         GlobalHydra.instance().clear()
+
+
+def _run_dir_of(cfg) -> Path:
+    """``hydra.run.dir`` resolved as ``run_job`` resolves it (``${now:...}`` is cached per config)."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    HydraConfig.instance().set_config(cfg)
+    return Path(str(OmegaConf.select(cfg, "hydra.run.dir")))
 
 
 def main(argv: list[str]) -> int:
