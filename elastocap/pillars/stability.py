@@ -15,9 +15,8 @@ Jacobian is ``J = dF/dX = J_sigma - k_b I`` with the elastic stiffness
 
 ``k_b`` is exact at the vertical state: the elastica force is ``3X + O(X^3)`` (units of
 ``EI/L^2`` and ``L``) and the tip elevation ``h = ell (1 - (3/5)(X/L)^2 + ...)`` changes
-only at second order, so it does not enter ``J``.  When :mod:`elastocap.pillars.elastica` is
-importable its ``tip_force_jacobian`` at ``X = 0`` is used (it returns ``3 I``); the
-constant 3 is the fallback.
+only at second order, so it does not enter ``J``.  The elastica's ``tip_force_jacobian``
+at ``X = 0`` (which returns ``3 I``) supplies it; its failure is raised, never replaced.
 
 ``J_sigma`` is computed by central finite differences of the capillary forces with
 respect to each tip coordinate, moving the mesh smoothly (same topology) with the tip
@@ -68,14 +67,20 @@ def bending_stiffness(E: float, R: float, L: float, D: float, sigma: float) -> d
 def elastic_stiffness_factor() -> tuple[float, str]:
     """``dF_b/dX`` at the vertical state in elastica units (``EI/L^3``): 3.
 
-    Returns ``(value, source)``; uses :func:`elastocap.pillars.elastica.tip_force_jacobian` when
-    available, else the small-deflection value 3 (exact to first order)."""
-    try:
-        from .elastica import tip_force_jacobian as _elastica_jac
-        jac, _ = _elastica_jac(np.zeros((1, 2)))
-        return float(jac[0, 0, 0]), "elastocap.pillars.elastica.tip_force_jacobian"
-    except Exception:  # pragma: no cover - the module is optional here
-        return 3.0, "small-deflection 3 EI/L^3"
+    Returns ``(value, source)`` from :func:`elastocap.pillars.elastica.tip_force_jacobian` at
+    ``X = 0`` (the small-deflection value is 3, exact to first order).  A failure of the
+    elastica is raised, not replaced by that constant: a broken elastica must not pass
+    silently as the textbook stiffness (issue #18)."""
+    from .elastica import tip_force_jacobian as _elastica_jac
+
+    jac, _ = _elastica_jac(np.zeros((1, 2)))
+    value = float(jac[0, 0, 0])
+    if not (np.isfinite(value) and value > 0.0):
+        from elastocap.errors import ConvergenceError
+
+        raise ConvergenceError(f"elastica tip stiffness at the vertical state is {value!r}, expected a finite "
+                               "positive number (small-deflection value 3 EI/L^3)")
+    return value, "elastocap.pillars.elastica.tip_force_jacobian"
 
 
 def elastic_forces_and_heights(array: PillarArray, tip_positions, B: float, table=None):

@@ -101,3 +101,28 @@ def test_elastic_forces_and_heights_units():
     assert F[1, 0] == pytest.approx(PAPER["k_b"] * 1e-4, rel=1e-6)
     assert np.abs(F[[0, 2, 3]]).max() == 0.0
     np.testing.assert_allclose(h, A22.pillar_length, rtol=1e-8)
+
+
+def test_elastic_stiffness_factor_is_the_cantilever_3_and_a_broken_elastica_fails_loudly(monkeypatch):
+    """dF/dX = 3 EI/L^3 at X = 0 (linear cantilever: tip deflection F L^3 / (3 EI)); when the
+    elastica fails the error is raised, not replaced by the textbook 3 (issue #18, item 1)."""
+    import elastocap.pillars.elastica as el
+    from elastocap.errors import ConvergenceError, ElastocapError
+
+    # independent route: Euler-Bernoulli cantilever, w'' = F (1 - s) (units EI, L), w(1) = F/3
+    s = np.linspace(0.0, 1.0, 2001)
+    curv = 1.0 - s
+    slope = np.concatenate([[0.0], np.cumsum(0.5 * (curv[1:] + curv[:-1]) * np.diff(s))])
+    tip = np.sum(0.5 * (slope[1:] + slope[:-1]) * np.diff(s))
+    value, source = elastic_stiffness_factor()
+    assert value == pytest.approx(1.0 / tip, rel=1e-6) and "elastica" in source
+
+    def broken(X, *a, **k):
+        raise ConvergenceError("elastica table failed")
+
+    monkeypatch.setattr(el, "tip_force_jacobian", broken)
+    with pytest.raises(ElastocapError, match="elastica table failed"):
+        elastic_stiffness_factor()
+    monkeypatch.setattr(el, "tip_force_jacobian", lambda X, *a, **k: (np.full((1, 2, 2), np.nan), None))
+    with pytest.raises(ConvergenceError, match="finite positive"):
+        elastic_stiffness_factor()
