@@ -105,3 +105,60 @@ bifurcation_exponent:
   note: >
     fitted by the bifurcation scene to the 2-plate periodic simulations near V*
     (phi = A (V* - V)^beta (1 + c (V* - V)))
+
+# ------------------------------------------------------------------------------------------
+# The paper's dynamics claims (Sec. II.D), checked at the paper's own size for Fig. 4 (32
+# plates) and at reduced size for Fig. 5 by tests/pipeline/test_claims.py, through the scenes
+# (pipeline/scenes/controlled.py, drying.py).  Bundles there are geometric: cell n links its
+# plates when its tip-to-tip distance has closed by more than `link_fraction` of the largest
+# closure of the array at that time (independent of the perturbation amplitude), and a state
+# counts as bundled once the largest closure exceeds `formed_closure` d.  Outcomes are
+# sequences of the largest bundle size; times are in tau_m.
+# ------------------------------------------------------------------------------------------
+claims_bundle_rule:
+  value: {link_fraction: 0.1, formed_closure: 0.1}
+  source: "ours (Fig. 4 caption: 'plates are considered as a bundle if the tilting angle gradient is positive'; the
+    closure d - |P_{n+1} - P_n| of the tips is that gradient to first order)"
+  tolerance: 0.0
+
+fig4_claims:
+  value:
+    n_plates: 32
+    perturbation: 0.001
+    vertical: [0.95, 0.40]
+    sequences: {0.92: [2, 4], 0.80: [2, 4], 0.70: [2]}
+    plateau_ratio_min: 5.0
+    final_fraction_in_largest_min: 0.75
+  source: >-
+    Sec. II.D.1 (subsubsec:2dvcontrol): '32 plates, triggered by tilting one plate by 0.1% from 90 deg';
+    'for V/d = 0.95 and 0.4, the array is stable to perturbations and remains uniformly vertical';
+    'for V/d = 0.92, quadrimers sweep through the domain right after the dimers form and the system reaches
+    the stable equilibrium, for V/d = 0.80 the dimers persist for a while before they eventually collapse to
+    quadrimers, and for V/d = 0.70 the dimers stay stable' (Fig. 4(c))
+  tolerance: 0.0
+  note: >-
+    plateau_ratio_min (ours): 'persist for a while' vs 'right after' read as a dimer plateau at 0.80 at least 5
+    times the one at 0.92.  final_fraction_in_largest_min (ours): where the two quadrimer fronts meet on a ring of
+    32 plates the model leaves dimers (0.80: 7 quadrimers and 2 dimers), so 'collapse to quadrimers' is asserted
+    as at least 3/4 of the plates in bundles of the largest size.
+
+fig4_onset_linear_theory:
+  value: {closure: 0.02, volumes: [0.80, 0.70]}
+  source: >-
+    Sec. II.C, Eq. eigenvalues lambda(f) = k_b + 2 k2 - 2 k1 cos f with Eq. 1storder (C = tau_m k): the
+    linearised array relaxes as phi(t) = exp(-K t / k_b) phi(0); the first time a tip gap has closed by
+    `closure` d is predicted by that linear solution from the 0.1% tilt of one plate
+  tolerance: 0.05
+  note: "relative tolerance on the onset time (tau_m); the nonlinear run must follow linear theory while small"
+
+fig5_claims:
+  value: {n_plates: 32, defect_cell: 30, t_end: 12.0, sequence: [2, 4], largest_transient: 4}
+  source: >-
+    Sec. II.D.2 (subsubsec:2ddrying), Fig. 5(a)-(b): 'a front of dimer coalescence propagates from the
+    imperfection site and sweeps through the entire domain, followed by a successive front of quadrimer
+    coalescence. The largest transient bundles have 4 lamellae' (V_n/d = 0.92, one cell 2% smaller)
+  tolerance: 0.0
+  note: >-
+    32 plates instead of 100 (the fronts cross 16 plates in a few tau_m, long before any cell dries). The
+    reverse-order separation and the dry vertical end state are not reproduced by the model
+    (docs/lamellae-dynamics.md), so they are not asserted.
