@@ -123,3 +123,25 @@ def test_lamella_accuracy_metrics_measure_theta_bundles_and_dry_times():
     assert m["final_bundles_mismatch"] == pytest.approx(3 / 4)  # |2-4| + |1-0| over 4 plates
     assert m["dry_time_max_abs"] == pytest.approx(0.5)
     assert m["dried_cells_mismatch"] == 1.0
+
+
+def test_accuracy_ladder_on_a_lamella_scene_past_the_instability(tmp_path):
+    """The ladder where the errors are not zero by construction: 4 plates at V/d = 0.8 (unstable,
+    Sec. II.C) run 2.5 tau_m from the 0.1% tilt into the nonlinear dimer state, whose growth
+    amplifies every numerical difference.  Each rung is more accurate than the one before; the
+    theta error follows the integrator's rtol ladder with order ~1 from default (1e-6) to
+    accurate (1e-9) (the order measured in tests/lamellae/test_dynamics_convergence.py); the
+    README's promise holds: from `default` on, the same bundles as the reference."""
+    res = accuracy.run_accuracy("controlled", ["exp.n_plates=4", "exp.t_end=2.5", "exp.V_over_d=0.8"],
+                                runs_root=tmp_path / "runs", docs_dir=tmp_path / "docs", progress=False)
+    assert res.presets == ["fast", "default", "accurate", "reference"]
+    err = dict(zip(res.presets, res.errors[:, res.metrics.index("theta_max_abs")]))
+    ds_ref, _ = open_archive(res.archives[-1])
+    phi = np.abs(ds_ref["theta"].values[-1] - 0.5 * np.pi)
+    assert phi.max() > 0.03  # past the instability: the dimers have formed
+    assert err["fast"] > err["default"] > err["accurate"] > 0.0 == err["reference"]
+    rtol = {p: float(compose(["+exp=controlled", f"solver={p}"]).solver.rtol) for p in ("default", "accurate")}
+    order = np.log(err["default"] / err["accurate"]) / np.log(rtol["default"] / rtol["accurate"])
+    assert 0.7 < order < 1.3, (order, err)
+    final = res.errors[:, res.metrics.index("final_bundles_mismatch")]
+    assert final[1] == final[2] == 0.0
