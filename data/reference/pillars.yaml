@@ -116,7 +116,10 @@ critical_volume_vertical_array:
   computed: 0.9654
   note: >-
     Largest eigenvalue of J = J_sigma - k_b I crosses zero; 2x2 and 4x4 blocks with mirror
-    walls agree (0.96536 default symmetric mesh; 0.96551 accurate unstructured).  Unstable
+    walls agree (0.96536 default symmetric mesh; 0.96551 accurate unstructured).
+    tests/pillars/test_pillars_stability.py recomputes it by two routes to this tolerance:
+    -d2(area)/ds2 along the dimer pattern = k_b (energy, two meshes) and the force Jacobian's
+    largest eigenvalue = k_b (elastocap.pillars.stability), and checks `computed` against them.  Unstable
     for 0.94 < V/V_flat < 0.9654, and by the z -> 2 ell - z symmetry also for
     1.0346 < V/V_flat < 1.058.
 

@@ -59,13 +59,70 @@ def test_stable_near_flat_volume():
     assert sp["eigenvalues"].max() < 0
 
 
+def _energy_route_capillary_stiffness(settings, v, deltas=(2e-3, 1e-3)):
+    """Independent route to the dimer eigenvalue of J_sigma: at fixed volume the force is
+    minus the derivative of the interface area, so J_sigma = -Hess(area) and, the x-dimer
+    pattern p being an eigenvector (square symmetry), its eigenvalue is -d2 A(s p)/ds2 at s = 0.
+    Central second differences of the area of the surface with all tips moved along p (mesh
+    moved smoothly with them), Richardson-extrapolated over two steps."""
+    from elastocap.pillars.mesh import make_mesh, moved_mesh, pillar_bases
+    from elastocap.pillars.interface import solve_interface
+
+    X0, h = np.zeros((4, 2)), np.full(4, A22.pillar_length)
+    mesh0 = make_mesh(A22, X0, settings, symmetric=True)
+    centres = pillar_bases(A22)
+    P = dimer_patterns(A22)[0].reshape(4, 2)
+    base = solve_interface(A22, X0, h, v * VF, settings, mesh=mesh0)
+
+    def area(s):
+        return solve_interface(A22, s * P, h, v * VF, settings, initial=base,
+                               mesh=moved_mesh(mesh0, A22, centres, s * P)).area
+
+    est = [-(area(dl) - 2.0 * base.area + area(-dl)) / dl ** 2 for dl in deltas]
+    return (4.0 * est[1] - est[0]) / 3.0
+
+
+def _energy_route_critical_volume(settings, volumes=(0.96, 0.965, 0.97)):
+    """V/V_flat where -A''(V) = k_b (quadratic through three volumes), and dlambda/dV there."""
+    lam = np.array([_energy_route_capillary_stiffness(settings, v) for v in volumes])
+    c = np.polyfit(volumes, lam - PAPER["k_b"], 2)
+    roots = [r.real for r in np.roots(c) if abs(r.imag) < 1e-12 and volumes[0] <= r.real <= volumes[-1]]
+    assert len(roots) == 1, (lam, roots)
+    return float(roots[0]), float(np.polyval(np.polyder(c), roots[0]))
+
+
 def test_critical_volume_paper_parameters():
+    """Critical volume of the vertical 2x2 array (paper parameters) by two routes, to the
+    tolerance the reference data state (data/reference/pillars.yaml, 1e-3):
+
+    * energy route (this test): -d2(area)/ds2 along the dimer pattern equals k_b;
+    * force route (elastocap.pillars.stability): the largest eigenvalue of the finite-
+      difference Jacobian of the tip forces equals k_b, evaluated at the energy-route volume
+      and moved by one secant step.
+
+    The energy-route volume on two meshes shows it mesh-converged at that tolerance.  A
+    capillary Jacobian off by 10% moves the force-route volume by 2e-3 (issue #18)."""
+    import yaml
+    from pathlib import Path
+
+    ref = yaml.safe_load((Path(__file__).resolve().parents[2] / "data" / "reference"
+                          / "pillars.yaml").read_text())["critical_volume_vertical_array"]
+    tol = ref["tolerance"]
     coarse = InterfaceSolverSettings(mesh_size=0.3, min_tip_segments=8)
-    r = critical_volume(A22, PAPER["k_b"], coarse, bracket=(0.96, 0.97), xtol=5e-4)
-    # measured 0.9654 (default preset), 0.9655 (accurate); existence limit ~0.94
-    assert 0.962 < r["volume_fraction"] < 0.969
+    v_energy, slope = _energy_route_critical_volume(coarse)
+    v_fine, _ = _energy_route_critical_volume(S)
+    assert v_fine == pytest.approx(v_energy, abs=tol / 5)  # measured 7e-5 apart
+    sp = stability_spectrum(A22, v_energy * VF, PAPER["k_b"], coarse)
+    lam_force = float(sp["capillary_eigenvalues"][-1])
+    v_force = v_energy - (lam_force - PAPER["k_b"]) / slope
+    assert v_force == pytest.approx(v_energy, abs=tol)
+    # the two routes give the same stiffness (measured 0.25% apart: finite-difference error)
+    assert lam_force == pytest.approx(PAPER["k_b"], rel=1e-2)
+    # the number the reference data and the docs quote is this one
+    assert ref["computed"] == pytest.approx(v_fine, abs=tol)
+    coarse_fast = InterfaceSolverSettings(mesh_size=0.3, min_tip_segments=8)
     with pytest.raises(ValueError):
-        critical_volume(A22, PAPER["k_b"], coarse, bracket=(0.975, 0.985))
+        critical_volume(A22, PAPER["k_b"], coarse_fast, bracket=(0.975, 0.985))
 
 
 def test_reference_yaml_groups():
