@@ -65,6 +65,9 @@ lower_bound_over_d_model_alpha10:
   value: 0.438755
   source: "ours: critical_volumes(0.25, 10 deg, 13.5), routes model and corrected"
   tolerance: 1.0e-6
+  note: >-
+    the test derives it independently (root in L of k_b + 2 (k1 + k2) with our slid closed form and the
+    corrected Eq. down_V) and checks this number and both routes (to 1e-9) against it
 
 alpha_for_lower_bound_model_deg:
   value: 56.0458
@@ -86,7 +89,10 @@ dimer_cubic_coefficient_alpha10:
   value: 652884.5
   source: "ours: g(V*) of Eq. critical_dynamics from the implemented moments (paper: 'g(V*) > 0')"
   tolerance: 1.0e-6
-  note: "relative tolerance; positive: the bifurcation is supercritical, as the paper states"
+  note: >-
+    relative tolerance; positive: the bifurcation is supercritical, as the paper states.  The test
+    recomputes it as -(d3M/dphi3)/6 of the alternating state by Richardson-extrapolated central
+    differences of plate_moments and checks this number and dimer_cubic_coefficient against it
 
 fig4_stable_V_over_d:
   value: [0.95, 0.4]

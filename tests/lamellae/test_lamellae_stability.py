@@ -196,9 +196,11 @@ def test_alpha_c_above_which_depinning_sets_the_upper_threshold():
 def test_lower_bound_from_model_and_closed_forms():
     ref = REF["lower_bound_over_d"]
     ours = REF["lower_bound_over_d_model_alpha10"]
+    derived = _dimer_threshold_slid(KB)  # closed forms solved here, not critical_volumes
+    assert ours["value"] == pytest.approx(derived, abs=ours["tolerance"])  # the number the yaml quotes
     for route in ("model", "corrected"):
         lo = float(critical_volumes(D, ALPHA, KB, route=route).lower)
-        assert lo == pytest.approx(ours["value"], abs=ours["tolerance"])
+        assert lo == pytest.approx(derived, abs=1e-9)
         assert abs(lo - ref["value"]) > 0.05  # the paper's 0.5073 is not reproduced
     # no alpha below alpha_c (where V* = 0.9393 holds) gives 0.5073 from any route at k_b = 13.5
     alphas = np.deg2rad(np.linspace(0.5, REF["alpha_c_deg"]["value"], 40))
@@ -308,21 +310,52 @@ def test_uniform_tilt_stable_at_every_volume_iff_k_b_above_2_cos_alpha_plus_d_si
     assert float(cv.lower) == pytest.approx(V, abs=1e-9)
 
 
-@pytest.mark.parametrize("k_b, V_star, V_star_dimer, lower, lower_f", [
-    (0.1, 0.99791510207, 0.94160198883, None, 0.0),            # unstable down to touchdown
-    (1.0, 0.97735348157, 0.94145668098, 0.15743688200, np.pi),
+def _pinned_V_over_d(beta):
+    """Eq. pin_V_sym: V/d = 1 - (d/4) (beta csc^2 beta - cot beta)."""
+    return 1 - D / 4 * (beta / np.sin(beta) ** 2 - 1 / np.tan(beta))
+
+
+def _dimer_threshold_pinned(k_b):
+    """V*/d of the dimer mode from the printed closed form Eq. pin_k1k2 (not the model's
+    moments): lambda(pi) = k_b + 2 (k1 + k2) = 0 on the pinned branch, solved in beta."""
+    from scipy.optimize import brentq
+
+    def lam(beta):
+        k1, k2 = pinned_closed_form_k1k2(np.array([beta]), D)
+        return k_b + 2 * (float(k1[0]) + float(k2[0]))
+
+    beta = brentq(lam, 1e-3, 0.5 * np.pi - ALPHA - 1e-9, xtol=1e-14, rtol=1e-14)
+    return float(_pinned_V_over_d(beta))
+
+
+def _dimer_threshold_slid(k_b):
+    """Lower threshold of the dimer mode on the slid branch from our closed forms
+    (slid_closed_form_k1k2, corrected Eq. down_V), solved in the wetted length L."""
+    from scipy.optimize import brentq
+
+    def lam(L):
+        k1, k2 = slid_closed_form_k1k2(L, D, ALPHA)
+        return k_b + 2 * (float(k1) + float(k2))
+
+    L = brentq(lam, 1e-6, 1.0, xtol=1e-14, rtol=1e-14)
+    return L + D * np.tan(ALPHA) / 4 - D * (np.pi - 2 * ALPHA) / (8 * np.cos(ALPHA) ** 2)
+
+
+@pytest.mark.parametrize("k_b, lower_is_touchdown, lower_f", [
+    (0.1, True, 0.0),            # unstable down to touchdown
+    (1.0, False, np.pi),
 ])
-def test_soft_hinges_go_unstable_to_the_uniform_tilt_first(k_b, V_star, V_star_dimer, lower, lower_f):
+def test_soft_hinges_go_unstable_to_the_uniform_tilt_first(k_b, lower_is_touchdown, lower_f):
+    """Thresholds of the model (implemented moments) against closed forms derived here."""
     cv = critical_volumes(D, ALPHA, k_b)
     dimer = critical_volumes(D, ALPHA, k_b, f=np.pi)
-    assert float(dimer.upper) == pytest.approx(V_star_dimer, abs=1e-10)  # what was reported before
+    assert float(dimer.upper) == pytest.approx(_dimer_threshold_pinned(k_b), abs=1e-9)
     assert float(dimer.upper_mode_f) == np.pi
-    assert float(cv.upper) == pytest.approx(V_star, abs=1e-10)
     assert float(cv.upper_mode_f) == 0.0 and bloch_mode_name(cv.upper_mode_f) == "uniform tilt"
     assert not bool(cv.upper_at_depinning) and int(cv.n_intervals) == 1
     # closed form: pinned, lambda(0) = k_b - 2 sin(beta) = 0, V/d = 1 - (d/4) g(beta)
     beta = np.arcsin(k_b / 2)
-    assert float(cv.upper) == pytest.approx(1 - D / 4 * (beta / np.sin(beta) ** 2 - 1 / np.tan(beta)), abs=1e-9)
+    assert float(cv.upper) == pytest.approx(float(_pinned_V_over_d(beta)), abs=1e-9)
     _, lam = bloch_eigenvalues(float(cv.upper), D, ALPHA, k_b, f=np.array([0.0, np.pi]))
     assert lam[0] == pytest.approx(0.0, abs=1e-8) and lam[1] > 1.0
     # between the two thresholds: unstable to the uniform tilt although lambda(pi) > 0
@@ -334,8 +367,8 @@ def test_soft_hinges_go_unstable_to_the_uniform_tilt_first(k_b, V_star, V_star_d
     # just above V*: stable to every mode
     assert float(softest_bloch_mode(float(cv.upper) + 1e-4, D, ALPHA, k_b).eigenvalue) > 0
     # the lower end and its mode (slid, near touchdown k1 > 0: the uniform tilt again for k_b = 0.1)
-    expect_lower = float(touchdown_volume(D, ALPHA)) if lower is None else lower
-    assert float(cv.lower) == pytest.approx(expect_lower, abs=1e-10)
+    expect_lower = float(touchdown_volume(D, ALPHA)) if lower_is_touchdown else _dimer_threshold_slid(k_b)
+    assert float(cv.lower) == pytest.approx(expect_lower, abs=1e-9)
     assert float(cv.lower_mode_f) == lower_f
     # the scene's grid of 2N allowed wavenumbers gives the same thresholds and modes
     for a, b in zip(critical_volumes(D, ALPHA, k_b, f=F32), cv):
@@ -403,8 +436,25 @@ def test_bloch_eigenvalues_are_the_fd_hessian_of_the_total_energy(n, k_b):
 def test_dimer_cubic_coefficient_is_positive_and_fit_is_converged():
     V_star = float(critical_volumes(D, ALPHA, KB).upper)
     g, linear, phi_used = dimer_cubic_coefficient(V_star, D, ALPHA)
+    # independent route: c dphi/dt = -k_b phi + M(phi) = -lambda phi - g phi^3 (Eq. critical_dynamics),
+    # so g = -(d3M/dphi3)(0)/6 with M the moment on the plate at pi/2 + phi of the alternating state,
+    # here by central differences of the numpy meniscus (plate_moments), Richardson-extrapolated twice
+    from elastocap.lamellae.meniscus import MeniscusTolerances
+
+    tight = MeniscusTolerances(root_tol=1e-15)
+
+    def M(phi):
+        return plate_moments(np.array([np.pi / 2 - phi, np.pi / 2 + phi]), np.full(2, V_star * D), D, ALPHA,
+                             tight)[0][1]
+
+    def third(h):
+        return (M(2 * h) - 2 * M(h) + 2 * M(-h) - M(-2 * h)) / (2 * h**3)
+
+    r1 = [(4 * third(h / 2) - third(h)) / 3 for h in (1e-3, 5e-4)]
+    g_fd = -(16 * r1[1] - r1[0]) / 15 / 6
     ref = REF["dimer_cubic_coefficient_alpha10"]
-    assert float(g) == pytest.approx(ref["value"], rel=ref["tolerance"])
+    assert float(g) == pytest.approx(g_fd, rel=ref["tolerance"])
+    assert ref["value"] == pytest.approx(g_fd, rel=ref["tolerance"])  # the number the yaml quotes
     assert g > 0  # supercritical, as the paper states
     assert float(linear) == pytest.approx(KB, rel=1e-8)  # -2 (k1 + k2) = k_b at V*
     g2, _, _ = dimer_cubic_coefficient(V_star, D, ALPHA, phi_max=float(phi_used) / 2)
