@@ -159,11 +159,24 @@ def test_hinge_constant_hand_value():
     assert k.to("N").magnitude == pytest.approx(3 / 257500, rel=1e-13)
 
 
-def test_hinge_constant_from_timoshenko_beam_integration():
-    """Independent route: integrate the Timoshenko cantilever (bending rotation + shear strain)."""
-    E, nu, h, L = 1.5e6, 0.5, 10e-6, 40e-6
+def _plane_strain_modulus(E, nu):
+    """sigma_xx / eps_xx of an isotropic solid held at eps_zz = 0 (the lamella is long in depth z)
+    with a free thickness direction (sigma_yy = 0), from the 3-D Hooke's law solved numerically:
+    the unknowns sigma_zz and eps_xx for sigma_xx = 1 (not the closed form 1/(1 - nu^2))."""
+    S = np.array([[1.0, -nu, -nu], [-nu, 1.0, -nu], [-nu, -nu, 1.0]]) / E  # eps = S sigma (normal part)
+    # eps_zz = S[2,0] * 1 + S[2,2] * sigma_zz = 0 ; eps_xx = S[0,0] * 1 + S[0,2] * sigma_zz
+    sigma_zz = np.linalg.solve(S[2:3, 2:3], -S[2:3, 0:1])[0, 0]
+    return 1.0 / (S[0, 0] + S[0, 2] * sigma_zz)
+
+
+@pytest.mark.parametrize("nu", [0.5, 0.3])
+def test_hinge_constant_from_timoshenko_beam_integration(nu):
+    """Independent route: integrate the Timoshenko cantilever (bending rotation + shear strain),
+    with the plate's bending modulus from the 3-D Hooke's law at eps_zz = 0.  At nu = 0.3 too:
+    at nu = 1/2 alone a wrong factor such as 1 - nu/2 would equal 1 - nu^2."""
+    E, h, L = 1.5e6, 10e-6, 40e-6
     F = 1.0  # N/m of depth
-    B = E * h**3 / (12 * (1 - nu**2))  # plate bending stiffness per depth
+    B = _plane_strain_modulus(E, nu) * h**3 / 12  # plate bending stiffness per depth
     kG_A = d.shear_coefficient(nu) * d.shear_modulus(E, nu) * h  # kappa G A per depth
     # phi(x) = int_0^x M/B, M = F (L - x);  w' = phi + F/(kappa G A)
     phi = lambda x: F * (L * x - x**2 / 2) / B
