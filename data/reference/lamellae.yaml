@@ -158,7 +158,7 @@ fig4_onset_linear_theory:
   note: "relative tolerance on the onset time (tau_m); the nonlinear run must follow linear theory while small"
 
 fig5_claims:
-  value: {n_plates: 32, defect_cell: 30, t_end: 12.0, sequence: [2, 4], largest_transient: 4}
+  value: {n_plates: 32, defect_cell: 30, defect: 0.02, V_over_d: 0.92, t_end: 12.0, sequence: [2, 4], largest_transient: 4}
   source: >-
     Sec. II.D.2 (subsubsec:2ddrying), Fig. 5(a)-(b): 'a front of dimer coalescence propagates from the
     imperfection site and sweeps through the entire domain, followed by a successive front of quadrimer
@@ -167,4 +167,7 @@ fig5_claims:
   note: >-
     32 plates instead of 100 (the fronts cross 16 plates in a few tau_m, long before any cell dries). The
     reverse-order separation and the dry vertical end state are not reproduced by the model
-    (docs/lamellae-dynamics.md), so they are not asserted.
+    (docs/lamellae-dynamics.md), so they are not asserted.  Evaporation (Eq. dvdt, sign corrected
+    dV/dt = -eps s; docs/errata/lamellae-dynamics.md) is checked on the same run: the volumes fall, at the
+    rate -eps s, with eps tau_e / tau_m = int_{V_td}^{V0} dV / s(V) ('c_e chosen so that the liquid dries out
+    in about 7 seconds').

@@ -192,10 +192,60 @@ def test_fig4_onset_time_follows_linear_theory(tmp_path_factory, V_over_d):
 # ------------------------------------------------------------------------------------------
 # Fig. 5(a)-(b): drying with one defect cell
 # ------------------------------------------------------------------------------------------
+def drying(tmp_path_factory):
+    return _scene(tmp_path_factory, "+exp=drying", f"exp.n_plates={FIG5['n_plates']}",
+                  f"exp.defect_cell={FIG5['defect_cell']}", f"exp.defect={FIG5['defect']}",
+                  f"exp.V_over_d={FIG5['V_over_d']}", f"exp.t_end={FIG5['t_end']}")
+
+
+def test_fig5_the_defect_cell_pushes_its_plates_the_way_its_meniscus_says(tmp_path_factory):
+    """The first motion is set by statics: on plate n0 (left plate of the defect cell) the
+    vertical menisci exert M = M_left(V_defect) - M_left(V) (the cell on its left is the mirror
+    image of an ordinary cell), on plate n0 + 1 the opposite; Eq. 1storder moves the plates along."""
+    from elastocap.lamellae.meniscus import cell_state
+
+    ds, groups = drying(tmp_path_factory)
+    d, alpha = float(groups["d"]), float(groups["alpha"])
+    V = FIG5["V_over_d"] * d
+    m = cell_state(0.5 * np.pi, 0.5 * np.pi, np.array([V * (1 - FIG5["defect"]), V]), d, alpha).M_left
+    M0 = float(m[0] - m[1])
+    assert abs(M0) > 1e-6
+    n0 = FIG5["defect_cell"]
+    phi1 = np.asarray(ds["theta"].values[1]) - 0.5 * np.pi  # first output time
+    assert np.sign(phi1[n0]) == np.sign(M0) and np.sign(phi1[n0 + 1]) == -np.sign(M0)
+    assert abs(phi1[n0]) == pytest.approx(np.abs(phi1).max(), rel=1e-9)
+
+
+def test_fig5_evaporation_removes_liquid_at_the_rate_of_eq_dvdt(tmp_path_factory):
+    from scipy.integrate import quad
+
+    from elastocap.lamellae.meniscus import cell_state
+    from elastocap.lamellae.stability import depinning_volume, touchdown_volume
+
+    ds, groups = drying(tmp_path_factory)
+    d, alpha = float(groups["d"]), float(groups["alpha"])
+    V = np.asarray(ds["volume"].values)
+    assert np.all(V[-1] < V[0])  # the liquid evaporates (Eq. dvdt with the corrected sign)
+    eps = float(ds["eps"].values)
+    s0 = np.asarray(ds["arc_length"].values[0])
+    rate = (V[1] - V[0]) / (ds["t"].values[1] - ds["t"].values[0])
+    np.testing.assert_allclose(rate, -eps * s0, rtol=2e-2)
+
+    # c_e = int_{V_td}^{V0} dV / s(V) of the vertical cell: the uniform array dries in tau_e
+    def inv_s(v):
+        return 1.0 / float(cell_state(0.5 * np.pi, 0.5 * np.pi, v, d, alpha).arc_length)
+
+    v_td, v_dep = float(touchdown_volume(d, alpha)) * d, float(depinning_volume(d, alpha)) * d
+    V0 = FIG5["V_over_d"] * d
+    c_e = quad(inv_s, v_td * (1 + 1e-9), V0, points=[v_dep] if v_td < v_dep < V0 else None, epsrel=1e-9,
+               limit=200)[0]
+    tau_e_over_tau_m = float(ds["tau_e"].values) / float(ds["tau_m"].values)
+    assert eps * tau_e_over_tau_m == pytest.approx(c_e, rel=1e-5)
+
+
 def test_fig5_fronts_start_at_the_defect_dimers_then_quadrimers(tmp_path_factory):
     n, cell = FIG5["n_plates"], FIG5["defect_cell"]
-    ds, _ = _scene(tmp_path_factory, "+exp=drying", f"exp.n_plates={n}", f"exp.defect_cell={cell}",
-                   f"exp.t_end={FIG5['t_end']}")
+    ds, _ = drying(tmp_path_factory)
     d = float(ds["d"].values)
     th = np.asarray(ds["theta"].values)
     t = np.asarray(ds["t"].values)
