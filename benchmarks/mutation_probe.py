@@ -263,6 +263,9 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per pytest run")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     ap.add_argument("--doc", type=Path, default=None, help="splice the table of RESULTS into this markdown file")
+    ap.add_argument("--update", type=Path, default=None,
+                    help="JSON of an earlier run: this run's rows replace its rows of the same mutants "
+                         "(re-probe survivors after adding tests); the merged result goes to --json")
     ap.add_argument("--list", action="store_true")
     a = ap.parse_args(argv)
     if a.list:
@@ -277,6 +280,12 @@ def main(argv=None) -> int:
         print(a.doc)
         return 0
     res = probe(None if a.tree else a.commit, a.label, [s for s in a.only.split(",") if s], a.timeout)
+    if a.update:
+        base = json.loads(a.update.read_text())
+        new_rows = {r["name"]: r for r in res["rows"]}
+        base["rows"] = [new_rows.pop(r["name"], r) for r in base["rows"]] + list(new_rows.values())
+        base["revision"] = f"{base['revision']}; re-probed {', '.join(r['name'] for r in res['rows'])} at {res['revision']}"
+        res = base
     if a.json:
         a.json.write_text(json.dumps(res, indent=1))
     print(markdown([res]))
