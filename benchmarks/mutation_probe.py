@@ -234,7 +234,7 @@ def markdown(results) -> str:
         surv = [r for r in valid if r["result"] == "survived"]
         rate = f"{len(surv)}/{len(valid)} = {len(surv) / len(valid):.0%}" if valid else "-"
         out.append(f"- **{res['label']}** ({res['revision']}): survival rate {rate} "
-                   f"(load average {res['load_average']} at the end of the run)")
+                   + (f"(load average {res['load_average']} at the end of the run)" if res.get("load_average") else ""))
     last = by[-1] if by else {}
     surv = [n for n in names if last.get(n, {}).get("result") == "survived"]
     if surv:
@@ -266,11 +266,27 @@ def main(argv=None) -> int:
     ap.add_argument("--update", type=Path, default=None,
                     help="JSON of an earlier run: this run's rows replace its rows of the same mutants "
                          "(re-probe survivors after adding tests); the merged result goes to --json")
+    ap.add_argument("--from-log", type=Path, default=None,
+                    help="rebuild the result of an interrupted run from its log (with --label, --commit, --json)")
     ap.add_argument("--list", action="store_true")
     a = ap.parse_args(argv)
     if a.list:
         for m in MUTANTS:
             print(f"{m.name:28s} {m.kind:8s} {m.path}: {m.what}")
+        return 0
+    if a.from_log:
+        by_name = {m.name: m for m in MUTANTS}
+        rows = []
+        for line in a.from_log.read_text().splitlines():
+            parts = line.split()
+            if len(parts) >= 2 and parts[0] in by_name and parts[1] in ("killed", "survived", "timeout", "invalid"):
+                m = by_name[parts[0]]
+                rows.append({"name": m.name, "kind": m.kind, "path": m.path, "what": m.what, "result": parts[1],
+                             "note": " ".join(parts[2:])})
+        res = {"label": a.label, "revision": a.commit or "working tree", "rows": rows, "load_average": None}
+        if a.json:
+            a.json.write_text(json.dumps(res, indent=1))
+        print(markdown([res]))
         return 0
     if a.doc:
         if not a.results:
