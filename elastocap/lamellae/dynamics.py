@@ -507,7 +507,13 @@ class _Rhs:
         except (ElastocapError, ArithmeticError, ValueError):
             if self.last_y is None:
                 raise
-            J = self.model.jacobian(self.last_y[:n], self.last_y[n:], self.wet)
+            try:
+                J = self.model.jacobian(self.last_y[:n], self.last_y[n:], self.wet)
+            except (ElastocapError, ArithmeticError, ValueError):
+                if getattr(self, "last_J", None) is None:  # (its difference bumps leave the states too)
+                    raise
+                return self.last_J
+        self.last_J = J
         return J
 
 
@@ -698,17 +704,11 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                     background.feed(out_t, out_y, dry_time)
                 t_old = stepper.t
                 stepper.step()
-                if stepper.status == "failed":
+                if stepper.status == "failed":  # a failed step is a failure, whatever the tip gaps
                     last = getattr(rhs, "last_error", None)
                     g_now = tip_gaps(y[:n], model.d)
-                    if isinstance(last, PhysicalLimitError) and "interpenetrate" in str(last) \
-                            and np.min(g_now) < CONTACT_FAILURE_GAP:
-                        # the tips snap together faster than any step can follow: contact
-                        status, t_stop = "contact", float(t)
-                        contact = np.flatnonzero(g_now < CONTACT_FAILURE_GAP)
-                        contact_gap = g_now[contact]
-                        raise _Stop
-                    raise ConvergenceError(f"time stepping failed at t = {t_old:.6g} tau_m: "
+                    raise ConvergenceError(f"time stepping failed at t = {t_old:.6g} tau_m (smallest tip gap "
+                                           f"{np.min(g_now):.3g} L): "
                                            f"{last if last is not None else 'step size underflow'}")
                 stats["n_steps"] += 1
                 t_new, y_new, sol = stepper.t, stepper.y, stepper.dense_output()
@@ -819,12 +819,6 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
 
 class _Stop(Exception):
     """Internal: a terminal state of the whole run (contact) was reached."""
-
-
-#: when the stepper fails because every trial step crosses two plates and some tips are already
-#: closer than this (units L), the plates are snapping into contact faster than any step can
-#: follow: the run ends with status "contact" at the last accepted time, not as a failure
-CONTACT_FAILURE_GAP = 1e-2
 
 
 def _locate_contact(d, sol, t_a, t_b, gap, tol):

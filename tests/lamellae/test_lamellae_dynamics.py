@@ -318,6 +318,41 @@ def test_tips_snapping_together_end_the_run_with_status_contact():
     assert tr.t[-1] == pytest.approx(tr.t_stop) and np.all(np.isfinite(tr.theta))
 
 
+class WallBelowGap(StandIn):
+    """An attractive stand-in (E_cell = log g: the vertical array is unstable, the tips snap
+    together) whose meniscus 'does not exist' once a tip gap is below WALL (> contact_gap):
+    every step that gets there fails, as the meniscus does for plates pushed through each other."""
+
+    WALL = 5e-3
+
+    @classmethod
+    def cell_state(cls, tl, tr, V, d, alpha, tol, on_touchdown="raise"):
+        from elastocap.errors import PhysicalLimitError
+
+        st = super().cell_state(tl, tr, V, d, alpha, tol, on_touchdown)
+        g = st.energy / (1 + cls.Q * (1 - np.asarray(V, float) / d) ** 2)
+        if np.any(g < cls.WALL * (1 - 1e-6)):  # (the Jacobian's 1e-8 bumps stay on their side)
+            raise PhysicalLimitError("plates interpenetrate (stand-in wall)")
+        scale = 1.0 / st.energy  # M = -d(log g)/dtheta = -(1/g) dg/dtheta
+        st.M_left, st.M_right, st.energy = st.M_left * scale, st.M_right * scale, np.log(g)
+        return st
+
+
+def test_a_failed_step_is_a_failure_not_a_contact():
+    # #18 item 1: the driver used to relabel this failure as status "contact" whenever the
+    # smallest tip gap was below 1e-2 L; a failed step must raise, with the partial trajectory
+    m = ld.ArrayModel(n=2, d=D, alpha=ALPHA, k_b=1.0, backend=WallBelowGap, tol=StandIn.MeniscusTolerances())
+    th0 = np.array([H - 0.01, H + 0.01])
+    with pytest.raises(ld.ConvergenceError, match="time stepping failed") as info:
+        ld.integrate(m, th0, np.full(2, 0.2), 50.0, ld.IntegratorSettings(method="BDF", output_dt=0.01))
+    tr = info.value.trajectory
+    assert tr.status == "failed" and tr.t.size >= 2
+    import re
+
+    gap = float(re.search(r"smallest tip gap ([0-9.e+-]+) L", str(info.value)).group(1))
+    assert WallBelowGap.WALL <= gap < 1e-2  # the state the old rule called "contact"
+
+
 # ------------------------------------------------------------------------------------------
 # output observables computed on a second thread during the run
 # ------------------------------------------------------------------------------------------
