@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
 from elastocap.errors import ConvergenceError
+from elastocap.lamellae.eom import plate_rates
 from elastocap.lamellae.meniscus import MeniscusTolerances, cell_state, plate_moments_jacobian
 
 __all__ = ["DimerSettings", "DimerResult", "simulate_dimers", "dimer_coarsening_eigenvalue"]
@@ -93,7 +94,7 @@ def simulate_dimers(V, d, alpha, k_b, settings: DimerSettings = DimerSettings(),
     def rhs(t, y):
         count["n"] += 1
         th = y.reshape(m, 2)
-        return (-(th - 0.5 * np.pi) + _moments(th, V, d, alpha, tol) / k_b).ravel()
+        return plate_rates(th, _moments(th, V, d, alpha, tol), k_b).ravel()
 
     def steady(t, y):
         return np.max(np.abs(rhs(t, y))) - settings.steady_tol

@@ -68,6 +68,9 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from elastocap.errors import ConvergenceError, ElastocapError, PhysicalLimitError
+from elastocap.lamellae import evaporation as _evap
+from elastocap.lamellae.eom import plate_rates
+from elastocap.lamellae.evaporation import EvaporationRate, evaporation_rate  # noqa: F401 (public here too)
 
 #: FD step (relative) of the Jacobian's forward differences (``ArrayModel.derivatives="fd"``)
 _FD_REL = 1.5e-8
@@ -152,10 +155,16 @@ class ArrayModel:
     tol: Any = None
     backend: Any = None
     derivatives: str = "fd"
+    evaporation: str = "paper"  #: evaporation law, :mod:`elastocap.lamellae.evaporation`
+    #: pull-off force of a contact per unit depth / sigma (adhesion; 0: the paper's model):
+    #: a contact opens only when the force pulling the plates apart exceeds it
+    pull_off: float = 0.0
+    depth: float = float("inf")  #: W/L, the depth of the lamellae (finite-depth law only)
 
     def __post_init__(self):
         if self.derivatives not in ("fd", "exact"):
             raise ValueError(f"derivatives: expected 'fd' or 'exact', got {self.derivatives!r}")
+        _evap.check_law(self.evaporation, self.depth)
         if self.backend is None:
             object.__setattr__(self, "backend", _default_backend())
         if self.tol is None:
@@ -211,13 +220,24 @@ class ArrayModel:
         Ve = self.effective_volume(np.asarray(V, float), wet)
         return self._menisc("cell_state", theta, np.roll(theta, -1, axis=-1), Ve)
 
-    def rates(self, theta, V, wet):
-        """(dtheta/dt, dV/dt, CellState) at one state."""
+    def rates(self, theta, V, wet, sealed=None):
+        """(dtheta/dt, dV/dt, CellState) at one state, free of contact constraints.
+
+        ``sealed``: cells whose tips are in contact (their meniscus does not evaporate through
+        the closed top; :mod:`elastocap.lamellae.evaporation`)."""
         Ve = self.effective_volume(V, wet)
         M, st = self._menisc("plate_moments", theta, Ve)
-        dth = -(theta - 0.5 * np.pi) + M / self.k_b
-        dV = np.where(wet, -self.eps * np.asarray(st.arc_length), 0.0) if self.eps else np.zeros_like(V)
+        dth = plate_rates(theta, M, self.k_b)
+        dV = self.volume_rates(st.arc_length, Ve, wet, sealed)
         return dth, dV, st
+
+    def volume_rates(self, arc, Ve, wet, sealed=None):
+        """dV/dt = -eps S (wet cells), S the evaporating length of the model's law."""
+        if not self.eps:
+            return np.zeros(np.shape(Ve))
+        open_top = True if sealed is None else ~np.asarray(sealed, bool)
+        S = _evap.evaporating_length(arc, Ve, self.evaporation, self.depth, open_top)
+        return np.where(wet, -self.eps * S, 0.0)
 
     def energy(self, theta, V, wet=None):
         """E_total = k_b/2 sum (theta - pi/2)^2 + sum E_cell (units sigma L^2 per depth)."""
@@ -276,10 +296,11 @@ class ArrayModel:
             out[0][idx], out[1][idx], out[2][idx] = der.dM_left, der.dM_right, der.darc_length
         return out[0], out[1], out[2]
 
-    def jacobian(self, theta, V, wet):
-        """Sparse (2N x 2N) Jacobian of (dtheta/dt, dV/dt) with respect to (theta, V).
+    def jacobian(self, theta, V, wet, sealed=None):
+        """Sparse (2N x 2N) Jacobian of (dtheta/dt, dV/dt) with respect to (theta, V), free of
+        contact constraints (:mod:`elastocap.lamellae.contact` projects it).
 
-        Blocks: ``[[-I + dM/dtheta / k_b, dM/dV / k_b], [-eps ds/dtheta, -eps ds/dV]]``, all
+        Blocks: ``[[-I + dM/dtheta / k_b, dM/dV / k_b], [-eps dS/dtheta, -eps dS/dV]]``, all
         cyclic (tri)diagonal; rows and columns of dry cells vanish.
         """
         import scipy.sparse as sp
@@ -291,11 +312,15 @@ class ArrayModel:
         nm = np.roll(np.arange(n), 1)
         wm = w[nm]
         e = -self.eps * w
+        top = w if sealed is None else w * (~np.asarray(sealed, bool))
+        e_top = -self.eps * top
+        e_end = e * _evap.end_term_derivative(self.evaporation, self.depth)
         # M[n] = ML_n(theta_n, theta_n+1, V_n) + MR_n-1(theta_n-1, theta_n, V_n-1); the order of
         # the values follows _jacobian_pattern
         vals = np.concatenate([(w * dl[:, 0]) / self.k_b, (w * dl[:, 1]) / self.k_b, (wm * dr[nm, 1]) / self.k_b,
                                (wm * dr[nm, 0]) / self.k_b, np.full(n, -1.0), (w * dl[:, 2]) / self.k_b,
-                               (wm * dr[nm, 2]) / self.k_b, e * ds[:, 0], e * ds[:, 1], e * ds[:, 2]])
+                               (wm * dr[nm, 2]) / self.k_b, e_top * ds[:, 0], e_top * ds[:, 1],
+                               e_top * ds[:, 2] + e_end])
         rows, cols = _jacobian_pattern(n)
         return sp.coo_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n)).tocsc()  # sums duplicates
 
@@ -310,77 +335,6 @@ def _jacobian_pattern(n: int):
     rows.setflags(write=False)
     cols.setflags(write=False)
     return rows, cols
-
-
-# ------------------------------------------------------------------------------------------
-# evaporation constant for a prescribed drying time
-# ------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class EvaporationRate:
-    eps: float  #: dV/dt = -eps * s, time in tau_m
-    c_e: float  #: int_{V_td}^{V0} dV / s(V) for the vertical array (units L)
-    tau_e_over_tau_m: float  #: drying time of the vertical array / tau_m
-    switch_volume: float  #: volume at which the vertical meniscus depins (NaN if none)
-    touchdown_volume: float  #: volume at which the vertical meniscus reaches the substrate (0 if never)
-
-
-def evaporation_rate(d, alpha, V0, drying_time, tol=None, backend=None, n_quad: int = 48) -> EvaporationRate:
-    """``eps`` such that a vertical array of uniform cells of volume ``V0`` dries in ``drying_time``.
-
-    For vertical plates every cell is the same, so ``dV/dt = -eps s(V)`` integrates to the
-    drying time ``T = (1/eps) int_{V_td}^{V0} dV / s(V)``, where ``V_td`` is the volume at which
-    the meniscus reaches the substrate (the film ruptures and the cell is dry; 0 if it never
-    does):  ``eps = c_e / T`` with ``c_e = int_{V_td}^{V0} dV / s(V)``, by Gauss-Legendre
-    quadrature on the pinned and the slid branch separately (``s(V)`` has a kink at the
-    depinning volume).  In the paper's notation ``eps = c_e tau_m / tau_e`` with ``tau_e`` the
-    drying time.
-
-    Parameters
-    ----------
-    d, alpha : float
-        Spacing D/L and critical contact angle (rad).
-    V0 : float
-        Initial cell volume (units L^2).
-    drying_time : float
-        Drying time in units of tau_m.
-    """
-    model = ArrayModel(n=1, d=d, alpha=alpha, k_b=1.0, tol=tol, backend=backend)
-    term = model.terminal_cases
-
-    def case(V):
-        th = np.full(1, 0.5 * np.pi)
-        return int(np.asarray(model.cell_subset(th, np.atleast_1d(float(V)), np.array([0])).case)[0])
-
-    def boundary(lo, hi, pred):
-        for _ in range(100):
-            m = 0.5 * (lo + hi)
-            if pred(m):
-                hi = m
-            else:
-                lo = m
-        return 0.5 * (lo + hi)
-
-    V0 = float(V0)
-    if case(V0) in term:
-        raise PhysicalLimitError(f"V0 = {V0!r}: the vertical cell is already dry or touching down (at or below "
-                                 f"the touchdown volume the meniscus reaches the substrate), so it cannot dry")
-    v_td = boundary(0.0, V0, lambda v: case(v) not in term)  # smallest volume that is still wet
-    c_top = case(V0)
-    c_bot = case(v_td * (1 + 1e-9) + 1e-15)
-    v_sw = float("nan")
-    pieces = [(v_td, V0)]
-    if c_top != c_bot:
-        v_sw = boundary(v_td, V0, lambda v: case(v) == c_top)
-        pieces = [(v_td, v_sw), (v_sw, V0)]
-    x, w = np.polynomial.legendre.leggauss(n_quad)
-    c_e = 0.0
-    for a, b in pieces:
-        V = 0.5 * (b - a) * x + 0.5 * (a + b)
-        th = np.full(V.size, 0.5 * np.pi)
-        st = model._menisc("cell_state", th, th, V)
-        c_e += 0.5 * (b - a) * np.sum(w / np.asarray(st.arc_length))
-    return EvaporationRate(eps=c_e / float(drying_time), c_e=float(c_e), tau_e_over_tau_m=float(drying_time),
-                           switch_volume=v_sw, touchdown_volume=float(v_td))
 
 
 # ------------------------------------------------------------------------------------------
@@ -402,9 +356,12 @@ class IntegratorSettings:
     #: with the dried volumes frozen, so that the many drying events of a long array do not each
     #: cost a restart
     restart_at_drying: bool = True
-    #: tips closer than this (units L) to the neighbouring plate are in contact: the run stops
-    #: there (status "contact"); the model has no contact mechanics to continue with
+    #: tips this close (units L) to the neighbouring plate are in contact (the contact distance
+    #: g_0 of :mod:`elastocap.lamellae.contact`)
     contact_gap: float = 1e-6
+    #: True: contacts are unilateral constraints and the run goes on through contact and release;
+    #: False: the run stops at the first contact (status "contact"), the model before contact mechanics
+    contact_mechanics: bool = True
     first_step: Optional[float] = None
 
     @classmethod
@@ -447,28 +404,38 @@ class Trajectory:
     status: str  #: "t_end", "steady", "all_dry", "contact"
     t_stop: float
     stats: dict = field(default_factory=dict)
-    #: cells whose plates touch at the stop (status "contact"), and their gaps (units L)
+    #: cells whose plates touch at the stop, and their gaps (units L)
     contact_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     contact_gaps: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: (T, N) the contact set on the output grid (cell n's tips touch), and the contact force
+    #: per unit depth / sigma (> 0 compressive, < 0 held by adhesion; NaN where no contact)
+    in_contact: Optional[np.ndarray] = None
+    contact_force: Optional[np.ndarray] = None
+    n_contact_events: int = 0
+    n_release_events: int = 0
 
 
 class _Rhs:
     """f(t, y) for the stepper, with counters and a cache of the last cell state."""
 
-    def __init__(self, model: ArrayModel, wet: np.ndarray):
+    def __init__(self, model: ArrayModel, wet: np.ndarray, contact=None):
         self.model, self.wet, self.n = model, wet, model.n
+        self.contact = contact if (contact is not None and len(contact)) else None
+        self.sealed = None if self.contact is None else self.contact.mask()
         self.nfev = self.njev = 0
         self.failed = 0
         self.last_y = None
         self.last_case = None
         self.terminal = model.terminal_cases
-        self.last_arc = np.zeros(model.n)
+        self.last_rate = np.zeros(model.n)
 
     def __call__(self, t, y):
         n = self.n
         self.nfev += 1
         try:
-            dth, dV, st = self.model.rates(y[:n], y[n:], self.wet)
+            dth, dV, st = self.model.rates(y[:n], y[n:], self.wet, self.sealed)
+            if self.contact is not None:
+                dth, _ = self.contact.project_rates(y[:n], dth)
         except (ElastocapError, ArithmeticError, ValueError) as err:  # no meniscus: let the step shrink
             self.failed += 1
             self.last_error = err
@@ -482,10 +449,10 @@ class _Rhs:
             # The step is then ended and the cell marked dry at the located event time.
             term = self.wet & self.model.is_terminal(case)
             live = self.wet & ~term
-            self.last_arc[live] = np.asarray(st.arc_length)[live]
+            self.last_rate[live] = dV[live]
             if term.any():
                 dV = dV.copy()
-                dV[term] = -self.model.eps * self.last_arc[term]
+                dV[term] = self.last_rate[term]
         self.last_y, self.last_case = y.copy(), case
         return np.concatenate([dth, dV])
 
@@ -502,19 +469,34 @@ class _Rhs:
         (it only steers the Newton iteration; the residual decides convergence)."""
         self.njev += 1
         n = self.n
+        at = y
         try:
-            J = self.model.jacobian(y[:n], y[n:], self.wet)
+            J = self.model.jacobian(y[:n], y[n:], self.wet, self.sealed)
         except (ElastocapError, ArithmeticError, ValueError):
             if self.last_y is None:
                 raise
+            at = self.last_y
             try:
-                J = self.model.jacobian(self.last_y[:n], self.last_y[n:], self.wet)
+                J = self.model.jacobian(at[:n], at[n:], self.wet, self.sealed)
             except (ElastocapError, ArithmeticError, ValueError):
                 if getattr(self, "last_J", None) is None:  # (its difference bumps leave the states too)
                     raise
                 return self.last_J
+        if self.contact is not None:
+            try:
+                u, _, _ = self.model.rates(at[:n], at[n:], self.wet, self.sealed)
+            except (ElastocapError, ArithmeticError, ValueError):
+                u = None
+            J = self.contact.project_jacobian(at[:n], J, n, u)
         self.last_J = J
         return J
+
+    def contact_forces(self, y):
+        """(contact force per depth / sigma, foot positions) of the active contacts at state y."""
+        n = self.n
+        dth, _, _ = self.model.rates(y[:n], y[n:], self.wet, self.sealed)
+        lam, _, _, foot = self.contact.multipliers(y[:n], dth)
+        return self.model.k_b * lam, foot
 
 
 #: BDF stepper attributes carried across a segment boundary (and through a checkpoint)
@@ -651,8 +633,17 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
     t_grid = dt_out * np.arange(int(np.floor(t_end / dt_out + 1e-9)) + 1)
     seg = max(float(s.segment_length), dt_out)
     stats = dict(n_steps=0, n_restarts=0, n_dry_events=0, n_switch_events=0, nfev=0, njev=0, n_segments=0,
-                 n_failed_rhs=0)
+                 n_failed_rhs=0, n_contact_events=0, n_release_events=0, n_side_switches=0)
+    from elastocap.lamellae.contact import ContactSet
+
+    cset = ContactSet(n, model.d, s.contact_gap)
+    armed = np.ones(n, bool)  #: free cells that may close a contact (a just-opened one once its gap grew)
+    if s.contact_mechanics:  # tips that start in contact
+        g0 = tip_gaps(y[:n], model.d)
+        if np.any(g0 < _detect_gap(s)):
+            cset = cset.add(np.flatnonzero(g0 < _detect_gap(s)), y[:n])
     out_t, out_y = [0.0], [y.copy()]
+    out_c = [cset]
     dry_time = np.where(wet, np.nan, 0.0)
     td_volume = np.where(wet, np.nan, 0.0)
     t, h = 0.0, s.first_step
@@ -666,6 +657,11 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         td_volume = np.asarray(st["touchdown_volume"], float).copy()
         out_t = [float(v) for v in np.asarray(st["out_t"])]
         out_y = [r.copy() for r in np.asarray(st["out_y"], float)]
+        if "contact_cells" in st:
+            cset = ContactSet(n, model.d, s.contact_gap, np.asarray(st["contact_cells"], np.intp),
+                              np.asarray(st["contact_side"], np.int8))
+        out_c = _contact_sets_from_masks(np.asarray(st["out_contact"], bool), cset) if "out_contact" in st \
+            else [cset] * len(out_t)
         stats.update({k: int(v) for k, v in zip(meta.get("stats_keys", []), np.asarray(st["stats"]))})
         if "bdf_D" in st:
             carry = {k: float(v) for k, v in zip(_BDF_CARRY, np.asarray(st["bdf_meta"], float))}
@@ -687,13 +683,14 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
             ys = np.asarray(sol(t_grid[j:k]), float).T.reshape(k - j, 2 * n)
             out_t.extend(float(v) for v in t_grid[j:k])
             out_y.extend(r.copy() for r in ys)
+            out_c.extend([cset] * (k - j))
 
     contact, contact_gap = np.zeros(0, int), np.zeros(0)
     background = _BackgroundObservables(model, wet_init) if _BackgroundObservables.wanted(model) else None
     try:
         while t < t_limit() - 1e-12 * max(1.0, t_end):
             seg_end = min(t_limit(), (np.floor(t / seg + 1e-9) + 1) * seg)
-            rhs = _Rhs(model, wet)
+            rhs = _Rhs(model, wet, cset)
             stepper = _make_stepper(s, rhs, t, y, seg_end, h, carry)
             carry = None
             stats["n_segments"] += 1
@@ -713,13 +710,50 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                 stats["n_steps"] += 1
                 t_new, y_new, sol = stepper.t, stepper.y, stepper.dense_output()
                 g_new = tip_gaps(y_new[:n], model.d)
-                if np.min(g_new) < s.contact_gap:  # --- plates touch: the run ends there
+                if s.contact_mechanics:  # --- contacts close or open: events, the step is cut there
+                    armed |= g_new > s.contact_gap
+                    t_ev = _contact_event(model, rhs, cset, sol, t_old, t_new, g_new, s, armed)
+                    if t_ev is not None:
+                        y = np.asarray(sol(t_ev), float).copy()
+                        c_ev = np.asarray(model.cells(y[:n], y[n:], wet).case)
+                        newly = np.flatnonzero(wet & (model.is_terminal(c_ev) | (y[n:] <= 0)))
+                        if newly.size:  # cells that dried before the contact event
+                            ts = _locate_terminal(model, sol, newly, t_old, t_ev, s.event_tol)
+                            td_volume[newly] = np.maximum(np.asarray(sol(ts), float).reshape(
+                                2 * n, newly.size)[n + newly, np.arange(newly.size)], 0.0)
+                            wet = wet.copy()
+                            wet[newly] = False
+                            y[n + newly] = 0.0
+                            dry_time[newly] = ts
+                            stats["n_dry_events"] += int(newly.size)
+                        emit(sol, t_ev)
+                        if len(cset):
+                            F, foot = rhs.contact_forces(y)
+                            gone = cset.cells[F < -model.pull_off]
+                            slid = cset.cells[(foot > 1.0) & ~(F < -model.pull_off)]
+                            if gone.size:  # pulled apart: the contact opens
+                                cset = cset.remove(gone)
+                                armed[gone] = False  # re-armed once the gap exceeds the contact distance
+                                stats["n_release_events"] += int(gone.size)
+                            if slid.size:  # the touching tip slid past the other's tip: the other tip
+                                cset = cset.remove(slid).add(slid, y[:n])  # now touches (new side)
+                                stats["n_side_switches"] = stats.get("n_side_switches", 0) + int(slid.size)
+                        g_ev = tip_gaps(y[:n], model.d)
+                        new_c = np.flatnonzero(~cset.mask() & armed & (g_ev < _detect_gap(s)))
+                        if new_c.size:
+                            cset = cset.add(new_c, y[:n])
+                            stats["n_contact_events"] += int(new_c.size)
+                        stats["n_restarts"] += 1
+                        t, cut = float(t_ev), True
+                        break
+                elif np.min(g_new) < s.contact_gap:  # --- plates touch: the run ends there
                     t_c = _locate_contact(model.d, sol, t_old, t_new, s.contact_gap, s.event_tol)
                     emit(sol, t_c)
                     y = np.asarray(sol(t_c), float).copy()
                     if t_c > out_t[-1] + 1e-12 * max(1.0, t_c):  # the contact state ends the output
                         out_t.append(float(t_c))
                         out_y.append(y.copy())
+                        out_c.append(cset)
                     g_c = tip_gaps(y[:n], model.d)
                     contact = np.flatnonzero(g_c <= max(s.contact_gap, np.min(g_c)) * (1 + 1e-9))
                     contact_gap = g_c[contact]
@@ -779,10 +813,10 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                 continue
             carry = _bdf_carry(stepper)  # a plain segment boundary: keep the multistep history
             if steady is not None and len(out_t) > n_checked:
-                k = _first_steady(model, out_t, out_y, dry_time, wet_init, n_checked, steady)
+                k = _first_steady(model, out_t, out_y, dry_time, wet_init, n_checked, steady, out_c)
                 n_checked = len(out_t)
                 if k is not None:
-                    del out_t[k + 1:], out_y[k + 1:]
+                    del out_t[k + 1:], out_y[k + 1:], out_c[k + 1:]
                     status, t_stop = "steady", out_t[k]
                     break
             if checkpoint is not None and t < t_limit() - 1e-12 and checkpoint.due():
@@ -790,7 +824,9 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                 state = {"t": np.array(t), "y": y, "wet": wet, "wet_init": wet_init,
                          "h": np.array(h if h else np.nan), "dry_time": dry_time,
                          "touchdown_volume": td_volume, "out_t": np.array(out_t), "out_y": np.array(out_y),
-                         "stats": np.array([float(stats[k]) for k in keys])}
+                         "stats": np.array([float(stats[k]) for k in keys]),
+                         "contact_cells": cset.cells, "contact_side": cset.side,
+                         "out_contact": np.array([c.mask() for c in out_c])}
                 if carry is not None:
                     state["bdf_D"] = carry["D"]
                     state["bdf_meta"] = np.array([carry[k] for k in _BDF_CARRY], float)
@@ -801,7 +837,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         stats["n_failed_rhs"] += rhs.failed
     except ElastocapError as err:  # no convergence, or plates crossing: keep what was computed
         err.trajectory = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, "failed", t, stats,
-                                 background)
+                                 background, out_c)
         raise
     except BaseException:
         if background is not None:
@@ -812,9 +848,77 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         if stop_when_dry is not None and not wet.any() and t_limit() < t_end:
             status = "all_dry"
         t_stop = float(t)
-    tr = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats, background)
+    tr = _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats, background, out_c)
+    if s.contact_mechanics:
+        contact = out_c[-1].cells
+        contact_gap = tip_gaps(np.asarray(out_y[-1])[:n], model.d)[contact]
     tr.contact_cells, tr.contact_gaps = np.asarray(contact, int), np.asarray(contact_gap, float)
+    tr.n_contact_events, tr.n_release_events = stats["n_contact_events"], stats["n_release_events"]
     return tr
+
+
+def _detect_gap(s: IntegratorSettings) -> float:
+    """Tip gap below which a new contact closes: just under the contact distance, so that a
+    contact just opened at the contact distance does not close again at once."""
+    return float(s.contact_gap) * (1.0 - 1e-3)
+
+
+def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed):
+    """Earliest time in (t_a, t_b] at which a free cell's tip gap drops below the detection gap
+    or an active contact opens (its force below -pull_off, or the touching tip slid past the
+    other's tip); None if neither happens in the step.  Bisection on the dense output."""
+    n = model.n
+    free = ~cset.mask() & armed
+    det = _detect_gap(s)
+    closes = bool(np.any(g_b[free] < det))
+    opens = False
+    if len(cset):
+        F, foot = rhs.contact_forces(np.asarray(sol(t_b), float))
+        opens = bool(np.any((F < -model.pull_off) | (foot > 1.0)))
+    if not (closes or opens):
+        return None
+
+    def hit(tm):
+        y = np.asarray(sol(tm), float)
+        if np.any(tip_gaps(y[:n], model.d)[free] < det):
+            return True
+        if len(cset):
+            F, foot = rhs.contact_forces(y)
+            return bool(np.any((F < -model.pull_off) | (foot > 1.0)))
+        return False
+
+    a, b = float(t_a), float(t_b)
+    while b - a > s.event_tol:
+        m = 0.5 * (a + b)
+        if hit(m):
+            b = m
+        else:
+            a = m
+    return b
+
+
+def _contact_sets_from_masks(masks, last):
+    """ContactSets per output frame from saved masks (a resumed run's output; sides from ``last``
+    where they are known, else 0: only the mask is used for finished frames)."""
+    from elastocap.lamellae.contact import ContactSet
+
+    out = []
+    for m in masks:
+        cells = np.flatnonzero(m)
+        side = np.array([last.side[np.searchsorted(last.cells, c)] if c in last.cells else 0 for c in cells],
+                        np.int8)
+        out.append(ContactSet(last.n, last.d, last.g0, cells, side))
+    return out
+
+
+def _constrained(model, theta, rate, cset):
+    """(constrained rates, contact forces / sigma per cell, NaN where no contact) of one frame."""
+    F = np.full(model.n, np.nan)
+    if not len(cset):
+        return rate, F
+    proj, lam = cset.project_rates(theta, rate)
+    F[cset.cells] = model.k_b * lam
+    return proj, F
 
 
 class _Stop(Exception):
@@ -856,7 +960,7 @@ def observables(model: ArrayModel, theta, V, wet) -> dict:
         return np.asarray(x).reshape(T, n)
 
     M = np.where(W, grid(st.M_left), 0.0) + np.roll(np.where(W, grid(st.M_right), 0.0), 1, axis=1)
-    rate = -(th - 0.5 * np.pi) + M / model.k_b
+    rate = plate_rates(th, M, model.k_b)
     energy = (0.5 * model.k_b * np.sum((th - 0.5 * np.pi) ** 2, axis=1)
               + np.sum(np.where(W, grid(st.energy), 0.0), axis=1))
     return dict(theta=th, V=Vv, wet=np.array(W), case=grid(st.case).astype(np.int16),
@@ -866,14 +970,29 @@ def observables(model: ArrayModel, theta, V, wet) -> dict:
                 max_rate=np.max(np.abs(rate), axis=1), energy=energy)
 
 
-def _first_steady(model, out_t, out_y, dry_time, wet_init, start, steady):
-    """Index of the first output time at or after ``start`` where ``steady`` holds."""
+def _first_steady(model, out_t, out_y, dry_time, wet_init, start, steady, out_c=None):
+    """Index of the first output time at or after ``start`` where ``steady`` holds.
+
+    With contacts, the rate is the constrained one and ``steady`` gets the frame's ContactSet
+    as ``contact=`` if it takes that keyword."""
+    import inspect
+
     n = model.n
     ys = np.asarray(out_y[start:], float)
     W = _wet_on_grid(np.asarray(out_t[start:]), dry_time, wet_init)
     obs = observables(model, ys[:, :n], ys[:, n:], W)
+    try:
+        takes_contact = "contact" in inspect.signature(steady).parameters
+    except (TypeError, ValueError):
+        takes_contact = False
     for i in range(ys.shape[0]):
-        if steady(out_t[start + i], ys[i, :n], obs["V"][i], W[i], float(obs["max_rate"][i])):
+        rate = float(obs["max_rate"][i])
+        cs = out_c[start + i] if out_c is not None else None
+        if cs is not None and len(cs):
+            proj, _ = _constrained(model, ys[i, :n], obs["rate"][i], cs)
+            rate = float(np.max(np.abs(proj)))
+        kw = {"contact": cs} if takes_contact else {}
+        if steady(out_t[start + i], ys[i, :n], obs["V"][i], W[i], rate, **kw):
             return start + i
     return None
 
@@ -948,7 +1067,7 @@ class _BackgroundObservables:
 
 
 def _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, stats,
-            background: Optional[_BackgroundObservables] = None) -> Trajectory:
+            background: Optional[_BackgroundObservables] = None, out_c=None) -> Trajectory:
     """Evaluate the cell observables on the whole output grid (the frames ``background`` has
     not done, in one vectorised call)."""
     n = model.n
@@ -958,8 +1077,18 @@ def _finish(model, out_t, out_y, dry_time, td_volume, wet_init, status, t_stop, 
     if start < t.size or not parts:
         parts.append(observables(model, Y[start:, :n], Y[start:, n:], _wet_on_grid(t[start:], dry_time, wet_init)))
     o = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+    in_contact = np.zeros((t.size, n), bool)
+    force = np.full((t.size, n), np.nan)
+    max_rate = np.array(o["max_rate"], float)
+    for i, cs in enumerate(out_c[: t.size] if out_c is not None else []):  # frames in contact only
+        if len(cs):
+            proj, force[i] = _constrained(model, Y[i, :n], o["rate"][i], cs)
+            in_contact[i, cs.cells] = True
+            max_rate[i] = np.max(np.abs(proj))
+    o["max_rate"] = max_rate
     return Trajectory(t=t, theta=o["theta"], V=o["V"], wet=o["wet"], case=o["case"], L_wet_left=o["L_wet_left"],
                       L_wet_right=o["L_wet_right"], arc_length=o["arc_length"], half_angle=o["half_angle"],
                       radius=o["radius"], max_rate=o["max_rate"], energy=o["energy"],
                       dry_time=np.asarray(dry_time).copy(), touchdown_volume=np.asarray(td_volume).copy(),
-                      status=status, t_stop=float(t_stop), stats=dict(stats))
+                      status=status, t_stop=float(t_stop), stats=dict(stats), in_contact=in_contact,
+                      contact_force=force)

@@ -303,19 +303,98 @@ def test_tip_gaps_geometry():
     assert ld.tip_gaps(th, D)[0] == pytest.approx(0.01, rel=1e-9)
 
 
-def test_tips_snapping_together_end_the_run_with_status_contact():
+def test_without_contact_mechanics_tips_snapping_together_end_the_run_with_status_contact():
     # at V/d = 0.49 (inside the unstable range, near its lower end) a perturbed array collapses
-    # until two tips meet; the model has no contact mechanics, so the run stops there
+    # until two tips meet; the model before contact mechanics stopped there
     m = model(6, alpha=np.deg2rad(10))
     th = np.full(6, H)
     th[0] *= 1.001
-    s = ld.IntegratorSettings(method="BDF")
+    s = ld.IntegratorSettings(method="BDF", contact_mechanics=False)
     tr = ld.integrate(m, th, np.full(6, 0.49 * D), 200.0, s)
     assert tr.status == "contact" and tr.t_stop < 200.0
     assert tr.contact_cells.size >= 1 and np.all(tr.contact_gaps <= s.contact_gap * (1 + 1e-9))
     g = ld.tip_gaps(tr.theta[-1], D)
     assert 0.95 * s.contact_gap < np.min(g) <= s.contact_gap  # located on the dense output
     assert tr.t[-1] == pytest.approx(tr.t_stop) and np.all(np.isfinite(tr.theta))
+
+
+def test_contact_is_a_unilateral_constraint_and_the_energy_still_decreases():
+    # the same collapse with contact mechanics: the run goes on through contact (Signorini:
+    # gap >= g0, compressive force where in contact, none elsewhere) and the total energy keeps
+    # decreasing at fixed volume (dE/dt = -k_b |dtheta/dt|^2 on the constraint)
+    m = model(6, alpha=np.deg2rad(10))
+    th = np.full(6, H)
+    th[0] *= 1.001
+    s = ld.IntegratorSettings(method="BDF", output_dt=0.05)
+    tr = ld.integrate(m, th, np.full(6, 0.49 * D), 15.0, s)
+    assert tr.status == "t_end" and tr.n_contact_events >= 3
+    ic = tr.in_contact
+    k = np.flatnonzero(ic.any(axis=1))
+    assert k.size > 10 and ic[-1].sum() == 3  # three dimers held by contact at the end
+    g = np.array([ld.tip_gaps(row, D) for row in tr.theta])
+    assert np.all(g[ic] > 0.9 * s.contact_gap) and np.all(g[ic] < 1.1 * s.contact_gap)
+    assert np.all(g > 0.9 * s.contact_gap)  # no tips through a neighbour
+    assert np.all(tr.contact_force[ic] > 0) and np.all(np.isnan(tr.contact_force[~ic]))
+    dE = np.diff(tr.energy)
+    assert np.all(dE <= 1e-9 * np.abs(tr.energy[1:])), dE.max()
+    # bundles by contact: three dimers
+    from elastocap.lamellae.contact import contact_bundles
+
+    assert np.all(contact_bundles(ic[-1]) == 2)
+
+
+def test_contact_geometry_of_hinged_plates():
+    from elastocap.lamellae import contact as C
+
+    # vertical plates: both tips a distance d from the other plate, feet at the tips
+    gA, sA, gB, sB = C.face_gaps(H, H, D)
+    assert gA == pytest.approx(D) and gB == pytest.approx(D) and sA == pytest.approx(1) and sB == pytest.approx(1)
+    # symmetric dimer: zero gap exactly when sin(phi) = d/2, both feet at the tips
+    phi = np.arcsin(D / 2)
+    gA, sA, gB, sB = C.face_gaps(H - phi, H + phi, D)
+    assert abs(gA) < 1e-15 and abs(gB) < 1e-15 and sA == pytest.approx(1.0) and sB == pytest.approx(1.0)
+    # the signed distance agrees with the unsigned tip-to-segment distance where the foot is on the plate
+    rng = np.random.default_rng(3)
+    tl, tr = H - rng.uniform(0, 0.12, 50), H + rng.uniform(0, 0.02, 50)
+    gA, sA, _, _ = C.face_gaps(tl, tr, D)
+    on = (sA > 0) & (sA < 1) & (gA > 0)
+    ref = ld.tip_gaps(np.stack([tl, tr], axis=1), D)[:, 0]
+    assert on.sum() > 10
+    np.testing.assert_allclose(np.minimum(gA[on], ref[on]), ref[on], rtol=1e-12)
+    # gradients: against central differences
+    cells, side = np.array([0]), np.array([0], np.int8)
+    for sd in (0, 1):
+        th = np.array([H - 0.1, H + 0.03])
+        c, dl, dr, _ = C.constraint(th, D, cells, np.array([sd], np.int8))
+        e = 1e-6
+        cp = C.constraint(th + [e, 0], D, cells, np.array([sd], np.int8))[0]
+        cm = C.constraint(th - [e, 0], D, cells, np.array([sd], np.int8))[0]
+        assert dl[0] == pytest.approx((cp - cm)[0] / (2 * e), rel=1e-7)
+        cp = C.constraint(th + [0, e], D, cells, np.array([sd], np.int8))[0]
+        cm = C.constraint(th - [0, e], D, cells, np.array([sd], np.int8))[0]
+        assert dr[0] == pytest.approx((cp - cm)[0] / (2 * e), rel=1e-7)
+
+
+def test_contact_bundles_from_the_contact_set():
+    from elastocap.lamellae.contact import contact_bundles
+
+    c = np.zeros(10, bool)
+    c[[1, 2, 5, 9]] = True  # plates 1-2-3 (cells 1, 2), 5-6 (cell 5), 9-0 (cell 9, periodic)
+    np.testing.assert_array_equal(contact_bundles(c), [2, 3, 3, 3, 1, 2, 2, 1, 1, 2])
+    assert np.all(contact_bundles(np.ones(4, bool)) == 4) and np.all(contact_bundles(np.zeros(4, bool)) == 1)
+
+
+def test_pull_off_force_of_a_jkr_line_contact():
+    from elastocap.lamellae.contact import pull_off_force
+
+    # independent route: minimise the load P(a) = pi E a^2/(4R) - sqrt(2 pi E w a) numerically
+    E, w, R = 1e6, 0.044, 5e-6
+    a = np.geomspace(1e-9, 1e-4, 200001)
+    P = np.pi * E * a ** 2 / (4 * R) - np.sqrt(2 * np.pi * E * w * a)
+    assert pull_off_force(w, E, R) == pytest.approx(-P.min(), rel=1e-6)
+    assert pull_off_force(0.0, E, R) == 0.0
+    # scaling F ~ w^(2/3) E^(1/3) R^(1/3)
+    assert pull_off_force(8 * w, E, R) == pytest.approx(4 * pull_off_force(w, E, R))
 
 
 class WallBelowGap(StandIn):
