@@ -38,6 +38,7 @@ class MaterialConf:
     afm_deflection: Optional[str] = None  #: AFM maximum deflection
     afm_rate: Optional[str] = None  #: AFM deflection rate
     tau_e: Optional[str] = None  #: evaporation time scale (drying scenes)
+    adhesion: str = "0 J/m^2"  #: work of adhesion of two contacting plates (0: the paper's model; lamella dynamics)
 
 
 @dataclass
@@ -97,6 +98,9 @@ class ModelConf:
     #: shear term of the Timoshenko hinge, Eq. k: "cowper" (derived: F L/(kappa G h)) or
     #: "paper" (as printed: kappa F L/(G h), reproduces k_b ~ 13.5); see docs/paper-errata.md
     hinge_shear: str = "cowper"
+    #: evaporation law of the lamella cells: "paper" (Eq. dvdt) or "diffusive" (through the
+    #: meniscus and the two open ends of a cell of depth geometry.W; elastocap/lamellae/evaporation.py)
+    evaporation: str = "paper"
 
 
 @dataclass
@@ -162,6 +166,7 @@ QUANTITY_SPECS: dict[str, tuple[str, Optional[str], str]] = {
     "material.afm_deflection": ("[length]", ">0", "the AFM test deflects the fibre"),
     "material.afm_rate": ("[length]/[time]", ">0", "the AFM test deflects the fibre at a finite rate"),
     "material.tau_e": ("[time]", ">0", "drying takes a positive time"),
+    "material.adhesion": ("[mass]/[time]**2", ">=0", "a work of adhesion (energy per area) is not negative"),
     "geometry.L": ("[length]", ">0", "lengths are positive"),
     "geometry.D": ("[length]", ">0", "lengths are positive"),
     "geometry.h": ("[length]", ">0", "lengths are positive"),
@@ -215,6 +220,10 @@ def physical_inputs(cfg: DictConfig) -> dict[str, Any]:
     if shear not in ("cowper", "paper", "none"):
         raise ConfigError(f"model.hinge_shear: expected 'cowper', 'paper' or 'none', got {shear!r}")
     out["model.hinge_shear"] = shear
+    evap = _get(cfg, "model.evaporation")
+    if evap not in ("paper", "diffusive"):
+        raise ConfigError(f"model.evaporation: expected 'paper' or 'diffusive', got {evap!r}")
+    out["model.evaporation"] = evap
     kind = _get(cfg, "geometry.kind")
     if kind not in ("lamellae", "pillars"):
         raise ConfigError(f"geometry.kind: expected 'lamellae' or 'pillars', got {kind!r}")

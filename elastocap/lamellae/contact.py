@@ -132,13 +132,15 @@ class ContactSet:
         G = sp.csr_matrix((np.concatenate([dgl, dgr]), (rows, cols)), shape=(m, self.n))
         return G, c, s
 
-    def multipliers(self, theta, u):
-        """(lambda, G, c, foot s) with ``(G G^T) lambda = -(G u + (c - g0)/tau_c)``."""
+    def multipliers(self, theta, u, stabilised: bool = True):
+        """(lambda, G, c, foot s) with ``(G G^T) lambda = -(G u + (c - g0)/tau_c)``; without the
+        Baumgarte term (``stabilised=False``) lambda is the force that holds ``dc/dt = 0``, the
+        one the opening rule compares with the pull-off force."""
         import scipy.sparse.linalg as spl
 
         G, c, s = self._G(theta)
         A = (G @ G.T).tocsc()
-        r = G @ u + (c - self.g0) / self.tau_c
+        r = G @ u + ((c - self.g0) / self.tau_c if stabilised else 0.0)
         lam = -spl.spsolve(A, r) if len(self) > 1 else -r / A.toarray().ravel()
         return np.atleast_1d(lam), G, c, s
 

@@ -495,7 +495,7 @@ class _Rhs:
         """(contact force per depth / sigma, foot positions) of the active contacts at state y."""
         n = self.n
         dth, _, _ = self.model.rates(y[:n], y[n:], self.wet, self.sealed)
-        lam, _, _, foot = self.contact.multipliers(y[:n], dth)
+        lam, _, _, foot = self.contact.multipliers(y[:n], dth, stabilised=False)
         return self.model.k_b * lam, foot
 
 
@@ -739,7 +739,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                                 cset = cset.remove(slid).add(slid, y[:n])  # now touches (new side)
                                 stats["n_side_switches"] = stats.get("n_side_switches", 0) + int(slid.size)
                         g_ev = tip_gaps(y[:n], model.d)
-                        new_c = np.flatnonzero(~cset.mask() & armed & (g_ev < _detect_gap(s)))
+                        new_c = np.flatnonzero(~cset.mask() & (g_ev < _detect_gap(s, armed)))
                         if new_c.size:
                             cset = cset.add(new_c, y[:n])
                             stats["n_contact_events"] += int(new_c.size)
@@ -857,10 +857,12 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
     return tr
 
 
-def _detect_gap(s: IntegratorSettings) -> float:
+def _detect_gap(s: IntegratorSettings, armed=None):
     """Tip gap below which a new contact closes: just under the contact distance, so that a
-    contact just opened at the contact distance does not close again at once."""
-    return float(s.contact_gap) * (1.0 - 1e-3)
+    contact just opened at the contact distance does not close again at once; half of it for a
+    cell whose contact opened and whose gap has not yet grown past the contact distance."""
+    g = float(s.contact_gap) * (1.0 - 1e-3)
+    return g if armed is None else np.where(armed, g, 0.5 * float(s.contact_gap))
 
 
 def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed):
@@ -868,8 +870,8 @@ def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed):
     or an active contact opens (its force below -pull_off, or the touching tip slid past the
     other's tip); None if neither happens in the step.  Bisection on the dense output."""
     n = model.n
-    free = ~cset.mask() & armed
-    det = _detect_gap(s)
+    free = ~cset.mask()
+    det = _detect_gap(s, armed)[free]
     closes = bool(np.any(g_b[free] < det))
     opens = False
     if len(cset):

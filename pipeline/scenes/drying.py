@@ -47,6 +47,36 @@ class DryingExp(ExpBase):
 # ------------------------------------------------------------------------------------------
 # shared helpers
 # ------------------------------------------------------------------------------------------
+def evaporation_law(ctx):
+    """(law, W/L): ``model.evaporation`` and the plates' depth (``geometry.W``, infinite if unset)."""
+    law = str(ctx.cfg.model.get("evaporation", "paper")) if "model" in ctx.cfg else "paper"
+    W = ctx.inputs.get("geometry.W")
+    depth = float((W / ctx.inputs["geometry.L"]).to("").magnitude) if W is not None else float("inf")
+    if law == "diffusive" and not np.isfinite(depth):
+        from pipeline.errors import ConfigError
+
+        raise ConfigError("model.evaporation=diffusive: needs geometry.W (the depth of the lamellae)")
+    return law, depth
+
+
+def adhesion(ctx):
+    """(work of adhesion in J/m^2, pull-off force per depth / sigma, E* in Pa, tip radius in m).
+
+    The tip of a plate of thickness h is taken as a rounded edge of radius h/2 on the flat face
+    of its neighbour, two identical elastic solids: 1/E* = 2 (1 - nu^2)/E; the JKR line-contact
+    pull-off force of :func:`elastocap.lamellae.contact.pull_off_force`."""
+    from elastocap.lamellae.contact import pull_off_force
+
+    w = float(ctx.inputs.get("material.adhesion").to("J/m^2").magnitude) if "material.adhesion" in ctx.inputs else 0.0
+    E = float(ctx.inputs["material.E"].to("Pa").magnitude)
+    nu = float(ctx.inputs.get("material.nu", 0.5))
+    E_star = E / (2.0 * (1.0 - nu ** 2))
+    R = 0.5 * float(ctx.inputs["geometry.h"].to("m").magnitude) if "geometry.h" in ctx.inputs else float("nan")
+    sigma = float(ctx.inputs["material.sigma"].to("N/m").magnitude)
+    F = float(pull_off_force(w, E_star, R)) / sigma if w > 0 else 0.0
+    return w, F, E_star, R
+
+
 def build_model(ctx, eps: float):
     from elastocap.lamellae import meniscus
 
@@ -55,8 +85,11 @@ def build_model(ctx, eps: float):
     g = ctx.groups
     tol = meniscus.MeniscusTolerances(root_tol=float(ctx.solver.meniscus_root_tol),
                                       max_iter=int(ctx.solver.meniscus_max_iter))
+    law, depth = evaporation_law(ctx)
+    _, pull_off, _, _ = adhesion(ctx)
     return ArrayModel(n=int(ctx.exp.n_plates), d=float(g["d"]), alpha=float(g["alpha"]), k_b=float(g["k_b"]),
-                      eps=float(eps), tol=tol)
+                      eps=float(eps), tol=tol, evaporation=law, depth=depth if law == "diffusive" else float("inf"),
+                      pull_off=pull_off)
 
 
 def check_wet_volume(ctx, key: str, V_over_d: float, given) -> None:

@@ -455,7 +455,9 @@ def test_background_observables_are_bitwise_the_serial_ones(monkeypatch, block_c
         m, V0 = model(n), np.full(n, 0.96 * D)
         run = dict(t_end=400.0, kw=dict(steady=lambda t, th, V, w, r: r < 1e-7))
     th0 = H + 1e-3 * np.sin(np.arange(n))
-    s = ld.IntegratorSettings(output_dt=0.05)
+    # (the drying scenario ends when two tips touch with a pinned meniscus between them, which
+    # the contact mechanics does not yet carry through: see docs/lamellae-dynamics.md)
+    s = ld.IntegratorSettings(output_dt=0.05, contact_mechanics=scenario != "drying")
     monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")  # whatever the machine: a second thread allowed
     assert ld._BackgroundObservables.wanted(m)  # the compiled kernels release the GIL
     monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", block_cells)
