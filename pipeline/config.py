@@ -212,6 +212,8 @@ class MaterialConf:
     afm_deflection: Optional[str] = qty(None, "[length]", ">0", "the AFM test deflects the fibre")
     afm_rate: Optional[str] = qty(None, "[length]/[time]", ">0", "the AFM test deflects the fibre at a finite rate")
     tau_e: Optional[str] = qty(None, "[time]", ">0", "drying takes a positive time")  #: evaporation time scale
+    #: work of adhesion of two contacting plates (0: the paper's model; lamella dynamics)
+    adhesion: str = qty("0 J/m^2", "[force]/[length]", ">=0", "a work of adhesion (energy per area) is not negative")
 
 
 @dataclass
@@ -271,6 +273,9 @@ class ModelConf:
     #: shear term of the Timoshenko hinge, Eq. k: "cowper" (derived: F L/(kappa G h)),
     #: "paper" (as printed: kappa F L/(G h), reproduces k_b ~ 13.5) or "none"; see docs/paper-errata.md
     hinge_shear: str = choice("cowper", ("cowper", "paper", "none"), "the shear term of the hinge, Eq. k")
+    #: evaporation law of the lamella cells: "paper" (Eq. dvdt) or "diffusive" (through the
+    #: meniscus and the two open ends of a cell of depth geometry.W; elastocap/lamellae/evaporation.py)
+    evaporation: str = choice("paper", ("paper", "diffusive"), "the evaporation law of the lamella cells")
 
 
 @dataclass
@@ -448,6 +453,7 @@ def physical_inputs(cfg: DictConfig) -> dict[str, Any]:
         else:
             out[key] = float(v)
     out["model.hinge_shear"] = checked["model.hinge_shear"]
+    out["model.evaporation"] = checked["model.evaporation"]
     kind = checked["geometry.kind"]
     need = ("h",) if kind == "lamellae" else ("R",)
     for k in need:
