@@ -79,6 +79,15 @@ families used here cover every configuration with the contact line above the hin
 straight-line fallbacks 7-8 are a last resort that sampling of non-crossing plates never
 reaches (tests/lamellae/test_meniscus.py); they are kept, energy-consistent, for robustness.
 
+Perfectly wetting liquids
+-------------------------
+``alpha = 0`` is allowed and needs no special case: the closed forms and root solves are
+analytic in alpha on a neighbourhood of 0 (the slid arc is then tangent to the face, beta =
+pi/2 + (th2 - th1)/2 on both-slid cells, r = d/2 between vertical plates), and by the envelope
+theorem dE/dalpha = sin(alpha) (l1 + l2) at fixed (theta, V), so within a case the moments
+change only by O(alpha^2) as alpha -> 0 (the case boundaries by O(alpha)).  Derivation and
+numbers: ``docs/errata/lamellae.md`` section 11; tests: ``tests/lamellae/test_wetting.py``.
+
 A state with no meniscus raises :class:`~elastocap.errors.PhysicalLimitError`: plates that
 cross each other, or a meniscus that would cut the substrate (its contact line below a hinge
 or its arc below y = 0), unless ``on_touchdown="zero"``.  Non-convergence raises
@@ -235,8 +244,8 @@ class _Contact:
             raise ValueError("d and alpha must be finite")
         if np.any(d <= 0):
             raise ValueError("d = D/L must be positive")
-        if np.any((alpha <= 0) | (alpha >= np.pi / 2)):
-            raise ValueError("alpha (receding contact angle, radians) must lie in (0, pi/2)")
+        if np.any((alpha < 0) | (alpha >= np.pi / 2)):
+            raise ValueError("alpha (receding contact angle, radians) must lie in [0, pi/2)")
         if d.size == 1 and alpha.size == 1:
             d, alpha = float(d.reshape(())), float(alpha.reshape(()))
             return cls(d, alpha, np.cos(alpha), np.sin(alpha))
@@ -520,7 +529,8 @@ def cell_state(
     d : array_like
         Hinge spacing D / L.
     alpha : array_like
-        Critical (receding) contact angle, radians, in (0, pi/2).
+        Critical (receding) contact angle, radians, in [0, pi/2); 0 is a perfectly wetting
+        liquid (a regular limit, see the module docstring).
     tol : MeniscusTolerances
         Solver settings.
     on_touchdown : {"raise", "zero"}

@@ -660,8 +660,8 @@ def test_non_convergence_names_cells():
 
 
 def test_bad_parameters():
-    with pytest.raises(ValueError):
-        cell_state(np.pi / 2, np.pi / 2, 0.2, D, 0.0)
+    with pytest.raises(ValueError):  # alpha = 0 is allowed (tests/lamellae/test_wetting.py)
+        cell_state(np.pi / 2, np.pi / 2, 0.2, D, -1e-9)
     with pytest.raises(ValueError):
         cell_state(np.pi / 2, np.pi / 2, 0.2, -D, ALPHA)
     with pytest.raises(ValueError):

@@ -613,7 +613,7 @@ def test_derivative_errors():
                                 ALPHA, ref.MeniscusTolerances(max_iter=3), expected=ConvergenceError)
         assert "one-side-slid" in msg and "cell(s) 0, 2" in msg
         assert_same_error(fn, np.nan, np.pi / 2, 0.2, D, ALPHA, expected=ValueError)
-        assert_same_error(fn, np.pi / 2, np.pi / 2, 0.2, D, 0.0, expected=ValueError)
+        assert_same_error(fn, np.pi / 2, np.pi / 2, 0.2, D, -1e-9, expected=ValueError)
         assert_same_error(fn, np.pi / 2, np.pi / 2, 0.2, D, ALPHA, on_touchdown="x", expected=ValueError)
     theta = np.where(np.arange(40) % 2 == 0, 1.3, 1.85)
     msg = assert_same_error("plate_moments_jacobian", theta, np.full(40, 0.2), D, ALPHA,
@@ -698,7 +698,7 @@ def test_non_convergence_errors():
     ((np.pi / 2, np.pi / 2, np.nan, D, ALPHA), {}),
     ((np.pi / 2, np.pi / 2, 0.2, np.nan, ALPHA), {}),
     ((np.pi / 2, np.pi / 2, 0.2, -D, ALPHA), {}),
-    ((np.pi / 2, np.pi / 2, 0.2, D, 0.0), {}),
+    ((np.pi / 2, np.pi / 2, 0.2, D, -1e-9), {}),
     ((np.pi / 2, np.pi / 2, 0.2, D, np.array([ALPHA, 2.0])), {}),
     ((np.pi / 2, np.pi / 2, 0.2, D, ALPHA), {"on_touchdown": "ignore"}),
 ])
