@@ -14,5 +14,4 @@ exp:
   t_end: 600.0
   steady_rate: 1.0e-7
   steady_margin: 1.0e-6
-  bundle_threshold: null   # rad; null: perturbation * pi/2 (the Fig. 4 rule)
   display_plates: 32

@@ -14,5 +14,4 @@ exp:
   drying_time: 7 s
   t_end: 1000.0
   t_after_dry: 5.0
-  bundle_threshold: null   # rad; null: 0.001 * pi/2 (the Fig. 4 rule)
   display_plates: 32

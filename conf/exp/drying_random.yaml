@@ -13,5 +13,4 @@ exp:
   drying_time: 7 s
   t_end: 1000.0
   t_after_dry: 5.0
-  bundle_threshold: null   # rad; null: amplitude * pi/2
   display_plates: 31

@@ -1,22 +1,33 @@
 """Bundle detection on plate-tilt arrays (pure numpy, vectorised over time).
 
-Paper: Wei et al., Fig. 4 caption: "plates are considered as a bundle if the tilting angle
-gradient is positive and larger than the perturbation amplitude".
+The rule (the same in every scene; :func:`rule_comment` states it in the archives)
+--------------------------------------------------------------------------------
+Plates are indexed left to right, hinge ``n`` at ``x = n d`` (``d = D/L``); ``theta_n`` is
+measured from the +x horizontal.  Cell ``n`` lies between plates ``n`` and ``n+1 mod N``; the
+distance between their free tips is (paper, Eq. pin_a)
 
-The rule, pinned down
----------------------
-Plates are indexed left to right, hinge ``n`` at ``x = n d``; ``theta_n`` is measured from
-the +x horizontal, so ``theta_n < pi/2`` leans right (towards plate ``n+1``) and
-``theta_n > pi/2`` leans left.  The tip gap of cell ``n`` is, to first order about the
-vertical, ``d + cos(theta_{n+1}) - cos(theta_n) ~ d - (theta_{n+1} - theta_n)``: the two
-plates of a cell lean *towards each other* exactly when the discrete tilt gradient
-``theta_{n+1} - theta_n`` is positive.  So plates ``n`` and ``n+1`` are linked when
+    2 a_n = |(d + cos theta_{n+1} - cos theta_n, sin theta_{n+1} - sin theta_n)|
 
-    theta_{(n+1) mod N} - theta_n > threshold,
+(units L), which is ``d`` for vertical plates and for any uniform tilt of the array.  Plates
+``n`` and ``n+1`` are *linked* when
 
-and a bundle is a maximal run of linked neighbours (periodic).  A plate with no link is a
-bundle of size 1 (a single plate).  Because the gradients sum to zero around the ring, at
-least one link is always missing when ``threshold >= 0``, so bundles are well defined.
+    2 a_n < (1 - GAP_FRACTION) d          (their tips have closed by 5 % of the spacing)
+
+or when the cell is in the contact set (``contact[t, n]``: the tips touch; passed by runs
+whose integrator models contact).  A bundle is a maximal run of linked neighbours (periodic);
+a plate with no link is a bundle of size 1.  The rule is geometric: it does not depend on the
+perturbation amplitude of a run, unlike the Fig. 4 caption's rule ("tilt gradient positive and
+larger than the perturbation amplitude"), which with a 5 % random perturbation
+(``drying_random``) sees no bundle until tightening bundles cross 0.0785 rad, tens of tau_m
+after they have formed.  Since the x-components of the tip vectors sum to ``N d`` around the
+ring, some ``2 a_n >= d``: without contact at least one link is always missing.
+
+GAP_FRACTION: the final patterns of the scenes (``controlled`` at every V/d of Fig. 4,
+``drying_random``) are the same for any value in [0.02, 0.3]; it only decides how early a
+closing cell counts.  0.05 is far above the tilt noise of a stable vertical array (which decays)
+and above Fig. 4's initial perturbation (a tip moved by 0.1 % of pi/2 L = 0.6 % of d at d = 0.25),
+and small enough to see the dimers of the onset within 1-2 tau_m
+(``python -m pipeline.stages.bundles --doc`` tabulates the sensitivity).
 """
 
 from __future__ import annotations
@@ -24,6 +35,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+#: linked when the tip distance 2 a_n < (1 - GAP_FRACTION) d (see the module docstring)
+GAP_FRACTION = 0.05
+
+
+def rule_comment(gap_fraction: float = GAP_FRACTION) -> str:
+    """One-paragraph statement of the rule, for the archives' ``comment`` attributes."""
+    return (f"bundle rule (elastocap.lamellae.bundles): plates n and n+1 (cell n, periodic) are linked when "
+            f"the distance between their free tips 2a_n = |(d + cos theta_(n+1) - cos theta_n, "
+            f"sin theta_(n+1) - sin theta_n)| (units L, Eq. pin_a) is below (1 - {gap_fraction:g}) d, or when "
+            f"the cell is in the contact set; a bundle is a maximal run of linked neighbours, a plate without "
+            f"links a bundle of size 1; independent of the perturbation amplitude")
 
 
 @dataclass(frozen=True)
@@ -37,30 +60,54 @@ class Bundles:
     n_bundles: np.ndarray  #: (T,) int
 
 
-def linked_pairs(theta, threshold: float) -> np.ndarray:
-    """(T, N) bool: plates n and n+1 (mod N) lean towards each other by more than ``threshold``."""
+def tip_distance(theta, d) -> np.ndarray:
+    """(T, N) distance 2 a_n between the free tips of plates n and n+1 mod N (units L, Eq. pin_a)."""
     th = np.atleast_2d(np.asarray(theta, float))
-    return (np.roll(th, -1, axis=-1) - th) > threshold
+    c, s = np.cos(th), np.sin(th)
+    return np.hypot(d + np.roll(c, -1, axis=-1) - c, np.roll(s, -1, axis=-1) - s)
 
 
-def detect(theta, threshold: float) -> Bundles:
+def linked_pairs(theta, d, contact=None, gap_fraction: float = GAP_FRACTION) -> np.ndarray:
+    """(T, N) bool: plates n and n+1 (mod N) are linked (module docstring)."""
+    link = tip_distance(theta, d) < (1.0 - gap_fraction) * d
+    if contact is not None:
+        contact = np.asarray(contact).astype(bool)
+        if contact.ndim == 1:
+            contact = contact[None, :]
+        if contact.shape[-1] != link.shape[-1] or contact.shape[0] not in (1, link.shape[0]):
+            raise ValueError(f"contact: expected a (T, N) = {link.shape} (or (N,)) mask over cells, "
+                             f"got shape {contact.shape}")
+        link = link | contact
+    return link
+
+
+def detect(theta, d, contact=None, *, gap_fraction: float = GAP_FRACTION) -> Bundles:
     """Bundles of every row of ``theta`` (T, N) (a 1-D array is one time).
 
     Parameters
     ----------
     theta : array (T, N) or (N,)
         Tilts from the horizontal, radians.
-    threshold : float
-        Minimum tilt gradient (rad) for a link (the paper: the perturbation amplitude).
+    d : float
+        Hinge spacing D / L.
+    contact : bool array (T, N) or (N,), optional
+        Contact set: ``contact[t, n]`` when the tips of plates n and n+1 touch (links them
+        whatever their distance).
+    gap_fraction : float
+        The rule's parameter (default :data:`GAP_FRACTION`; the scenes all use the default).
     """
-    if threshold < 0:
-        raise ValueError(f"threshold: must be >= 0, got {threshold!r}")
-    link = linked_pairs(theta, threshold)
+    if not (np.isfinite(d) and d > 0):
+        raise ValueError(f"d: must be a positive spacing D/L, got {d!r}")
+    if not 0 < gap_fraction < 1:
+        raise ValueError(f"gap_fraction: must lie in (0, 1), got {gap_fraction!r}")
+    link = linked_pairs(theta, d, contact, gap_fraction)
     T, N = link.shape
     # plate n starts a bundle when it is not linked to plate n-1
     start = ~np.roll(link, 1, axis=1)
+    closed = ~start.any(axis=1)  # every cell linked (possible only through contact): one bundle
+    start[closed, 0] = True
     ids = np.cumsum(start, axis=1) - 1  # plates before the first start get -1
-    nb = start.sum(axis=1)  # >= 1 always (see module docstring)
+    nb = start.sum(axis=1)  # >= 1 always
     # plates before the first start belong to the last bundle of the row (periodic wrap)
     ids = np.where(ids < 0, (nb - 1)[:, None], ids)
     flat = ids + (np.arange(T) * N)[:, None]

@@ -215,7 +215,8 @@ def counts(ds, out: Path) -> Path:
         ax.set_ylabel("number of bundles")
         ax.set_title(label, fontsize=8)
     axes[0, -1].legend(fontsize=7, ncol=2)
-    fig.suptitle(f"{_label(ds)}: bundle counts (threshold {float(ds['bundle_threshold'].values):.3g} rad)",
+    fig.suptitle(f"{_label(ds)}: bundle counts (tips closer than "
+                 f"{1 - float(ds['bundle_gap_fraction'].values):.3g} D, or in contact)",
                  fontsize=9)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
@@ -363,7 +364,6 @@ def analysis_figures(ds, outdir) -> list[Path]:
     outdir = Path(outdir)
     name = str(ds.attrs.get("source_scene", "bundles"))
     ds = ds.copy()
-    ds["bundle_threshold"] = ds["analysis_threshold"]
     ds.attrs["scene"] = name
     paths = [counts(ds, outdir / f"{name}_bundles_counts.png"), phi_std(ds, outdir / f"{name}_bundles_phi_std.png"),
              hierarchy(ds, outdir / f"{name}_bundles_hierarchy.png")]

@@ -15,7 +15,6 @@ Multirun over the paper's cases: ``-m +exp=controlled exp.V_over_d=0.95,0.92,0.8
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -35,7 +34,6 @@ class ControlledExp(ExpBase):
     t_end: float = 600.0  #: time limit, tau_m
     steady_rate: float = 1e-7  #: rad / tau_m
     steady_margin: float = 1e-6  #: required stability margin of the linearised dynamics (1/tau_m)
-    bundle_threshold: Optional[float] = None  #: rad; default perturbation * pi/2 (Fig. 4 rule)
     display_plates: int = 32
 
 
@@ -74,14 +72,13 @@ def run(ctx):
     theta0 = np.full(N, 0.5 * np.pi)
     theta0[int(e.perturbed_plate)] *= 1.0 + float(e.perturbation)
     V0 = np.full(N, float(e.V_over_d) * d)
-    thr = float(e.bundle_threshold) if e.bundle_threshold is not None else float(e.perturbation) * 0.5 * np.pi
     steady = make_steady(build_model(ctx, 0.0), float(e.steady_rate), float(e.steady_margin))
     extra = {"perturbed_plate": _var((), np.int32(e.perturbed_plate), "1", "0-based index of the tilted plate"),
              "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures"),
              "steady_rate": _var((), np.float64(e.steady_rate), "1", "steady criterion on max |dtheta/dt| (rad/tau_m)")}
 
     def to_dataset(traj):
-        ds = trajectory_dataset(ctx, traj, threshold=thr, V_nominal=float(e.V_over_d), extra_vars=extra)
+        ds = trajectory_dataset(ctx, traj, V_nominal=float(e.V_over_d), extra_vars=extra)
         ds["steady"] = _var((), np.int8(traj.status == "steady"), "1", "the run reached a stable steady state (1)")
         return ds
 

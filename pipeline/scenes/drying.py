@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -40,7 +39,6 @@ class DryingExp(ExpBase):
     drying_time: str = "7 s"  #: tau_e: time in which the uniform vertical array dries
     t_end: float = 1000.0  #: time limit, tau_m (about 3.2 drying times)
     t_after_dry: float = 5.0  #: keep integrating this long after the last cell is dry, tau_m
-    bundle_threshold: Optional[float] = None  #: rad; default 0.001 * pi/2 (the Fig. 4 rule)
     display_plates: int = 32  #: plates shown in snapshots and movies (paper: 32)
 
 
@@ -113,7 +111,7 @@ def _var(dims, data, units, long_name, **attrs):
     return xr.Variable(dims, data, attrs={"units": units, "long_name": long_name, **attrs})
 
 
-def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=None, tau_e: float = float("inf"),
+def trajectory_dataset(ctx, traj, *, V_nominal: float, evap=None, tau_e: float = float("inf"),
                        extra_vars: dict | None = None):
     """The archive dataset of one dynamics run (trajectory, bundles, summaries)."""
     import xarray as xr
@@ -161,8 +159,6 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
                            "1 if the cell's plates touch at the stop (stop_reason = contact): the model has "
                            "no contact mechanics, so the run ends there"),
         "V_over_d_nominal": _var((), np.float64(V_nominal), "1", "nominal initial V/V_flat"),
-        "bundle_threshold": _var((), np.float64(threshold), "rad",
-                                 "bundle link threshold on theta_{n+1} - theta_n (Fig. 4 rule)"),
         "k_b": _var((), np.float64(g["k_b"]), "1", "dimensionless hinge stiffness k/(sigma L)"),
         "d": _var((), np.float64(g["d"]), "1", "spacing D/L"),
         "alpha": _var((), np.float64(g["alpha"]), "rad", "critical contact angle"),
@@ -186,7 +182,7 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
     }
     ds = xr.Dataset(data, coords=coords)
     an = analyse(ds)
-    ds = xr.merge([ds, an.drop_vars([v for v in ("analysis_threshold",) if v in an])], compat="override")
+    ds = xr.merge([ds, an], compat="override")
     ds.attrs["stop_reason"] = traj.status
     for k, v in traj.stats.items():
         ds.attrs[f"solver_{k}"] = float(v) if isinstance(v, float) else int(v)
@@ -250,7 +246,7 @@ def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop
     return model, traj
 
 
-def run_drying_scene(ctx, theta0, V0, threshold: float, V_nominal: float, extra_vars=None):
+def run_drying_scene(ctx, theta0, V0, V_nominal: float, extra_vars=None):
     er, tau_e = evaporation(ctx, float(np.mean(V0)) if V_nominal is None else V_nominal * ctx.groups["d"])
     eps = er.eps if er is not None else 0.0
     if er is not None:
@@ -259,7 +255,7 @@ def run_drying_scene(ctx, theta0, V0, threshold: float, V_nominal: float, extra_
         ctx.extra.update({"eps": er.eps, "c_e": er.c_e, "tau_e_s": tau_e})
 
     def to_dataset(traj):
-        return trajectory_dataset(ctx, traj, threshold=threshold, V_nominal=V_nominal, evap=er, tau_e=tau_e,
+        return trajectory_dataset(ctx, traj, V_nominal=V_nominal, evap=er, tau_e=tau_e,
                                   extra_vars=extra_vars)
 
     _, traj = run_dynamics(ctx, theta0, V0, t_end=float(ctx.exp.t_end), eps=eps,
@@ -292,10 +288,9 @@ def run(ctx):
         raise ConfigError(f"exp.V_over_d: must be in (0, 1.2] (liquid between the plates), got {e.V_over_d}")
     check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - max(float(e.defect), 0.0)), e.V_over_d)
     theta0, V0 = initial_state(ctx)
-    thr = float(e.bundle_threshold) if e.bundle_threshold is not None else 0.001 * 0.5 * np.pi
     extra = {"defect_cell": _var((), np.int32(e.defect_cell), "1", "0-based index of the defect cell"),
              "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures")}
-    return run_drying_scene(ctx, theta0, V0, thr, float(e.V_over_d), extra_vars=extra)
+    return run_drying_scene(ctx, theta0, V0, float(e.V_over_d), extra_vars=extra)
 
 
 def figures(ds, outdir):

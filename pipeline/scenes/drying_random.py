@@ -5,14 +5,12 @@ with ``u_n, w_n`` independent and uniform on [-1, 1], drawn from the run's seede
 (``seed=...``), so "at most 5%" relative perturbations for the paper's ``amplitude = 0.05``.
 Evaporation and stopping as in the scene ``drying`` (pipeline/scenes/drying.py).
 
-Bundle rule threshold: by default the perturbation amplitude in angle, ``amplitude * pi/2``
-(the Fig. 4 caption's "larger than the perturbation amplitude").
+Bundles: the geometric rule of :mod:`elastocap.lamellae.bundles`, the same in every scene.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -29,7 +27,6 @@ class DryingRandomExp(ExpBase):
     drying_time: str = "7 s"  #: tau_e: time in which the unperturbed vertical array dries
     t_end: float = 1000.0  #: time limit, tau_m (about 3.2 drying times)
     t_after_dry: float = 5.0  #: keep integrating this long after the last cell is dry, tau_m
-    bundle_threshold: Optional[float] = None  #: rad; default amplitude * pi/2
     display_plates: int = 31  #: plates shown in snapshots and movies (paper's Movie 4: 31)
 
 
@@ -59,12 +56,11 @@ def run(ctx):
 
     check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - float(e.amplitude)), e.V_over_d)
     theta0, V0, u, w = initial_state(ctx)
-    thr = float(e.bundle_threshold) if e.bundle_threshold is not None else float(e.amplitude) * 0.5 * np.pi
     extra = {"theta_initial_perturbation": _var(("plate",), u, "1", "u_n: theta_n(0) = pi/2 (1 + amplitude u_n)"),
              "volume_initial_perturbation": _var(("cell",), w, "1", "w_n: V_n(0) = V_over_d d (1 + amplitude w_n)"),
              "amplitude": _var((), np.float64(e.amplitude), "1", "maximum relative initial perturbation"),
              "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures")}
-    return run_drying_scene(ctx, theta0, V0, thr, float(e.V_over_d), extra_vars=extra)
+    return run_drying_scene(ctx, theta0, V0, float(e.V_over_d), extra_vars=extra)
 
 
 def figures(ds, outdir):

@@ -4,7 +4,10 @@
 ``controlled``, ``drying`` or ``drying_random``:
 
 * ``bundle_id(time, plate)``, ``bundle_size(time, plate)``, ``bundle_count(time, size)``
-  (rule: :mod:`elastocap.lamellae.bundles`, threshold from the archive unless overridden);
+  (rule: :mod:`elastocap.lamellae.bundles`, the same in every scene: tips closer than
+  (1 - GAP_FRACTION) D, or in contact; each variable's ``comment`` attribute states it).  The
+  contact set is read from the archive's ``contact(t, cell)`` (1/True: the tips of the cell's
+  plates touch) when the run has one;
 * ``phi_std(time)``: standard deviation over plates of the deflection ``phi = theta - pi/2``
   (Fig. 4b);
 * ``front_dimer_{right,left}(time)``, ``front_quadrimer_{right,left}(time)``: distance in
@@ -29,9 +32,15 @@ import numpy as np
 
 from pipeline.stages import Stage
 
-#: "early" bundles: the first output time after EARLY_AFTER (tau_m) at which at least
-#: EARLY_FRACTION of the plates are in bundles of two or more
-EARLY_AFTER, EARLY_FRACTION = 2.0, 0.25
+#: "early" bundles: the first output time at or after EARLY_AFTER (tau_m) at which at least
+#: EARLY_FRACTION of the plates are in bundles of two or more.  Before ~tau_m/2 the tips of a
+#: randomly perturbed array are close where the initial tilts put them (the perturbation, which
+#: the hinges relax on tau_m), not where bundles form.
+EARLY_AFTER, EARLY_FRACTION = 0.5, 0.25
+
+#: gap fractions of the sensitivity table of the docs (the rule's one parameter)
+SENSITIVITY_FRACTIONS = (0.02, 0.05, 0.1, 0.2)
+SENSITIVITY_TIMES = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 
 #: fronts whose farthest plate is within this many plates of the half ring have met
 _FRONT_MEET_MARGIN = 2.0
@@ -57,19 +66,28 @@ def front_speed(t, pos, n_plates: int) -> float:
     return float(np.polyfit(tt[: k + 1], pp[: k + 1], 1)[0])
 
 
-def analyse(ds, threshold: float | None = None, origin: float | None = None):
-    """Bundle analysis of a dynamics dataset (needs ``theta(time, plate)``); returns a Dataset."""
+#: name of the contact set in a dynamics archive: (t, cell), nonzero where the cell's tips touch
+CONTACT_VAR = "contact"
+
+
+def analyse(ds, origin: float | None = None, gap_fraction: float | None = None):
+    """Bundle analysis of a dynamics dataset (needs ``theta(time, plate)`` and ``d``); returns a Dataset.
+
+    ``gap_fraction`` overrides the rule's parameter (default
+    :data:`elastocap.lamellae.bundles.GAP_FRACTION`, what every scene uses).
+    """
     import xarray as xr
 
     from elastocap.lamellae import bundles as bd
 
-
     theta = np.asarray(ds["theta"].values, float)
     t = np.asarray(ds["t"].values, float)
     T, N = theta.shape
-    if threshold is None:
-        threshold = float(ds["bundle_threshold"].values)
-    b = bd.detect(theta, threshold)
+    d = float(ds["d"].values)
+    gap_fraction = bd.GAP_FRACTION if gap_fraction is None else float(gap_fraction)
+    contact = np.asarray(ds[CONTACT_VAR].values) != 0 if CONTACT_VAR in ds else None
+    b = bd.detect(theta, d, contact, gap_fraction=gap_fraction)
+    rule = {"comment": bd.rule_comment(gap_fraction)}
     sizes = np.arange(N + 1)
     phi = theta - 0.5 * np.pi
     max_size = bd.largest_bundle(b.bundle_size)
@@ -81,9 +99,10 @@ def analyse(ds, threshold: float | None = None, origin: float | None = None):
         if hit.size:
             first_reach[sz] = t[hit[0]]
     out = {
-        "bundle_id": _var(("t", "plate"), b.bundle_id, "1", "bundle index of each plate (periodic runs)"),
-        "bundle_size": _var(("t", "plate"), b.bundle_size, "1", "number of plates in the bundle of each plate"),
-        "bundle_count": _var(("t", "size"), b.bundle_count, "1", "number of bundles of each size"),
+        "bundle_id": _var(("t", "plate"), b.bundle_id, "1", "bundle index of each plate (periodic runs)", **rule),
+        "bundle_size": _var(("t", "plate"), b.bundle_size, "1", "number of plates in the bundle of each plate",
+                            **rule),
+        "bundle_count": _var(("t", "size"), b.bundle_count, "1", "number of bundles of each size", **rule),
         "n_bundles": _var(("t",), b.n_bundles, "1", "number of bundles (single plates included)"),
         "max_bundle_size": _var(("t",), max_size.astype(np.int32), "1", "size of the largest bundle"),
         "phi_std": _var(("t",), phi.std(axis=1), "rad",
@@ -96,8 +115,8 @@ def analyse(ds, threshold: float | None = None, origin: float | None = None):
                                            "largest number of bundles of each size at any time"),
         "first_time_max_size": _var(("size",), first_reach, "1",
                                     "first time (tau_m) at which the largest bundle has at least this size"),
-        "analysis_threshold": _var((), np.float64(threshold), "rad",
-                                   "link threshold on the tilt gradient theta_{n+1} - theta_n"),
+        "bundle_gap_fraction": _var((), np.float64(gap_fraction), "1",
+                                    "bundle link rule: tip distance below (1 - bundle_gap_fraction) d", **rule),
     }
     if origin is None and "defect_cell" in ds:
         origin = float(ds["defect_cell"].values) + 0.5
@@ -122,7 +141,7 @@ def analyse(ds, threshold: float | None = None, origin: float | None = None):
     return xr.Dataset(out, coords=coords)
 
 
-def compute(inputs, threshold: float | None = None, origin: float | None = None):
+def compute(inputs, origin: float | None = None, gap_fraction: float | None = None):
     from pipeline.errors import ConfigError
 
     if len(inputs) != 1:
@@ -131,7 +150,7 @@ def compute(inputs, threshold: float | None = None, origin: float | None = None)
     if "theta" not in ds:
         raise ConfigError(f"stage bundles: {inputs[0].path} has no theta(time, plate); "
                           "give an archive of the controlled, drying or drying_random scene")
-    res = analyse(ds, None if threshold is None else float(threshold), None if origin is None else float(origin))
+    res = analyse(ds, None if origin is None else float(origin), None if gap_fraction is None else float(gap_fraction))
     if "time_s" in ds:
         res["time_s"] = ds["time_s"]
     res.attrs["source_scene"] = inputs[0].provenance.scene
@@ -183,7 +202,10 @@ def summary_row(ds) -> dict:
         "hist_peak": _sizes_present(a["bundle_size_histogram_peak"].values),
         "phi_std_final": float(a["phi_std"].values[-1]),
         "phi_std_max": float(a["phi_std"].values.max()),
-        "threshold": float(a["analysis_threshold"].values),
+        "gap_fraction": float(a["bundle_gap_fraction"].values),
+        #: |phi| below which the array counts as vertical: the tilt that closes a tip gap by the
+        #: rule's fraction of d (half of it for each plate of a cell)
+        "vertical_tol": float(np.arcsin(0.5 * float(a["bundle_gap_fraction"].values) * float(ds["d"].values))),
     }
     # time intervals during which the largest bundle has a given size
     segs = []
@@ -211,7 +233,7 @@ def summary_row(ds) -> dict:
     # (the random initial tilts themselves pass the threshold at t = 0)
     cnt = np.asarray(a["bundle_count"].values)
     frac = 1.0 - cnt[:, 1] / row["N"]
-    early = np.flatnonzero((t > EARLY_AFTER) & (frac >= EARLY_FRACTION))
+    early = np.flatnonzero((t >= EARLY_AFTER) & (frac >= EARLY_FRACTION))
     if early.size:
         k = int(early[0])
         row["early_t"] = float(t[k])
@@ -219,7 +241,49 @@ def summary_row(ds) -> dict:
         row["early_dominant"] = int(np.argmax(cnt[k, 2:] * np.arange(2, cnt.shape[1])) + 2)
     else:
         row["early_t"], row["early_counts"], row["early_dominant"] = float("nan"), "none", 0
+    row["pattern_t"], row["pattern_counts"] = pattern_set(ds, a)
     return row
+
+
+def pattern_set(ds, a) -> tuple[float, str]:
+    """(time, bundle counts) from which the partition into bundles stays the same up to the first
+    drying event (or the end of the run): when the bundle pattern is set."""
+    t = np.asarray(ds["t"].values, float)
+    ids = np.asarray(a["bundle_id"].values)
+    size = np.asarray(a["bundle_size"].values)
+    last = t.size - 1
+    if "dry_time" in ds:
+        dt = np.asarray(ds["dry_time"].values, float)
+        if np.isfinite(dt).any():
+            last = max(0, int(np.searchsorted(t, np.nanmin(dt))) - 1)
+    # same partition <=> same bundle starts (a plate starts a bundle when not linked to its left)
+    start = np.diff(np.concatenate([ids[:, -1:], ids], axis=1), axis=1) != 0
+    start |= (size == 1)
+    same = np.all(start[: last + 1] == start[last], axis=1)
+    k = last
+    while k > 0 and same[k - 1]:
+        k -= 1
+    cnt = np.asarray(a["bundle_count"].values)[k]
+    return float(t[k]), _sizes_present(cnt)
+
+
+def sensitivity_table(ds) -> list[str]:
+    """Bundle counts of one archive under the rule with other gap fractions (markdown lines)."""
+    from elastocap.lamellae import bundles as bd
+
+    t = np.asarray(ds["t"].values, float)
+    theta = np.asarray(ds["theta"].values, float)
+    d = float(ds["d"].values)
+    contact = np.asarray(ds[CONTACT_VAR].values) != 0 if CONTACT_VAR in ds else None
+    times = [x for x in SENSITIVITY_TIMES if x <= t[-1]] + [float(t[-1])]
+    ks = [min(int(np.searchsorted(t, x)), t.size - 1) for x in times]
+    out = ["| f (linked: tips closer than (1 - f) D) | " + " | ".join(f"t = {t[k]:g}" for k in ks) + " |",
+           "|---|" + "---|" * len(ks)]
+    for f in SENSITIVITY_FRACTIONS:
+        b = bd.detect(theta[ks], d, None if contact is None else contact[ks], gap_fraction=f)
+        mark = " (the rule)" if f == bd.GAP_FRACTION else ""
+        out.append(f"| {f:g}{mark} | " + " | ".join(_sizes_present(b.bundle_count[i]) for i in range(len(ks))) + " |")
+    return out + [""]
 
 
 def model_facts(d: float, alpha: float, k_b: float, volumes) -> list[str]:
@@ -263,7 +327,7 @@ def claims_table(rows) -> list[str]:
     ctl = {round(r["V_over_d"], 2): r for r in rows if r["scene"] == "controlled"}
 
     def vertical(r):
-        return r["largest"] == 1 and r["final_phi_max"] < r["threshold"]
+        return r["largest"] == 1 and r["final_phi_max"] < r["vertical_tol"]
 
     for v in (0.95, 0.40):
         if v in ctl:
@@ -300,7 +364,7 @@ def claims_table(rows) -> list[str]:
                    f"| {_yes(q)} |")
         out.append(f"| drying: the largest transient bundles have 4 plates | {r['largest']} | "
                    f"{_yes(r['largest'] == 4)} |")
-        ends = r.get("cells_dry") == r["N"] and r["final_max"] == 1 and r["final_phi_max"] < r["threshold"]
+        ends = r.get("cells_dry") == r["N"] and r["final_max"] == 1 and r["final_phi_max"] < r["vertical_tol"]
         out.append(f"| drying: bundles separate in reverse order, the array ends vertical and dry | "
                    f"{r.get('cells_dry')} of {r['N']} cells dry at t = {_fmt(r['t_stop'], 4)} ({r['status']}); "
                    f"final largest bundle {r['final_max']}, max abs(phi) {_fmt(r['final_phi_max'])} rad | "
@@ -331,6 +395,8 @@ def markdown_tables(paths) -> str:
         r = summary_row(ds)
         r["path"] = str(p)
         r["preset"] = str(prov.solver_settings.get("preset", ""))
+        if prov.scene == "drying_random":
+            r["sensitivity"] = sensitivity_table(ds)
         rows.append(r)
         params = params or (float(ds["d"].values), float(ds["alpha"].values), float(ds["k_b"].values))
     out = ["### Claims of Sec. II.D against the archives", ""] + claims_table(rows)
@@ -367,8 +433,11 @@ def markdown_tables(paths) -> str:
                       _fmt(r["early_t"], 4)),
                      ("bundles per size then (size:count)", r["early_counts"]),
                      ("size holding most bundled plates then", r["early_dominant"]),
+                     ("pattern set (partition unchanged until the first cell dries) at (tau_m)",
+                      _fmt(r["pattern_t"], 4)),
+                     ("bundles per size then (size:count)", r["pattern_counts"]),
                      ("history of the largest size (tau_m)", r["max_size_history"]),
-                     ("link threshold (rad)", _fmt(r["threshold"], 4))]
+                     ("bundle rule: tips closer than (1 - f) D, f", _fmt(r["gap_fraction"], 3))]
             for name in ("dimer", "quadrimer"):
                 for side in ("right", "left"):
                     if f"v_{name}_{side}" in r:
@@ -376,6 +445,10 @@ def markdown_tables(paths) -> str:
                                       _fmt(r[f"v_{name}_{side}"], 3)))
             out += [f"| {k} | {v} |" for k, v in items]
             out += ["", f"(archive: `{Path(r['path']).name}`, solver preset {r['preset']})", ""]
+            if scene == "drying_random":
+                out += ["Bundles per size (size:count) under the rule with other gap fractions f "
+                        "(the patterns from ~20 tau_m on do not depend on f):", ""]
+                out += r["sensitivity"]
     return "\n".join(out)
 
 

@@ -95,7 +95,11 @@ def test_drying_random_small_is_seeded(cli, tmp_path):
     rng = np.random.default_rng(3)
     np.testing.assert_array_equal(u, rng.uniform(-1, 1, 8))
     np.testing.assert_array_equal(w, rng.uniform(-1, 1, 8))
-    assert float(a["bundle_threshold"].values) == pytest.approx(0.05 * 0.5 * np.pi)
+    # the bundle rule is the geometric one of every scene, stated in the archive
+    from elastocap.lamellae import bundles as bd
+
+    assert float(a["bundle_gap_fraction"].values) == bd.GAP_FRACTION
+    assert a["bundle_size"].attrs["comment"] == bd.rule_comment()
     # the analysis stage on the archive
     from pipeline.stages import run_stage
 
