@@ -49,7 +49,7 @@ class DimerSettings:
 @dataclass(frozen=True)
 class DimerResult:
     phi: np.ndarray  #: steady |phi| per volume (rad)
-    t_steady: np.ndarray  #: time at which the steady criterion was met (tau_m), NaN if not
+    t_steady: np.ndarray  #: per volume, first step time from which max |dtheta/dt| < steady_tol (tau_m), NaN if never
     residual: np.ndarray  #: max |dtheta/dt| at the end
     n_rhs: int  #: right-hand-side evaluations of the batched integrator
 
@@ -107,7 +107,16 @@ def simulate_dimers(V, d, alpha, k_b, settings: DimerSettings = DimerSettings(),
         raise ConvergenceError(f"two-plate dimer simulation failed: {sol.message}")
     y = sol.y[:, -1].reshape(m, 2)
     res = np.abs(rhs(0.0, y.ravel())).reshape(m, 2).max(axis=1)
-    t_steady = np.full(m, float(sol.t[-1]) if sol.status == 1 else np.nan)
+    # per volume: the first step time from which its own rate stays below steady_tol (the
+    # terminal event above is the slowest volume's; every row used to get that one time)
+    nt = sol.t.size
+    th = sol.y.T.reshape(nt * m, 2)
+    rate = np.abs(-(th - 0.5 * np.pi) + _moments(th, np.tile(V, nt), d, alpha, tol) / k_b)
+    above = (rate.max(axis=1) > settings.steady_tol).reshape(nt, m)
+    # the terminal event put the largest rate at steady_tol (to its root tolerance): all are steady
+    above[-1] = False if sol.status == 1 else res > settings.steady_tol
+    last_above = np.where(above.any(axis=0), nt - 1 - np.argmax(above[::-1], axis=0), -1)
+    t_steady = np.where(last_above < nt - 1, sol.t[np.minimum(last_above + 1, nt - 1)], np.nan)
     return DimerResult(phi=np.abs(y[:, 0] - y[:, 1]) / 2, t_steady=t_steady, residual=res,
                        n_rhs=count["n"])
 
