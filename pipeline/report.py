@@ -409,12 +409,146 @@ def render(rows: Sequence[Row], relative_to: Optional[Path] = None) -> str:
     return "\n".join(lines)
 
 
-def write_report(rows: Sequence[Row], path: Path = REPORT_PATH) -> Path:
+def write_report(rows: Sequence[Row], path: Path = REPORT_PATH, figures: Optional[Sequence[dict]] = None) -> Path:
+    """Write :func:`render` of ``rows`` (and :func:`render_figures` of ``figures`` when given)."""
     import os
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(render(rows))
+    text = render(rows)
+    if figures:
+        text += "\n" + render_figures(figures)
+    tmp.write_text(text)
     os.replace(tmp, path)
     return path
+
+
+# ----------------------------------------------------------------------------------------
+# The paper's figures, with the paper's hinge and with the corrected one, side by side
+# ----------------------------------------------------------------------------------------
+
+#: the two hinges compared: Eq. k as printed (shear coefficient multiplying, k_b = 13.48, what
+#: reproduces the paper exactly) and the corrected one (the default, k_b = 13.24; docs/errata E1)
+HINGES: tuple = (("paper (model.hinge_shear=paper)", ("model.hinge_shear=paper",)),
+                 ("corrected (default)", ()))
+
+
+@dataclass(frozen=True)
+class FigureItem:
+    """One panel of a paper figure: what the paper shows and how to read ours off an archive."""
+
+    figure: str  #: "Fig. 4(a-c), V/d = 0.80"
+    paper: str  #: what the paper shows, in words
+    scene: str
+    extract: Callable[[Any], str]  #: (dataset) -> short text of our outcome
+    overrides: tuple = ()
+
+
+def _stability_text(ds) -> str:
+    names = [str(r) for r in ds.route_name.values]
+    i = names.index("model")
+    return (f"k_b = {float(ds['k_b'].values):.4g}: unstable for V/d in ({float(ds['V_lower_over_d'].values[i]):.4f}, "
+            f"{float(ds['V_star_over_d'].values[i]):.4f})")
+
+
+def _bifurcation_text(ds) -> str:
+    return (f"V*/d = {float(ds['V_star_over_d'].values):.5f}, phi ~ (V* - V)^{float(ds['fit_exponent'].values):.4f}")
+
+
+def _dynamics_text(ds, prov) -> str:
+    from pipeline.stages.bundles import summary_row
+
+    import numpy as np
+
+    ds.attrs["scene"] = prov.scene
+    r = summary_row(ds)
+    text = (f"largest transient bundle {r['largest']}; final sizes {r['hist_final']} "
+            f"({r['status']} at {r['t_stop']:.4g} tau_m)")
+    if prov.scene == "controlled" and np.isfinite(r["t_first_4"]):
+        text += f"; first quadrimer at {r['t_first_4']:.4g}"
+    if prov.scene == "drying_random":
+        text += f"; peak counts {r['hist_peak']}; pattern set at {r['pattern_t']:.4g}"
+    if "eps" in ds:
+        text += f"; {r.get('cells_dry')} of {r['N']} cells dry"
+    return text
+
+
+FIGURES: list[FigureItem] = [
+    FigureItem("Fig. 3(a)", "unstable for V/d in (0.507, 0.939)", "stability", _stability_text),
+    FigureItem("Fig. 3(b)", "supercritical, phi ~ sqrt(V* - V), V* = 0.9393 d", "bifurcation", _bifurcation_text),
+    *[FigureItem(f"Fig. 4, V/d = {v:.2f}", what, "controlled", _dynamics_text, (f"exp.V_over_d={v}",))
+      for v, what in ((0.95, "stays vertical"), (0.92, "dimers, then quadrimers right after; at rest"),
+                      (0.80, "dimers persist for a while, then quadrimers"), (0.70, "dimers stay"),
+                      (0.40, "stays vertical"))],
+    FigureItem("Fig. 5(a-b)", "dimer then quadrimer fronts from the defect; largest bundle 4; bundles separate, "
+               "array ends vertical", "drying", _dynamics_text),
+    FigureItem("Fig. 5(c-d)", "irregular bundles of 2-5 (3 and 5 among them), dimers dominate early; they "
+               "separate as the liquid evaporates", "drying_random", _dynamics_text),
+]
+
+
+def build_figures(items: Optional[Sequence[FigureItem]] = None, runs_root: Path = RUNS_ROOT, force: bool = False,
+                  address: Optional[str] = None, n_workers: Optional[int] = None,
+                  progress: Optional[bool] = None) -> list[dict]:
+    """Run or reuse every item of :data:`FIGURES` with each hinge of :data:`HINGES`.
+
+    Returns one dict per item: ``{"item", "cells": [(text, archive, content hash), ...]}`` in the
+    order of HINGES (text is the failure when a run failed).
+    """
+    from pipeline.archive import open_archive
+    from pipeline.sweep import RunSpec, execute_specs, scene_override
+
+    items = list(FIGURES if items is None else items)
+    runs_root = Path(runs_root).resolve()
+    keys = list(dict.fromkeys((it.scene, it.overrides + h) for it in items for _, h in HINGES))
+    specs = [RunSpec(i, ("figures=false", scene_override(scene), *ovr), {}, str(runs_root / scene / REPORT_SWEEP_ID),
+                     str(runs_root), force) for i, (scene, ovr) in enumerate(keys)]
+    records = execute_specs(specs, address=address, n_workers=n_workers, precheck=True, progress=progress,
+                            desc="report figure runs") if specs else []
+    by_key = dict(zip(keys, records))
+    out = []
+    for it in items:
+        cells = []
+        for _, h in HINGES:
+            rec = by_key[(it.scene, it.overrides + h)]
+            if not rec.ok:
+                cells.append((f"run {rec.status}: {rec.error}", rec.archive, rec.content_hash))
+                continue
+            try:
+                ds, prov = open_archive(rec.archive)
+                n = len(inspect.signature(it.extract).parameters)
+                text = it.extract(ds, prov) if n >= 2 else it.extract(ds)
+            except Exception as err:  # noqa: BLE001 - one bad extractor must not hide the others
+                text = f"extraction failed: {type(err).__name__}: {err}"
+            cells.append((text, rec.archive, rec.content_hash))
+        out.append({"item": it, "cells": cells})
+    return out
+
+
+def render_figures(fig_rows: Sequence[dict], relative_to: Optional[Path] = None) -> str:
+    """Markdown section: each paper figure with the paper's hinge and the corrected one."""
+    relative_to = Path.cwd() if relative_to is None else relative_to
+    lines = ["## The paper's figures: the paper's hinge and the corrected one", "",
+             "Every lamella figure of the paper run twice: with Eq. (k) as printed (`model.hinge_shear=paper`, "
+             "which reproduces the paper exactly; add it to any run) and with the corrected hinge (the default; "
+             "the shear coefficient divides, docs/errata/derived-and-elastica.md E1).  Bundles by the geometric "
+             "rule of `elastocap/lamellae/bundles.py`; the last column says whether the outcome changes.", "",
+             "| figure | paper | " + " | ".join(name for name, _ in HINGES) + " | changes | archives |",
+             "|---|---|" + "---|" * len(HINGES) + "---|---|"]
+
+    def shown(path):
+        try:
+            return str(Path(path).resolve().relative_to(Path(relative_to).resolve()))
+        except ValueError:
+            return str(path)
+
+    for r in fig_rows:
+        it, cells = r["item"], r["cells"]
+        texts = [c[0].replace("|", "/") for c in cells]
+        same = "no" if len(set(texts)) == 1 else "**yes**"
+        arch = "; ".join(f"`{shown(c[1])}` (`{c[2][:12]}`)" for c in cells if c[1])
+        ovr = " ".join(it.overrides)
+        lines.append(f"| {it.figure} (`{it.scene}`{', `' + ovr + '`' if ovr else ''}) | {it.paper} | "
+                     + " | ".join(texts) + f" | {same} | {arch} |")
+    return "\n".join(lines + [""])

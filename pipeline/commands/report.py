@@ -9,6 +9,8 @@ with ``data/reference/*.yaml`` and writes the table (see :mod:`pipeline.report`)
 ``--claims A,B``            only these claims (e.g. params.k_b)
 ``--force``                 rerun the scenes even if complete archives exist
 ``--list``                  list the registered claims, run nothing
+``--no-figures``            leave out the paper's figures with both hinges (their runs take minutes;
+                            also left out with ``--claims``)
 ``dask.address=...``, ``dask.n_workers=N``  as for ``python -m pipeline sweep``
 
 Exits 0 when every claim was compared (agreeing or not), 1 when some could not be.
@@ -29,7 +31,8 @@ def main(argv: list[str]) -> int:
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__.strip())
         return 0
-    opts = {"out": report.REPORT_PATH, "reference": report.REFERENCE_DIR, "claims": None, "list": False}
+    opts = {"out": report.REPORT_PATH, "reference": report.REFERENCE_DIR, "claims": None, "list": False,
+            "figures": True}
     rest, i = [], 0
     while i < len(argv):
         a = argv[i]
@@ -44,6 +47,8 @@ def main(argv: list[str]) -> int:
             opts[key] = val
         elif a == "--list":
             opts["list"] = True
+        elif a == "--no-figures":
+            opts["figures"] = False
         else:
             rest.append(a)
         i += 1
@@ -64,7 +69,11 @@ def main(argv: list[str]) -> int:
         return 0
     rows = report.build(claims, reference_dir=Path(opts["reference"]), runs_root=Path(sw["root"]),
                         force=sw["force"], address=sw["address"], n_workers=sw["n_workers"])
-    path = report.write_report(rows, Path(opts["out"]))
+    figs = None
+    if opts["figures"] and not opts["claims"]:
+        figs = report.build_figures(runs_root=Path(sw["root"]), force=sw["force"], address=sw["address"],
+                                    n_workers=sw["n_workers"])
+    path = report.write_report(rows, Path(opts["out"]), figs)
     bad = [r for r in rows if r.status not in ("agrees", "differs")]
     for r in bad:
         print(f"  {r.claim.ref}: {r.status}", file=sys.stderr)
