@@ -23,14 +23,22 @@ logs that it does), else numba's JIT kernels.  A failed build (no C compiler, sa
 recorded in ``<module>.failed`` beside it and not retried; delete that file to retry.
 
 Environment: ``ELASTOCAP_AOT=0`` skips the AOT module (JIT kernels only);
-``ELASTOCAP_CACHE_DIR`` chooses the cache directory.  ``numba.pycc`` is marked "pending
-deprecation" by numba; if it goes away, :func:`kernels` falls back to the JIT kernels and
-only the start-up gets slower.
+``ELASTOCAP_CACHE_DIR`` chooses the cache directory.
+
+Public API only (issue 12): the build uses ``numba.pycc.CC`` as documented (``export``,
+``compile``, ``output_dir``, ``target_cpu``, ``verbose``) and the dispatchers' documented
+``py_func``; nothing of pycc's internals is touched.  The price: pycc has no public option to
+release the GIL (``nogil``), so the AOT drivers hold it (``meniscus_jit.releases_gil()`` is
+False for them and large batches are not split over threads; ``ELASTOCAP_AOT=0`` gives the
+JIT kernels, which release it).  ``numba.pycc`` is marked "pending deprecation" by numba, so
+``pyproject.toml`` bounds numba above at the last minor version with which this build is
+tested (0.68); if pycc goes away or a build fails, :func:`kernels` falls back to the JIT
+kernels and only the start-up gets slower (``tests/lamellae/test_meniscus_jit.py`` runs that
+fallback in fresh processes).
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -144,35 +152,6 @@ def load(directory: Path | None = None) -> types.ModuleType | None:
         return None
 
 
-@contextlib.contextmanager
-def _releasing_the_gil():
-    """Compile the exported drivers with ``release_gil`` (what ``nogil=True`` is for the JIT).
-
-    pycc has no option for it, so its ``Flags`` are subclassed for the duration of the
-    build; the drivers touch no Python object, and :mod:`elastocap.lamellae.meniscus_jit` runs large
-    batches on several threads.  If pycc's internals differ, the build proceeds without it
-    (the kernels are then correct but serialised by the GIL).
-    """
-    try:
-        from numba.pycc import compiler as pc
-
-        original = pc.Flags
-    except (ImportError, AttributeError):
-        yield
-        return
-
-    class Flags(original):
-        def __init__(self, *args, **kw):
-            super().__init__(*args, **kw)
-            self.release_gil = True
-
-    pc.Flags = Flags
-    try:
-        yield
-    finally:
-        pc.Flags = original
-
-
 def build(directory: Path | None = None) -> Path:
     """Compile :data:`KERNELS` into the cache (atomically); return the module's path.
 
@@ -197,7 +176,7 @@ def build(directory: Path | None = None) -> Path:
         cc.verbose = False
         for name, sig in KERNELS.items():
             cc.export(name, sig)(getattr(J, name).py_func)
-        with warnings.catch_warnings(), _releasing_the_gil():
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             cc.compile()
         built = tmp / target.name
@@ -237,7 +216,8 @@ def kernels():
             except ImportError:
                 mod = None  # numba or pycc missing: nothing to record, the JIT import decides
             except Exception as err:  # noqa: BLE001 (a compiler failure must not stop a run)
-                try:
+                try:  # (the build may have failed before creating the directory)
+                    directory.mkdir(parents=True, exist_ok=True)
                     failed.write_text(f"{type(err).__name__}: {err}\n")
                 except OSError:
                     pass

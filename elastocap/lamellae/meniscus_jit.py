@@ -288,12 +288,13 @@ def single_threaded():
 
 
 def releases_gil() -> bool:
-    """True when the kernels in use run without holding the GIL (compiled backends)."""
-    return _jit is not None
+    """True when the kernels in use run without holding the GIL: numba's JIT kernels
+    (``nogil``).  The AOT module holds it (numba.pycc has no public option to release it)."""
+    return _jit is not None and _BACKEND == "jit"
 
 
 def _chunks(n: int) -> list[tuple[int, int]]:
-    if n < 2 * MIN_CELLS_PER_THREAD:  # the common small call: no thread count to look up
+    if n < 2 * MIN_CELLS_PER_THREAD or not releases_gil():  # small call, or threads would queue on the GIL
         return [(0, n)]
     k = max(1, min(getattr(_LOCAL, "threads", None) or num_threads(), n // MIN_CELLS_PER_THREAD))
     edges = [n * i // k for i in range(k + 1)]

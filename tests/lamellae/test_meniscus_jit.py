@@ -800,6 +800,48 @@ def test_aot_module_runs_without_numba():
     assert res == {"available": True, "warnings": [], "same": True, "is_ref": False, "backend": "aot"}
 
 
+_FALLBACK_PROBE = """
+import json, sys, warnings
+{prelude}
+with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    import elastocap.lamellae.meniscus_jit as mj
+    import elastocap.lamellae.meniscus as ref
+    import numpy as np
+    th = np.pi / 2 + 0.01 * np.sin(np.arange(8.0))
+    M, _ = mj.plate_moments(th, np.full(8, 0.2), 0.25, 0.17)
+    M0, _ = ref.plate_moments(th, np.full(8, 0.2), 0.25, 0.17)
+print(json.dumps({{"backend": mj.backend(), "gil_free": mj.releases_gil(),
+                  "warnings": [str(x.message) for x in w if "ahead-of-time" in str(x.message)],
+                  "close": bool(np.allclose(M, M0, rtol=1e-12, atol=1e-13)),
+                  "failed": sorted(p.name for p in __import__("pathlib").Path({cache!r}).glob("*.failed"))}}))
+"""
+
+_BROKEN_BUILD = """
+from elastocap.lamellae import _meniscus_aot
+def _broken(directory=None):
+    raise RuntimeError("simulated: no C compiler")
+_meniscus_aot.build = _broken
+"""
+
+
+@needs_jit
+def test_fallback_paths_in_fresh_processes(tmp_path):
+    """The CI job of issue 12: the JIT fallback as a user meets it, in fresh processes.
+
+    ELASTOCAP_AOT=0 uses numba's JIT kernels; a failed AOT build (simulated) warns once, records
+    the failure, falls back to the JIT kernels, and the next process neither retries nor warns."""
+    cache = str(tmp_path / "cache")
+    off = _run_python(_FALLBACK_PROBE.format(prelude="", cache=cache), ELASTOCAP_AOT="0",
+                      ELASTOCAP_CACHE_DIR=cache)
+    assert off == {"backend": "jit", "gil_free": True, "warnings": [], "close": True, "failed": []}
+    first = _run_python(_FALLBACK_PROBE.format(prelude=_BROKEN_BUILD, cache=cache), ELASTOCAP_CACHE_DIR=cache)
+    assert first["backend"] == "jit" and first["close"] and len(first["failed"]) == 1
+    assert len(first["warnings"]) == 1 and "simulated: no C compiler" in first["warnings"][0]
+    again = _run_python(_FALLBACK_PROBE.format(prelude=_BROKEN_BUILD, cache=cache), ELASTOCAP_CACHE_DIR=cache)
+    assert again["backend"] == "jit" and again["warnings"] == [] and again["failed"] == first["failed"]
+
+
 def test_env_var_in_a_fresh_process():
     res = _run_python(_PROBE.format(prelude=""), ELASTOCAP_NO_JIT="1")
     assert res == {"available": False, "warnings": [], "same": True, "is_ref": True}
@@ -947,7 +989,12 @@ def test_aot_build_into_a_fresh_directory(tmp_path):
 @needs_jit
 @pytest.mark.parametrize("threads", ["2", "3"])
 def test_threaded_batches_are_bitwise_one_thread(monkeypatch, threads):
+    from elastocap.lamellae import _meniscus_jit
+
     monkeypatch.setattr(mj, "MIN_CELLS_PER_THREAD", 16)  # split even a small array
+    # threads only with kernels that release the GIL: numba's JIT (the AOT module holds it)
+    monkeypatch.setattr(mj, "_jit", _meniscus_jit)
+    monkeypatch.setattr(mj, "_BACKEND", "jit")
     theta, V, d, alpha = _periodic_case(7, 200, per_cell=True)
     monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "1")
     assert len(mj._chunks(theta.size)) == 1
@@ -958,6 +1005,8 @@ def test_threaded_batches_are_bitwise_one_thread(monkeypatch, threads):
     for key in one:
         for x, y in zip(_fields(one[key]), _fields(many[key]), strict=True):
             np.testing.assert_array_equal(x, y, err_msg=key)
+    monkeypatch.setattr(mj, "_BACKEND", "aot")  # kernels holding the GIL: one chunk
+    assert not mj.releases_gil() and len(mj._chunks(theta.size)) == 1
 
 
 @needs_jit
