@@ -15,7 +15,6 @@ Multirun over the paper's cases: ``-m +exp=controlled exp.V_over_d=0.95,0.92,0.8
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -36,7 +35,6 @@ class ControlledExp(ExpBase):
     t_end: float = num(600.0, ">0", "a positive time limit (tau_m)")  #: time limit, tau_m
     steady_rate: float = num(1e-7, ">0", "a positive rate threshold (rad/tau_m)")  #: rad / tau_m
     steady_margin: float = num(1e-6, ">=0", "a stability margin (1/tau_m) is not negative")  #: required stability margin of the linearised dynamics (1/tau_m)
-    bundle_threshold: Optional[float] = num(None, "(0,1.5707963267948966)", "a tilt between 0 and pi/2 rad")  #: rad; default perturbation * pi/2 (Fig. 4 rule)
     display_plates: int = num(32, ">=1", "at least one plate is shown")
 
 
@@ -75,14 +73,13 @@ def run(ctx):
     theta0 = np.full(N, 0.5 * np.pi)
     theta0[int(e.perturbed_plate)] *= 1.0 + float(e.perturbation)
     V0 = np.full(N, float(e.V_over_d) * d)
-    thr = float(e.bundle_threshold) if e.bundle_threshold is not None else float(e.perturbation) * 0.5 * np.pi
     steady = make_steady(build_model(ctx, 0.0), float(e.steady_rate), float(e.steady_margin))
     extra = {"perturbed_plate": _var((), np.int32(e.perturbed_plate), "1", "0-based index of the tilted plate"),
              "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures"),
              "steady_rate": _var((), np.float64(e.steady_rate), "1", "steady criterion on max |dtheta/dt| (rad/tau_m)")}
 
     def to_dataset(traj):
-        ds = trajectory_dataset(ctx, traj, threshold=thr, V_nominal=float(e.V_over_d), extra_vars=extra)
+        ds = trajectory_dataset(ctx, traj, V_nominal=float(e.V_over_d), extra_vars=extra)
         ds["steady"] = _var((), np.int8(traj.status == "steady"), "1", "the run reached a stable steady state (1)")
         return ds
 
