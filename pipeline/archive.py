@@ -177,6 +177,22 @@ def now_iso() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
+#: non-ASCII characters pint and the scenes put into unit strings, and their UDUNITS spelling
+_ASCII_UNITS = {"\u00b5": "u", "\u03bc": "u", "\u00b2": "2", "\u00b3": "3", "\u00b7": " ", "\u22c5": " ",
+                "\u00b0": "degree", "\u2212": "-", "\u207b\u00b9": "-1", "\u207b\u00b2": "-2", "\u207b": "-",
+                "\u00b9": "1", "\u2126": "ohm", "\u03a9": "ohm"}
+
+
+def ascii_units(text: str) -> str:
+    """A unit string in ASCII, as UDUNITS and CF tools expect it (``um``, not ``\u00b5m``)."""
+    text = str(text)
+    if text.isascii():
+        return text
+    for k in sorted(_ASCII_UNITS, key=len, reverse=True):
+        text = text.replace(k, _ASCII_UNITS[k])
+    return text.encode("ascii", "replace").decode()
+
+
 def check_self_describing(ds: xr.Dataset) -> None:
     """Raise ValueError unless every variable and coordinate has ``units`` and ``long_name``."""
     missing = [str(n) for n, v in ds.variables.items()
@@ -221,6 +237,9 @@ def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenanc
     path = Path(path)
     check_self_describing(ds)
     ds = ds.copy()
+    for var in ds.variables.values():  # CF/UDUNITS tools read ASCII units only
+        if not str(var.attrs["units"]).isascii():
+            var.attrs = {**var.attrs, "units": ascii_units(var.attrs["units"])}
     provenance.content_hash = content_hash(ds)
     if not provenance.end_time:
         provenance.end_time = now_iso()

@@ -5,7 +5,12 @@ swept, the cartesian product is run.  Sweep-only arguments (not part of any run'
 
 ``dask.address=tcp://HOST:PORT``  run on an existing dask cluster (default: a LocalCluster)
 ``dask.n_workers=N``              LocalCluster size (default: the number of CPUs; 0: no dask)
-``--force``                       rerun runs that already have a complete archive
+``dask.dashboard=true``           start the dask dashboard and print its address (default false;
+                              needs bokeh)
+``--force``                       rerun runs that already have a complete archive (without it,
+                              only archives that pass the integrity check, HDF5 checksums
+                              and content hash, are reused; the others are run again and
+                              the summary says so)
 ``--id NAME``                     sweep directory name (default: a hash of the runs)
 ``--root DIR``                    sweep root (default: runs/sweeps)
 ``--dry-run``                     list the runs, run nothing
@@ -23,12 +28,12 @@ from pathlib import Path
 from pipeline.errors import ConfigError
 
 USAGE = ("usage: python -m pipeline sweep +exp=NAME key=v1,v2 ... [dask.address=tcp://HOST:PORT] "
-         "[dask.n_workers=N] [--force] [--id NAME] [--root DIR] [--dry-run]")
+         "[dask.n_workers=N] [dask.dashboard=true] [--force] [--id NAME] [--root DIR] [--dry-run]")
 
 
 def parse(argv: list[str]) -> dict:
     opts = {"overrides": [], "force": False, "sweep_id": None, "root": "runs/sweeps", "address": None,
-            "n_workers": None, "dry_run": False}
+            "n_workers": None, "dry_run": False, "dashboard": False}
     i = 0
     while i < len(argv):
         a = argv[i]
@@ -56,9 +61,14 @@ def parse(argv: list[str]) -> dict:
                 raise ConfigError(f"dask.n_workers: expected an integer, got {v!r}") from None
             if opts["n_workers"] < 0:
                 raise ConfigError(f"dask.n_workers: expected >= 0, got {v!r}")
+        elif a.startswith("dask.dashboard="):
+            v = a.split("=", 1)[1].strip().lower()
+            if v not in ("true", "false"):
+                raise ConfigError(f"dask.dashboard: expected true or false, got {v!r}")
+            opts["dashboard"] = v == "true"
         elif a.startswith("dask."):
-            raise ConfigError(f"{a.split('=', 1)[0]}: unknown sweep argument; use dask.address=tcp://HOST:PORT "
-                              "or dask.n_workers=N")
+            raise ConfigError(f"{a.split('=', 1)[0]}: unknown sweep argument; use dask.address=tcp://HOST:PORT, "
+                              "dask.n_workers=N or dask.dashboard=true")
         else:
             opts["overrides"].append(a)
         i += 1
@@ -71,7 +81,9 @@ def main(argv: list[str]) -> int:
     from pipeline.sweep import default_sweep_id, expand, run_sweep
 
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__.strip())
+        from pipeline.commands._help import plain
+
+        print(plain(__doc__))
         return 0
     opts = parse(argv)
     if not opts["overrides"]:
@@ -95,7 +107,7 @@ def main(argv: list[str]) -> int:
         raise ConfigError(f"--root: the sweep directory {root} cannot be created or written "
                           f"({err.strerror}); expected a writable directory") from None
     res = run_sweep(opts["overrides"], root=root, sweep_id=opts["sweep_id"], force=opts["force"],
-                    address=opts["address"], n_workers=opts["n_workers"])
+                    address=opts["address"], n_workers=opts["n_workers"], dashboard=opts["dashboard"])
     bad = [r for r in res.records if not r.ok]
     for r in bad[:20]:
         print(f"  run {r.index} ({' '.join(f'{k}={v}' for k, v in r.swept.items())}): {r.status}: {r.error}",

@@ -3,7 +3,7 @@
 ``python -m pipeline stage bifurcation_fit --sweep INDEX variable=phi x=exp.V_over_d``
 
 Across a sweep of the control parameter ``x`` (the volume V, read from each archive's
-config or a scalar variable, see :func:`pipeline.sweep.axis_value`) the stage fits the
+config or a scalar variable, see :func:`pipeline.axes.axis_value`) the stage fits the
 branch amplitude ``variable`` (its absolute value; scalar, or reduced with ``reduce`` along
 ``dim``) to
 
@@ -106,7 +106,7 @@ def compute(inputs, variable: str = "phi", x: str = "exp.V_over_d", reduce: str 
             window: Optional[float] = None):
     import xarray as xr
 
-    from pipeline.sweep import axis_values, scalar_values
+    from pipeline.axes import axis_values, scalar_values
 
     phi, punits, plong = scalar_values(inputs, variable, reduce=reduce, dim=dim)
     v, vunits = axis_values(inputs, x)
@@ -155,7 +155,7 @@ def figures(ds, outdir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline.sweep import label
+    from pipeline.axes import label
 
     x = ds.attrs.get("stage_x", "V")
     v, phi, used = ds["V"].values, ds["phi"].values, ds["used"].values.astype(bool)

@@ -6,7 +6,7 @@ x=exp.V_over_d y=material.alpha [reduce=final dim=time]``
 For every input archive the stage reads the axis values (``x``, optionally ``y``) from the
 archive's own provenance config (a dotted config key such as ``exp.V_over_d`` or
 ``material.E``, quantity strings parsed with pint), or a scalar variable of the archive, or
-a derived group of its config (``k_b``, ``d``; see :func:`pipeline.sweep.axis_value`), and one
+a derived group of its config (``k_b``, ``d``; see :func:`pipeline.axes.axis_value`), and one
 number from ``variable`` (a scalar, or reduced with ``reduce=final|initial|max|min|mean|absmax``
 along ``dim``).  Archives are opened lazily and reduced with dask.  Runs that share a grid
 point (several seeds) are averaged; the spread and the count are kept.
@@ -30,7 +30,7 @@ def compute(inputs, variable: str, x: str, y: Optional[str] = None, reduce: str 
             dim: Optional[str] = None):
     import xarray as xr
 
-    from pipeline.sweep import axis_values, scalar_values
+    from pipeline.axes import axis_values, scalar_values
 
     values, vunits, vlong = scalar_values(inputs, variable, reduce=reduce, dim=dim)
     xs, xunits = axis_values(inputs, x)
@@ -83,7 +83,7 @@ def figures(ds, outdir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline.sweep import label
+    from pipeline.axes import label
 
     var = ds.attrs.get("stage_variable") or next(v for v in ds.data_vars if not v.startswith(("run_", "n_runs")))
     da = ds[var]

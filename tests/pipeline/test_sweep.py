@@ -263,3 +263,59 @@ def test_local_workers_get_their_share_of_the_cores(monkeypatch):
     monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "3")  # the user's choice wins
     with dask_client(n_workers=1) as client:
         assert set(client.run(lambda: os.environ.get("ELASTOCAP_NUM_THREADS")).values()) == {"3"}
+
+
+# --- reuse only intact archives; no cluster when nothing is left to do ------------------------
+
+def test_rerun_reuses_only_intact_archives_and_says_so(tmp_path, monkeypatch):
+    import netCDF4
+
+    import pipeline.sweep as sweep
+
+    over = ["+exp=params", "material.E=1 MPa,2 MPa,3 MPa"]
+    res = run_sweep(over, root=tmp_path, n_workers=0, progress=False)
+    assert [r.status for r in res.records] == ["complete"] * 3
+    edited, truncated, good = (Path(r.archive) for r in res.records)
+    with netCDF4.Dataset(edited, "r+") as nc:  # data edited after writing: content hash mismatch
+        nc["material_E"][...] = 7.0
+    data = truncated.read_bytes()
+    truncated.write_bytes(data[: len(data) // 2])  # HDF5 cannot open it
+    # every run is settled before any cluster starts; here nothing is left but the two damaged
+    monkeypatch.setattr(sweep, "dask_client", lambda *a, **k: (_ for _ in ()).throw(AssertionError("cluster")))
+    again = run_sweep(over, root=tmp_path, n_workers=0, progress=False)
+    assert [r.status for r in again.records] == ["complete", "complete", "skipped"]
+    assert "content hash mismatch" in again.records[0].note and str(edited) in again.records[0].note
+    assert again.records[1].note.startswith("run again") and again.records[2].note == ""
+    assert "2 run again because their archives failed the integrity check" in again.summary()
+    assert [r.note for r in read_index(again.index)] == [r.note for r in again.records]
+    for r in again.records:  # the index now points at intact archives only
+        from pipeline.integrity import verify
+
+        assert verify(r.archive).status == 0
+    # all intact now: a sweep on 2 workers reuses everything without starting a cluster
+    third = run_sweep(over, root=tmp_path, n_workers=2, progress=False)
+    assert [r.status for r in third.records] == ["skipped"] * 3
+
+
+def test_failed_write_leaves_no_empty_files(tmp_path, monkeypatch):
+    """A run that cannot write (a full disk: ENOSPC) leaves no 0-byte config.yaml/run.log,
+    and the sweep still writes its index of what completed."""
+    import errno
+
+    import pipeline.sweep as sweep
+
+    real = sweep._save_run_config
+
+    def full_disk(run_dir, cfg, overrides):
+        if "material.E=2 MPa" in overrides:
+            (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
+            (run_dir / ".hydra" / "config.yaml").touch()
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(run_dir, cfg, overrides)
+
+    monkeypatch.setattr(sweep, "_save_run_config", full_disk)
+    res = run_sweep(["+exp=params", "material.E=1 MPa,2 MPa"], root=tmp_path, n_workers=0, progress=False)
+    assert [r.status for r in res.records] == ["complete", "error"]
+    assert "No space left" in res.records[1].error
+    assert not [p for p in tmp_path.rglob("*") if p.is_file() and p.stat().st_size == 0]
+    assert [r.status for r in read_index(res.index)] == ["complete", "error"]
