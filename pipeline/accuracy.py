@@ -126,7 +126,7 @@ class AccuracyResult:
 
 
 def run_accuracy(exp: str, overrides: Sequence[str] = (), presets: Sequence[str] = PRESETS,
-                 reference: str = REFERENCE, runs_root: Path = Path("runs/sweeps"), docs_dir: Path = DOCS_DIR,
+                 reference: str = REFERENCE, runs_root: Path = Path("runs/accuracy"), docs_dir: Path = DOCS_DIR,
                  force: bool = False, progress: Optional[bool] = None) -> AccuracyResult:
     """Run/reuse ``exp`` at every preset and the reference; compare; write archive, table, plot."""
     from pipeline import scenes
@@ -139,7 +139,9 @@ def run_accuracy(exp: str, overrides: Sequence[str] = (), presets: Sequence[str]
     runs_root = Path(runs_root).resolve()
     sweep_dir = runs_root / exp / ACCURACY_SWEEP_ID
     all_presets = [*presets, reference]
-    specs = [RunSpec(i, ("figures=false", scene_override(exp), *overrides, f"solver={p}"), {"solver": p}, str(sweep_dir),
+    # every output time is archived (archive.time_rtol=0): the metrics compare runs time by time
+    specs = [RunSpec(i, ("figures=false", "archive.time_rtol=0", scene_override(exp), *overrides, f"solver={p}"),
+                     {"solver": p}, str(sweep_dir),
                      str(runs_root), force) for i, p in enumerate(all_presets)]
     _warm_up(specs)
     records = execute_specs(specs, n_workers=0, precheck=True, progress=progress, desc=f"accuracy {exp}")

@@ -91,6 +91,8 @@ def content_hash(ds: xr.Dataset) -> str:
     h = hashlib.sha256()
     for name in sorted(map(str, ds.variables)):
         var = ds.variables[name]
+        if LABEL_INDEX_ATTR in var.attrs:
+            continue  # added on reading by label_indexes(), not stored
         values = np.asarray(var.values)
         if values.dtype.kind in "OU":
             values = np.asarray(values.astype(str), dtype="U")
@@ -98,6 +100,51 @@ def content_hash(ds: xr.Dataset) -> str:
         h.update(repr((tuple(var.dims), str(values.dtype), values.shape)).encode())
         h.update(np.ascontiguousarray(values).tobytes())
     return h.hexdigest()
+
+
+#: attribute of the index coordinates :func:`label_indexes` adds on reading
+LABEL_INDEX_ATTR = "label_index_of"
+
+
+def label_indexes(ds: xr.Dataset) -> xr.Dataset:
+    """Text labels as index coordinates: ``ds.sel(route="model")``, ``ds.sel(component="x")``.
+
+    In the file, a text-labelled dimension ``D`` (``route``, ``component``, ``pattern``) has
+    the labels in an auxiliary coordinate ``D_name`` (CF 1.10 wants coordinate variables
+    numeric; labels are auxiliary coordinates, section 6.1).  On reading, a dimension without
+    a coordinate variable whose ``D_name`` is a 1-D text coordinate gets ``D`` as an index
+    coordinate with those labels (``label_index_of`` says from which; :func:`content_hash`
+    ignores it).
+    """
+    new = {}
+    for dim in ds.dims:
+        aux = f"{dim}_name"
+        if dim in ds.variables or aux not in ds.variables:
+            continue
+        var = ds.variables[aux]
+        if var.dims != (dim,) or var.dtype.kind not in "OUS":
+            continue
+        new[dim] = (dim, np.asarray(var.values).astype(str),
+                    {"long_name": var.attrs.get("long_name", dim), "units": "1", LABEL_INDEX_ATTR: aux})
+    return ds.assign_coords(new) if new else ds
+
+
+def pasteable_command(scene: str, overrides: list[str]) -> str:
+    """A command line that can be pasted into a shell to make this archive again.
+
+    A scene's run (also one run of a sweep, done on a dask worker) is
+    ``python -m pipeline run OVERRIDES``, quoted for a POSIX shell; a stage or a sweep index
+    is the command line of the process, ``python -m pipeline ...`` when it ran as that.
+    """
+    import shlex
+
+    if not scene.startswith(("stage:", "sweep:")) and overrides:
+        return shlex.join(["python", "-m", "pipeline", "run", *map(str, overrides)])
+    argv = list(sys.argv)
+    if argv and (argv[0] == "pipeline" or Path(argv[0]).name == "__main__.py"
+                 and Path(argv[0]).parent.name == "pipeline"):
+        return shlex.join(["python", "-m", "pipeline", *argv[1:]])
+    return shlex.join([Path(sys.executable).name, *argv])
 
 
 @dataclass
@@ -128,7 +175,7 @@ class Provenance:
             solver_settings: dict, components: list[str], inputs: dict | None = None) -> "Provenance":
         commit, dirty = git_state()
         return cls(scene=scene, config=config, overrides=list(overrides),
-                   command=" ".join([Path(sys.executable).name, *sys.argv]), seed=seed,
+                   command=pasteable_command(scene, overrides), seed=seed,
                    solver_settings=solver_settings, components=list(components),
                    start_time=now_iso(), git_commit=commit, git_dirty=dirty,
                    package_versions=_package_versions(),
@@ -225,6 +272,135 @@ def worth_compressing(values: np.ndarray, complevel: int = 1) -> bool:
     return len(shuffled) >= MIN_COMPRESSION_RATIO * len(zlib.compress(shuffled, max(1, complevel)))
 
 
+# ----------------------------------------------------------------------------------------
+# Layout: output times that follow the dynamics, chunks along t, optional float32
+# ----------------------------------------------------------------------------------------
+
+#: data variables along ``t`` that are other measures of time: written as coordinates of ``t``
+TIME_COORDS = ("time_s",)
+#: default of ``archive.time_rtol`` (see :func:`follow_dynamics`)
+TIME_RTOL = 1e-3
+#: chunk length along ``t`` of the time series (a figure or a stage reading a time window
+#: reads only its chunks; a whole chunk is checksummed and decompressed at a time)
+T_CHUNK = 256
+
+
+#: time series the figures draw on a log axis: :func:`follow_dynamics` also bounds the
+#: interpolation error of their log10
+LOG_SERIES = ("phi_std",)
+
+
+def follow_dynamics(ds: xr.Dataset, dim: str = "t", rtol: float = TIME_RTOL) -> np.ndarray:
+    """The output times (indices along ``dim``) an archive keeps: dense around events, sparse
+    while nothing moves.
+
+    Kept are the first and last time, every time at which an integer or flag variable
+    (bundle ids and sizes, meniscus case, wet flags, counts) or the finiteness of a float
+    changes, together with the time before it (so step plots and event times are exact) and
+    the two after it (the snapshot figures show a bundle just after it forms), the
+    times of the largest and smallest value of every float variable (so ``reduce=max/min``
+    of a stage is exact), and as few other times as needed for **linear interpolation** in
+    time between kept times to reproduce every float time series, at every discarded time,
+    within ``rtol`` times that variable's range over the run (and, for the series of
+    :data:`LOG_SERIES` where they span more than two decades, their log10 within ``rtol`` of
+    the log range, so that a log axis shows the same curve).  ``rtol = 0`` keeps every time.
+
+    The selection is greedy refinement: in every interval between kept times where the
+    interpolation error is too large, the time of the largest error is added, until none is.
+    """
+    n = ds.sizes.get(dim, 0)
+    if rtol <= 0 or n <= 2 or dim not in ds.coords:
+        return np.arange(n)
+    t = np.asarray(ds[dim].values, dtype=float)
+    keep = np.zeros(n, bool)
+    keep[[0, -1]] = True
+    cols = []
+    for name, var in ds.data_vars.items():
+        if dim not in var.dims:
+            continue
+        a = np.asarray(var.transpose(dim, ...).values).reshape(n, -1)
+        if a.dtype.kind in "iub":
+            idx = np.flatnonzero(np.any(a[1:] != a[:-1], axis=1))
+            for off in range(4):  # the time before a change, the change, and the two after it
+                keep[np.minimum(idx + off, n - 1)] = True
+        elif a.dtype.kind == "f" and a.size:
+            fin = np.isfinite(a)
+            idx = np.flatnonzero(np.any(fin[1:] != fin[:-1], axis=1))
+            keep[idx] = keep[idx + 1] = True
+            if not fin.any():
+                continue
+            hi_t, lo_t = np.where(fin, a, -np.inf).max(axis=1), np.where(fin, a, np.inf).min(axis=1)
+            keep[int(np.argmax(hi_t))] = keep[int(np.argmin(lo_t))] = True
+            span = float(hi_t.max() - lo_t.min())
+            if span > 0:
+                cols.append((np.where(fin, a, 0.0) / (span * rtol)).astype(np.float32))
+            lo = float(lo_t.min())
+            if name in LOG_SERIES and lo > 0 and hi_t.max() > 100 * lo:
+                la = np.log10(np.where(fin, a, lo))
+                cols.append((la / ((la.max() - la.min()) * rtol)).astype(np.float32))
+    if not cols:
+        return np.flatnonzero(keep)
+    A = np.concatenate(cols, axis=1)  # float32: the tolerance is 1 in these units
+    dirty = ~keep  # times whose interpolation error must be (re)computed
+    err = np.zeros(n)
+    while True:
+        k = np.flatnonzero(keep)
+        rows = np.flatnonzero(dirty)
+        if rows.size:
+            pos = np.searchsorted(k, rows, side="right") - 1
+            L, R = k[pos], k[np.minimum(pos + 1, k.size - 1)]
+            w = ((t[rows] - t[L]) / (t[R] - t[L]))[:, None]
+            aL = A[L]
+            d = A[rows]
+            d -= aL
+            d -= w.astype(np.float32) * (A[R] - aL)
+            err[rows] = np.abs(d).max(axis=1)
+        err[keep] = 0.0
+        seg = np.maximum.reduceat(err, k[:-1])  # worst error in each interval [k_j, k_j+1)
+        bad = np.flatnonzero(seg > 1.0)
+        if not bad.size:
+            return k
+        dirty[:] = False
+        for j in bad:
+            lo, hi = k[j], k[j + 1]
+            keep[lo + int(np.argmax(err[lo:hi]))] = True
+            dirty[lo + 1:hi] = True
+        dirty &= ~keep
+
+
+def archive_layout(config: dict | None) -> dict:
+    """``archive.*`` of a run's configuration, with defaults: time_rtol, float32."""
+    a = (config or {}).get("archive") or {}
+    return {"time_rtol": float(a.get("time_rtol", TIME_RTOL)), "float32": bool(a.get("float32", False))}
+
+
+def apply_layout(ds: xr.Dataset, config: dict | None, dim: str = "t") -> xr.Dataset:
+    """The dataset as archived under ``archive.*`` of ``config`` (a scene's run; stage and
+    index archives have no ``archive`` key and no ``t`` to thin): output times thinned with
+    :func:`follow_dynamics`, float64 time series stored as float32 if ``archive.float32``.
+
+    The attributes of ``dim`` record what was done (``output_times``, ``comment``).
+    """
+    if "archive" not in (config or {}) or dim not in ds.dims:
+        return ds
+    lay = archive_layout(config)
+    n = ds.sizes[dim]
+    keep = follow_dynamics(ds, dim, lay["time_rtol"])
+    if keep.size < n:
+        ds = ds.isel({dim: keep})
+    if lay["float32"]:
+        for name, var in ds.data_vars.items():
+            if dim in var.dims and var.dtype == np.float64:
+                ds[name] = var.astype(np.float32)
+    if dim in ds.coords:
+        note = (f"{keep.size} of the run's {n} output times, chosen so that linear interpolation in {dim} "
+                f"reproduces every time series within archive.time_rtol = {lay['time_rtol']:g} of its range "
+                "(events, extremes and the ends kept exactly; pipeline.archive.follow_dynamics)"
+                if keep.size < n else f"all {n} output times")
+        ds[dim].attrs = {**ds[dim].attrs, "output_times": note}
+    return ds
+
+
 def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenance,
                   title: str, complevel: int = 1) -> Path:
     """Write ``ds`` with ``provenance`` to ``path`` atomically.  Returns the final path.
@@ -233,10 +409,15 @@ def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenanc
     higher levels cost clearly more write time for files only slightly smaller.  Every
     numeric variable gets HDF5's fletcher32 checksum; it is compressed where that pays
     (:func:`worth_compressing`), and ``complevel=0`` stores everything uncompressed.
+    Time series are chunked along ``t`` (:data:`T_CHUNK`); a run's archive keeps the output
+    times of :func:`apply_layout` (``archive.time_rtol``, ``archive.float32``).
     """
     path = Path(path)
     check_self_describing(ds)
-    ds = ds.copy()
+    ds = apply_layout(ds.copy(), provenance.config)
+    ds = ds.drop_vars([n for n, v in ds.variables.items() if LABEL_INDEX_ATTR in v.attrs])
+    # time in seconds is a second coordinate of t (ds.swap_dims(t="time_s") plots in seconds)
+    ds = ds.set_coords([n for n in TIME_COORDS if n in ds.data_vars and ds[n].dims == ("t",)])
     for var in ds.variables.values():  # CF/UDUNITS tools read ASCII units only
         if not str(var.attrs["units"]).isascii():
             var.attrs = {**var.attrs, "units": ascii_units(var.attrs["units"])}
@@ -260,6 +441,8 @@ def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenanc
             enc = {"fletcher32": True}
             if complevel > 0 and worth_compressing(var.values, complevel):
                 enc.update(zlib=True, complevel=complevel, shuffle=True)
+            if "t" in var.dims and var.ndim > 1 and var.sizes["t"] > T_CHUNK:
+                enc["chunksizes"] = tuple(T_CHUNK if d == "t" else var.sizes[d] for d in var.dims)
         if var.dtype.kind == "f":
             enc["_FillValue"] = None if name in ds.coords else np.nan
         encoding[name] = enc
@@ -281,11 +464,19 @@ def write_archive(ds: xr.Dataset, path: str | os.PathLike, provenance: Provenanc
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    if "t" in ds.dims:
+        import logging
+
+        logging.getLogger("pipeline").info("archive size: %.2f MB (%s)", path.stat().st_size / 1e6,
+                                           ds["t"].attrs.get("output_times", f"{ds.sizes['t']} output times"))
     return path
 
 
 def open_archive(path: str | os.PathLike, load: bool = True) -> tuple[xr.Dataset, Provenance]:
     """Open an archive; return the dataset and its :class:`Provenance`.
+
+    Text-labelled dimensions get index coordinates (:func:`label_indexes`):
+    ``ds.sel(route="model")``.
 
     Parameters
     ----------
@@ -315,4 +506,4 @@ def open_archive(path: str | os.PathLike, load: bool = True) -> tuple[xr.Dataset
         raise ArchiveError(f"{path}: not a readable NetCDF4 archive ({type(err).__name__}: {err})") from None
     if "scene" not in ds.attrs:
         raise ArchiveError(f"{path}: a NetCDF file, but not an elastocap archive (no provenance)")
-    return ds, Provenance.from_attrs(ds.attrs)
+    return label_indexes(ds), Provenance.from_attrs(ds.attrs)

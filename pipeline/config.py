@@ -100,11 +100,23 @@ class ModelConf:
 
 
 @dataclass
+class ArchiveConf:
+    """How a run's archive stores its time series (pipeline.archive.apply_layout)."""
+
+    #: keep the output times that linear interpolation in t needs to reproduce every time series
+    #: within this fraction of its range (events, extremes and the ends always kept); 0 keeps all
+    time_rtol: float = 1e-3
+    #: store float64 time series as float32 (half the size; about 7 significant digits)
+    float32: bool = False
+
+
+@dataclass
 class Config:
     material: MaterialConf = field(default_factory=MaterialConf)
     geometry: GeometryConf = field(default_factory=GeometryConf)
     solver: SolverConf = field(default_factory=SolverConf)
     model: ModelConf = field(default_factory=ModelConf)
+    archive: ArchiveConf = field(default_factory=ArchiveConf)
     exp: Any = None  #: the scene's own parameters, validated by the scene's schema
     seed: int = 0
     out_name: Optional[str] = None  #: archive file name (default: "<scene>.nc")

@@ -44,8 +44,8 @@ from pipeline.errors import ConfigError
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE_DIR = ROOT / "data" / "reference"
 REPORT_PATH = ROOT / "docs" / "reproduction.md"
-RUNS_ROOT = Path("runs/sweeps")
-#: sweep id under which the report's own runs live: runs/sweeps/<scene>/report/<hash>/
+RUNS_ROOT = Path("runs/report")  # outside the sweep trees: globbing runs/sweeps finds sweeps only
+#: sweep id under which the report's own runs live: runs/report/<scene>/report/<hash>/
 REPORT_SWEEP_ID = "report"
 
 

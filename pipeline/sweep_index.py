@@ -231,6 +231,10 @@ def open_sweep(index: Path | str, chunks: dict | str | None = None):
           makes it: ``ds.sel({"exp.V_over_d": 0.8, "seed": 1})``.  Otherwise the runs lie along
           a ``run`` dimension with the swept keys as coordinates on it
           (``ds.where(ds["seed"] == 1, drop=True)``, or ``ds.set_index(run=[...])``).
+        * **Common times**: runs whose archives keep different output times (they follow
+          each run's dynamics) are put on the union of those times within each run's span:
+          float series interpolated linearly, integer and flag series carried forward, which
+          is what the archive's ``archive.time_rtol`` guarantees to within that tolerance.
         * **Padding**: the runs are aligned on their coordinates (outer join).  A run that
           stopped earlier than the others (a shorter ``t``), a run with fewer plates, or a
           run without a complete archive (failed, cancelled: its ``run_status`` says so) is
@@ -270,13 +274,17 @@ def open_sweep(index: Path | str, chunks: dict | str | None = None):
             ds = xr.open_dataset(r.archive, engine="netcdf4", chunks={} if chunks is None else chunks)
         except Exception as err:  # noqa: BLE001 - netCDF4/HDF5 raise several types
             raise ArchiveError(f"{r.archive}: not a readable NetCDF4 archive ({type(err).__name__}: {err})") from None
+        from pipeline.archive import label_indexes
+
+        ds = label_indexes(ds)
         free = {d: np.arange(n) for d, n in ds.sizes.items() if d not in ds.coords}
         ds = ds.assign_coords({d: (d, v, {"long_name": f"position along {d}", "units": "1"}) for d, v in free.items()})
         if "t" in ds.dims and "t" in ds.coords:
             ds = ds.assign_coords(run_t_end=((), float(ds["t"].values[-1]) if ds.sizes["t"] else np.nan,
                                              {"long_name": "last output time of the run",
                                               "units": ds["t"].attrs.get("units", "1")}))
-        parts.append(ds.expand_dims(run=[r.index]))
+        parts.append(ds)
+    parts = [p.expand_dims(run=[r.index]) for p, r in zip(_on_common_times(parts), ok)]
     ds = xr.concat(parts, dim="run", data_vars="all", coords="different", compat="equals", join="outer",
                    combine_attrs="drop_conflicts", fill_value=np.nan)
     meta = _run_table(records, keys)
@@ -294,6 +302,43 @@ def open_sweep(index: Path | str, chunks: dict | str | None = None):
     if raw:
         ds.attrs["sweep_config"] = raw
     return ds
+
+
+def _on_common_times(parts: list, dim: str = "t") -> list:
+    """Each run on the union of the runs' output times, within its own time span.
+
+    A run's archive keeps the output times its dynamics need (``archive.time_rtol``,
+    :func:`pipeline.archive.follow_dynamics`): between them a float series is linear in time
+    within that tolerance, and an integer or flag series is constant (its changes are kept
+    with the time before them).  So on the union grid, floats are interpolated linearly and
+    integers carried forward; after the run's last time everything is NaN (padding).
+    """
+    import xarray as xr
+
+    grids = [np.asarray(p[dim].values, float) for p in parts if dim in p.dims]
+    if len(grids) < 2 or all(g.size == grids[0].size and np.array_equal(g, grids[0]) for g in grids):
+        return parts
+    union = np.unique(np.concatenate(grids))
+    out = []
+    for p in parts:
+        if dim not in p.dims or np.array_equal(np.asarray(p[dim].values, float), union):
+            out.append(p)
+            continue
+        t = np.asarray(p[dim].values, float)
+        inside = union[(union >= t[0]) & (union <= t[-1])]
+        along = [n for n, v in p.variables.items() if dim in v.dims and n != dim]
+        floats = [n for n in along if p[n].dtype.kind == "f"]
+        others = [n for n in along if n not in floats]
+        pieces = []
+        if floats:
+            pieces.append(p[floats].chunk({dim: -1}).interp({dim: inside}, assume_sorted=True))
+        if others:
+            pieces.append(p[others].reindex({dim: inside}, method="ffill"))
+        rest = p.drop_vars(along)
+        q = xr.merge([rest.drop_dims(dim, errors="ignore"), *pieces], combine_attrs="override")
+        q[dim].attrs = p[dim].attrs
+        out.append(q)
+    return out
 
 
 def _run_table(records: Sequence[RunRecord], keys: list[str]):

@@ -9,7 +9,7 @@ scene's ``accuracy_metrics`` and writes an archive, ``docs/accuracy/<scene>.md``
 ``--presets a,b``      presets to measure (default: fast,default,accurate)
 ``--reference NAME``   the reference preset (default: reference)
 ``--docs DIR``         where the table and plot go (default: docs/accuracy)
-``--root DIR``         where runs are looked for and written (default: runs/sweeps)
+``--root DIR``         where runs are looked for and written (default: runs/accuracy, outside the sweep trees)
 ``--force``            rerun even if complete archives exist (fresh timings)
 ``--readme FILE``      also write the compact table into FILE between the markers
                        ``<!-- BEGIN GENERATED: accuracy_<scene> -->`` and ``<!-- END GENERATED: accuracy_<scene> -->``
@@ -29,7 +29,7 @@ def main(argv: list[str]) -> int:
         print(__doc__.strip())
         return 0
     opts = {"presets": ",".join(accuracy.PRESETS), "reference": accuracy.REFERENCE, "docs": str(accuracy.DOCS_DIR),
-            "root": "runs/sweeps", "force": False, "readme": None}
+            "root": "runs/accuracy", "force": False, "readme": None}
     overrides, i = [], 0
     while i < len(argv):
         a = argv[i]

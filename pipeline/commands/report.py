@@ -5,7 +5,7 @@ with ``data/reference/*.yaml`` and writes the table (see :mod:`pipeline.report`)
 
 ``--out PATH``              the markdown file (default: docs/reproduction.md)
 ``--reference DIR``         the reference values (default: data/reference)
-``--root DIR``              where runs are looked for and written (default: runs/sweeps)
+``--root DIR``              where runs are looked for and written (default: runs/report, outside the sweep trees)
 ``--claims A,B``            only these claims (e.g. params.k_b)
 ``--force``                 rerun the scenes even if complete archives exist
 ``--list``                  list the registered claims, run nothing
@@ -48,6 +48,8 @@ def main(argv: list[str]) -> int:
             rest.append(a)
         i += 1
     sw = parse_sweep_args(rest)
+    if not any(a == "--root" or a.startswith("--root=") for a in rest):
+        sw["root"] = str(report.RUNS_ROOT)  # the report's runs live outside the sweep trees
     if sw["overrides"] or sw["dry_run"] or sw["sweep_id"]:
         raise ConfigError(f"report: unexpected arguments {sw['overrides'] or rest}; see python -m pipeline report --help")
     claims = report.all_claims()

@@ -142,9 +142,13 @@ def movie_indices(ds, n_frames: int = 120) -> np.ndarray:
     th = np.asarray(ds["theta"].values, float)
     if th.shape[0] <= n_frames:
         return np.arange(th.shape[0])
-    act = np.max(np.abs(np.diff(th, axis=0)), axis=1)
-    act = act + 0.25 * max(act.mean(), 1e-12)  # quiet periods still advance
-    s = np.concatenate([[0.0], np.cumsum(act)])
+    # the measure is an integral over time (max |dtheta/dt| plus a floor), so it does not
+    # depend on how densely the archive samples quiet periods (pipeline.archive.follow_dynamics)
+    t = np.asarray(ds["t"].values, float)
+    dt = np.maximum(np.diff(t), 1e-300)
+    rate = np.max(np.abs(np.diff(th, axis=0)), axis=1) / dt
+    floor = 0.25 * max(float(np.sum(rate * dt) / max(t[-1] - t[0], 1e-300)), 1e-12)  # quiet periods still advance
+    s = np.concatenate([[0.0], np.cumsum((rate + floor) * dt)])
     targets = np.linspace(0, s[-1], n_frames)
     ks = np.unique(np.clip(np.searchsorted(s, targets), 0, th.shape[0] - 1))
     return ks

@@ -179,3 +179,86 @@ def test_compression_where_it_pays(tmp_path):
         back, _ = open_archive(path)
         for name in expect:
             np.testing.assert_array_equal(back[name].values, ds[name].values)  # lossless either way
+
+
+# --- layout: output times that follow the dynamics, chunks along t, ASCII units ---------------
+
+def _series(seed: int, n: int = 400):
+    """Smooth series with fast and slow phases, a flag that switches, a per-plate field."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(np.concatenate([[0.0, 50.0], rng.uniform(0, 50, n - 2)]))
+    rate = rng.uniform(0.2, 3.0)
+    x = np.exp(-rate * t)[:, None] * rng.normal(size=3) + 0.01 * t[:, None] * rng.normal(size=3)
+    flag = (t > rng.uniform(5, 45)).astype(np.int8)
+    return xr.Dataset({"x": (("t", "plate"), x, {"units": "1", "long_name": "x"}),
+                       "s": ("t", np.sin(0.3 * t) + 2.0, {"units": "1", "long_name": "s"}),
+                       "flag": ("t", flag, {"units": "1", "long_name": "flag"})},
+                      coords={"t": ("t", t, {"units": "1", "long_name": "time"})})
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("rtol", [1e-2, 1e-3])
+def test_follow_dynamics_bounds_the_interpolation_error(seed, rtol):
+    from pipeline.archive import follow_dynamics
+
+    ds = _series(seed)
+    k = follow_dynamics(ds, rtol=rtol)
+    assert k[0] == 0 and k[-1] == ds.sizes["t"] - 1 and np.all(np.diff(k) > 0)
+    assert k.size < ds.sizes["t"]
+    sub = ds.isel(t=k)
+    for name in ("x", "s"):
+        a = ds[name].values.reshape(ds.sizes["t"], -1)
+        back = np.stack([np.interp(ds.t.values, sub.t.values, sub[name].values.reshape(k.size, -1)[:, j])
+                         for j in range(a.shape[1])], axis=1)
+        assert np.max(np.abs(back - a)) <= rtol * (a.max() - a.min()) * (1 + 1e-5)
+        # extremes and the last value exact: a stage's reduce=max/min/final gives the same
+        assert sub[name].max() == ds[name].max() and sub[name].min() == ds[name].min()
+        np.testing.assert_array_equal(sub[name].isel(t=-1), ds[name].isel(t=-1))
+    # a flag change is kept with the time before it: a step plot is the same
+    i = int(np.argmax(ds.flag.values))
+    assert {i - 1, i} <= set(k.tolist())
+    # a finer tolerance keeps more times; 0 keeps all
+    assert follow_dynamics(ds, rtol=rtol / 10).size > k.size
+    assert follow_dynamics(ds, rtol=0).size == ds.sizes["t"]
+
+
+def test_run_archives_follow_the_dynamics_with_chunks_along_t(tmp_path):
+    import netCDF4
+
+    ds = _series(0, n=2000)
+    prov = provenance()
+    prov.config = {"archive": {"time_rtol": 1e-3, "float32": False}}
+    back, p = open_archive(write_archive(ds, tmp_path / "a.nc", prov, title="t"))
+    assert back.sizes["t"] < 2000 and "output times" in back["t"].attrs["output_times"]
+    assert p.content_hash == content_hash(back)
+    prov.config = {"archive": {"time_rtol": 0.0, "float32": True}}
+    full, _ = open_archive(write_archive(ds, tmp_path / "b.nc", prov, title="t"))
+    with netCDF4.Dataset(tmp_path / "b.nc") as nc:
+        assert nc["x"].chunking() == [256, 3]
+    assert full.sizes["t"] == 2000 and full["x"].dtype == np.float32
+    np.testing.assert_allclose(full["x"].values, ds["x"].values, rtol=1e-6, atol=1e-7)
+    # without an archive section (stage and index archives) nothing is thinned
+    same, _ = open_archive(write_archive(ds, tmp_path / "c.nc", provenance(), title="t"))
+    assert same.sizes["t"] == 2000
+
+
+def test_units_are_written_in_ascii(tmp_path):
+    ds = sample_dataset()
+    ds["theta"].attrs["units"] = "\u00b5m"
+    ds["time"].attrs["units"] = "\u00b0"
+    back, _ = open_archive(write_archive(ds, tmp_path / "a.nc", provenance(), title="t"))
+    assert back["theta"].attrs["units"] == "um" and back["time"].attrs["units"] == "degree"
+
+
+def test_text_labels_become_index_coordinates_on_reading(tmp_path):
+    ds = sample_dataset()
+    ds = ds.assign_coords(plate_name=("plate", np.array(["a", "b", "c"], dtype=object),
+                                      {"units": "1", "long_name": "plate label"}))
+    ds = ds.drop_vars("plate")
+    path = write_archive(ds, tmp_path / "a.nc", provenance(), title="t")
+    back, prov = open_archive(path)
+    np.testing.assert_array_equal(back["theta"].sel(plate="b").values, ds["theta"].values[:, 1])
+    assert prov.content_hash == content_hash(back) == content_hash(ds)
+    # written again, the label index is not stored: the file keeps the CF auxiliary coordinate
+    again, _ = open_archive(write_archive(back, tmp_path / "b.nc", provenance(), title="t"))
+    assert content_hash(again) == prov.content_hash

@@ -26,7 +26,8 @@ def run(ctx):
     if ctx.exp.rate > 50:
         raise SolverFailure("rate too large")
     t = np.arange(int(ctx.exp.n_out) + 1, dtype=float)
-    return xr.Dataset({"y": ("t", float(ctx.exp.rate) * t, {"units": "1", "long_name": "rate times t"}),
+    return xr.Dataset({"y": ("t", float(ctx.exp.rate) * t**2, {"units": "1", "long_name": "rate times t squared"}),
+                       "z": ("t", float(ctx.exp.rate) * t, {"units": "1", "long_name": "rate times t"}),
                        "plate_id": ("plate", np.arange(3), {"units": "1", "long_name": "plate number"})},
                       coords={"t": ("t", t, {"units": "1", "long_name": "time"})})
 
@@ -60,10 +61,16 @@ def test_two_key_sweep_is_one_dataset_selectable_by_value(ramp, tmp_path):
     assert ds["y"].chunks is not None
     # select by value; t is the outer join of the runs' times, the shorter run padded with NaN
     y = ds["y"].sel({"exp.rate": 2.0, "exp.n_out": 3}).values
-    np.testing.assert_array_equal(y[:4], 2.0 * np.arange(4))
+    np.testing.assert_array_equal(y[:4], 2.0 * np.arange(4) ** 2)
     assert np.isnan(y[4:]).all() and ds.sizes["t"] == 6
     assert float(ds["run_t_end"].sel({"exp.rate": 2.0, "exp.n_out": 3})) == 3.0
-    np.testing.assert_array_equal(ds["y"].sel({"exp.rate": 0.5, "exp.n_out": 5}).values, 0.5 * np.arange(6))
+    np.testing.assert_array_equal(ds["y"].sel({"exp.rate": 0.5, "exp.n_out": 5}).values, 0.5 * np.arange(6) ** 2)
+    # z is linear in t: its archive keeps only its ends (archive.time_rtol), and on the common
+    # times of the sweep it is interpolated back exactly
+    from pipeline.archive import open_archive as _open
+
+    assert _open(str(ds["run_archive"].sel({"exp.rate": 2.0, "exp.n_out": 5}).values))[0].sizes["t"] == 6
+    np.testing.assert_allclose(ds["z"].sel({"exp.rate": 2.0, "exp.n_out": 5}).values, 2.0 * np.arange(6))
     # a failed run is a NaN slot, with its status
     bad = ds.sel({"exp.rate": 100.0, "exp.n_out": 3})
     assert str(bad["run_status"].values) == "failed" and np.isnan(bad["y"].values).all()
@@ -87,7 +94,7 @@ def test_not_a_full_product_gives_a_run_dimension(ramp, tmp_path):
     assert ds["y"].dims == ("run", "t") and ds.sizes["run"] == 3
     assert ds["exp.rate"].dims == ("run",) and ds["exp.rate"].dtype.kind == "f"
     one = ds.where((ds["exp.rate"] == 3.0) & (ds["exp.n_out"] == 2), drop=True)
-    np.testing.assert_array_equal(one["y"].values[0, :3], 3.0 * np.arange(3))
+    np.testing.assert_array_equal(one["y"].values[0, :3], 3.0 * np.arange(3) ** 2)
 
 
 def test_swept_coordinate_converts_quantities_to_the_first_unit():
