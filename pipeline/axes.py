@@ -90,6 +90,27 @@ def axis_value(inp: Any, key: str) -> tuple[float, str]:
     raise ConfigError(f"{key}: not a config key, scalar variable or derived group of {inp.path}")
 
 
+def axis_long_name(inp: Any, key: str) -> str:
+    """A readable name of ``key`` for an axis label: the ``long_name`` of a scalar variable,
+    the description of a derived quantity or group, else the key itself (a config key)."""
+    cfg = inp.provenance.config or {}
+    if config_value(cfg, key, default=_MISSING) is not _MISSING:
+        return key
+    ds = inp.dataset
+    if key in ds.variables and ds[key].ndim == 0:
+        return str(ds[key].attrs.get("long_name", key))
+    try:
+        from omegaconf import OmegaConf
+
+        from pipeline.config import physical_inputs
+        from pipeline.params import derive
+
+        desc = {r.key: r.description for r in derive(physical_inputs(OmegaConf.create(cfg)))}
+    except Exception:  # noqa: BLE001 - a label only: fall back to the key
+        desc = {}
+    return f"{desc[key]} ({key})" if desc.get(key) else key
+
+
 def axis_values(inputs: Sequence[Any], key: str) -> tuple[np.ndarray, str]:
     """:func:`axis_value` for every input, converted to the units of the first."""
     from pipeline.units import Q_

@@ -8,7 +8,8 @@ them (``python -m pipeline stage NAME --help``).
 ``--out PATH`` chooses the output archive; by default it is
 ``<sweep dir>/stages/<NAME>-<hash>/<NAME>.nc`` with ``--sweep``, else
 ``runs/stages/<NAME>-<hash>/<NAME>.nc``, the hash being that of the inputs' content hashes
-and the parameters.  ``--no-figures`` skips the PNG.  The output path is the last line printed.
+and the parameters.  ``--no-figures`` skips the PNG.  The figures' paths are printed, and
+the output archive's absolute path is the last line printed.
 """
 
 from __future__ import annotations
@@ -90,17 +91,21 @@ def default_out(name: str, archives: list[Path], params: dict, base: Path) -> Pa
 
 def main(argv: list[str]) -> int:
     from pipeline import stages
-    from pipeline.stages import run_stage
-    from pipeline.sweep import index_archives, read_index
+    from pipeline.stages import run_stage_figures
+    from pipeline.sweep_index import sweep_archives
 
     opts = parse(argv)
     if opts["help"]:
         if opts["name"]:
             st = stages.get(opts["name"])
-            print(inspect.getmodule(st.compute).__doc__ or st.title)
+            from pipeline.commands._help import plain
+
+            print(plain(inspect.getmodule(st.compute).__doc__ or st.title))
             print(f"parameters: {inspect.signature(st.compute)}")
         else:
-            print(__doc__.strip())
+            from pipeline.commands._help import plain
+
+            print(plain(__doc__))
             print(f"stages: {', '.join(stages.available())}")
         return 0
     stage = stages.get(opts["name"])
@@ -114,8 +119,8 @@ def main(argv: list[str]) -> int:
         p = Path(idx)
         if not p.exists():
             raise ConfigError(f"--sweep: {p}: no such sweep index")
-        recs = read_index(p)
-        got = index_archives(p)
+        recs, ok = sweep_archives(p)  # the runs pipeline.open_sweep(INDEX) reads
+        got = [Path(r.archive) for r in ok]
         bad = len(recs) - len(got)
         if bad:
             import sys
@@ -127,6 +132,8 @@ def main(argv: list[str]) -> int:
     if not archives:
         raise ConfigError(f"stage {stage.name}: no input archives; {USAGE}")
     out = Path(opts["out"]) if opts["out"] else default_out(stage.name, archives, opts["params"], base)
-    path = run_stage(stage.name, archives, out, figures=opts["figures"], **opts["params"])
-    print(path)
+    path, pngs = run_stage_figures(stage.name, archives, out, figures=opts["figures"], **opts["params"])
+    for png in pngs:
+        print(f"figure: {Path(png).resolve()}")
+    print(Path(path).resolve())
     return 0

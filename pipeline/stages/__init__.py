@@ -46,6 +46,12 @@ def get(name: str) -> Stage:
 
 def run_stage(name: str, archives: list[Path], out_path: Path, figures: bool = True, **params) -> Path:
     """Run stage ``name`` on ``archives`` and write its archive to ``out_path``."""
+    return run_stage_figures(name, archives, out_path, figures, **params)[0]
+
+
+def run_stage_figures(name: str, archives: list[Path], out_path: Path, figures: bool = True,
+                      **params) -> tuple[Path, list]:
+    """:func:`run_stage`, returning (archive path, the figures' paths)."""
     from pipeline.archive import Provenance, open_archive, write_archive
 
     stage = get(name)
@@ -60,7 +66,8 @@ def run_stage(name: str, archives: list[Path], out_path: Path, figures: bool = T
                           seed=0, solver_settings={}, components=[],
                           inputs={str(i.path): i.provenance.content_hash for i in inputs})
     path = write_archive(result, out_path, prov, title=stage.title)
+    pngs: list = []
     if figures and stage.figures is not None:
         ds, _ = open_archive(path)
-        stage.figures(ds, path.parent)
-    return path
+        pngs = list(stage.figures(ds, path.parent) or [])
+    return path, pngs

@@ -30,7 +30,7 @@ def compute(inputs, variable: str, x: str, y: Optional[str] = None, reduce: str 
             dim: Optional[str] = None):
     import xarray as xr
 
-    from pipeline.axes import axis_values, scalar_values
+    from pipeline.axes import axis_long_name, axis_values, scalar_values
 
     values, vunits, vlong = scalar_values(inputs, variable, reduce=reduce, dim=dim)
     xs, xunits = axis_values(inputs, x)
@@ -54,11 +54,11 @@ def compute(inputs, variable: str, x: str, y: Optional[str] = None, reduce: str 
         np.add.at(sq, (iy, ix), dev**2)
         std = np.where(count > 1, np.sqrt(sq / np.maximum(count - 1, 1)), np.where(count == 1, 0.0, np.nan))
     reduced = "" if reduce == "none" else f", {reduce}" + (f" over {dim}" if dim else "")
-    coords = {"x": ("x", ux, {"units": xunits, "long_name": x, "config_key": x})}
+    coords = {"x": ("x", ux, {"units": xunits, "long_name": axis_long_name(inputs[0], x), "config_key": x})}
     dims: tuple = ("x",)
     sel = (0,)
     if y is not None:
-        coords["y"] = ("y", uy, {"units": yunits, "long_name": y, "config_key": y})
+        coords["y"] = ("y", uy, {"units": yunits, "long_name": axis_long_name(inputs[0], y), "config_key": y})
         dims, sel = ("y", "x"), ()
     pick = (lambda a: a[sel]) if sel else (lambda a: a)
     ds = xr.Dataset(
@@ -89,7 +89,8 @@ def figures(ds, outdir: Path) -> list[Path]:
     da = ds[var]
     fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
     xl = label(ds["x"].attrs.get("long_name", "x"), ds["x"].attrs.get("units", "1"))
-    vl = label(var, da.attrs.get("units", "1"))
+    vl = label(str(da.attrs.get("long_name", var)).replace(" (mean over runs", "\n(mean over runs"),
+               da.attrs.get("units", "1"))
     if "y" in da.dims:
         x, y = ds["x"].values, ds["y"].values
 
@@ -112,7 +113,7 @@ def figures(ds, outdir: Path) -> list[Path]:
         ax.errorbar(ds["x"].values, da.values, yerr=ds[f"{var}_std"].values, marker="o", ms=3, capsize=2)
         ax.set_ylabel(vl)
     ax.set_xlabel(xl)
-    ax.set_title(f"{var}: {int(ds['n_runs'].sum())} runs")
+    ax.set_title(f"{var}: {int(ds['n_runs'].sum())} runs", fontsize=10)
     out = Path(outdir) / f"phase_diagram_{var}.png"
     fig.savefig(out, dpi=120)
     plt.close(fig)

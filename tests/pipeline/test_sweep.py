@@ -209,7 +209,9 @@ def test_cli_sweep_then_stage_on_its_index(capsys, tmp_path, monkeypatch):
     assert index.name == "index.nc" and index.exists() and index.is_absolute()
     assert "2 runs: 2 complete" in out
     assert main("stage", "phase_diagram", "--sweep", str(index), "variable=k_b", "x=material.E") == 0
-    stage_out = Path(capsys.readouterr().out.strip().splitlines()[-1])
+    stage_lines = capsys.readouterr().out.strip().splitlines()
+    stage_out = Path(stage_lines[-1])
+    assert stage_out.is_absolute() and stage_lines[0] == f"figure: {stage_out.parent / 'phase_diagram_k_b.png'}"
     assert stage_out.parent.parent == index.parent / "stages"
     ds, prov = open_archive(stage_out)
     assert list(ds["x"].values) == [1.0, 3.0] and ds["x"].attrs["units"] == "MPa"
