@@ -29,10 +29,7 @@ import numpy as np
 import xarray as xr
 import yaml
 
-from pipeline import xarray_lean
 from pipeline.errors import ArchiveError
-
-xarray_lean.install()  # no dask import for runs that hold no dask object (start-up time)
 
 CONVENTIONS = "CF-1.10"
 CORE_PACKAGES = (
