@@ -139,6 +139,24 @@ def _run_composed(cfg, task_name: str, overrides: list[str]) -> None:
         GlobalHydra.instance().clear()
 
 
+def run_help(overrides: list[str]) -> str:
+    """``run --help``: the user-facing config groups (not the internal ``exp_schema`` group of
+    typed scene schemas that Hydra's own help lists) and the composed configuration."""
+    from omegaconf import OmegaConf
+
+    from pipeline.commands._help import plain
+    from pipeline.compose import CONF_DIR, compose
+
+    lines = [plain(__doc__), "", "== Configuration groups (group=option) ==", ""]
+    for d in sorted(p for p in CONF_DIR.iterdir() if p.is_dir()):
+        opts = sorted(f.stem for f in d.glob("*.yaml"))
+        lines.append(f"{'+' if d.name == 'exp' else ''}{d.name}: {', '.join(opts)}")
+    lines += ["", "python -m pipeline params [+exp=NAME ...] describes every input and derived group.", "",
+              "== Config (override anything: key=value) ==", ""]
+    lines.append(OmegaConf.to_yaml(compose([o for o in overrides if not o.startswith("hydra.")])).rstrip())
+    return "\n".join(lines)
+
+
 def main(argv: list[str]) -> int:
     import hydra
 
@@ -147,6 +165,9 @@ def main(argv: list[str]) -> int:
     from pipeline.integrity import preflight_run
 
     flags, overrides = split_args(argv)
+    if any(f in ("--help", "-h") for f in flags):
+        print(run_help(overrides))
+        return 0
     task_name = _task_name()
     # Reliability: check everything Hydra would trip over (every job of a -m sweep, hydra.*
     # overrides, --package, a writable output directory) before Hydra creates anything, so

@@ -161,6 +161,31 @@ def _name(ds) -> str:
     return str(ds.attrs.get("scene", "lamellae")) or "lamellae"
 
 
+#: the paper's figure panel each scene's figure corresponds to (Fig. 4: controlled volume,
+#: 32 plates; Fig. 5: drying, 100 plates, (a-b) one defect cell, (c-d) random perturbations)
+PAPER_PANELS = {
+    "controlled": {"snapshots": "Fig. 4a", "phi_std": "Fig. 4b", "hierarchy": "Fig. 4c"},
+    "drying": {"snapshots": "Fig. 5a", "counts": "Fig. 5b", "phi_std": "cf. Fig. 5a", "hierarchy": "cf. Fig. 5a-b"},
+    "drying_random": {"snapshots": "Fig. 5c", "counts": "Fig. 5d", "phi_std": "cf. Fig. 5c",
+                      "hierarchy": "cf. Fig. 5c-d"},
+}
+
+
+def _paper(ds, figure: str) -> str:
+    """`` (Fig. 5b)`` for the scene's figure, or nothing."""
+    ref = PAPER_PANELS.get(_name(ds), {}).get(figure)
+    return f" ({ref})" if ref else ""
+
+
+def _log_time(ax, ds, axis: str = "x") -> None:
+    """A log time axis (linear up to the onset window, log after) where the run is much longer
+    than its onset: a linear axis would put all of the action in its first few percent."""
+    t = np.asarray(ds["t"].values)
+    lin = _early_window(ds)
+    if t[-1] > 3 * lin:
+        (ax.set_xscale if axis == "x" else ax.set_yscale)("symlog", linthresh=lin, linscale=1.0)
+
+
 def _label(ds) -> str:
     sc = _name(ds)
     vd = float(ds["V_over_d_nominal"].values) if "V_over_d_nominal" in ds else float("nan")
@@ -182,7 +207,8 @@ def snapshots(ds, out: Path) -> Path:
         draw_array(ax, ds, k, idx)
         ax.set_title(f"t = {t[k]:.2f} tau_m   (largest bundle {ms[k]})", fontsize=8, loc="left", pad=2)
     N = int(ds.sizes["plate"])
-    fig.suptitle(f"{_label(ds)}: plates {idx[0] % N}..{idx[-1] % N} drawn to scale (lengths / L)", fontsize=9)
+    fig.suptitle(f"{_label(ds)}: plates {idx[0] % N}..{idx[-1] % N} drawn to scale (lengths / L)"
+                 f"{_paper(ds, 'snapshots')}", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / (row * len(ks) + 0.5)), h_pad=0.3)
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -215,12 +241,16 @@ def counts(ds, out: Path) -> Path:
         if "eps" in ds and np.isfinite(dt).any():
             ax.axvspan(np.nanmin(dt), np.nanmax(dt), color="0.88", zorder=0, label="cells drying out")
         ax.set_xlim(a0, a1)
+        if label == "whole run":
+            _log_time(ax, ds)
+            if ax.get_xscale() == "symlog":
+                label = "whole run (time axis linear to the onset, log after)"
         ax.set_xlabel("t / tau_m")
         ax.set_ylabel("number of bundles")
         ax.set_title(label, fontsize=8)
-    axes[0, -1].legend(fontsize=7, ncol=2)
-    fig.suptitle(f"{_label(ds)}: bundle counts (threshold {float(ds['bundle_threshold'].values):.3g} rad)",
-                 fontsize=9)
+    axes[0, -1].legend(fontsize=7, ncol=2, loc="center right")
+    fig.suptitle(f"{_label(ds)}: bundle counts (threshold {float(ds['bundle_threshold'].values):.3g} rad)"
+                 f"{_paper(ds, 'counts')}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -233,9 +263,11 @@ def phi_std(ds, out: Path) -> Path:
     sd = np.asarray(ds["phi_std"].values)
     fig, ax = plt.subplots(figsize=(6.4, 3.4))
     ax.semilogy(t, np.maximum(sd, 1e-12))
-    ax.set_xlabel("t / tau_m")
+    _log_time(ax, ds)
+    ax.set_xlim(t[0], t[-1])
+    ax.set_xlabel("t / tau_m" + (" (linear to the onset, log after)" if ax.get_xscale() == "symlog" else ""))
     ax.set_ylabel("std of phi = theta - pi/2 (rad)")
-    ax.set_title(f"{_label(ds)}: spread of the deflection angle (Fig. 4b)", fontsize=9)
+    ax.set_title(f"{_label(ds)}: spread of the deflection angle{_paper(ds, 'phi_std')}", fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
@@ -265,7 +297,7 @@ def hierarchy(ds, out: Path) -> Path:
     cb.set_label("size of the plate's bundle")
     ax.set_xlabel("plate index")
     ax.set_ylabel("t / tau_m")
-    ax.set_title(f"{_label(ds)}: hierarchy of bundles (Fig. 4c)", fontsize=9)
+    ax.set_title(f"{_label(ds)}: hierarchy of bundles{_paper(ds, 'hierarchy')}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)

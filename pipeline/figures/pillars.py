@@ -156,6 +156,8 @@ def _lattice(ax, ds, field, title, scale_len=0.3):
     ax.set_aspect("equal")
     ax.set_xticks(np.arange(0, nx_ + 1))
     ax.set_yticks(np.arange(0, ny_ + 1))
+    ax.set_xlabel("x / D", fontsize=8)
+    ax.set_ylabel("y / D", fontsize=8)
     ax.set_title(title, fontsize=8)
 
 

@@ -47,12 +47,14 @@ def stability_figures(ds, outdir: Path) -> list[Path]:
     span = 3.0 * k_b  # the pinned branch stiffens steeply above the flat volume; show the crossing
     ax.set_ylim(-span, span)
     ax.legend(fontsize=7, loc="lower left")
-    ins = ax.inset_axes([0.62, 0.1, 0.35, 0.35])
+    # upper left: above the curves, which all lie below 0 there (the pinned branch rises at V* ~ 0.94 d)
+    ins = ax.inset_axes([0.1, 0.56, 0.33, 0.34])
     ins.plot(V, m.k1, color="tab:purple", lw=1, label="k1")
     ins.plot(V, m.k2, color="tab:brown", lw=1, label="k2")
     ins.axhline(0, color="0.5", lw=0.5)
     ins.set_ylim(-2 * k_b, 2 * k_b)
     ins.tick_params(labelsize=6)
+    ins.set_xlabel("V / d", fontsize=6, labelpad=1)
     ins.legend(fontsize=6)
     ins.set_title("k_i(V)", fontsize=7)
     p1 = outdir / "stability_fig3a.png"
@@ -122,6 +124,7 @@ def bifurcation_figure(ds, outdir: Path) -> list[Path]:
             m = (V > vs - 1.2 * w) & (V < vs + 0.3 * w)
             a.set_ylim(-0.02, 1.15 * max(phi[m].max(), 1e-3))
             a.tick_params(labelsize=6)
+            a.set_ylabel("phi (deg)", fontsize=6, labelpad=1)
             a.set_title("near V*", fontsize=7)
     ax.set_xlabel("V / d")
     ax.set_ylabel("dimer amplitude phi (deg)")
