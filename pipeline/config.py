@@ -284,6 +284,7 @@ class DaskConf:
 
     address: Optional[str] = custom(None, lambda k, v: _check_dask_address(k, v), "a running dask scheduler")
     n_workers: Optional[int] = num(None, "[0,4096]", "LocalCluster size; 0 runs without dask")
+    dashboard: bool = flag(False, "start the dask dashboard and print its address")
 
 
 def _check_dask_address(key: str, value: Any) -> None:
@@ -293,11 +294,23 @@ def _check_dask_address(key: str, value: Any) -> None:
 
 
 @dataclass
+class ArchiveConf:
+    """How a run's archive stores its time series (pipeline.archive.apply_layout)."""
+
+    #: keep the output times that linear interpolation in t needs to reproduce every time series
+    #: within this fraction of its range (events, extremes and the ends always kept); 0 keeps all
+    time_rtol: float = num(1e-3, "[0,0.5]", "a fraction of each time series' range; 0 keeps every output time")
+    #: store float64 time series as float32 (half the size; about 7 significant digits)
+    float32: bool = flag(False, "store float64 time series as float32")
+
+
+@dataclass
 class Config:
     material: MaterialConf = field(default_factory=MaterialConf)
     geometry: GeometryConf = field(default_factory=GeometryConf)
     solver: SolverConf = field(default_factory=SolverConf)
     model: ModelConf = field(default_factory=ModelConf)
+    archive: ArchiveConf = field(default_factory=ArchiveConf)
     #: the scene's own parameters, validated by the scene's schema (``Scene.exp_schema``)
     exp: Any = custom(None, lambda k, v: None, "checked key by key against the scene's own schema")
     seed: int = custom(0, _check_seed, "seeds the run's random generator")

@@ -46,8 +46,8 @@ from pipeline.compose import data_dir as _data_dir, docs_dir as _docs_dir  # noq
 
 REFERENCE_DIR = _data_dir("reference")
 REPORT_PATH = _docs_dir("reproduction.md")
-RUNS_ROOT = Path("runs/sweeps")
-#: sweep id under which the report's own runs live: runs/sweeps/<scene>/report/<hash>/
+RUNS_ROOT = Path("runs/report")  # outside the sweep trees: globbing runs/sweeps finds sweeps only
+#: sweep id under which the report's own runs live: runs/report/<scene>/report/<hash>/
 REPORT_SWEEP_ID = "report"
 
 

@@ -9,7 +9,7 @@ scene's ``accuracy_metrics`` and writes an archive, ``docs/accuracy/<scene>.md``
 ``--presets a,b``      presets to measure (default: fast,default,accurate)
 ``--reference NAME``   the reference preset (default: reference)
 ``--docs DIR``         where the table and plot go (default: docs/accuracy)
-``--root DIR``         where runs are looked for and written (default: runs/sweeps)
+``--root DIR``         where runs are looked for and written (default: runs/accuracy, outside the sweep trees)
 ``--reuse``            reuse complete archives with the same config hash (their wall times were
                        measured elsewhere, e.g. on a busy sweep worker: each reuse is said on the
                        terminal).  Default: every preset is run and timed here, one after the other
@@ -32,7 +32,7 @@ def main(argv: list[str]) -> int:
         print(__doc__.strip())
         return 0
     opts = {"presets": ",".join(accuracy.PRESETS), "reference": accuracy.REFERENCE, "docs": str(accuracy.DOCS_DIR),
-            "root": "runs/sweeps", "force": True, "readme": None}
+            "root": "runs/accuracy", "force": True, "readme": None}
     overrides, i = [], 0
     while i < len(argv):
         a = argv[i]

@@ -6,7 +6,7 @@ x=exp.V_over_d y=material.alpha [reduce=final dim=time]``
 For every input archive the stage reads the axis values (``x``, optionally ``y``) from the
 archive's own provenance config (a dotted config key such as ``exp.V_over_d`` or
 ``material.E``, quantity strings parsed with pint), or a scalar variable of the archive, or
-a derived group of its config (``k_b``, ``d``; see :func:`pipeline.sweep.axis_value`), and one
+a derived group of its config (``k_b``, ``d``; see :func:`pipeline.axes.axis_value`), and one
 number from ``variable`` (a scalar, or reduced with ``reduce=final|initial|max|min|mean|absmax``
 along ``dim``).  Archives are opened lazily and reduced with dask.  Runs that share a grid
 point (several seeds) are averaged; the spread and the count are kept.
@@ -30,7 +30,7 @@ def compute(inputs, variable: str, x: str, y: Optional[str] = None, reduce: str 
             dim: Optional[str] = None):
     import xarray as xr
 
-    from pipeline.sweep import axis_values, scalar_values
+    from pipeline.axes import axis_long_name, axis_values, scalar_values
 
     values, vunits, vlong = scalar_values(inputs, variable, reduce=reduce, dim=dim)
     xs, xunits = axis_values(inputs, x)
@@ -54,11 +54,11 @@ def compute(inputs, variable: str, x: str, y: Optional[str] = None, reduce: str 
         np.add.at(sq, (iy, ix), dev**2)
         std = np.where(count > 1, np.sqrt(sq / np.maximum(count - 1, 1)), np.where(count == 1, 0.0, np.nan))
     reduced = "" if reduce == "none" else f", {reduce}" + (f" over {dim}" if dim else "")
-    coords = {"x": ("x", ux, {"units": xunits, "long_name": x, "config_key": x})}
+    coords = {"x": ("x", ux, {"units": xunits, "long_name": axis_long_name(inputs[0], x), "config_key": x})}
     dims: tuple = ("x",)
     sel = (0,)
     if y is not None:
-        coords["y"] = ("y", uy, {"units": yunits, "long_name": y, "config_key": y})
+        coords["y"] = ("y", uy, {"units": yunits, "long_name": axis_long_name(inputs[0], y), "config_key": y})
         dims, sel = ("y", "x"), ()
     pick = (lambda a: a[sel]) if sel else (lambda a: a)
     ds = xr.Dataset(
@@ -83,13 +83,14 @@ def figures(ds, outdir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline.sweep import label
+    from pipeline.axes import label
 
     var = ds.attrs.get("stage_variable") or next(v for v in ds.data_vars if not v.startswith(("run_", "n_runs")))
     da = ds[var]
     fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
     xl = label(ds["x"].attrs.get("long_name", "x"), ds["x"].attrs.get("units", "1"))
-    vl = label(var, da.attrs.get("units", "1"))
+    vl = label(str(da.attrs.get("long_name", var)).replace(" (mean over runs", "\n(mean over runs"),
+               da.attrs.get("units", "1"))
     if "y" in da.dims:
         x, y = ds["x"].values, ds["y"].values
 
@@ -112,7 +113,7 @@ def figures(ds, outdir: Path) -> list[Path]:
         ax.errorbar(ds["x"].values, da.values, yerr=ds[f"{var}_std"].values, marker="o", ms=3, capsize=2)
         ax.set_ylabel(vl)
     ax.set_xlabel(xl)
-    ax.set_title(f"{var}: {int(ds['n_runs'].sum())} runs")
+    ax.set_title(f"{var}: {int(ds['n_runs'].sum())} runs", fontsize=10)
     out = Path(outdir) / f"phase_diagram_{var}.png"
     fig.savefig(out, dpi=120)
     plt.close(fig)
