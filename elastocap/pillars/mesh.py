@@ -47,6 +47,10 @@ __all__ = [
     "moved_mesh",
     "make_annulus_mesh",
     "tip_cutoff",
+    "cutoff_radii",
+    "tip_room",
+    "layer_width",
+    "tip_rings",
     "locate_points",
     "max_edge_length",
 ]
@@ -136,6 +140,67 @@ def check_tip_positions(array: PillarArray, tip_positions, min_gap: float = 0.0)
 #: growth of the boundary spacing with the distance from the nearest tip edge
 _GRADING = 0.5
 
+#: The smooth cutoff ``chi_k`` of tip ``k`` (:func:`tip_cutoff`) is 1 up to the radius
+#: ``rho + CUTOFF_INNER (room - rho)`` and 0 beyond ``rho + CUTOFF_OUTER (room - rho)``,
+#: ``room`` the distance to the Voronoi boundary of the tip or to a wall
+#: (:func:`tip_room`).  The mesh motion of :func:`moved_mesh` and the domain-integral
+#: forces of :mod:`elastocap.pillars.interface` both use these radii (via
+#: :func:`cutoff_radii`): the forces equal ``-dA/dX`` of the discrete area exactly only
+#: if they differentiate the same motion.
+CUTOFF_INNER = 0.1
+CUTOFF_OUTER = 0.9
+
+
+def tip_room(array, centres: np.ndarray) -> np.ndarray:
+    """Per tip, the distance from its centre to the bisector with the nearest other tip
+    or to the nearest wall, shape ``(n,)`` (``array`` may lack ``nx``/``ny``: no walls)."""
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    n = len(c)
+    if n > 1:
+        dd, _ = cKDTree(c).query(c, k=2)
+        d_tip = dd[:, 1]
+    else:
+        d_tip = np.full(n, np.inf)
+    nx = getattr(array, "nx", np.inf)
+    ny = getattr(array, "ny", np.inf)
+    return np.minimum.reduce([0.5 * d_tip, c[:, 0], nx - c[:, 0], c[:, 1], ny - c[:, 1]])
+
+
+def cutoff_radii(array, centres: np.ndarray):
+    """``(inner, outer)`` radii of the cutoffs ``chi_k``, each of shape ``(n,)``."""
+    rho = array.tip_radius
+    room = tip_room(array, centres)
+    return rho + CUTOFF_INNER * (room - rho), rho + CUTOFF_OUTER * (room - rho)
+
+
+def layer_width(tip_radius: float, contact_sine) -> np.ndarray:
+    """Width of the steep layer of the surface at a tip edge, ``rho (1 - s^2) / 2``.
+
+    Near a tip edge where the surface is steep the shape is catenoid-like: a graph
+    ``S(r)`` with ``dS/dr = a / sqrt(r^2 - a^2)``, ``a = s rho`` (``s = sin phi`` the contact
+    sine), whose gradient varies on the length ``(rho^2 - a^2) / (2 rho)``.  The graded
+    ring layer of :func:`make_mesh` starts with cells a fraction of this."""
+    s = np.clip(np.abs(np.asarray(contact_sine, dtype=float)), 0.0, 1.0)
+    return 0.5 * tip_radius * (1.0 - s * s)
+
+
+def ring_radii(tip_radius: float, n_theta: int, width: float, first: float, growth: float,
+               cap: float) -> np.ndarray:
+    """Radii ``rho = r_0 < r_1 < ...`` of the graded ring layer around one tip.
+
+    Thickness ``first * width`` next to the tip edge, growing by ``growth`` per ring, until
+    a ring is as thick as its angular spacing ``2 pi r / n_theta`` (cells isotropic: the
+    unstructured mesh takes over) or the layer would pass ``rho + cap``."""
+    rho = float(tip_radius)
+    r = [rho]
+    t = max(float(first) * float(width), 1e-9 * rho)
+    while r[-1] + t <= rho + cap:
+        r.append(r[-1] + t)
+        if t >= 2.0 * np.pi * r[-1] / n_theta:
+            break
+        t *= growth
+    return np.array(r)
+
 
 def _graded_line(p0, p1, size, include_end=False):
     """Points from ``p0`` towards ``p1`` with local spacing ``size(x)`` (a callable on
@@ -218,6 +283,169 @@ def _symmetric_cell(array: PillarArray, n_tip: int, h: float, settings):
     return _merge(p, t)
 
 
+def ring_segments(settings) -> int:
+    """Segments on each tip circle of a graded (ring-layer) mesh: ``settings.ring_segments``
+    rounded up to a multiple of 8 (the polygon then has the symmetry of the square)."""
+    return 8 * int(np.ceil(int(settings.ring_segments) / 8))
+
+
+def tip_rings(array: PillarArray, centres: np.ndarray, settings, contact_sine=None):
+    """Radii of the graded ring layer of every tip, a list of arrays (see :func:`ring_radii`).
+
+    The first ring's thickness is ``settings.layer_first`` times the steep-layer width
+    :func:`layer_width` at the design contact sine ``contact_sine`` (a number or one per
+    tip; ``None``: ``settings.layer_sine``), capped at ``settings.layer_max_sine`` so that
+    the width stays positive.  A layer stays within a third of the free room of its tip
+    (:func:`tip_room`), so layers of close tips never meet."""
+    n = len(centres)
+    s = settings.layer_sine if contact_sine is None else contact_sine
+    s = np.minimum(np.broadcast_to(np.abs(np.asarray(s, dtype=float)), (n,)),
+                   float(settings.max_contact_sine))
+    width = layer_width(array.tip_radius, s)
+    room = tip_room(array, centres) - array.tip_radius
+    nt = ring_segments(settings)
+    return [ring_radii(array.tip_radius, nt, width[k], settings.layer_first,
+                       settings.layer_growth, room[k] / 3.0) for k in range(n)]
+
+
+def _ring_cells(radii: np.ndarray, th: np.ndarray, closed: bool):
+    """Structured triangles between consecutive rings: vertices ``(j, i)`` numbered
+    ``j * m + i`` (``m = len(th)``), quads split along alternating diagonals (mirror
+    symmetric about ``th = 0``)."""
+    m = len(th)
+    nq = m if closed else m - 1
+    j, i = np.meshgrid(np.arange(len(radii) - 1), np.arange(nq), indexing="ij")
+    j, i = j.ravel(), i.ravel()
+    i1 = (i + 1) % m
+    a, b = j * m + i, j * m + i1
+    c, d = (j + 1) * m + i1, (j + 1) * m + i
+    even = (i % 2) == 0
+    t1 = np.where(even[:, None], np.column_stack([a, b, c]), np.column_stack([a, b, d]))
+    t2 = np.where(even[:, None], np.column_stack([a, c, d]), np.column_stack([b, c, d]))
+    return np.vstack([t1, t2])
+
+
+def _layered(array: PillarArray, centres: np.ndarray, settings, rings):
+    """Ring layers around the tips, Triangle outside the outermost rings."""
+    nt = ring_segments(settings)
+    h = float(settings.mesh_size)
+    th = 2.0 * np.pi * np.arange(nt) / nt
+    unit = np.column_stack([np.cos(th), np.sin(th)])
+    nx, ny = float(array.nx), float(array.ny)
+    R = np.array([r[-1] for r in rings])
+    tree = cKDTree(centres)
+
+    def size(x):
+        d, k = tree.query(x.T)
+        h0 = 2.0 * np.pi * R[k] / nt
+        return np.clip(h0 + _GRADING * (d - R[k]), h0, max(h, h0))
+    corners = [(0.0, 0.0), (nx, 0.0), (nx, ny), (0.0, ny)]
+    wall = np.vstack([_graded_line(corners[i], corners[(i + 1) % 4], size) for i in range(4)])
+    nw = len(wall)
+    pts, segs = [wall], [np.column_stack([np.arange(nw), (np.arange(nw) + 1) % nw])]
+    loc = np.arange(nt)
+    for k, c in enumerate(centres):
+        off = nw + k * nt
+        pts.append(c + R[k] * unit)
+        segs.append(np.column_stack([off + loc, off + (loc + 1) % nt]))
+    pts = np.vstack(pts)
+    max_area = np.sqrt(3.0) / 4.0 * h * h
+    out = tr.triangulate({"vertices": pts, "segments": np.vstack(segs), "holes": centres},
+                         f"pq{float(settings.min_angle):g}a{max_area:.15f}YQ")
+    if "triangles" not in out:
+        raise PhysicalLimitError("triangulation failed (empty mesh) outside the tip layers")
+    P = [out["vertices"]]
+    if not np.allclose(P[0][:len(pts)], pts, rtol=0.0, atol=1e-12):
+        raise RuntimeError("Triangle renumbered the input vertices")
+    T = [out["triangles"]]
+    n0 = len(P[0])
+    for k, c in enumerate(centres):
+        r = rings[k]
+        J = len(r) - 1
+        if J == 0:
+            continue
+        local = (c[None, None, :] + r[:-1, None, None] * unit[None, :, :]).reshape(-1, 2)
+        # global index of ring vertex (j, i): new points for j < J, Triangle's for j = J
+        gidx = np.concatenate([n0 + np.arange(J * nt), nw + k * nt + loc])
+        T.append(gidx[_ring_cells(r, th, True)])
+        P.append(local)
+        n0 += len(local)
+    return np.vstack(P), np.vstack(T)
+
+
+def _symmetric_layered_cell(array: PillarArray, settings, radii):
+    """One lattice cell (centre 0) with the ring layer, full square symmetry: the wedge
+    ``0 <= y <= x <= 1/2`` is meshed once (rings + Triangle) and reflected."""
+    nt = ring_segments(settings)
+    m = nt // 8
+    h = float(settings.mesh_size)
+    th = np.linspace(0.0, np.pi / 4, m + 1)
+    R = radii[-1]
+    h0 = 2.0 * np.pi * R / nt
+
+    def size(x):
+        d = np.linalg.norm(x, axis=0)
+        return np.clip(h0 + _GRADING * (d - R), h0, max(h, h0))
+    arc = R * np.column_stack([np.cos(th), np.sin(th)])
+    bottom = _graded_line((R, 0.0), (0.5, 0.0), size, include_end=True)
+    right = _graded_line((0.5, 0.0), (0.5, 0.5), size, include_end=True)
+    diag = _graded_line(arc[-1], (0.5, 0.5), size, include_end=True)[::-1]
+    loop = np.vstack([bottom[:-1], right[:-1], diag[:-1], arc[::-1][:-1]])
+    nl = len(loop)
+    segs = np.column_stack([np.arange(nl), (np.arange(nl) + 1) % nl])
+    max_area = np.sqrt(3.0) / 4.0 * h * h
+    out = tr.triangulate({"vertices": loop, "segments": segs},
+                         f"pq{float(settings.min_angle):g}a{max_area:.15f}YQ")
+    p, t = out["vertices"], out["triangles"]
+    ring_p = (radii[:, None, None] * np.stack([np.cos(th), np.sin(th)], axis=-1)[None]).reshape(-1, 2)
+    rt = _ring_cells(radii, th, False) + len(p)
+    p, t = np.vstack([p, ring_p]), np.vstack([t, rt])
+    p, t = _merge(p, t)
+    for refl in (lambda q: q[:, ::-1], lambda q: q * np.array([-1.0, 1.0]),
+                 lambda q: q * np.array([1.0, -1.0])):
+        p, t = np.vstack([p, refl(p)]), np.vstack([t, t + len(p)])
+    return _merge(p, t)
+
+
+def _curve_rings(m: skfem.MeshTri1, array, centres: np.ndarray, rings, nt: int):
+    """Isoparametric P2 mesh whose cells in the ring layers follow the polar map exactly
+    at their edge midpoints: an edge joining two ring vertices of tip ``k`` (radii and
+    angles ``(r1, t1)``, ``(r2, t2)``) gets its midpoint at radius ``(r1 + r2)/2`` and
+    angle ``(t1 + t2)/2``.  On the tip circle this is the midpoint of the arc; inside
+    the layer it keeps the element maps of the thin curved cells valid (a straight chord
+    of a ring is farther from its arc than a first ring is thick)."""
+    m2 = skfem.MeshTri2.from_mesh(m)
+    doflocs = m2.doflocs.copy()
+    nv = m.p.shape[1]
+    x = m.p
+    owner = np.full(nv, -1)
+    rad = np.zeros(nv)
+    ang = np.zeros(nv)
+    if len(centres):
+        d, k = cKDTree(centres).query(x.T)
+        for kk in range(len(centres)):
+            sel = np.nonzero(k == kk)[0]
+            r = np.linalg.norm(x[:, sel] - centres[kk][:, None], axis=0)
+            a = np.arctan2(x[1, sel] - centres[kk][1], x[0, sel] - centres[kk][0])
+            rr = np.asarray(rings[kk])
+            j = np.argmin(np.abs(r[:, None] - rr[None, :]), axis=1)
+            on_ring = np.abs(r - rr[j]) < 1e-9 * max(1.0, rr[-1])
+            on_ray = np.abs(np.remainder(a * nt / (2 * np.pi) + 0.5, 1.0) - 0.5) < 1e-6
+            ok = on_ring & on_ray
+            owner[sel[ok]] = kk
+            rad[sel[ok]] = rr[j[ok]]
+            ang[sel[ok]] = a[ok]
+    f = m.facets
+    both = (owner[f[0]] >= 0) & (owner[f[0]] == owner[f[1]])
+    e = np.nonzero(both)[0]
+    k = owner[f[0, e]]
+    rm = 0.5 * (rad[f[0, e]] + rad[f[1, e]])
+    da = np.remainder(ang[f[1, e]] - ang[f[0, e]] + np.pi, 2 * np.pi) - np.pi
+    am = ang[f[0, e]] + 0.5 * da
+    doflocs[:, nv + e] = centres[k].T + rm * np.vstack([np.cos(am), np.sin(am)])
+    return _carry_cache(m, skfem.MeshTri2(doflocs, m2.t, _boundaries=dict(m.boundaries)))
+
+
 def _merge(p: np.ndarray, t: np.ndarray, tol: float = 1e-10):
     key = np.round(p / tol).astype(np.int64)
     _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
@@ -234,7 +462,7 @@ def _orient(p: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def make_mesh(array: PillarArray, tip_positions, settings,
-              symmetric: bool = False) -> skfem.MeshTri:
+              symmetric: bool = False, contact_sine=None) -> skfem.MeshTri:
     """Triangulate ``[0,nx]x[0,ny]`` minus the tip discs.
 
     ``symmetric=True`` (only for vertical pillars, ``tip_positions == 0``) builds the mesh
@@ -250,6 +478,9 @@ def make_mesh(array: PillarArray, tip_positions, settings,
     ``'tip0'``, ...
     """
     centres = check_tip_positions(array, tip_positions, 0.0)
+    if getattr(settings, "tip_layer", False):
+        return _make_layered_mesh(array, tip_positions, centres, settings, symmetric,
+                                  contact_sine)
     n_tip = tip_segments(array, settings)
     h = float(settings.mesh_size)
     if symmetric:
@@ -280,6 +511,33 @@ def make_mesh(array: PillarArray, tip_positions, settings,
     m = _tag(m, array, centres)
     if int(settings.element_order) == 2:
         m = _to_quadratic(m, array, centres)
+    return m
+
+
+def _make_layered_mesh(array, tip_positions, centres, settings, symmetric, contact_sine):
+    rings = tip_rings(array, centres, settings, contact_sine)
+    nt = ring_segments(settings)
+    if symmetric:
+        if np.any(np.asarray(tip_positions, dtype=float) != 0.0):
+            raise ValueError("symmetric meshes need all tips at their bases")
+        rings = [rings[0]] * len(centres)  # vertical tips: the same room and design sine
+        cp, ct = _symmetric_layered_cell(array, settings, rings[0])
+        bases = pillar_bases(array)
+        P = (cp[None, :, :] + bases[:, None, :]).reshape(-1, 2)
+        T = (ct[None, :, :] + len(cp) * np.arange(len(bases))[:, None, None]).reshape(-1, 3)
+        P, T = _merge(P, T)
+    else:
+        P, T = _layered(array, centres, settings, rings)
+    T = _orient(P, T)
+    m = skfem.MeshTri1(np.ascontiguousarray(P.T), np.ascontiguousarray(T.T))
+    m = _tag(m, array, centres)
+    design = np.clip(np.broadcast_to(np.abs(np.asarray(
+        settings.layer_sine if contact_sine is None else contact_sine, dtype=float)),
+        (len(centres),)), 0.0, float(settings.max_contact_sine))
+    if int(settings.element_order) == 2:
+        m = _curve_rings(m, array, centres, rings, nt)
+    m.tip_rings = rings  # the radii of every tip's ring layer
+    m.layer_sine = design  # the contact sine per tip the layers were designed for
     return m
 
 
@@ -368,19 +626,16 @@ def tip_cutoff(array: PillarArray, centres: np.ndarray, k: int, x: np.ndarray,
     """Smooth cutoff ``chi_k(x)``: 1 within ``inner`` of the tip-``k`` centre, 0 beyond
     ``outer``, a C^1 (cubic smoothstep) ramp in between.
 
-    The default radii keep the support inside the Voronoi cell of the tip and away from
-    the walls, so moving tip ``k`` by ``delta * chi_k`` moves no other boundary.
+    The default radii (:func:`cutoff_radii`, fractions :data:`CUTOFF_INNER` and
+    :data:`CUTOFF_OUTER` of the free room) keep the support inside the Voronoi cell of the
+    tip and away from the walls, so moving tip ``k`` by ``delta * chi_k`` moves no other
+    boundary.
     """
-    c = centres[k]
-    rho = array.tip_radius
-    others = np.delete(centres, k, axis=0)
-    d_tip = np.min(np.linalg.norm(others - c, axis=1)) if len(others) else np.inf
-    d_wall = min(c[0], array.nx - c[0], c[1], array.ny - c[1])
-    room = min(0.5 * d_tip, d_wall)  # distance available around the tip
-    if inner is None:
-        inner = rho + 0.1 * (room - rho)
-    if outer is None:
-        outer = rho + 0.9 * (room - rho)
+    c = np.asarray(centres, dtype=float)[k]
+    if inner is None or outer is None:
+        ri, ro = cutoff_radii(array, centres)
+        inner = ri[k] if inner is None else inner
+        outer = ro[k] if outer is None else outer
     r = np.linalg.norm(x - c[:, None], axis=0)
     s = np.clip((outer - r) / (outer - inner), 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
@@ -408,7 +663,11 @@ def moved_mesh(mesh, array: PillarArray, centres: np.ndarray, k, delta=None) -> 
     for i in np.nonzero(np.any(D != 0.0, axis=1))[0]:
         chi = tip_cutoff(array, centres, int(i), x)
         new += D[i][:, None] * chi[None, :]
-    return _carry_cache(mesh, type(mesh)(new, mesh.t, _boundaries=mesh.boundaries))
+    out = _carry_cache(mesh, type(mesh)(new, mesh.t, _boundaries=mesh.boundaries))
+    for name in ("tip_rings", "layer_sine"):  # the layer design moves with the tips
+        if hasattr(mesh, name):
+            setattr(out, name, getattr(mesh, name))
+    return out
 
 
 def locate_points(mesh_p: np.ndarray, mesh_t: np.ndarray, x: np.ndarray,

@@ -11,7 +11,7 @@ from elastocap.pillars.mesh import (PillarArray, locate_points, make_annulus_mes
                             moved_mesh, pillar_bases, tip_segments)
 
 ARRAY = PillarArray(2, 2)
-COARSE = InterfaceSolverSettings(mesh_size=0.25, min_tip_segments=12, element_order=1)
+COARSE = InterfaceSolverSettings(tip_layer=False, mesh_size=0.25, min_tip_segments=12, element_order=1)
 
 
 def _area(mesh, order):
@@ -30,7 +30,7 @@ def test_bases_and_numbering():
 
 @pytest.mark.parametrize("order", [1, 2])
 def test_tags_nodes_on_circles_and_area(order):
-    s = InterfaceSolverSettings(mesh_size=0.2, min_tip_segments=16, element_order=order)
+    s = InterfaceSolverSettings(tip_layer=False, mesh_size=0.2, min_tip_segments=16, element_order=order)
     X = np.array([[0.05, 0.0], [0.0, -0.1], [0.02, 0.03], [-0.1, 0.1]])
     m = make_mesh(ARRAY, X, s)
     assert isinstance(m, skfem.MeshTri)
@@ -78,7 +78,7 @@ def test_narrow_gap_meshes():
 
 
 def test_symmetric_mesh_is_symmetric():
-    s = InterfaceSolverSettings(mesh_size=0.2, min_tip_segments=16, element_order=2)
+    s = InterfaceSolverSettings(tip_layer=False, mesh_size=0.2, min_tip_segments=16, element_order=2)
     m = make_mesh(ARRAY, np.zeros((4, 2)), s, symmetric=True)
     p = m.doflocs
     tree = cKDTree(p.T)
@@ -91,7 +91,7 @@ def test_symmetric_mesh_is_symmetric():
 
 
 def test_moved_mesh_translates_tip_rigidly():
-    s = InterfaceSolverSettings(mesh_size=0.2, min_tip_segments=16, element_order=2)
+    s = InterfaceSolverSettings(tip_layer=False, mesh_size=0.2, min_tip_segments=16, element_order=2)
     m = make_mesh(ARRAY, np.zeros((4, 2)), s)
     c = pillar_bases(ARRAY)
     d = np.array([0.01, -0.02])
@@ -121,8 +121,80 @@ def test_locate_points():
 
 
 def test_annulus_mesh():
-    s = InterfaceSolverSettings(mesh_size=0.2, tip_size_ratio=1.0, min_tip_segments=12,
+    s = InterfaceSolverSettings(tip_layer=False, mesh_size=0.2, tip_size_ratio=1.0, min_tip_segments=12,
                                 element_order=2)
     m = make_annulus_mesh(0.2, 1.0, s)
     assert abs(_area(m, 2) - np.pi * (1 - 0.04)) < 1e-4
     assert set(m.boundaries) == {"tip0", "tip1"}
+
+
+# -- graded tip layers (the default mesh) -------------------------------------------------
+LAYERED = InterfaceSolverSettings(mesh_size=0.2, ring_segments=16)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_layered_mesh_tags_circles_area_and_positive_jacobian(order):
+    from dataclasses import replace
+    s = replace(LAYERED, element_order=order)
+    X = np.array([[0.05, 0.0], [0.0, -0.1], [0.02, 0.03], [-0.1, 0.1]])
+    m = make_mesh(ARRAY, X, s, contact_sine=[0.99, 0.9, 0.5, 0.0])
+    c = pillar_bases(ARRAY) + X
+    b = skfem.Basis(m, skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2(), intorder=5)
+    assert np.all(b.dx > 0)  # every (curved) cell has a positive Jacobian
+    for k in range(4):
+        f = m.boundaries[f"tip{k}"]
+        assert len(f) == 16
+        d = b.get_dofs(facets=f).all()
+        r = np.linalg.norm(b.doflocs[:, d] - c[k][:, None], axis=0)
+        np.testing.assert_allclose(r, ARRAY.tip_radius, atol=1e-14)
+    # steeper design -> thinner first ring: rho (1 - s^2)/2 * layer_first
+    first = [r[1] - r[0] for r in m.tip_rings]
+    np.testing.assert_allclose(first[0], 0.4 * 0.5 * 0.075 * (1 - 0.99 ** 2), rtol=1e-12)
+    assert first[0] < first[1] < first[2]
+    exact = ARRAY.domain_area
+    nt = 16
+    poly = 4 - 4 * 0.5 * nt * ARRAY.tip_radius ** 2 * np.sin(2 * np.pi / nt)
+    if order == 2:  # curved (polar-mapped) cells: the P2 arc, not the chord
+        assert abs(float(b.dx.sum()) - exact) < 1e-2 * abs(poly - exact)
+    else:
+        assert abs(float(b.dx.sum()) - poly) < 1e-12
+
+
+def test_layered_symmetric_mesh_is_symmetric():
+    m = make_mesh(ARRAY, np.zeros((4, 2)), LAYERED, symmetric=True)
+    p = m.doflocs
+    tree = cKDTree(p.T)
+    for q in (np.vstack([2 - p[0], p[1]]), np.vstack([p[0], 2 - p[1]]), p[::-1]):
+        d, _ = tree.query(q.T)
+        assert d.max() < 1e-12
+    b = skfem.Basis(m, skfem.ElementTriP2(), intorder=5)
+    assert np.all(b.dx > 0) and abs(float(b.dx.sum()) - ARRAY.domain_area) < 2e-5
+
+
+def test_layers_of_close_tips_stay_apart():
+    rho = ARRAY.tip_radius
+    g = 0.5 - 1.1 * rho  # tips 10% of a diameter apart
+    X = np.array([[g, g], [-g, g], [g, -g], [-g, -g]])
+    m = make_mesh(ARRAY, X, LAYERED, contact_sine=0.999)
+    b = skfem.Basis(m, skfem.ElementTriP2(), intorder=5)
+    assert np.all(b.dx > 0) and abs(float(b.dx.sum()) - ARRAY.domain_area) < 1e-5
+    from elastocap.pillars.mesh import tip_room
+    room = tip_room(ARRAY, pillar_bases(ARRAY) + X)
+    np.testing.assert_allclose(room, 1.1 * rho)
+    for k, r in enumerate(m.tip_rings):
+        assert len(r) >= 2 and r[-1] - rho <= (room[k] - rho) / 3 + 1e-12
+
+
+def test_cutoff_radii_are_shared_by_the_mesh_motion_and_the_forces():
+    from elastocap.pillars.interface_fe import _Discretisation
+    from elastocap.pillars.mesh import CUTOFF_INNER, CUTOFF_OUTER, cutoff_radii, tip_cutoff
+    X = np.array([[0.05, 0.0], [0.0, -0.1], [0.02, 0.03], [-0.1, 0.1]])
+    c = pillar_bases(ARRAY) + X
+    inner, outer = cutoff_radii(ARRAY, c)
+    assert 0 < CUTOFF_INNER < CUTOFF_OUTER < 1
+    x = c[1][:, None] + np.array([[inner[1] * 0.999, outer[1] * 1.001], [0.0, 0.0]])
+    np.testing.assert_allclose(tip_cutoff(ARRAY, c, 1, x), [1.0, 0.0])
+    d = _Discretisation(ARRAY, X, LAYERED)
+    for cells, tip, _ in d._cutoff_data():  # the force's ramp lies where the motion's does
+        r = np.linalg.norm(d.basis.doflocs[:, d.edofs[:, cells]] - c[tip].T[:, None, :], axis=0)
+        assert np.all(r.max(axis=0) >= inner[tip] - 1e-12) and np.all(r.min(axis=0) <= outer[tip] + 1e-12)
