@@ -72,19 +72,18 @@ Dynamics sign convention: with ``F_b`` the elastica's restoring force along ``X`
 
 The module is pure: numpy, scipy, skfem and triangle only; no I/O.
 """
-
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 import skfem
 
-from elastocap.errors import ConvergenceError, NoPinnedSurfaceError, PhysicalLimitError
-from .mesh import (PillarArray, check_tip_positions, locate_points, make_mesh,
-                   pillar_bases, tip_cutoff)
+from elastocap.errors import PhysicalLimitError
+from .interface_fe import _Discretisation
+from .interface_newton import _initial_linear, _solve_core, _state_checks, _tip_sines, _warm_start
+from .mesh import (PillarArray, check_tip_positions, cutoff_radii, layer_width, make_mesh,
+                   moved_mesh, pillar_bases)
 
 __all__ = [
     "InterfaceSolverSettings",
@@ -134,21 +133,35 @@ class InterfaceSolverSettings:
     ``continuation_steps`` equal steps; a failed step is halved up to
     ``max_step_halvings`` times.
 
-    Physical checks: a solution whose largest contact-line slope sine ``|grad S|/W``
-    exceeds ``max_contact_sine`` (0.95: the surface within 18 deg of vertical at a tip
-    edge; at 90 deg a wetting liquid depins, and the steep layer there is not resolved by
-    the graph discretisation, so the threshold is kept where the numbers converge under
-    refinement) raises :class:`NoPinnedSurfaceError`; so does a pressure beyond the
-    force-balance bound ``|p| |A| < 2 pi rho N`` (necessary for any pinned graph).  A
-    Newton failure whose last converged state is beyond ``near_limit_sine`` or
-    ``near_limit_pull`` is also reported as :class:`NoPinnedSurfaceError` (the branch ends
-    there), otherwise as :class:`ConvergenceError`.
+    Graded tip layers (``tip_layer``, default): around every tip circle a structured
+    layer of rings, ``ring_segments`` segments per circle (a multiple of 8), the first ring
+    ``layer_first`` times the width ``rho (1 - s^2) / 2`` of the steep layer of a surface
+    with contact sine ``s`` (:func:`elastocap.pillars.mesh.layer_width`), each next ring
+    ``layer_growth`` times thicker, until the cells are isotropic; Triangle meshes the rest
+    (bulk size ``mesh_size``).  P2 cells of the layer follow the polar map (curved
+    edges).  The design sine is the solution's own: :func:`solve_interface` solves on a
+    layer designed for ``layer_sine`` (or the warm start's per-tip sines), and rebuilds
+    the mesh (at most ``layer_adapt`` times) until the layer matches.  ``mesh_size``,
+    ``tip_size_ratio`` and ``min_tip_segments`` alone define the mesh with
+    ``tip_layer=False`` (the former unstructured mesh).
+
+    Physical checks (docs/errata/pillars-interface.md, I4): a pinned graph exists while the
+    contact-line slope stays below vertical on every tip edge.  A solution whose largest
+    contact-line ``|sin phi|`` reaches ``max_contact_sine`` (0.9999, phi = 89.2 deg: the
+    steepest surface the tip layers are built to resolve; the design sine is capped
+    there) raises :class:`NoPinnedSurfaceError`, naming the tip; so does a pressure beyond
+    the force-balance bound ``|p| |A| < 2 pi rho N`` (necessary for any pinned graph).  The
+    limit volume itself, extrapolated to phi = 90 deg with an error estimate, is
+    :func:`existence_limit`'s.  A Newton failure whose last converged state is beyond
+    ``near_limit_sine`` or ``near_limit_pull`` is also reported as
+    :class:`NoPinnedSurfaceError` (the branch ends there), otherwise as
+    :class:`ConvergenceError`.
 
     Forces: ``force_method`` ``'domain'`` (default; converges ~h^2.7 with P2) or
     ``'contour'`` (the paper's contour integral; ~h^1).  Both are always returned.
     """
 
-    mesh_size: float = 0.3
+    mesh_size: float = 0.12
     tip_size_ratio: float = 0.2
     min_tip_segments: int = 12
     min_angle: float = 25.0
@@ -164,10 +177,22 @@ class InterfaceSolverSettings:
     cg_max_iter: int = 40
     continuation_steps: int = 1
     max_step_halvings: int = 8
-    max_contact_sine: float = 0.95
+    max_contact_sine: float = 0.9999
     near_limit_sine: float = 0.9
     near_limit_pull: float = 0.9
     force_method: str = "domain"
+    tip_layer: bool = True
+    ring_segments: int = 16
+    layer_growth: float = 1.6
+    layer_first: float = 0.4
+    layer_sine: float = 0.9
+    layer_adapt: int = 3
+
+    @property
+    def layer_max_sine(self) -> float:
+        """The steepest contact-line slope the ring layer is designed for (the mesh caps
+        the design sine here): ``max_contact_sine``."""
+        return float(self.max_contact_sine)
 
     def __post_init__(self):
         if self.element_order not in (1, 2):
@@ -194,17 +219,20 @@ class InterfaceSolverSettings:
     def refined(self, factor: float) -> "InterfaceSolverSettings":
         """Same settings with all mesh lengths divided by ``factor``."""
         return replace(self, mesh_size=self.mesh_size / factor,
-                       min_tip_segments=int(np.ceil(self.min_tip_segments * factor)))
+                       min_tip_segments=int(np.ceil(self.min_tip_segments * factor)),
+                       ring_segments=8 * int(np.ceil(self.ring_segments * factor / 8)),
+                       layer_growth=1.0 + (self.layer_growth - 1.0) / factor,
+                       layer_first=self.layer_first / factor)
 
 
 #: Accuracy presets (errors measured in benchmarks/bench_interface.py).
 PRESETS: dict[str, InterfaceSolverSettings] = {
-    "fast": InterfaceSolverSettings(mesh_size=0.5, tip_size_ratio=0.2, min_tip_segments=8,
-                                    min_angle=25.0, element_order=2, newton_tol=1e-8),
+    "fast": InterfaceSolverSettings(mesh_size=0.2, ring_segments=8, layer_growth=2.0,
+                                    layer_first=0.6, min_angle=25.0, element_order=2,
+                                    newton_tol=1e-8),
     "default": InterfaceSolverSettings(),
-    "accurate": InterfaceSolverSettings(mesh_size=0.15, tip_size_ratio=0.25,
-                                        min_tip_segments=16, min_angle=28.0,
-                                        element_order=2),
+    "accurate": InterfaceSolverSettings().refined(1.5),
+    "reference": InterfaceSolverSettings(newton_tol=1e-12).refined(3.0),
 }
 
 
@@ -220,269 +248,6 @@ def pressure_bound(array: PillarArray, domain_area: float | None = None) -> floa
     tips needs ``|p| < 2 pi rho N / |A|``."""
     area = array.domain_area if domain_area is None else domain_area
     return 2.0 * np.pi * array.tip_radius * array.n_pillars / area
-
-
-# ----------------------------------------------------------------------------------------
-# discretisation
-
-#: the Newton merit counts as converged within this many round-off units of its attainable
-#: floor (see :meth:`_Discretisation.merit_floor`; measured noise is ~0.3 unit)
-_ROUNDOFF_FACTOR = 4.0
-
-
-class _Discretisation:
-    """Mesh, bases and the precomputed assembly data for one geometry."""
-
-    def __init__(self, array, tip_positions, settings, mesh=None, centres=None, reuse=None):
-        self.array = array
-        self.settings = settings
-        if centres is None:
-            self.centres = check_tip_positions(array, tip_positions, 0.0)
-        else:  # generic use (tests): ``array`` only needs n_pillars, tip_radius,
-            self.centres = np.asarray(centres, dtype=float)  # pillar_length
-        self.lu = None  # Jacobian factorisation, reused as a preconditioner
-        self.mesh = make_mesh(array, tip_positions, settings) if mesh is None else mesh
-        order = int(settings.element_order)
-        elem = skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2()
-        q = settings.quadrature_order
-        if q is None:
-            q = 2 * order + (1 if order == 2 else 0)
-        self.basis = skfem.Basis(self.mesh, elem, intorder=q)
-        b = self.basis
-        n = array.n_pillars
-        self.N = b.N
-        # tip boundary data
-        tip_facets = [np.asarray(self.mesh.boundaries[f"tip{k}"]) for k in range(n)]
-        self.tip_of_facet = np.concatenate([np.full(len(f), k) for k, f in enumerate(tip_facets)])
-        all_tip = np.concatenate(tip_facets)
-        self.fbasis = skfem.FacetBasis(self.mesh, elem, facets=all_tip, intorder=q + 1)
-        # dofs on each tip circle: the facets' vertex dofs and (P2) edge dofs
-        fv = self.mesh.facets[:, all_tip]  # (2, nf) vertex indices
-        parts = [b.nodal_dofs[:, fv[0]], b.nodal_dofs[:, fv[1]]]
-        if b.facet_dofs.size:
-            parts.append(b.facet_dofs[:, all_tip])
-        dofs_f = np.vstack(parts)  # (ndof per facet, nf)
-        owner = np.broadcast_to(self.tip_of_facet, dofs_f.shape)
-        self.dof_tip = np.full(self.N, -1)
-        self.dof_tip[dofs_f.ravel()] = owner.ravel()
-        self.dirichlet = np.nonzero(self.dof_tip >= 0)[0]
-        self.free = np.nonzero(self.dof_tip < 0)[0]
-        # cell data: gradients (nb, 2, ne, nq), values (nb, ne, nq), weights (ne, nq)
-        self.dphi = np.array([bf[0].grad for bf in b.basis])
-        self.phi = np.array([np.asarray(bf[0]) for bf in b.basis])  # DiscreteField is the values
-        self.dx = b.dx
-        self.edofs = b.element_dofs
-        self.bvec = np.zeros(self.N)
-        np.add.at(self.bvec, self.edofs, np.einsum("ieq,eq->ie", self.phi, self.dx))
-        self.area = float(self.dx.sum())
-        # discrete hole areas a_k = -1/2 oint (x - c_k) . n_Omega ds (n_Omega into the disc)
-        fb = self.fbasis
-        xq = np.asarray(fb.global_coordinates())  # (2, nf, nq)
-        nrm = np.asarray(fb.normals)
-        ck = self.centres[self.tip_of_facet].T[:, :, None]
-        integrand = -0.5 * np.sum((xq - ck) * nrm, axis=0) * fb.dx
-        self.hole_area = np.bincount(self.tip_of_facet, weights=integrand.sum(axis=1),
-                                     minlength=n)
-        self.fnormals = nrm
-        self.fdx = fb.dx
-        self.fdphi = np.array([bf[0].grad for bf in fb.basis])  # (nb, 2, nf, nq)
-        self.fedofs = fb.element_dofs
-        # sparsity of the reduced (free x free) Jacobian, precomputed once per topology
-        nb = self.edofs.shape[0]
-        self._pairs = [(i, j) for i in range(nb) for j in range(i, nb)]
-        # dphi_i . dphi_j at the quadrature points, upper triangle (npairs, ne, nq)
-        self._G = np.array([np.sum(self.dphi[i] * self.dphi[j], axis=0)
-                            for i, j in self._pairs])
-        if reuse is not None:
-            self._keep, self._inv, self._nnz = reuse._keep, reuse._inv, reuse._nnz
-            self._indices, self._indptr, self.nfree = (reuse._indices, reuse._indptr,
-                                                       reuse.nfree)
-        else:
-            rows = np.repeat(self.edofs[:, None, :], nb, axis=1)  # (i, j, e) -> dof i
-            cols = np.repeat(self.edofs[None, :, :], nb, axis=0)
-            red = np.full(self.N, -1)
-            red[self.free] = np.arange(len(self.free))
-            rr, cc = red[rows].ravel(), red[cols].ravel()
-            keep = (rr >= 0) & (cc >= 0)
-            self._keep = keep
-            nf = len(self.free)
-            A = sp.csr_matrix((np.ones(int(keep.sum())), (rr[keep], cc[keep])), shape=(nf, nf))
-            A.sum_duplicates()
-            rows_p = np.repeat(np.arange(nf, dtype=np.int64), np.diff(A.indptr))
-            pkeys = rows_p * nf + A.indices
-            lin = rr[keep].astype(np.int64) * nf + cc[keep]
-            self._inv = np.searchsorted(pkeys, lin)
-            self._nnz = len(pkeys)
-            self._indices = A.indices.astype(np.int32)
-            self._indptr = A.indptr.astype(np.int32)
-            self.nfree = nf
-
-    # -- field helpers --------------------------------------------------------------
-    def grad(self, S):
-        return np.einsum("ikeq,ie->keq", self.dphi, S[self.edofs])
-
-    def volume(self, S, heights):
-        a = self.array
-        return float(_dot(self.bvec, S) + _dot(self.hole_area, heights)
-                     - a.n_pillars * np.pi * a.tip_radius ** 2 * a.pillar_length)
-
-    def residual(self, S, p, linear=False):
-        g = self.grad(S)
-        W = 1.0 if linear else np.sqrt(1.0 + np.sum(g * g, axis=0))
-        loc = np.einsum("ikeq,keq->ie", self.dphi, g * (self.dx / W)[None])
-        r = np.zeros(self.N)
-        np.add.at(r, self.edofs, loc)
-        r -= p * self.bvec
-        return r[self.free]
-
-    def merit_floor(self, S, p, heights):
-        """Round-off floor of the Newton merit ``sqrt(|r|^2 + g^2)`` at ``(S, p)``.
-
-        The residual is a sum of terms ``dphi_i . grad S / W dx`` with ``grad S`` itself a
-        sum of ``dphi_j S_j``; in floating point it is known only to about ``eps`` times
-        the same sums taken over absolute values (``|grad S|`` is computed with an error
-        ``~ eps sum_j |dphi_j| |S_j|`` and ``1/W <= 1``), however accurate ``S`` is.  The
-        flat surface -- an exact discrete solution -- leaves a residual of ~0.3 times
-        ``eps`` times that absolute sum on every mesh tried (h = 0.3 ... 0.025 D, P1 and
-        P2), i.e. ``~ eps ell sqrt(N)``: 1.6e-13 to 6.5e-13 with the reference preset's
-        48k dofs.  Likewise the volume is known to ``eps`` times the sum of the absolute
-        values of its terms.  The floor is ``_ROUNDOFF_FACTOR`` (4) times these bounds, so
-        a merit below it cannot be reduced by any Newton step: the state is a solution to
-        the attainable accuracy.
-        """
-        eps = np.finfo(float).eps
-        gabs = np.einsum("ikeq,ie->keq", np.abs(self.dphi), np.abs(S[self.edofs]))
-        loc = np.einsum("ikeq,keq->ie", np.abs(self.dphi), gabs * self.dx[None])
-        ra = np.zeros(self.N)
-        np.add.at(ra, self.edofs, loc)
-        ra += abs(p) * np.abs(self.bvec)
-        ra = ra[self.free]
-        a = self.array
-        va = (_dot(np.abs(self.bvec), np.abs(S)) + _dot(np.abs(self.hole_area), np.abs(heights))
-              + a.n_pillars * np.pi * a.tip_radius ** 2 * abs(a.pillar_length))
-        return _ROUNDOFF_FACTOR * eps * float(np.sqrt(_dot(ra, ra) + va * va))
-
-    def jacobian(self, S):
-        g = self.grad(S)
-        W2 = 1.0 + np.sum(g * g, axis=0)
-        W = np.sqrt(W2)
-        a = np.einsum("ikeq,keq->ieq", self.dphi, g)
-        w1 = self.dx / W
-        w3 = self.dx / (W * W2)
-        nb = self.edofs.shape[0]
-        K = np.empty((nb, nb, self.edofs.shape[1]))
-        for p_, (i, j) in enumerate(self._pairs):
-            kij = np.einsum("eq,eq->e", self._G[p_], w1) - np.einsum("eq,eq->e", a[i] * a[j], w3)
-            K[i, j] = kij
-            if i != j:
-                K[j, i] = kij
-        data = np.bincount(self._inv, weights=K.ravel()[self._keep], minlength=self._nnz)
-        return sp.csr_matrix((data, self._indices, self._indptr),
-                             shape=(self.nfree, self.nfree))
-
-    def contour_data(self, S):
-        """Per facet quadrature point: (grad S (2,nf,nq), W)."""
-        g = np.einsum("ikfq,if->kfq", self.fdphi, S[self.fedofs])
-        W = np.sqrt(1.0 + np.sum(g * g, axis=0))
-        return g, W
-
-    def contour_forces(self, S):
-        _, W = self.contour_data(S)
-        # nu (into the liquid) = - n_Omega
-        val = -(self.fnormals / W[None]) * self.fdx[None]
-        n = self.array.n_pillars
-        F = np.zeros((n, 2))
-        for c in range(2):
-            F[:, c] = np.bincount(self.tip_of_facet, weights=val[c].sum(axis=1), minlength=n)
-        return F
-
-    def contact_sine(self, S):
-        g, W = self.contour_data(S)
-        sn = -np.sum(g * self.fnormals, axis=0) / W  # dS/dnu / W, signed
-        return sn
-
-    def _cutoff_data(self):
-        """Smooth cutoffs chi_k (FE-interpolated on the dofs) for the domain-integral
-        forces: per dof the tip whose support contains it (supports are disjoint) and
-        chi there; per cell (up to two) tips whose chi is not constant on it and the
-        gradient of that tip's interpolated chi at the quadrature points.  Cached."""
-        if getattr(self, "_cut", None) is not None:
-            return self._cut
-        from scipy.spatial import cKDTree
-        a = self.array
-        x = self.basis.doflocs
-        c = self.centres
-        n = len(c)
-        rho = a.tip_radius
-        nx = getattr(a, "nx", np.inf)
-        ny = getattr(a, "ny", np.inf)
-        if n > 1:
-            dd, _ = cKDTree(c).query(c, k=2)
-            d_tip = dd[:, 1]
-        else:
-            d_tip = np.full(n, np.inf)
-        room = np.minimum.reduce([0.5 * d_tip, c[:, 0], nx - c[:, 0], c[:, 1], ny - c[:, 1]])
-        inner = rho + 0.1 * (room - rho)
-        outer = rho + 0.9 * (room - rho)
-        dist, k = cKDTree(c).query(x.T)
-        s_ = np.clip((outer[k] - dist) / (outer[k] - inner[k]), 0.0, 1.0)
-        chi = s_ * s_ * (3.0 - 2.0 * s_)
-        label = np.where(dist < outer[k], k, -1)
-        chi = np.where(label >= 0, chi, 0.0)
-        lab_e = label[self.edofs]  # (nb, ne)
-        chi_e = chi[self.edofs]
-        out = []  # (cells, tip, grad chi) blocks
-        kmax = lab_e.max(axis=0)
-        kmin = np.where(lab_e >= 0, lab_e, np.iinfo(np.int64).max).min(axis=0)
-        for which in (kmax, kmin):
-            cells = np.nonzero((which >= 0) & (which < n))[0]
-            if which is kmin:
-                cells = cells[kmin[cells] != kmax[cells]]  # second tip of mixed cells
-            tip = which[cells]
-            ce = np.where(lab_e[:, cells] == tip[None, :], chi_e[:, cells], 0.0)
-            keep = np.any(ce != ce[0:1], axis=0)
-            cells, tip, ce = cells[keep], tip[keep], ce[:, keep]
-            gc = np.einsum("ikeq,ie->keq", self.dphi[:, :, cells], ce)
-            out.append((cells, tip, gc))
-        self._cut = out
-        return out
-
-    def cutoff_values(self, k):
-        """chi_k at the dofs (the mesh motion used by :func:`elastocap.pillars.mesh.moved_mesh`)."""
-        return tip_cutoff(self.array, self.centres, k, self.basis.doflocs)
-
-    def domain_forces(self, S, p):
-        g = self.grad(S)
-        W = np.sqrt(1.0 + np.sum(g * g, axis=0))
-        Sq = np.einsum("ieq,ie->eq", self.phi, S[self.edofs])
-        n = len(self.centres)
-        F = np.zeros((n, 2))
-        for cells, tip, gck in self._cutoff_data():
-            gg = g[:, cells]
-            Wk = W[cells]
-            term = ((Wk - p * Sq[cells])[None] * gck
-                    - np.sum(gg * gck, axis=0)[None] * gg / Wk[None])
-            val = -np.sum(term * self.dx[cells][None], axis=2)  # (2, ncells)
-            for comp in range(2):
-                F[:, comp] += np.bincount(tip, weights=val[comp], minlength=n)
-        return F
-
-    def interface_area(self, S):
-        g = self.grad(S)
-        return float(np.sum(np.sqrt(1.0 + np.sum(g * g, axis=0)) * self.dx))
-
-    def evaluate(self, S, x, fill=np.nan):
-        """Values of the FE field at points ``x`` (2, m) (reference coordinates from the
-        straight-sided cell: exact for P1, approximate in curved P2 boundary cells)."""
-        nv = int(self.mesh.t.max()) + 1
-        cells, bary = locate_points(self.mesh.doflocs[:, :nv], self.mesh.t, x)
-        out = np.full(x.shape[1], fill, dtype=float)
-        ok = cells >= 0
-        if np.any(ok):
-            X = bary[1:, ok]
-            phis = np.array([self.basis.elem.lbasis(X, i)[0] for i in range(self.edofs.shape[0])])
-            out[ok] = np.sum(phis * S[self.edofs[:, cells[ok]]], axis=0)
-        return out, ok
 
 
 # ----------------------------------------------------------------------------------------
@@ -517,6 +282,8 @@ class InterfaceSolution:
     tip_heights: np.ndarray
     settings: InterfaceSolverSettings
     _disc: _Discretisation = field(repr=False, default=None)
+    #: largest contact-line |sin phi| on each tip, shape (n,) (None on old pickles)
+    tip_contact_sine: np.ndarray | None = None
 
     def evaluate(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Surface height at points (NaN inside the tips / outside the mesh)."""
@@ -539,231 +306,12 @@ class InterfaceSolution:
         return x, y, Z
 
 
-# ----------------------------------------------------------------------------------------
-# Newton solver
-
-
-def _initial_linear(disc: _Discretisation, heights, volume):
-    """Small-slope start: solve -Lap S = p, S = h_i on tips, int S = V (one linear solve)."""
-    S = np.zeros(disc.N)
-    S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
-    K = disc.jacobian(np.zeros(disc.N))
-    r0 = disc.residual(S, 0.0, linear=True)  # = K_ID S_D
-    lu = spla.splu(K.tocsc(), permc_spec=disc.settings.ordering)
-    disc.lu = lu
-    b = disc.bvec[disc.free]
-    x1 = lu.solve(r0)
-    x2 = lu.solve(b)
-    Sf0 = -x1  # harmonic (p = 0) extension
-    S0 = S.copy()
-    S0[disc.free] = Sf0
-    g = disc.volume(S0, heights) - volume
-    p = -g / _dot(b, x2)
-    S0[disc.free] = Sf0 + p * x2
-    return S0, p, disc.volume(S0, heights)
-
-
-def _dot(a, b):
-    """Inner product without BLAS (BLAS threading costs milliseconds per call on a
-    loaded 2-core machine, more than the arithmetic)."""
-    return float(np.einsum("i,i->", a, b))
-
-
-def _pcg(K, rhs, lu, x0, rtol, maxiter):
-    """Conjugate gradients for the SPD Jacobian, preconditioned by a (nearby) LU."""
-    x = lu.solve(rhs) if x0 is None else x0.copy()
-    r = rhs - K @ x
-    nb = np.sqrt(_dot(rhs, rhs))
-    if nb == 0.0:
-        return np.zeros_like(rhs), 0, True
-    z = lu.solve(r)
-    d = z.copy()
-    rz = _dot(r, z)
-    for i in range(maxiter + 1):
-        if np.sqrt(_dot(r, r)) <= rtol * nb:
-            return x, i, True
-        if i == maxiter:
-            break
-        Kd = K @ d
-        dKd = _dot(d, Kd)
-        if not dKd > 0.0:
-            break
-        alpha = rz / dKd
-        x += alpha * d
-        r -= alpha * Kd
-        z = lu.solve(r)
-        rz_new = _dot(r, z)
-        d = z + (rz_new / rz) * d
-        rz = rz_new
-    return x, maxiter, False
-
-
-def _newton(disc, S, p, heights, volume, settings, tol):
-    """Damped Newton on (S, p) at fixed volume.  Returns (S, p, iterations) or raises
-    ConvergenceError.
-
-    Each step solves the bordered system [[K, -b], [-b^T, 0]] by two solves with the
-    Jacobian K (SPD).  With ``reuse_factorization`` the LU of the first Jacobian (kept on
-    ``disc`` and reused across solves on the same mesh topology) preconditions CG for the
-    later ones; a fresh LU is taken whenever CG needs more than ``cg_max_iter``.
-    """
-    b = disc.bvec[disc.free]
-    x2 = None
-
-    def state(Sx, px):
-        r = disc.residual(Sx, px)
-        g = disc.volume(Sx, heights) - volume
-        return r, g, np.sqrt(_dot(r, r) + g * g)
-
-    r, g, m0 = state(S, p)
-    prev_upd = None
-    for it in range(1, settings.newton_max_iter + 1):
-        if not np.isfinite(m0):
-            raise ConvergenceError("non-finite residual in the interface Newton solve")
-        # attainable accuracy: a merit at its round-off floor cannot be reduced further, so
-        # the line search below would fail (or Newton wander by round-off updates) although
-        # the state already is a solution to working precision -- accept it.  A fixed
-        # absolute threshold cannot do this: the floor grows like eps ell sqrt(N)
-        # (1.6e-13 .. 6.5e-13 with the reference preset's 48k dofs).
-        floor = disc.merit_floor(S, p, heights)
-        if m0 <= floor:
-            return S, p, it - 1
-        K = disc.jacobian(S)
-        solved = False
-        lu = disc.lu
-        if lu is not None and settings.reuse_factorization:
-            # inexact Newton: the volume constraint holds exactly after the step for
-            # any x2 (b.dS = -g by construction), so x2 only needs a loose solve
-            x1, _, ok1 = _pcg(K, r, lu, None, settings.cg_tol, settings.cg_max_iter)
-            x2, _, ok2 = _pcg(K, b, lu, x2, max(settings.cg_tol, 1e-4),
-                              settings.cg_max_iter)
-            solved = ok1 and ok2
-        if not solved:
-            try:
-                lu = spla.splu(K.tocsc(), permc_spec=settings.ordering)
-            except RuntimeError as exc:  # singular factor
-                raise ConvergenceError(f"singular interface Jacobian: {exc}") from exc
-            disc.lu = lu
-            x1 = lu.solve(r)
-            x2 = lu.solve(b)
-        # K dS - b dp = -r ; -b.dS = g   (dS on free dofs)
-        dp = (_dot(b, x1) - g) / _dot(b, x2)
-        dS = -x1 + x2 * dp
-        step = settings.damping
-        while True:
-            St = S.copy()
-            St[disc.free] += step * dS
-            pt = p + step * dp
-            rt, gt, mt = state(St, pt)
-            if np.isfinite(mt) and (mt <= (1.0 - 1e-4 * step) * m0 or mt <= floor):
-                break
-            step *= 0.5
-            if step < settings.min_step:
-                raise ConvergenceError("interface Newton line search failed "
-                                       f"(iteration {it}, merit {m0:.3e}, round-off floor "
-                                       f"{floor:.1e})")
-        S, p, r, g, m0 = St, pt, rt, gt, mt
-        upd = max(step * np.max(np.abs(dS)), step * abs(dp))
-        if upd < tol:
-            return S, p, it
-        # quadratic convergence: the next update would be ~ upd^2 / prev_upd
-        if step == 1.0 and prev_upd is not None and upd < 0.1 * prev_upd \
-                and upd * upd / prev_upd < 0.1 * tol:
-            return S, p, it
-        prev_upd = upd
-    raise ConvergenceError(f"interface Newton did not converge in "
-                           f"{settings.newton_max_iter} iterations (merit {m0:.3e})")
-
-
-def _same_topology(disc, old) -> bool:
-    return (old is not None and old.mesh.t.shape == disc.mesh.t.shape
-            and type(old.mesh) is type(disc.mesh) and np.array_equal(old.mesh.t, disc.mesh.t)
-            and old.N == disc.N and np.array_equal(old.free, disc.free))
-
-
-def _warm_start(disc: _Discretisation, initial: InterfaceSolution, heights):
-    old = initial._disc
-    if _same_topology(disc, old):
-        # moved mesh (same nodes, transported): keep the dofs and the factorisation
-        S = initial.S.copy()
-        S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
-        disc.lu = old.lu
-        return S, float(initial.pressure)
-    x = disc.basis.doflocs
-    vals, ok = old.evaluate(initial.S, x, fill=np.nan)
-    if not np.all(ok):
-        from scipy.spatial import cKDTree
-        _, j = cKDTree(old.basis.doflocs.T).query(x[:, ~ok].T)
-        vals[~ok] = initial.S[j]
-    S = vals
-    S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
-    return S, float(initial.pressure)
-
-
-def _state_checks(disc, S, p, settings):
-    a = disc.array
-    sines = disc.contact_sine(S)
-    smax = float(np.max(np.abs(sines))) if sines.size else 0.0
-    pull = abs(p) * disc.area / (2.0 * np.pi * a.tip_radius * a.n_pillars)
-    return smax, pull
-
-
-def _solve_core(disc, S, p, h, volume, settings, check_limits=True):
-    """Continuation in V from the start state (S, p) to ``volume``, Newton at each step,
-    physical checks.  Returns (S, p, total Newton iterations)."""
-    array = disc.array
-    Vflat = array.pillar_length * (getattr(array, "domain_area", 0.0) or 1.0)
-    tol = settings.newton_tol
-    V0 = disc.volume(S, h)
-    total_it = 0
-    nsteps = max(int(settings.continuation_steps), 1)
-    s_done = 0.0
-    ds = 1.0 / nsteps
-    halvings = 0
-    last = (S, p)
-    while s_done < 1.0 - 1e-14:
-        s_try = min(1.0, s_done + ds)
-        Vt = V0 + s_try * (volume - V0)
-        try:
-            S1, p1, it = _newton(disc, last[0], last[1], h, Vt, settings,
-                                 tol if s_try >= 1.0 else max(tol, 1e-6))
-            total_it += it
-            last = (S1, p1)
-            s_done = s_try
-            if check_limits:
-                smax, pull = _state_checks(disc, S1, p1, settings)
-                if pull >= 1.0 or smax > settings.max_contact_sine:
-                    raise NoPinnedSurfaceError(
-                        f"no pinned surface: at V={Vt:.6g} (V/V_flat="
-                        f"{Vt / Vflat:.4f}) the contact-line slope reaches "
-                        f"sin(phi)={smax:.4f} (limit {settings.max_contact_sine}) and "
-                        f"|p||A|/(2 pi rho N)={pull:.4f} (must be < 1): the meniscus would "
-                        "overhang the tip edge and depin")
-        except ConvergenceError as exc:
-            halvings += 1
-            if halvings > settings.max_step_halvings:
-                smax, pull = _state_checks(disc, *last, settings)
-                if check_limits and (smax > settings.near_limit_sine
-                                     or pull > settings.near_limit_pull):
-                    raise NoPinnedSurfaceError(
-                        f"no pinned surface found for V/V_flat="
-                        f"{volume / Vflat:.4f}: the solution branch ends near "
-                        f"V/V_flat={(V0 + s_done * (volume - V0)) / Vflat:.4f}"
-                        f" with contact-line sin(phi)={smax:.3f}, pull fraction "
-                        f"{pull:.3f}") from exc
-                raise ConvergenceError(f"interface solve failed: {exc}") from exc
-            ds *= 0.5
-    S, p = last
-    if check_limits and np.min(S) <= 0.0:
-        raise PhysicalLimitError("the liquid surface touches the substrate (S <= 0)")
-    return S, p, total_it
-
-
 def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: float,
                     settings: InterfaceSolverSettings = InterfaceSolverSettings(),
                     initial: InterfaceSolution | None = None,
                     mesh: skfem.Mesh | None = None,
-                    check_limits: bool = True) -> InterfaceSolution:
+                    check_limits: bool = True,
+                    layer_sine=None) -> InterfaceSolution:
     """Solve the pinned constant-mean-curvature surface at prescribed liquid volume.
 
     Parameters
@@ -779,13 +327,24 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
     settings:
         :class:`InterfaceSolverSettings` (or an entry of :data:`PRESETS`).
     initial:
-        A previous solution to warm start from (interpolated onto the new mesh).
+        A previous solution to warm start from.  With ``mesh=None`` its mesh is moved with the
+        tips when they moved little (at most :data:`FOLLOW_FRACTION` of their rigid zone) and
+        its tip layers still fit: dofs and the Jacobian's LU are then reused; otherwise a
+        new mesh is built and the previous surface interpolated onto it.
     mesh:
         Optional pre-built mesh (e.g. from :func:`elastocap.pillars.mesh.moved_mesh`); its tips
         must match ``tip_positions``.
     check_limits:
         Apply the physical checks of :class:`InterfaceSolverSettings` (raise
         :class:`NoPinnedSurfaceError`).  Disable only to explore the limit itself.
+    layer_sine:
+        Design contact sine of the graded ring layer at each tip (a number or one per tip),
+        when the mesh is built here (``mesh=None``, ``settings.tip_layer``).  ``None``:
+        the per-tip contact sines of ``initial`` if given, else ``settings.layer_sine``;
+        the mesh is then rebuilt (up to ``settings.layer_adapt`` times, warm-started) until
+        its layer matches the steepness of the solution (design width within a factor
+        1.3 finer .. 2 coarser than the solution's).  An explicit ``layer_sine`` fixes the
+        mesh (no adaptation).
     """
     n = array.n_pillars
     X = np.asarray(tip_positions, dtype=float).reshape(n, 2)
@@ -796,6 +355,88 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
         raise ValueError(f"expected {n} tip heights")
     if np.any(h <= 0):
         raise PhysicalLimitError("tip elevations must be positive")
+    layered = bool(getattr(settings, "tip_layer", False))
+    adapt = mesh is None and layered and layer_sine is None
+    followed = _follow_tips(array, X, settings, initial) if adapt and initial is not None else None
+    design = layer_sine
+    if adapt and initial is not None and getattr(initial, "tip_contact_sine", None) is not None \
+            and len(initial.tip_contact_sine) == n:
+        design = _layer_design(settings, initial.tip_contact_sine, n)
+    passes = int(settings.layer_adapt) if adapt else 0
+    total_it = 0
+    for pass_ in range(passes + 1):
+        if mesh is not None:
+            m = mesh
+        elif pass_ == 0 and followed is not None:
+            m = followed
+        elif layered:
+            m = make_mesh(array, X, settings, contact_sine=design if layer_sine is not None
+                          else _layer_design(settings, design, n))
+        else:
+            m = None
+        disc, S, p, it = _solve_on(array, X, h, volume, settings, initial, m, check_limits)
+        total_it += it
+        if pass_ == passes or layer_fits(settings, disc.mesh, _tip_sines(disc, S)):
+            break
+        design = _tip_sines(disc, S)
+        initial = _solution(disc, S, p, h, X, array, settings, total_it)
+    return _solution(disc, S, p, h, X, array, settings, total_it)
+
+
+#: a warm start's mesh is moved with the tips (same topology: dofs and LU reused) while
+#: no tip moves farther than this fraction of its rigid zone (the cutoff's inner radius
+#: minus the tip radius); beyond, the mesh is rebuilt
+FOLLOW_FRACTION = 0.5
+
+
+def _follow_tips(array, X, settings, initial):
+    """The warm start's mesh moved with the tips (:func:`elastocap.pillars.mesh.moved_mesh`)
+    when the move is small and its tip layers still fit the surface, else ``None``."""
+    if not getattr(settings, "tip_layer", False) or initial.settings != settings \
+            or getattr(initial, "tip_contact_sine", None) is None \
+            or len(initial.tip_positions) != len(X):
+        return None
+    if not layer_fits(settings, initial.mesh, initial.tip_contact_sine):
+        return None
+    c0 = pillar_bases(array) + initial.tip_positions
+    dX = X - initial.tip_positions
+    if not np.any(dX):
+        return initial.mesh
+    inner, _ = cutoff_radii(array, c0)
+    if np.any(np.linalg.norm(dX, axis=1) > FOLLOW_FRACTION * (inner - array.tip_radius)):
+        return None
+    try:
+        check_tip_positions(array, X, 0.0)
+    except PhysicalLimitError:
+        return None
+    return moved_mesh(initial.mesh, array, c0, dX)
+
+
+def _layer_design(settings, sines, n):
+    """Design contact sine per tip: the given sines, at least ``settings.layer_sine``
+    (so that the mesh does not change with the volume far from the limits), at most
+    ``settings.max_contact_sine``."""
+    s = settings.layer_sine if sines is None else np.asarray(sines, dtype=float)
+    s = np.broadcast_to(np.abs(s), (n,))
+    return np.clip(np.maximum(s, settings.layer_sine), 0.0, settings.max_contact_sine)
+
+
+def layer_fits(settings, mesh, tip_sines) -> bool:
+    """Whether the ring layers of ``mesh`` (built by :func:`make_mesh` with design sines
+    ``mesh.layer_sine``) suit a surface with these per-tip contact sines: each tip's design
+    width within a factor 1.3 finer .. 2 coarser than the width the sines call for
+    (:func:`elastocap.pillars.mesh.layer_width`).  Meshes without ring layers fit always."""
+    have_s = getattr(mesh, "layer_sine", None)
+    if have_s is None:
+        return True
+    n = len(np.atleast_1d(tip_sines))
+    want = layer_width(1.0, _layer_design(settings, tip_sines, n))
+    have = layer_width(1.0, np.broadcast_to(have_s, (n,)))
+    return bool(np.all((have * 1.3 >= want) & (have <= 2.0 * want)))
+
+
+def _solve_on(array, X, h, volume, settings, initial, mesh, check_limits):
+    """One solve on one mesh (``None``: built by :func:`make_mesh` from the settings)."""
     old = initial._disc if initial is not None else None
     reuse = None
     if (mesh is not None and old is not None and type(old.mesh) is type(mesh)
@@ -809,6 +450,10 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
     else:
         S, p, _ = _initial_linear(disc, h, volume)
     S, p, total_it = _solve_core(disc, S, p, h, volume, settings, check_limits)
+    return disc, S, p, total_it
+
+
+def _solution(disc, S, p, h, X, array, settings, total_it) -> "InterfaceSolution":
     Fc = disc.contour_forces(S)
     Fd = disc.domain_forces(S, p)
     smax, pull = _state_checks(disc, S, p, settings)
@@ -818,101 +463,8 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
         forces=Fd if settings.force_method == "domain" else Fc,
         forces_contour=Fc, forces_domain=Fd, newton_iterations=total_it, dofs=disc.N,
         contact_sine=smax, pull_fraction=pull, array=array, tip_positions=X,
-        tip_heights=h, settings=settings, _disc=disc)
+        tip_heights=h, settings=settings, _disc=disc, tip_contact_sine=_tip_sines(disc, S))
 
 
-# ----------------------------------------------------------------------------------------
-# existence limit
 
-
-def existence_limit(array: PillarArray, tip_positions, tip_heights,
-                    settings: InterfaceSolverSettings = InterfaceSolverSettings(),
-                    step: float = 0.005, volume_tol: float = 2e-4) -> dict:
-    """Range of ``V/V_flat`` over which a surface pinned on every tip exists.
-
-    Continuation in ``V`` from ``V_flat`` downwards and upwards (Newton warm-started from
-    the previous step, step halved on failure), stopping at the first of
-
-    * ``'contact_sine'``: the largest contact-line ``|sin phi|`` exceeds
-      ``settings.max_contact_sine``: the meniscus turns vertical at a tip edge, where a
-      wetting liquid depins and the surface stops being a graph -- the actual limit (up
-      to the resolution of the steep layer at the tip and the chosen threshold);
-    * ``'pull'``: the force balance ``|p||A| < 2 pi rho N`` fails (necessary condition:
-      beyond it no pinned graph can exist at all);
-    * ``'newton'``: Newton stops converging.
-
-    The limit is located to ``volume_tol`` in ``V/V_flat``.  A second pass continues past
-    the contact-sine limit (checks off) to where the discrete solution violates the
-    force balance, the volume below (above) which no pinned surface exists by the
-    necessary condition -- on the discrete solution, which is under-resolved there, so
-    treat it as indicative.
-
-    Returns ``{'lower': {...}, 'upper': {...}, 'range': (v_lo, v_hi),
-    'pressure_bound': 2 pi rho N/|A|, 'flat_volume': V_flat}`` with, per side,
-    ``'volume_fraction'`` (last admissible ``V/V_flat``), ``'reason'``, ``'pressure'``,
-    ``'contact_sine'``, ``'pull_fraction'`` there, and ``'force_balance_volume_fraction'``;
-    and ``'path'``: the admissible states the continuation passed through (``V_flat`` and
-    every accepted step of both sides, ascending in ``V``), as lists ``'volume_fraction'``,
-    ``'pressure'``, ``'area'``, ``'contact_sine'``.  Away from the limits the steps are
-    ``V/V_flat = 1 +- k step`` whatever the mesh, so paths of different meshes can be
-    compared at equal volumes.
-    """
-    n = array.n_pillars
-    h = np.asarray(tip_heights, dtype=float).reshape(-1)
-    if h.size == 1:
-        h = np.full(n, float(h[0]))
-    Vf = flat_volume(array)
-    base = solve_interface(array, tip_positions, h, Vf, settings, check_limits=False)
-    disc = base._disc
-    out = {"pressure_bound": pressure_bound(array), "flat_volume": Vf}
-    path = {float(base.volume / Vf): (float(base.pressure), float(base.area),
-                                      float(base.contact_sine))}
-
-    def march(S, p, v, sign, use_sine):
-        dv = step
-        reason = None
-        while dv > volume_tol:
-            vt = v + sign * dv
-            try:
-                St, pt, _ = _newton(disc, S, p, h, vt * Vf, settings, settings.newton_tol)
-            except ConvergenceError:
-                reason = reason or "newton"
-                dv *= 0.5
-                continue
-            smax, pull = _state_checks(disc, St, pt, settings)
-            if pull >= 1.0:
-                reason = "pull"
-                dv *= 0.5
-                continue
-            if use_sine and smax > settings.max_contact_sine:
-                reason = "contact_sine"
-                dv *= 0.5
-                continue
-            S, p, v = St, pt, vt
-            if use_sine:  # an admissible state (the second pass is past the limit)
-                path[float(v)] = (float(p), disc.interface_area(S), smax)
-            if abs(v - 1.0) > 1.0 or np.min(St) <= 0.0:  # nothing physical this far out
-                reason = "unbounded"
-                break
-        return S, p, v, reason
-
-    for side, sign in (("lower", -1.0), ("upper", 1.0)):
-        S, p, v, reason = march(base.S, base.pressure, base.volume / Vf, sign, True)
-        smax, pull = _state_checks(disc, S, p, settings)
-        res = {"volume_fraction": float(v), "reason": reason, "pressure": float(p),
-               "contact_sine": smax, "pull_fraction": pull}
-        if reason == "contact_sine":
-            _, _, v2, r2 = march(S, p, v, sign, False)
-            # the discrete solution may never violate the force balance (it has no
-            # vertical-slope singularity): then there is no bound to report
-            res["force_balance_volume_fraction"] = None if r2 == "unbounded" else float(v2)
-            res["force_balance_reason"] = r2
-        else:
-            res["force_balance_volume_fraction"] = float(v)
-            res["force_balance_reason"] = reason
-        out[side] = res
-    out["range"] = (out["lower"]["volume_fraction"], out["upper"]["volume_fraction"])
-    vs = sorted(path)
-    out["path"] = {"volume_fraction": vs, "pressure": [path[v][0] for v in vs],
-                   "area": [path[v][1] for v in vs], "contact_sine": [path[v][2] for v in vs]}
-    return out
+from .interface_existence import existence_limit  # noqa: E402  (uses solve_interface)

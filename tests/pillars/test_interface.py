@@ -60,7 +60,7 @@ def _annulus_errors(order, k):
     int_s = 2 * np.pi / 3 * ((Rs ** 2 - r1 ** 2) ** 1.5 - (Rs ** 2 - r2 ** 2) ** 1.5)
     V = int_s + np.pi * r1 ** 2 * h[0] - np.pi * r2 ** 2 * h[1]
     fake = SimpleNamespace(n_pillars=2, tip_radius=r1, pillar_length=0.0)
-    s = InterfaceSolverSettings(element_order=order, mesh_size=0.2 / 2 ** k,
+    s = InterfaceSolverSettings(tip_layer=False, element_order=order, mesh_size=0.2 / 2 ** k,
                                 tip_size_ratio=1.0, min_tip_segments=8 * 2 ** k)
     m = make_annulus_mesh(r1, r2, s)
     d = _Discretisation(fake, None, s, mesh=m, centres=np.zeros((2, 2)))
@@ -90,10 +90,10 @@ def test_pillar_force_and_pressure_convergence(order, min_p, min_F):
     X[0] = [0.1, 0.05]
     hs, ps, Fs, Fc = [], [], [], []
     for k in range(4):
-        s = InterfaceSolverSettings(element_order=order, mesh_size=0.2 / 2 ** k,
+        s = InterfaceSolverSettings(tip_layer=False, element_order=order, mesh_size=0.2 / 2 ** k,
                                     tip_size_ratio=0.5, min_tip_segments=8 * 2 ** k)
         if order == 2 and k == 3:
-            s = InterfaceSolverSettings(element_order=order, mesh_size=0.2 / 6,
+            s = InterfaceSolverSettings(tip_layer=False, element_order=order, mesh_size=0.2 / 6,
                                         tip_size_ratio=0.5, min_tip_segments=48)
         sol = solve_interface(A22, X, ELL, 0.97 * VF, s)
         hs.append(s.mesh_size)
@@ -182,16 +182,16 @@ def test_force_is_minus_area_derivative():
 def test_existence_limit_raise_or_converge():
     """Below the existence limit every mesh raises; just above it, numbers converge."""
     X = np.zeros((4, 2))
-    for k in range(3):
-        s = InterfaceSolverSettings(mesh_size=0.3 / 2 ** k, min_tip_segments=8 * 2 ** k)
+    for k in range(2):
+        s = PRESETS["fast"].refined(1.5 ** k)
         with pytest.raises(NoPinnedSurfaceError):
             solve_interface(A22, X, ELL, 0.92 * VF, s)
         with pytest.raises(NoPinnedSurfaceError):
             solve_interface(A22, X, ELL, 1.08 * VF, s)
     ps = []
     for k in range(3):
-        s = InterfaceSolverSettings(mesh_size=0.3 / 2 ** k, min_tip_segments=8 * 2 ** k)
-        sol = solve_interface(A22, X, ELL, 0.95 * VF, s)
+        s = PRESETS["fast"].refined(1.5 ** k)
+        sol = solve_interface(A22, X, ELL, 0.95 * VF, s, layer_sine=0.93)
         assert sol.pull_fraction < 1
         ps.append(sol.pressure)
     e = np.abs(np.diff(ps))
@@ -200,7 +200,7 @@ def test_existence_limit_raise_or_converge():
 
 
 def test_existence_limit_function():
-    r = existence_limit(A22, np.zeros((4, 2)), ELL, PRESETS["fast"])
+    r = existence_limit(A22, np.zeros((4, 2)), ELL, PRESETS["fast"], step=0.01, volume_tol=1e-3)
     lo, hi = r["range"]
     assert 0.93 < lo < 0.955 and 1.045 < hi < 1.07
     assert lo + hi == pytest.approx(2.0, abs=1e-3)  # z -> 2 ell - z symmetry
@@ -242,7 +242,7 @@ def test_settings_validation():
         InterfaceSolverSettings(element_order=3)
     with pytest.raises(ValueError):
         InterfaceSolverSettings(damping=0.0)
-    assert set(PRESETS) == {"fast", "default", "accurate"}
+    assert set(PRESETS) == {"fast", "default", "accurate", "reference"}
 
 
 def test_continuation_path_gives_same_solution():

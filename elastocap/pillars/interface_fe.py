@@ -1,0 +1,310 @@
+"""Finite-element discretisation of the pinned-surface problem (mesh, bases, residual,
+Jacobian, volume, contact-line data and the two force evaluations).
+
+Split out of :mod:`elastocap.pillars.interface` (which documents the equations and the
+scaling); pure numpy/scipy/skfem.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import skfem
+
+from elastocap.errors import ConvergenceError
+from .mesh import check_tip_positions, cutoff_radii, locate_points, make_mesh, tip_cutoff
+
+
+def _dot(a, b):
+    """Inner product without BLAS (BLAS threading costs milliseconds per call on a
+    loaded 2-core machine, more than the arithmetic)."""
+    return float(np.einsum("i,i->", a, b))
+
+
+
+#: the Newton merit counts as converged within this many round-off units of its attainable
+#: floor (see :meth:`_Discretisation.merit_floor`; measured noise is ~0.3 unit)
+_ROUNDOFF_FACTOR = 4.0
+
+
+class _IsoMapping(skfem.MappingIsoparametric):
+    """skfem's isoparametric mapping with a robust inverse (used by ``FacetBasis``).
+
+    ``FacetBasis`` locates its quadrature points in the cells by inverting the element
+    map with Newton's method, from the cell centroid with the iterates clipped to the unit
+    square, to an absolute 1e-12 in reference coordinates.  In the thin curved cells of a
+    graded ring layer (a side bulging by the cell's own thickness) that start leaves the
+    cell and diverges, and the attainable accuracy is ``eps |x| / thickness``, above
+    1e-12.  Here: the start is the inverse of the straight-sided (affine) cell, no
+    clipping, and a last update below 1e-8 is accepted when 1e-12 cannot be reached (the
+    updates stall at ~4e-13 on the finest layers tried)."""
+
+    def invF(self, x, tind=None, newton_max_iters=50, newton_tol=1e-12):
+        t = self.mesh.t if tind is None else self.mesh.t[:, tind]
+        P = self.mesh.doflocs[:, t]  # (2, 3, ncells) corner positions
+        A = np.stack([P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]], axis=1)  # (2, 2, ncells)
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        Ainv = np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / det
+        X = np.einsum("ijk,jkl->ikl", Ainv, x - P[:, 0][:, :, None])
+        err = np.inf
+        for _ in range(newton_max_iters):
+            F = self.F(X, tind)
+            invDF = self.invDF(X, tind)
+            dX = np.einsum("ijkl,jkl->ikl", invDF, x - F)
+            X = X + dX
+            err = float(np.max(np.abs(dX))) if dX.size else 0.0
+            if err < newton_tol:
+                return X
+        if err < 1e-8:
+            return X
+        raise ConvergenceError(f"inverse element map did not converge (last update {err:.1e})")
+
+
+class _Discretisation:
+    """Mesh, bases and the precomputed assembly data for one geometry."""
+
+    def __init__(self, array, tip_positions, settings, mesh=None, centres=None, reuse=None):
+        self.array = array
+        self.settings = settings
+        if centres is None:
+            self.centres = check_tip_positions(array, tip_positions, 0.0)
+        else:  # generic use (tests): ``array`` only needs n_pillars, tip_radius,
+            self.centres = np.asarray(centres, dtype=float)  # pillar_length
+        self.lu = None  # Jacobian factorisation, reused as a preconditioner
+        self.mesh = make_mesh(array, tip_positions, settings) if mesh is None else mesh
+        order = int(settings.element_order)
+        elem = skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2()
+        q = settings.quadrature_order
+        if q is None:
+            q = 2 * order + (1 if order == 2 else 0)
+        self.basis = skfem.Basis(self.mesh, elem, intorder=q)
+        b = self.basis
+        n = array.n_pillars
+        self.N = b.N
+        # tip boundary data
+        tip_facets = [np.asarray(self.mesh.boundaries[f"tip{k}"]) for k in range(n)]
+        self.tip_of_facet = np.concatenate([np.full(len(f), k) for k, f in enumerate(tip_facets)])
+        all_tip = np.concatenate(tip_facets)
+        fmap = None if self.mesh.affine else _IsoMapping(self.mesh, self.mesh.elem(),
+                                                          self.mesh.bndelem)
+        self.fbasis = skfem.FacetBasis(self.mesh, elem, facets=all_tip, intorder=q + 1,
+                                       mapping=fmap)
+        # dofs on each tip circle: the facets' vertex dofs and (P2) edge dofs
+        fv = self.mesh.facets[:, all_tip]  # (2, nf) vertex indices
+        parts = [b.nodal_dofs[:, fv[0]], b.nodal_dofs[:, fv[1]]]
+        if b.facet_dofs.size:
+            parts.append(b.facet_dofs[:, all_tip])
+        dofs_f = np.vstack(parts)  # (ndof per facet, nf)
+        owner = np.broadcast_to(self.tip_of_facet, dofs_f.shape)
+        self.dof_tip = np.full(self.N, -1)
+        self.dof_tip[dofs_f.ravel()] = owner.ravel()
+        self.dirichlet = np.nonzero(self.dof_tip >= 0)[0]
+        self.free = np.nonzero(self.dof_tip < 0)[0]
+        # cell data: gradients (nb, 2, ne, nq), values (nb, ne, nq), weights (ne, nq)
+        self.dphi = np.array([bf[0].grad for bf in b.basis])
+        self.phi = np.array([np.asarray(bf[0]) for bf in b.basis])  # DiscreteField is the values
+        self.dx = b.dx
+        self.edofs = b.element_dofs
+        self.bvec = np.zeros(self.N)
+        np.add.at(self.bvec, self.edofs, np.einsum("ieq,eq->ie", self.phi, self.dx))
+        self.area = float(self.dx.sum())
+        # discrete hole areas a_k = -1/2 oint (x - c_k) . n_Omega ds (n_Omega into the disc)
+        fb = self.fbasis
+        xq = np.asarray(fb.global_coordinates())  # (2, nf, nq)
+        nrm = np.asarray(fb.normals)
+        ck = self.centres[self.tip_of_facet].T[:, :, None]
+        integrand = -0.5 * np.sum((xq - ck) * nrm, axis=0) * fb.dx
+        self.hole_area = np.bincount(self.tip_of_facet, weights=integrand.sum(axis=1),
+                                     minlength=n)
+        self.fnormals = nrm
+        self.fdx = fb.dx
+        self.fdphi = np.array([bf[0].grad for bf in fb.basis])  # (nb, 2, nf, nq)
+        self.fedofs = fb.element_dofs
+        # sparsity of the reduced (free x free) Jacobian, precomputed once per topology
+        nb = self.edofs.shape[0]
+        self._pairs = [(i, j) for i in range(nb) for j in range(i, nb)]
+        # dphi_i . dphi_j at the quadrature points, upper triangle (npairs, ne, nq)
+        self._G = np.array([np.sum(self.dphi[i] * self.dphi[j], axis=0)
+                            for i, j in self._pairs])
+        if reuse is not None:
+            self._keep, self._inv, self._nnz = reuse._keep, reuse._inv, reuse._nnz
+            self._indices, self._indptr, self.nfree = (reuse._indices, reuse._indptr,
+                                                       reuse.nfree)
+        else:
+            rows = np.repeat(self.edofs[:, None, :], nb, axis=1)  # (i, j, e) -> dof i
+            cols = np.repeat(self.edofs[None, :, :], nb, axis=0)
+            red = np.full(self.N, -1)
+            red[self.free] = np.arange(len(self.free))
+            rr, cc = red[rows].ravel(), red[cols].ravel()
+            keep = (rr >= 0) & (cc >= 0)
+            self._keep = keep
+            nf = len(self.free)
+            A = sp.csr_matrix((np.ones(int(keep.sum())), (rr[keep], cc[keep])), shape=(nf, nf))
+            A.sum_duplicates()
+            rows_p = np.repeat(np.arange(nf, dtype=np.int64), np.diff(A.indptr))
+            pkeys = rows_p * nf + A.indices
+            lin = rr[keep].astype(np.int64) * nf + cc[keep]
+            self._inv = np.searchsorted(pkeys, lin)
+            self._nnz = len(pkeys)
+            self._indices = A.indices.astype(np.int32)
+            self._indptr = A.indptr.astype(np.int32)
+            self.nfree = nf
+
+    # -- field helpers --------------------------------------------------------------
+    def grad(self, S):
+        return np.einsum("ikeq,ie->keq", self.dphi, S[self.edofs])
+
+    def volume(self, S, heights):
+        a = self.array
+        return float(_dot(self.bvec, S) + _dot(self.hole_area, heights)
+                     - a.n_pillars * np.pi * a.tip_radius ** 2 * a.pillar_length)
+
+    def residual(self, S, p, linear=False):
+        g = self.grad(S)
+        W = 1.0 if linear else np.sqrt(1.0 + np.sum(g * g, axis=0))
+        loc = np.einsum("ikeq,keq->ie", self.dphi, g * (self.dx / W)[None])
+        r = np.zeros(self.N)
+        np.add.at(r, self.edofs, loc)
+        r -= p * self.bvec
+        return r[self.free]
+
+    def merit_floor(self, S, p, heights):
+        """Round-off floor of the Newton merit ``sqrt(|r|^2 + g^2)`` at ``(S, p)``.
+
+        The residual is a sum of terms ``dphi_i . grad S / W dx`` with ``grad S`` itself a
+        sum of ``dphi_j S_j``; in floating point it is known only to about ``eps`` times
+        the same sums taken over absolute values (``|grad S|`` is computed with an error
+        ``~ eps sum_j |dphi_j| |S_j|`` and ``1/W <= 1``), however accurate ``S`` is.  The
+        flat surface -- an exact discrete solution -- leaves a residual of ~0.3 times
+        ``eps`` times that absolute sum on every mesh tried (h = 0.3 ... 0.025 D, P1 and
+        P2), i.e. ``~ eps ell sqrt(N)``: 1.6e-13 to 6.5e-13 with the reference preset's
+        48k dofs.  Likewise the volume is known to ``eps`` times the sum of the absolute
+        values of its terms.  The floor is ``_ROUNDOFF_FACTOR`` (4) times these bounds, so
+        a merit below it cannot be reduced by any Newton step: the state is a solution to
+        the attainable accuracy.
+        """
+        eps = np.finfo(float).eps
+        gabs = np.einsum("ikeq,ie->keq", np.abs(self.dphi), np.abs(S[self.edofs]))
+        loc = np.einsum("ikeq,keq->ie", np.abs(self.dphi), gabs * self.dx[None])
+        ra = np.zeros(self.N)
+        np.add.at(ra, self.edofs, loc)
+        ra += abs(p) * np.abs(self.bvec)
+        ra = ra[self.free]
+        a = self.array
+        va = (_dot(np.abs(self.bvec), np.abs(S)) + _dot(np.abs(self.hole_area), np.abs(heights))
+              + a.n_pillars * np.pi * a.tip_radius ** 2 * abs(a.pillar_length))
+        return _ROUNDOFF_FACTOR * eps * float(np.sqrt(_dot(ra, ra) + va * va))
+
+    def jacobian(self, S):
+        g = self.grad(S)
+        W2 = 1.0 + np.sum(g * g, axis=0)
+        W = np.sqrt(W2)
+        a = np.einsum("ikeq,keq->ieq", self.dphi, g)
+        w1 = self.dx / W
+        w3 = self.dx / (W * W2)
+        nb = self.edofs.shape[0]
+        K = np.empty((nb, nb, self.edofs.shape[1]))
+        for p_, (i, j) in enumerate(self._pairs):
+            kij = np.einsum("eq,eq->e", self._G[p_], w1) - np.einsum("eq,eq->e", a[i] * a[j], w3)
+            K[i, j] = kij
+            if i != j:
+                K[j, i] = kij
+        data = np.bincount(self._inv, weights=K.ravel()[self._keep], minlength=self._nnz)
+        return sp.csr_matrix((data, self._indices, self._indptr),
+                             shape=(self.nfree, self.nfree))
+
+    def contour_data(self, S):
+        """Per facet quadrature point: (grad S (2,nf,nq), W)."""
+        g = np.einsum("ikfq,if->kfq", self.fdphi, S[self.fedofs])
+        W = np.sqrt(1.0 + np.sum(g * g, axis=0))
+        return g, W
+
+    def contour_forces(self, S):
+        _, W = self.contour_data(S)
+        # nu (into the liquid) = - n_Omega
+        val = -(self.fnormals / W[None]) * self.fdx[None]
+        n = self.array.n_pillars
+        F = np.zeros((n, 2))
+        for c in range(2):
+            F[:, c] = np.bincount(self.tip_of_facet, weights=val[c].sum(axis=1), minlength=n)
+        return F
+
+    def contact_sine(self, S):
+        g, W = self.contour_data(S)
+        sn = -np.sum(g * self.fnormals, axis=0) / W  # dS/dnu / W, signed
+        return sn
+
+    def _cutoff_data(self):
+        """Smooth cutoffs chi_k (FE-interpolated on the dofs) for the domain-integral
+        forces: per dof the tip whose support contains it (supports are disjoint) and
+        chi there; per cell (up to two) tips whose chi is not constant on it and the
+        gradient of that tip's interpolated chi at the quadrature points.  Cached."""
+        if getattr(self, "_cut", None) is not None:
+            return self._cut
+        from scipy.spatial import cKDTree
+        a = self.array
+        x = self.basis.doflocs
+        c = self.centres
+        n = len(c)
+        inner, outer = cutoff_radii(a, c)
+        dist, k = cKDTree(c).query(x.T)
+        s_ = np.clip((outer[k] - dist) / (outer[k] - inner[k]), 0.0, 1.0)
+        chi = s_ * s_ * (3.0 - 2.0 * s_)
+        label = np.where(dist < outer[k], k, -1)
+        chi = np.where(label >= 0, chi, 0.0)
+        lab_e = label[self.edofs]  # (nb, ne)
+        chi_e = chi[self.edofs]
+        out = []  # (cells, tip, grad chi) blocks
+        kmax = lab_e.max(axis=0)
+        kmin = np.where(lab_e >= 0, lab_e, np.iinfo(np.int64).max).min(axis=0)
+        for which in (kmax, kmin):
+            cells = np.nonzero((which >= 0) & (which < n))[0]
+            if which is kmin:
+                cells = cells[kmin[cells] != kmax[cells]]  # second tip of mixed cells
+            tip = which[cells]
+            ce = np.where(lab_e[:, cells] == tip[None, :], chi_e[:, cells], 0.0)
+            keep = np.any(ce != ce[0:1], axis=0)
+            cells, tip, ce = cells[keep], tip[keep], ce[:, keep]
+            gc = np.einsum("ikeq,ie->keq", self.dphi[:, :, cells], ce)
+            out.append((cells, tip, gc))
+        self._cut = out
+        return out
+
+    def cutoff_values(self, k):
+        """chi_k at the dofs (the mesh motion used by :func:`elastocap.pillars.mesh.moved_mesh`)."""
+        return tip_cutoff(self.array, self.centres, k, self.basis.doflocs)
+
+    def domain_forces(self, S, p):
+        g = self.grad(S)
+        W = np.sqrt(1.0 + np.sum(g * g, axis=0))
+        Sq = np.einsum("ieq,ie->eq", self.phi, S[self.edofs])
+        n = len(self.centres)
+        F = np.zeros((n, 2))
+        for cells, tip, gck in self._cutoff_data():
+            gg = g[:, cells]
+            Wk = W[cells]
+            term = ((Wk - p * Sq[cells])[None] * gck
+                    - np.sum(gg * gck, axis=0)[None] * gg / Wk[None])
+            val = -np.sum(term * self.dx[cells][None], axis=2)  # (2, ncells)
+            for comp in range(2):
+                F[:, comp] += np.bincount(tip, weights=val[comp], minlength=n)
+        return F
+
+    def interface_area(self, S):
+        g = self.grad(S)
+        return float(np.sum(np.sqrt(1.0 + np.sum(g * g, axis=0)) * self.dx))
+
+    def evaluate(self, S, x, fill=np.nan):
+        """Values of the FE field at points ``x`` (2, m) (reference coordinates from the
+        straight-sided cell: exact for P1, approximate in curved P2 boundary cells)."""
+        nv = int(self.mesh.t.max()) + 1
+        cells, bary = locate_points(self.mesh.doflocs[:, :nv], self.mesh.t, x)
+        out = np.full(x.shape[1], fill, dtype=float)
+        ok = cells >= 0
+        if np.any(ok):
+            X = bary[1:, ok]
+            phis = np.array([self.basis.elem.lbasis(X, i)[0] for i in range(self.edofs.shape[0])])
+            out[ok] = np.sum(phis * S[self.edofs[:, cells[ok]]], axis=0)
+        return out, ok
+
+

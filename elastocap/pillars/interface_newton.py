@@ -1,0 +1,243 @@
+"""Newton solver of the pinned-surface problem: the small-slope start, the bordered
+Newton iteration with LU / LU-preconditioned CG, warm starts, the continuation in the
+volume and the physical checks.
+
+Split out of :mod:`elastocap.pillars.interface`; pure numpy/scipy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from elastocap.errors import ConvergenceError, NoPinnedSurfaceError, PhysicalLimitError
+from .interface_fe import _Discretisation, _dot
+
+
+
+
+def _initial_linear(disc: _Discretisation, heights, volume):
+    """Small-slope start: solve -Lap S = p, S = h_i on tips, int S = V (one linear solve)."""
+    S = np.zeros(disc.N)
+    S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
+    K = disc.jacobian(np.zeros(disc.N))
+    r0 = disc.residual(S, 0.0, linear=True)  # = K_ID S_D
+    lu = spla.splu(K.tocsc(), permc_spec=disc.settings.ordering)
+    # the Laplacian's LU preconditions the nonlinear Jacobian badly once the surface is
+    # steep at the tip edges (CG would run to cg_max_iter and refactorise at every step):
+    # it is not kept for the Newton solves
+    b = disc.bvec[disc.free]
+    x1 = lu.solve(r0)
+    x2 = lu.solve(b)
+    Sf0 = -x1  # harmonic (p = 0) extension
+    S0 = S.copy()
+    S0[disc.free] = Sf0
+    g = disc.volume(S0, heights) - volume
+    p = -g / _dot(b, x2)
+    S0[disc.free] = Sf0 + p * x2
+    return S0, p, disc.volume(S0, heights)
+
+
+def _pcg(K, rhs, lu, x0, rtol, maxiter):
+    """Conjugate gradients for the SPD Jacobian, preconditioned by a (nearby) LU."""
+    x = lu.solve(rhs) if x0 is None else x0.copy()
+    r = rhs - K @ x
+    nb = np.sqrt(_dot(rhs, rhs))
+    if nb == 0.0:
+        return np.zeros_like(rhs), 0, True
+    z = lu.solve(r)
+    d = z.copy()
+    rz = _dot(r, z)
+    for i in range(maxiter + 1):
+        if np.sqrt(_dot(r, r)) <= rtol * nb:
+            return x, i, True
+        if i == maxiter:
+            break
+        Kd = K @ d
+        dKd = _dot(d, Kd)
+        if not dKd > 0.0:
+            break
+        alpha = rz / dKd
+        x += alpha * d
+        r -= alpha * Kd
+        z = lu.solve(r)
+        rz_new = _dot(r, z)
+        d = z + (rz_new / rz) * d
+        rz = rz_new
+    return x, maxiter, False
+
+
+def _newton(disc, S, p, heights, volume, settings, tol):
+    """Damped Newton on (S, p) at fixed volume.  Returns (S, p, iterations) or raises
+    ConvergenceError.
+
+    Each step solves the bordered system [[K, -b], [-b^T, 0]] by two solves with the
+    Jacobian K (SPD).  With ``reuse_factorization`` the LU of the first Jacobian (kept on
+    ``disc`` and reused across solves on the same mesh topology) preconditions CG for the
+    later ones; a fresh LU is taken whenever CG needs more than ``cg_max_iter``.
+    """
+    b = disc.bvec[disc.free]
+    x2 = None
+
+    def state(Sx, px):
+        r = disc.residual(Sx, px)
+        g = disc.volume(Sx, heights) - volume
+        return r, g, np.sqrt(_dot(r, r) + g * g)
+
+    r, g, m0 = state(S, p)
+    prev_upd = None
+    cg_failed = False
+    for it in range(1, settings.newton_max_iter + 1):
+        if not np.isfinite(m0):
+            raise ConvergenceError("non-finite residual in the interface Newton solve")
+        # attainable accuracy: a merit at its round-off floor cannot be reduced further, so
+        # the line search below would fail (or Newton wander by round-off updates) although
+        # the state already is a solution to working precision -- accept it.  A fixed
+        # absolute threshold cannot do this: the floor grows like eps ell sqrt(N)
+        # (1.6e-13 .. 6.5e-13 with the reference preset's 48k dofs).
+        floor = disc.merit_floor(S, p, heights)
+        if m0 <= floor:
+            return S, p, it - 1
+        K = disc.jacobian(S)
+        solved = False
+        lu = disc.lu
+        if lu is not None and settings.reuse_factorization and not cg_failed:
+            # inexact Newton: the volume constraint holds exactly after the step for
+            # any x2 (b.dS = -g by construction), so x2 only needs a loose solve
+            x1, _, ok1 = _pcg(K, r, lu, None, settings.cg_tol, settings.cg_max_iter)
+            x2, _, ok2 = _pcg(K, b, lu, x2, max(settings.cg_tol, 1e-4),
+                              settings.cg_max_iter)
+            solved = ok1 and ok2
+            cg_failed = not solved  # a fresh LU from here on in this solve
+        if not solved:
+            try:
+                lu = spla.splu(K.tocsc(), permc_spec=settings.ordering)
+            except RuntimeError as exc:  # singular factor
+                raise ConvergenceError(f"singular interface Jacobian: {exc}") from exc
+            disc.lu = lu
+            x1 = lu.solve(r)
+            x2 = lu.solve(b)
+        # K dS - b dp = -r ; -b.dS = g   (dS on free dofs)
+        dp = (_dot(b, x1) - g) / _dot(b, x2)
+        dS = -x1 + x2 * dp
+        step = settings.damping
+        while True:
+            St = S.copy()
+            St[disc.free] += step * dS
+            pt = p + step * dp
+            rt, gt, mt = state(St, pt)
+            if np.isfinite(mt) and (mt <= (1.0 - 1e-4 * step) * m0 or mt <= floor):
+                break
+            step *= 0.5
+            if step < settings.min_step:
+                raise ConvergenceError("interface Newton line search failed "
+                                       f"(iteration {it}, merit {m0:.3e}, round-off floor "
+                                       f"{floor:.1e})")
+        S, p, r, g, m0 = St, pt, rt, gt, mt
+        upd = max(step * np.max(np.abs(dS)), step * abs(dp))
+        if upd < tol:
+            return S, p, it
+        # quadratic convergence: the next update would be ~ upd^2 / prev_upd
+        if step == 1.0 and prev_upd is not None and upd < 0.1 * prev_upd \
+                and upd * upd / prev_upd < 0.1 * tol:
+            return S, p, it
+        prev_upd = upd
+    raise ConvergenceError(f"interface Newton did not converge in "
+                           f"{settings.newton_max_iter} iterations (merit {m0:.3e})")
+
+
+def _same_topology(disc, old) -> bool:
+    return (old is not None and old.mesh.t.shape == disc.mesh.t.shape
+            and type(old.mesh) is type(disc.mesh) and np.array_equal(old.mesh.t, disc.mesh.t)
+            and old.N == disc.N and np.array_equal(old.free, disc.free))
+
+
+def _warm_start(disc: _Discretisation, initial, heights):
+    old = initial._disc
+    if _same_topology(disc, old):
+        # moved mesh (same nodes, transported): keep the dofs and the factorisation
+        S = initial.S.copy()
+        S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
+        disc.lu = old.lu
+        return S, float(initial.pressure)
+    x = disc.basis.doflocs
+    vals, ok = old.evaluate(initial.S, x, fill=np.nan)
+    if not np.all(ok):
+        from scipy.spatial import cKDTree
+        _, j = cKDTree(old.basis.doflocs.T).query(x[:, ~ok].T)
+        vals[~ok] = initial.S[j]
+    S = vals
+    S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
+    return S, float(initial.pressure)
+
+
+def _tip_sines(disc, S):
+    """Largest contact-line ``|sin phi|`` on each tip, shape ``(n,)``."""
+    sines = np.abs(disc.contact_sine(S)).max(axis=1) if disc.fdx.size else np.zeros(0)
+    out = np.zeros(disc.array.n_pillars)
+    np.maximum.at(out, disc.tip_of_facet, sines)
+    return out
+
+
+def _state_checks(disc, S, p, settings):
+    a = disc.array
+    sines = disc.contact_sine(S)
+    smax = float(np.max(np.abs(sines))) if sines.size else 0.0
+    pull = abs(p) * disc.area / (2.0 * np.pi * a.tip_radius * a.n_pillars)
+    return smax, pull
+
+
+def _solve_core(disc, S, p, h, volume, settings, check_limits=True):
+    """Continuation in V from the start state (S, p) to ``volume``, Newton at each step,
+    physical checks.  Returns (S, p, total Newton iterations)."""
+    array = disc.array
+    Vflat = array.pillar_length * (getattr(array, "domain_area", 0.0) or 1.0)
+    tol = settings.newton_tol
+    V0 = disc.volume(S, h)
+    total_it = 0
+    nsteps = max(int(settings.continuation_steps), 1)
+    s_done = 0.0
+    ds = 1.0 / nsteps
+    halvings = 0
+    last = (S, p)
+    while s_done < 1.0 - 1e-14:
+        s_try = min(1.0, s_done + ds)
+        Vt = V0 + s_try * (volume - V0)
+        try:
+            S1, p1, it = _newton(disc, last[0], last[1], h, Vt, settings,
+                                 tol if s_try >= 1.0 else max(tol, 1e-6))
+            total_it += it
+            last = (S1, p1)
+            s_done = s_try
+            if check_limits:
+                smax, pull = _state_checks(disc, S1, p1, settings)
+                if pull >= 1.0 or smax >= settings.max_contact_sine:
+                    k = int(np.argmax(_tip_sines(disc, S1)))
+                    what = (f"the surface turns vertical at the edge of tip {k} (contact-line "
+                            f"sin(phi)={smax:.5f}, resolved up to {settings.max_contact_sine})"
+                            if smax >= settings.max_contact_sine else
+                            f"the tips would carry more than the whole pull (|p||A|/(2 pi rho N)"
+                            f"={pull:.4f}, must be < 1; largest sin(phi)={smax:.5f} at tip {k})")
+                    raise NoPinnedSurfaceError(
+                        f"no pinned surface at V/V_flat={Vt / Vflat:.4f}: {what}; a wetting "
+                        "meniscus depins there")
+        except ConvergenceError as exc:
+            halvings += 1
+            if halvings > settings.max_step_halvings:
+                smax, pull = _state_checks(disc, *last, settings)
+                if check_limits and (smax > settings.near_limit_sine
+                                     or pull > settings.near_limit_pull):
+                    raise NoPinnedSurfaceError(
+                        f"no pinned surface found for V/V_flat="
+                        f"{volume / Vflat:.4f}: the solution branch ends near "
+                        f"V/V_flat={(V0 + s_done * (volume - V0)) / Vflat:.4f}"
+                        f" with contact-line sin(phi)={smax:.3f}, pull fraction "
+                        f"{pull:.3f}") from exc
+                raise ConvergenceError(f"interface solve failed: {exc}") from exc
+            ds *= 0.5
+    S, p = last
+    if check_limits and np.min(S) <= 0.0:
+        raise PhysicalLimitError("the liquid surface touches the substrate (S <= 0)")
+    return S, p, total_it
+
+
