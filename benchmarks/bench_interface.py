@@ -1,136 +1,166 @@
-"""Benchmark of the pinned CMC interface solve (elastocap.pillars.interface).
+"""Benchmark of the pinned CMC interface solve (elastocap.pillars.interface): wall time beside error.
 
-Scenario (the dynamics' inner step): a 14 x 14 pillar array (paper geometry, rho = 0.075,
-ell = 2.25) at V/V_flat = 0.97 (inside the pinned-surface existence range, see
-docs/errata/pillars-interface.md), tips randomly displaced by up to 0.02 spacings; one
-time step moves every tip by up to 0.002 and the surface + forces are re-solved,
-warm-started from the previous step.  Two ways of following the tips:
+Target (issue 13): on a 2x2 block with one tip displaced by 0.05 D (along the angle 0.5 rad,
+not a lattice direction) at V/V_flat = 0.95, ``solver=default`` gives p and the tip forces
+within 5e-4 (relative; forces relative to the largest) of a converged reference in under 1 s
+of solve time; the 14x14 interface at that accuracy (the same per-tip resolution) in under 2 s.
 
-* ``remesh``: a fresh Triangle mesh, previous surface interpolated onto it (the paper's
-  "remeshed at every time step");
-* ``moved``: the previous mesh moved smoothly with the tips (same topology), previous
-  dofs and Jacobian factorisation reused as the CG preconditioner.
+* ``2x2``: every preset of :data:`elastocap.pillars.interface.PRESETS` (cold solve: mesh,
+  layer adaptation, Newton), error of p and of the forces against the ``reference`` preset
+  refined 1.5x more (its own error against ``reference`` is printed as the reference's
+  uncertainty).
+* ``14x14``: the same state on 196 pillars (tip 0 displaced), ``default`` preset: cold solve,
+  and one dynamics-like step (every tip moved by up to 0.002 D, warm-started: the mesh moves
+  with the tips and the LU is reused).
 
-For each preset: DOFs, Newton iterations, wall time (best of ``--repeat``), and the error
-of p and of the forces against a refined solve (``accurate`` preset refined 1.5x) on a
-3 x 3 sub-problem with the same kind of displacements (the 14 x 14 reference would take
-minutes).  Also times the mesher alone (Triangle vs the alternatives when installed).
+Times: best of ``--repeat`` wall and CPU (process_time) times, with the load average; the
+machine is shared, CPU time is the robust number.  ``--readme FILE`` splices the table into
+the block ``bench_interface`` of FILE (README.md, docs/pillars.md).
 
-Usage: ``python benchmarks/bench_interface.py [--repeat 3] [--n 14]``.  Timings depend on
-the machine load; no assertion is made on them.
+Usage: ``python benchmarks/bench_interface.py [--repeat 2] [--n 14] [--readme README.md]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
-from elastocap.pillars.interface import (PRESETS, PillarArray, flat_volume, make_mesh,
-                                 solve_interface)
-from elastocap.pillars.mesh import moved_mesh, pillar_bases
+from elastocap.pillars.interface import PRESETS, PillarArray, flat_volume, solve_interface
+
+V_FRAC = 0.95
+DISPLACEMENT = 0.05
+ANGLE = 0.5
+TARGET = 5e-4
+
+
+def state(n):
+    a = PillarArray(n, n)
+    X = np.zeros((a.n_pillars, 2))
+    X[0] = DISPLACEMENT * np.array([np.cos(ANGLE), np.sin(ANGLE)])
+    return a, X, np.full(a.n_pillars, a.pillar_length), V_FRAC * flat_volume(a)
 
 
 def _best(fn, repeat):
-    """Best wall time and best CPU time (process_time: robust to other load) of ``fn``."""
-    best = np.inf
-    best_cpu = np.inf
-    out = None
+    best, best_cpu, out = np.inf, np.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        c0 = time.process_time()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t0)
         best_cpu = min(best_cpu, time.process_time() - c0)
-    _best.cpu = best_cpu
-    return best, out
+    return best, best_cpu, out
 
 
-def bench_solve(n, repeat, frac=0.97):
-    a = PillarArray(n, n)
-    N = a.n_pillars
-    Vf = flat_volume(a)
-    h = np.full(N, a.pillar_length)
-    rng = np.random.default_rng(0)
-    X0 = rng.uniform(-0.02, 0.02, (N, 2))
-    dX = rng.uniform(-0.002, 0.002, (N, 2))
-    X1 = X0 + dX
+def errors(sol, ref):
+    ep = abs(sol.pressure / ref.pressure - 1.0)
+    eF = float(np.abs(sol.forces - ref.forces).max() / np.abs(ref.forces).max())
+    return ep, eF
+
+
+def bench_2x2(repeat):
+    a, X, h, V = state(2)
+    ref = solve_interface(a, X, h, V, PRESETS["reference"].refined(1.5))
     rows = []
     for name, s in PRESETS.items():
-        t0 = time.perf_counter()
-        base = solve_interface(a, X0, h, frac * Vf, s)
-        t_cold = time.perf_counter() - t0
-        t_re, sol = _best(lambda: solve_interface(a, X1, h, frac * Vf, s, initial=base), repeat)
-        c_re = _best.cpu
-        c0 = pillar_bases(a) + X0
+        t, c, sol = _best(lambda: solve_interface(a, X, h, V, s), repeat)
+        rows.append((name, sol.dofs, t, c, *errors(sol, ref), sol.newton_iterations))
+    return ref, rows
 
-        def moved():
-            m = moved_mesh(base.mesh, a, c0, dX)
-            return solve_interface(a, X1, h, frac * Vf, s, initial=base, mesh=m)
-        t_mv, solm = _best(moved, repeat)
-        c_mv = _best.cpu
-        rows.append((name, sol.dofs, t_cold, base.newton_iterations, t_re, c_re,
-                     sol.newton_iterations, t_mv, c_mv, solm.newton_iterations))
-    print(f"\n{n}x{n} pillars, V/V_flat={frac}: one warm-started solve + forces "
-          f"(best of {repeat})")
-    print(f"{'preset':10s} {'dofs':>7s} {'cold[s]':>8s} {'it':>3s} {'remesh[s]':>10s} "
-          f"{'cpu[s]':>7s} {'it':>3s} {'moved[s]':>9s} {'cpu[s]':>7s} {'it':>3s}")
+
+def bench_large(n, repeat):
+    a, X, h, V = state(n)
+    s = PRESETS["default"]
+    t, c, sol = _best(lambda: solve_interface(a, X, h, V, s), repeat)
+    rng = np.random.default_rng(0)
+    X1 = X + rng.uniform(-0.002, 0.002, X.shape)
+    t1, c1, sol1 = _best(lambda: solve_interface(a, X1, h, V, s, initial=sol), repeat)
+    return [(f"{n}x{n} default, cold", sol.dofs, t, c, sol.newton_iterations),
+            (f"{n}x{n} default, step (moved mesh, warm)", sol1.dofs, t1, c1, sol1.newton_iterations)]
+
+
+def table(ref, rows, large, load):
+    lines = [f"2x2, tip 0 displaced {DISPLACEMENT} D at angle {ANGLE} rad, V/V_flat = {V_FRAC}; reference: "
+             f"`reference` preset refined 1.5x ({ref.dofs} dofs, p = {ref.pressure:.7f}; its "
+             f"distance to `reference`: see that row). Target: p and forces within {TARGET:g}.", "",
+             "| preset | dofs | wall (s) | CPU (s) | p rel. error | force rel. error | Newton it. |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
-        print(f"{r[0]:10s} {r[1]:7d} {r[2]:8.3f} {r[3]:3d} {r[4]:10.3f} {r[5]:7.3f} {r[6]:3d} "
-              f"{r[7]:9.3f} {r[8]:7.3f} {r[9]:3d}")
-    try:
-        import os
-        print("load average (1 min) during the run: %.2f on %d cores"
-              % (os.getloadavg()[0], os.cpu_count()))
-    except OSError:
-        pass
+        lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.2e} | {r[5]:.2e} | {r[6]} |")
+    lines += ["", "| large array | dofs | wall (s) | CPU (s) | Newton it. |", "|---|---|---|---|---|"]
+    for r in large:
+        lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]} |")
+    lines += ["", f"Load average (1 min) {load[0]:.1f} on {load[1]} cores during the run; best of the "
+              "repeats.", ""]
+    return "\n".join(lines)
 
 
-def bench_accuracy(frac=0.97):
-    a = PillarArray(3, 3)
-    N = a.n_pillars
-    Vf = flat_volume(a)
-    rng = np.random.default_rng(1)
-    X = rng.uniform(-0.1, 0.1, (N, 2))
-    h = a.pillar_length - rng.uniform(0.0, 0.02, N)
-    ref_s = PRESETS["accurate"].refined(2.5)
-    ref = solve_interface(a, X, h, frac * Vf, ref_s)
-    Fs = np.abs(ref.forces).max()
-    print(f"\naccuracy on 3x3, random tips (|X|<=0.1), V/V_flat={frac}; reference "
-          f"{ref.dofs} dofs, p={ref.pressure:.6f}, max|F|={Fs:.3e}")
-    print(f"{'preset':10s} {'dofs/pillar':>11s} {'|dp/p|':>9s} {'|dF|/max|F|':>12s} "
-          f"{'contour |dF|/max|F|':>20s}")
-    for name, s in PRESETS.items():
-        sol = solve_interface(a, X, h, frac * Vf, s)
-        print(f"{name:10s} {sol.dofs // N:11d} {abs(sol.pressure / ref.pressure - 1):9.2e} "
-              f"{np.abs(sol.forces - ref.forces).max() / Fs:12.2e} "
-              f"{np.abs(sol.forces_contour - ref.forces).max() / Fs:20.2e}")
+def existence_study(levels, arrangement):
+    """The existence limits of a 2x2 block (vertical, or tip 0 displaced as above) on the
+    default preset refined by each factor in ``levels``: the physical limit (phi = 90 deg,
+    extrapolated), its extrapolation error, the last admissible volume, and the wall time."""
+    from elastocap.pillars.interface import existence_limit
 
-
-def bench_mesher(n, repeat):
-    a = PillarArray(n, n)
-    X = np.random.default_rng(0).uniform(-0.02, 0.02, (a.n_pillars, 2))
-    print(f"\nmesher, {n}x{n} (best of {repeat})")
-    for name, s in PRESETS.items():
-        t, m = _best(lambda: make_mesh(a, X, s), repeat)
-        print(f"triangle  {name:10s} {m.nelements:7d} cells {t:7.3f} s")
-    for mod in ("gmsh", "meshpy"):
-        try:
-            __import__(mod)
-            print(f"{mod} installed: not benchmarked here")
-        except ImportError:
-            print(f"{mod}: not installed (see docs/errata/pillars-interface.md)")
+    a, X, h, _ = state(2)
+    if arrangement == "vertical":
+        X = np.zeros_like(X)
+    rows = []
+    for f in levels:
+        s = PRESETS["default"] if f == 1 else PRESETS["default"].refined(f)
+        c0 = time.process_time()
+        r = existence_limit(a, X, h, s)
+        rows.append((f, r["lower"], r["upper"], time.process_time() - c0))
+    lines = [f"Existence range of the pinned surface, 2x2 block, {arrangement} tips "
+             f"({'tip 0 displaced %g D at angle %g rad' % (DISPLACEMENT, ANGLE) if arrangement != 'vertical' else 'all at their bases'}), "
+             "`default` preset refined by f (bulk size / f, ring segments x f, ring growth 1 + (q-1)/f, first ring / f). "
+             "Limit: the volume where the largest contact-line angle reaches 90 deg (extrapolated from the "
+             "admissible states with sin phi >= 0.9; error: quadratic vs linear fit).", "",
+             "| f | lower V/V_flat | its error | last solved | tip | upper V/V_flat | its error | CPU (s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for f, lo, hi, c in rows:
+        lines.append(f"| {f:g} | {lo['volume_fraction']:.5f} | {lo['extrapolation_error']:.1e} | "
+                     f"{lo['last_admissible']:.5f} | {lo['tip']} | {hi['volume_fraction']:.5f} | "
+                     f"{hi['extrapolation_error']:.1e} | {c:.0f} |")
+    if len(rows) > 1:
+        d = abs(rows[-1][1]["volume_fraction"] - rows[-2][1]["volume_fraction"])
+        lines += ["", f"Change of the lower limit between the two finest levels: {d:.1e}."]
+    return "\n".join(lines) + "\n"
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--existence", default=None, choices=("vertical", "displaced"),
+                    help="only the existence-limit refinement study of this 2x2 arrangement")
+    ap.add_argument("--levels", default="1,1.5", help="refinement factors of --existence")
+    ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--n", type=int, default=14)
+    ap.add_argument("--readme", default=None, help="splice the table into this markdown file's "
+                    "'bench_interface' generated block")
     args = ap.parse_args()
-    bench_mesher(args.n, args.repeat)
-    bench_solve(args.n, args.repeat)
-    bench_accuracy()
+    if args.existence:
+        text = existence_study([float(x) for x in args.levels.split(",")], args.existence)
+        text += (f"\nLoad average (1 min) {os.getloadavg()[0]:.1f}. Measured by `python benchmarks/"
+                 f"bench_interface.py --existence {args.existence} --levels {args.levels}"
+                 + (f" --readme {args.readme}`." if args.readme else "`."))
+        print(text)
+        if args.readme:
+            import sys
+            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+            from _splice import splice
+            splice(args.readme, f"existence_{args.existence}", text)
+        return
+    ref, rows = bench_2x2(args.repeat)
+    large = bench_large(args.n, args.repeat)
+    load = (os.getloadavg()[0], os.cpu_count())
+    text = table(ref, rows, large, load)
+    print(text)
+    if args.readme:
+        import sys
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from _splice import splice
+        splice(args.readme, "bench_interface",
+               text + f"\nMeasured by `python benchmarks/bench_interface.py --readme {args.readme}`.")
 
 
 if __name__ == "__main__":

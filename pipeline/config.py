@@ -86,6 +86,12 @@ class SolverConf:
     newton_max_iter: int = 50
     newton_damping: float = 1.0
     continuation_steps: int = 4
+    #: graded ring layer at every tip edge (null: the preset's, elastocap.pillars.interface.PRESETS):
+    #: segments per tip circle (rounded up to a multiple of 8), thickness growth per ring, first
+    #: ring's thickness in units of the steep layer's width rho (1 - sin^2 phi) / 2
+    ring_segments: Optional[int] = None
+    layer_growth: Optional[float] = None
+    layer_first: Optional[float] = None
     # elastica table
     elastica_table_n: int = 2000
 

@@ -5,7 +5,11 @@ rtol: 1e-4
 atol: 1e-7
 max_step: 25.0
 n_volumes: 400
-mesh_size: 0.14
-element_order: 1
+mesh_size: 0.2
+element_order: 2
 newton_tol: 1e-8
 elastica_table_n: 500
+ring_segments: 8
+layer_growth: 2.0
+layer_first: 0.6
+continuation_steps: 1

@@ -9,9 +9,12 @@ atol: 1e-14
 max_step: 0.25
 event_tol: 1e-12
 n_volumes: 8000
-mesh_size: 0.025
+mesh_size: 0.04
 element_order: 2
 newton_tol: 1e-13
 newton_max_iter: 100
-continuation_steps: 8
+continuation_steps: 2
 elastica_table_n: 16000
+ring_segments: 48
+layer_growth: 1.2
+layer_first: 0.13333

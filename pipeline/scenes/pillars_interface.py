@@ -97,6 +97,14 @@ class PillarsInterfaceExp(ExpBase):
     existence_volume_tol: float = 2e-4  #: resolution of the existence limits in V/V_flat
     existence_step: float = 0.005  #: continuation step in V/V_flat when locating the limits
     grid_points_per_spacing: int = 40  #: sampling of S on the regular grid
+    #: also solve the force probe: tip 0 displaced by probe_displacement (units of D) along
+    #: the angle probe_angle (rad, not a lattice direction) at probe_V_over_Vflat, the other
+    #: tips as configured; its p and forces are what `python -m pipeline accuracy` compares
+    #: (the forces of vertical tips vanish by symmetry and measure nothing)
+    force_probe: bool = True
+    probe_displacement: float = 0.05
+    probe_angle: float = 0.5
+    probe_V_over_Vflat: float = 0.95
     archive_mesh: bool = True  #: archive the triangulation (for the Fig. 6a plot)
 
 
@@ -117,7 +125,9 @@ def interface_settings(ctx):
     base = PRESETS.get(str(sv.get("preset", "default")), InterfaceSolverSettings())
     knobs = {"mesh_size": ("mesh_size", float), "element_order": ("element_order", int),
              "newton_tol": ("newton_tol", float), "newton_max_iter": ("newton_max_iter", int),
-             "newton_damping": ("damping", float), "continuation_steps": ("continuation_steps", int)}
+             "newton_damping": ("damping", float), "continuation_steps": ("continuation_steps", int),
+             "ring_segments": ("ring_segments", int), "layer_growth": ("layer_growth", float),
+             "layer_first": ("layer_first", float)}
     kw = {}
     for key, (field_name, typ) in knobs.items():
         if sv.get(key) is not None:
@@ -127,6 +137,15 @@ def interface_settings(ctx):
                           f"got {kw['mesh_size']}")
     if "newton_tol" in kw and not kw["newton_tol"] > 0.0:
         raise ConfigError(f"solver.newton_tol: need a positive tolerance, got {kw['newton_tol']}")
+    if "ring_segments" in kw and not 8 <= kw["ring_segments"] <= 512:
+        raise ConfigError(f"solver.ring_segments: need 8 <= segments <= 512 per tip circle, got "
+                          f"{kw['ring_segments']}")
+    if "layer_growth" in kw and not 1.0 < kw["layer_growth"] <= 4.0:
+        raise ConfigError(f"solver.layer_growth: need 1 < growth <= 4 (thickness ratio of successive "
+                          f"rings), got {kw['layer_growth']}")
+    if "layer_first" in kw and not 0.0 < kw["layer_first"] <= 2.0:
+        raise ConfigError(f"solver.layer_first: need 0 < first <= 2 (first ring / steep-layer width), "
+                          f"got {kw['layer_first']}")
     for key in ("newton_max_iter", "continuation_steps"):
         if key in kw and kw[key] < 1:
             raise ConfigError(f"solver.{key}: need an integer >= 1, got {kw[key]}")
@@ -327,6 +346,10 @@ def existence_record(ex_lim: dict) -> dict:
             "upper_force_balance": (np.nan if hi.get("force_balance_volume_fraction") is None
                                     else float(hi["force_balance_volume_fraction"])),
             "pressure_bound": float(ex_lim["pressure_bound"]),
+            "lower_error": float(lo.get("extrapolation_error", np.nan)),
+            "upper_error": float(hi.get("extrapolation_error", np.nan)),
+            "lower_last": float(lo.get("last_admissible", lo["volume_fraction"])),
+            "upper_last": float(hi.get("last_admissible", hi["volume_fraction"])),
             # admissible states of the continuation (lists of floats: JSON-friendly for
             # the checkpoint of pillars_stability)
             "path": {k: [float(x) for x in v] for k, v in ex_lim.get("path", {}).items()}}
@@ -358,6 +381,15 @@ def _validate(ex):
     if not ex.existence_volume_tol < ex.existence_step <= 0.05:
         raise ConfigError(f"exp.existence_step: need existence_volume_tol < step <= 0.05, got "
                           f"{ex.existence_step}")
+    if ex.force_probe:
+        if not 0.0 < float(ex.probe_displacement) < 0.4:
+            raise ConfigError(f"exp.probe_displacement: need 0 < displacement < 0.4 (units of D), got "
+                              f"{ex.probe_displacement}")
+        if not math.isfinite(float(ex.probe_angle)):
+            raise ConfigError(f"exp.probe_angle: need a finite angle (rad), got {ex.probe_angle}")
+        if not 0.5 < float(ex.probe_V_over_Vflat) < 1.5:
+            raise ConfigError(f"exp.probe_V_over_Vflat: need 0.5 < V/V_flat < 1.5, got "
+                              f"{ex.probe_V_over_Vflat}")
     if ex.grid_points_per_spacing < 2:
         raise ConfigError(f"exp.grid_points_per_spacing: need >= 2, got {ex.grid_points_per_spacing}")
     return nx, ny
@@ -482,6 +514,18 @@ def run(ctx):
                   f"docs/errata/pillars-interface.md, I4")
         log.warning("pillars_interface: %s", reason)
 
+    probe = None
+    if ex.force_probe:
+        Xp = X.copy()
+        ang = float(ex.probe_angle)
+        Xp[0] = Xp[0] + float(ex.probe_displacement) * np.array([math.cos(ang), math.sin(ang)])
+        try:
+            check_tip_positions(array, Xp, 0.0)
+            probe = solve_interface(array, Xp, h, float(ex.probe_V_over_Vflat) * Vf, settings)
+        except (NoPinnedSurfaceError, PhysicalLimitError) as err:
+            raise SolverFailure(f"force probe (tip 0 moved by {ex.probe_displacement} D at V/V_flat = "
+                                f"{ex.probe_V_over_Vflat}): {err}; exp.force_probe=false skips it") from None
+
     max_edge = warn_saturated_mesh(settings, sol.mesh, "pillars_interface")
     ppd = int(ex.grid_points_per_spacing)
     xg, yg, Z = _sample(sol, ppd)
@@ -550,6 +594,25 @@ def run(ctx):
                              "longest mesh edge / D actually produced (mesh_size is an upper bound)"),
         "element_order": var((), np.int8(settings.element_order), "1", "finite-element order (1: P1, 2: P2)"),
     }
+    if probe is not None:
+        dvars["probe_pressure"] = var((), probe.pressure, "1",
+                                      "force probe: pressure p / (sigma/D) with tip 0 displaced",
+                                      V_over_Vflat=float(ex.probe_V_over_Vflat),
+                                      displacement=float(ex.probe_displacement), angle=float(ex.probe_angle))
+        dvars["probe_forces"] = var(("pillar", "component"), np.asarray(probe.forces, float), "1",
+                                    "force probe: pull of the surface on each tip / (sigma D), tip 0 displaced")
+        dvars["probe_tip_contact_sine"] = var(("pillar",), np.asarray(probe.tip_contact_sine, float), "1",
+                                              "force probe: largest contact-line |sin phi| on each tip")
+        dvars["probe_dofs"] = var((), np.int64(probe.dofs), "1", "force probe: finite-element dofs")
+    if existence is not None:
+        dvars["existence_lower_error"] = var((), e.get("lower_error", np.nan), "1",
+                                             "estimated error of the lower limit (extrapolation to phi = 90 deg)")
+        dvars["existence_upper_error"] = var((), e.get("upper_error", np.nan), "1",
+                                             "estimated error of the upper limit (extrapolation to phi = 90 deg)")
+        dvars["existence_lower_last_admissible"] = var((), e.get("lower_last", np.nan), "1",
+                                                       "last V/V_flat solved below V_flat before the limit")
+        dvars["existence_upper_last_admissible"] = var((), e.get("upper_last", np.nan), "1",
+                                                       "last V/V_flat solved above V_flat before the limit")
     coords = {
         "x": var(("x",), xg, "1", "x / D (pillar spacing)"),
         "y": var(("y",), yg, "1", "y / D (pillar spacing)"),
@@ -663,7 +726,14 @@ def accuracy_metrics(ds_run, ds_ref) -> dict:
     else:
         out = {"pressure_rel": rel(ds_run["pressure"], ds_ref["pressure"]) if same_volume else math.nan,
                "area_rel": rel(ds_run["interface_area"], ds_ref["interface_area"]) if same_volume else math.nan}
-    out["forces_rel"] = dF / scale if scale > 1e-12 else dF
+    if scale > 1e-12:  # displaced tips: the run's own forces mean something
+        out["forces_rel"] = dF / scale
+    if "probe_forces" in ds_run and "probe_forces" in ds_ref:
+        # the force probe (tip 0 displaced, a fixed volume on every preset)
+        out["probe_pressure_rel"] = rel(ds_run["probe_pressure"], ds_ref["probe_pressure"])
+        Pr = np.asarray(ds_ref["probe_forces"].values)
+        out["probe_forces_rel"] = float(np.max(np.abs(np.asarray(ds_run["probe_forces"].values) - Pr))
+                                        / np.max(np.abs(Pr)))
     for k in ("existence_lower_V_over_Vflat", "existence_upper_V_over_Vflat"):
         if np.isfinite(float(ds_ref[k])):
             out[k + "_abs"] = abs(float(ds_run[k]) - float(ds_ref[k]))
