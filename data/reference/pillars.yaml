@@ -45,9 +45,9 @@ volume_fraction_fig6b_vertical_2x2:
   tolerance: 0.0
   reproduced: false
   note: >-
-    Outside the existence range of a pinned surface on vertical pillars (lower limit
-    ~0.94: 0.9409 on the finest mesh, decreasing under refinement; axisymmetric-cell
-    model 0.9347).  solve_interface raises NoPinnedSurfaceError.  See errata I4.
+    Outside the existence range of a pinned surface on vertical pillars (lower limit:
+    existence_limit_vertical_lower below; the generated refinement study is in errata I4).
+    solve_interface raises NoPinnedSurfaceError.
 
 volume_fraction_fig6dg_14x14:
   value: 0.90
@@ -56,7 +56,8 @@ volume_fraction_fig6dg_14x14:
   tolerance: 0.0
   reproduced: false
   note: >-
-    The near-vertical initial state has no pinned surface at 0.90 (limit ~0.94).  Fourfold
+    The near-vertical initial state has no pinned surface at 0.90 (limit:
+    existence_limit_vertical_lower).  Fourfold
     clusters do admit pinned surfaces there (errata I4), so the final state is possible, the
     starting state is not.
 
@@ -74,7 +75,7 @@ volume_fraction_fig7b_10x16:
   source: "Fig. 7b caption: 10x16 pillars"
   tolerance: 0.0
   reproduced: false
-  note: "As fig6dg: below the vertical-state existence limit ~0.94."
+  note: "As fig6dg: below the vertical-state existence limit (existence_limit_vertical_lower)."
 
 existence_limit_vertical_lower:
   value: null
@@ -83,10 +84,14 @@ existence_limit_vertical_lower:
   tolerance: 1.0e-2
   computed: 0.9409
   note: >-
-    V/V_flat on the 2x2 block with mirror walls (= the infinite lattice): fast 0.9459,
-    default 0.9434, accurate 0.9416, accurate refined 2x 0.9409 (converging from above);
-    axisymmetric-cell model 0.9347.  Force balance bound
-    |p| < 2 pi rho/(1 - pi rho^2) = 0.4797 is attained there.
+    V/V_flat on the 2x2 block with mirror walls (= the infinite lattice) where the surface
+    turns vertical at the tip edges (phi = 90 deg, extrapolated along the branch on graded
+    tip layers; the pull fraction stays below 1 there).  The value here is a bound used by
+    tests (the paper's volumes lie below it); the converged value with its error estimate
+    is generated into docs/errata/pillars-interface.md (I4) by
+    `python benchmarks/bench_interface.py --existence vertical`.  The former 0.9409 (and
+    ~0.940 in the docs) came from ungraded meshes that overestimated |p|.  Axisymmetric-cell
+    model: 0.9347.
 
 existence_limit_vertical_upper:
   value: null
@@ -101,12 +106,13 @@ existence_limit_fourfold_cluster_lower:
   units: dimensionless
   source: "ours: 2x2 block, tips 10% of a diameter apart at the block centre, h from the elastica"
   tolerance: 1.0e-2
-  computed: 0.870
+  computed: null
   note: >-
-    Volume at which the largest contact-line slope reaches sin(phi) = 0.95 (the default
-    max_contact_sine): h = 0.2/0.1/0.05 -> 0.8463/0.8606/0.8662, extrapolated 0.870.  With
-    sin(phi) = 0.9: 0.8650/0.8744/0.8775 -> 0.879.  Actual depinning (phi = 90 deg) lies
-    lower; at threshold 0.995 the numbers are not mesh-converged (0.66-0.77).
+    Withdrawn value: the volume at which the largest contact-line sine reached the former
+    threshold 0.95 on ungraded meshes (threshold-dependent by construction).  The physical
+    limit (phi = 90 deg) lies lower; recompute with `python -m pipeline run
+    +exp=pillars_interface exp.tip_displacements=fourfold_cluster exp.V_over_Vflat=0.88`
+    (archive: existence_lower_V_over_Vflat and existence_lower_error).
 
 critical_volume_vertical_array:
   value: null
@@ -117,8 +123,8 @@ critical_volume_vertical_array:
   note: >-
     Largest eigenvalue of J = J_sigma - k_b I crosses zero; 2x2 and 4x4 blocks with mirror
     walls agree (0.96536 default symmetric mesh; 0.96551 accurate unstructured).  Unstable
-    for 0.94 < V/V_flat < 0.9654, and by the z -> 2 ell - z symmetry also for
-    1.0346 < V/V_flat < 1.058.
+    from the existence limit (existence_limit_vertical_lower) up to 0.9654, and by the
+    z -> 2 ell - z symmetry also above 1.0346 up to 2 - that limit.
 
 primary_mode_vertical_array:
   value: "fourfold (quadrimer)"

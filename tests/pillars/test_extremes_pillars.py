@@ -66,11 +66,13 @@ def test_existence_range_is_symmetric_and_finite(limits):
 @pytest.mark.parametrize("side", ["lower", "upper"])
 def test_volume_just_inside_the_existence_range_converges(limits, side):
     s, r = limits
-    v = r[side]["volume_fraction"]  # last admissible volume, within VOLUME_TOL of the limit
+    v = r[side]["last_admissible"]  # last volume solved, within VOLUME_TOL of the limit
+    assert (v - r[side]["volume_fraction"]) * (1 if side == "lower" else -1) > 0  # inside
     sol = solve_interface(A22, X0, ELL, v * VF, s)
     _assert_physical(sol, v * VF)
     assert np.sign(sol.pressure) == (-1 if side == "lower" else 1)
-    assert sol.pressure == pytest.approx(r[side]["pressure"], rel=1e-6)  # cold solve = continuation
+    # cold solve = continuation, up to the mesh each adapted its tip layers to
+    assert sol.pressure == pytest.approx(r[side]["pressure"], rel=1e-3)
     assert np.abs(sol.forces).max() < 1e-2  # vertical tips: zero up to the (coarse) mesh asymmetry
 
 
@@ -153,9 +155,9 @@ def test_very_fine_mesh_with_tight_tolerance_converges_at_the_roundoff_floor(v):
     assert 1e-13 < floor < 1e-10
 
 
-#: the ``reference`` preset of conf/solver/reference.yaml as the scenes apply it (47629 dofs)
-REFERENCE = dict(mesh_size=0.025, element_order=2, newton_tol=1e-13, newton_max_iter=100,
-                 continuation_steps=8)
+#: the former ``reference`` preset (ungraded mesh, 47629 dofs): the round-off floor on a large mesh
+REFERENCE = dict(tip_layer=False, mesh_size=0.025, element_order=2, newton_tol=1e-13,
+                 newton_max_iter=100, continuation_steps=8)
 
 
 @pytest.mark.parametrize("fixed_threshold", [False, True], ids=["roundoff_floor", "former_1e-13"])
