@@ -10,9 +10,13 @@ Modules, with the paper's equations they hold:
 
 - :mod:`.elastica`: the large-deflection elastica of one pillar, tip force and tip height
   (Eq. 2Drod and its errata).
-- :mod:`.mesh`: the multiply connected domain between the tips, triangulated.
+- :mod:`.mesh`: the multiply connected domain between the tips, triangulated, with graded
+  ring layers at the tip edges; the tip cutoffs shared by the mesh motion and the forces.
 - :mod:`.interface`: the constant-mean-curvature surface pinned on the tip edges, by
-  finite elements (Eq. 3Dinterface, the volume constraint), pressure and tip forces.
+  finite elements (Eq. 3Dinterface, the volume constraint), pressure and tip forces:
+  settings, presets, :func:`solve_interface` and its solution; the discretisation is in
+  :mod:`.interface_fe`, the Newton solver in :mod:`.interface_newton`, the existence search
+  in :mod:`.interface_existence`.
 - :mod:`.stability`: the Jacobian of the tip forces of the vertical array, critical volume
   and primary mode.
 
@@ -28,9 +32,9 @@ _PUBLIC = {
     "elastica": ("ElasticaTolerances", "ElasticaTable", "tip_force_and_height",
                  "tip_force_jacobian", "elastica_exact", "elastica_shooting"),
     "mesh": ("PillarArray", "pillar_bases", "make_mesh", "moved_mesh", "check_tip_positions",
-             "tip_cutoff"),
+             "tip_cutoff", "cutoff_radii", "tip_room", "layer_width", "tip_rings"),
     "interface": ("InterfaceSolverSettings", "InterfaceSolution", "solve_interface",
-                  "existence_limit", "flat_volume", "pressure_bound"),
+                  "existence_limit", "flat_volume", "pressure_bound", "layer_fits"),
     "stability": ("stability_spectrum", "critical_volume", "primary_mode", "elastic_forces_and_heights"),
 }
 _WHERE = {name: mod for mod, names in _PUBLIC.items() for name in names}

@@ -95,6 +95,7 @@ __all__ = [
     "solve_interface",
     "existence_limit",
     "pressure_bound",
+    "layer_fits",
 ]
 
 

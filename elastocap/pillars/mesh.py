@@ -24,6 +24,17 @@ smoothly with a tip -- see :func:`moved_mesh`).  The grading from the fine tip c
 the coarser bulk comes from Triangle's quality refinement (minimum angle) plus a bulk
 area bound.  ``benchmarks/bench_interface.py`` times it.
 
+Graded tip layers (the default, ``settings.tip_layer``): the surface turns steep at the
+tip edges in a layer of width ``rho (1 - sin^2 phi) / 2`` (:func:`layer_width`), so every
+tip gets a structured stack of rings (:func:`tip_rings`, :func:`ring_radii`): the first
+a fraction ``layer_first`` of that width thick, each next one ``layer_growth`` times
+thicker until the cells are isotropic, ``ring_segments`` segments per ring, capped at a
+third of the tip's free room.  Triangle meshes the rest, its boundary being the
+outermost rings and the walls.  For P2 every edge between two ring vertices of a tip gets
+its midpoint at the polar mean of its ends (:func:`_curve_rings`): the element maps follow
+the polar map, so the thin curved cells stay valid however thin.  The mesh carries
+``tip_rings`` (radii per tip) and ``layer_sine`` (the design sine per tip).
+
 The module is pure: numpy, scipy, skfem and triangle only.
 """
 
