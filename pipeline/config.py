@@ -262,6 +262,12 @@ class SolverConf:
     newton_max_iter: int = num(50, "[1,100000]", "Newton needs at least one iteration")
     newton_damping: float = num(1.0, "(0,1]", "a damped Newton step is a positive fraction of the full step")
     continuation_steps: int = num(4, "[1,100000]", "at least one continuation step")
+    #: graded ring layer at every tip edge (null: the preset's, elastocap.pillars.interface.PRESETS):
+    #: segments per tip circle (rounded up to a multiple of 8), thickness growth per ring, first
+    #: ring's thickness in units of the steep layer's width rho (1 - sin^2 phi) / 2
+    ring_segments: Optional[int] = num(None, "[8,100000]", "a tip circle needs at least 8 segments (fewer crash Triangle or miss the pressure)")
+    layer_growth: Optional[float] = num(None, "[1,4]", "ring thicknesses grow outward by a factor of at least 1")
+    layer_first: Optional[float] = num(None, "(0,1]", "the first ring is a positive fraction of the steep layer's width")
     # elastica table
     elastica_table_n: int = num(2000, "[10,10000000]", "the elastica table needs enough points to interpolate")
 
