@@ -86,6 +86,11 @@ class SolverConf:
     newton_max_iter: int = 50
     newton_damping: float = 1.0
     continuation_steps: int = 4
+    # pillar dynamics (pillars_2x2, pillars, pillars_10x16): the moving interface is solved
+    # at every stage of every step, so it has its own (coarser) mesh knob
+    pillar_dyn_mesh_size: float = 0.3  #: bulk mesh edge of the moving interface, units of D
+    pillar_dyn_atol: float = 1e-3  #: error tolerance per step on the tip positions, units of D
+    pillar_dyn_dt_max: float = 2.0  #: largest time step, units of tau_m
     # elastica table
     elastica_table_n: int = 2000
 

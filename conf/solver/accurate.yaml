@@ -9,3 +9,5 @@ mesh_size: 0.04
 element_order: 2
 newton_tol: 1e-12
 elastica_table_n: 8000
+pillar_dyn_mesh_size: 0.2
+pillar_dyn_atol: 3.0e-4

@@ -9,3 +9,5 @@ mesh_size: 0.14
 element_order: 1
 newton_tol: 1e-8
 elastica_table_n: 500
+pillar_dyn_mesh_size: 0.5
+pillar_dyn_atol: 3.0e-3

@@ -15,3 +15,6 @@ newton_tol: 1e-13
 newton_max_iter: 100
 continuation_steps: 8
 elastica_table_n: 16000
+pillar_dyn_mesh_size: 0.15
+pillar_dyn_atol: 1.0e-4
+pillar_dyn_dt_max: 1.0

@@ -10,3 +10,6 @@ stability: [++exp.n_plates=4, solver.n_volumes=20, "++exp.alpha_deg_grid=[30.0]"
 bifurcation: [++exp.n_below=8, ++exp.n_above=1, ++exp.t_end=300, ++exp.fit_window_over_d=0.05]
 pillars_interface: [++exp.compute_existence_limit=false, solver=fast]
 pillars_stability: [++exp.n_volumes=2, ++exp.compute_existence_limit=false, solver=fast]
+pillars_2x2: [solver=fast, ++exp.volume_path=fixed, ++exp.V_end=0.95, ++exp.t_max=2, ++exp.snapshot_interval=1]
+pillars: [solver=fast, ++exp.nx=2, ++exp.ny=2, ++exp.volume_path=fixed, ++exp.V_end=0.95, ++exp.t_max=2]
+pillars_10x16: [solver=fast, ++exp.nx=2, ++exp.ny=3, ++exp.volume_path=fixed, ++exp.V_end=0.95, ++exp.t_max=2]

@@ -1,0 +1,172 @@
+r"""Clusters of pillar tips: detection, gaps, shape (Sec. III.C, Figs 6d-g and 7).
+
+Rule (independent of contact and of the size of the initial perturbation)
+---------------------------------------------------------------------------
+Two pillars whose bases are lattice neighbours (side or diagonal) are *bonded* when their
+tips have moved so close that the tip distance is below ``contraction`` spacings (default
+0.8: side neighbours have covered a fifth of the way towards each other, some ten times the
+perturbations the scenes start from, so the weakly collapsed equilibria just below the
+critical volume count; diagonal neighbours, sqrt(2) apart at the start, bond only inside a
+tight cluster, so that parallel dimers are not merged through their diagonals).  A cluster
+is a connected group of bonded pillars in which every member has moved towards the group's
+common point (its displacement has a positive component towards the centroid of the group's
+tips); lone pillars belong to no cluster (id -1).  The rule measures geometry relative to
+the lattice, so the same final state is called the same whatever the amplitude of the
+perturbation that led to it, and tips that stop short of contact (Sec. 4 of issue 13) still
+form a cluster.
+
+Fourfold shape: the four tip centres, ordered by angle about their centroid, form a
+quadrilateral with diagonals ``d1 >= d2``; it is a *square* when ``(d1 - d2)/(d1 + d2) <
+square_tol`` and a *rhombus* otherwise (the paper: rhombi are the more likely, being stable
+against shear when friction is neglected).
+
+Everything is vectorised over pillars; the connected components use scipy.sparse.csgraph.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .mesh import PillarArray, pillar_bases
+
+__all__ = ["ClusterSettings", "neighbour_pairs", "cluster_ids", "cluster_history", "fourfold_shapes",
+           "join_times", "ring_index"]
+
+
+@dataclass(frozen=True)
+class ClusterSettings:
+    """``contraction``: bond when the tip distance < contraction spacings (0 < c < 1);
+    ``square_tol``: diagonal mismatch below which a fourfold cluster is a square."""
+
+    contraction: float = 0.8
+    square_tol: float = 0.05
+
+    def __post_init__(self):
+        if not 0.0 < self.contraction < 1.0:
+            raise ValueError("contraction must lie in (0, 1)")
+        if not 0.0 < self.square_tol < 1.0:
+            raise ValueError("square_tol must lie in (0, 1)")
+
+
+def neighbour_pairs(array: PillarArray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs ``(i, j)`` (i < j) of pillars with base distance <= sqrt(2), and that distance."""
+    b = pillar_bases(array)
+    i, j = np.triu_indices(array.n_pillars, 1)
+    d = np.linalg.norm(b[i] - b[j], axis=1)
+    keep = d <= np.sqrt(2.0) + 1e-9
+    return i[keep], j[keep], d[keep]
+
+
+def cluster_ids(array: PillarArray, X: np.ndarray, settings: ClusterSettings = ClusterSettings(),
+                pairs=None) -> np.ndarray:
+    """Cluster id of every pillar, shape (N,): the smallest pillar index of its cluster, or -1.
+
+    ``X``: tip displacements (N, 2) in units of D."""
+    n = array.n_pillars
+    X = np.asarray(X, float).reshape(n, 2)
+    i, j, b = neighbour_pairs(array) if pairs is None else pairs
+    c = pillar_bases(array) + X
+    d = np.linalg.norm(c[i] - c[j], axis=1)
+    bond = d < settings.contraction
+    ids = np.full(n, -1)
+    if not np.any(bond):
+        return ids
+    g = coo_matrix((np.ones(int(bond.sum())), (i[bond], j[bond])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    size = np.bincount(lab, minlength=lab.max() + 1)
+    # every member must have moved towards the group's tip centroid
+    cent = np.zeros((lab.max() + 1, 2))
+    np.add.at(cent, lab, c)
+    cent /= size[:, None]
+    towards = np.einsum("ij,ij->i", X, cent[lab] - pillar_bases(array)) > 0.0
+    ok = np.ones(lab.max() + 1, bool)
+    np.logical_and.at(ok, lab, towards)
+    member = (size[lab] >= 2) & ok[lab]
+    first = np.full(lab.max() + 1, n)
+    np.minimum.at(first, lab, np.arange(n))
+    ids[member] = first[lab[member]]
+    return ids
+
+
+def cluster_history(array: PillarArray, X_t: np.ndarray, settings: ClusterSettings = ClusterSettings()
+                    ) -> dict:
+    """Cluster ids, size counts and intra-cluster gaps along a trajectory ``X_t`` (T, N, 2).
+
+    Returns ``ids`` (T, N); ``counts`` (T, N) with ``counts[t, s-1]`` the number of clusters of
+    size ``s`` (size 1: pillars in no cluster); ``gap`` (T, N): each pillar's smallest
+    tip-to-tip gap (edge to edge, D) to another member of its cluster (NaN outside clusters);
+    ``largest`` (T,) the largest cluster size."""
+    X_t = np.asarray(X_t, float)
+    T, n = X_t.shape[:2]
+    pairs = neighbour_pairs(array)
+    ids = np.stack([cluster_ids(array, X_t[k], settings, pairs) for k in range(T)])
+    counts = np.zeros((T, n), np.int64)
+    gap = np.full((T, n), np.nan)
+    b = pillar_bases(array)
+    rho = array.tip_radius
+    for k in range(T):
+        lab = ids[k]
+        singles = int(np.sum(lab < 0))
+        counts[k, 0] = singles
+        sizes = np.bincount(lab[lab >= 0], minlength=n)
+        sizes = sizes[sizes > 0]
+        if sizes.size:
+            counts[k] += np.bincount(sizes - 1, minlength=n)[:n] * (np.arange(n) > 0)
+        c = b + X_t[k]
+        same = (lab[:, None] == lab[None, :]) & (lab[:, None] >= 0)
+        np.fill_diagonal(same, False)
+        if np.any(same):
+            d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1) - 2 * rho
+            d = np.where(same, d, np.inf)
+            m = d.min(axis=1)
+            gap[k] = np.where(np.isfinite(m), m, np.nan)
+    largest = np.array([np.max(np.bincount(l[l >= 0])) if np.any(l >= 0) else 1 for l in ids])
+    return {"ids": ids, "counts": counts, "gap": gap, "largest": largest}
+
+
+def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
+                    settings: ClusterSettings = ClusterSettings()) -> list[dict]:
+    """Shape of every fourfold cluster: ``{'id', 'members', 'diagonals', 'mismatch',
+    'shape'}`` with ``shape`` 'square' or 'rhombus' (module docstring)."""
+    c = pillar_bases(array) + np.asarray(X, float).reshape(-1, 2)
+    out = []
+    for cid in np.unique(ids[ids >= 0]):
+        mem = np.nonzero(ids == cid)[0]
+        if mem.size != 4:
+            continue
+        p = c[mem]
+        m = p.mean(axis=0)
+        order = np.argsort(np.arctan2(p[:, 1] - m[1], p[:, 0] - m[0]))
+        q = p[order]
+        d1 = float(np.linalg.norm(q[0] - q[2]))
+        d2 = float(np.linalg.norm(q[1] - q[3]))
+        mis = abs(d1 - d2) / (d1 + d2)
+        out.append({"id": int(cid), "members": mem.tolist(), "diagonals": (max(d1, d2), min(d1, d2)),
+                    "mismatch": mis, "shape": "square" if mis < settings.square_tol else "rhombus"})
+    return out
+
+
+def ring_index(array: PillarArray) -> np.ndarray:
+    """Distance of every pillar from the nearest wall in rows: 0 for the boundary row."""
+    b = pillar_bases(array)
+    i = np.floor(b[:, 0]).astype(int)
+    j = np.floor(b[:, 1]).astype(int)
+    return np.minimum.reduce([i, j, array.nx - 1 - i, array.ny - 1 - j])
+
+
+def join_times(t: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Time from which each pillar stays in a cluster to the end of the trajectory (NaN if it
+    is not in a cluster at the end)."""
+    t = np.asarray(t, float)
+    inside = ids >= 0
+    out = np.full(ids.shape[1], np.nan)
+    for k in range(ids.shape[1]):
+        if not inside[-1, k]:
+            continue
+        outside = np.nonzero(~inside[:, k])[0]
+        out[k] = t[outside[-1] + 1] if outside.size else t[0]
+    return out

@@ -1,0 +1,603 @@
+r"""Overdamped dynamics of the pillar tips (Sec. III.B-C, Eq. 2ddynamics, Appendices D-E).
+
+Equation and sign
+-----------------
+The paper prints :math:`c\,\dot{\vec X} + \vec F_b + \vec F_\sigma = 0` with
+:math:`\vec F_\sigma = \oint_c \sigma\,\vec n\cos\varphi\,ds` and :math:`\vec n` the outward
+normal of the tip circle.  That outward normal points *into the liquid surface*, so the
+integral is the pull of the surface on the tip (:attr:`InterfaceSolution.forces`, which is
+``-dA/dX`` at fixed volume: the surface pulls the tip where that lowers its area).  A pull
+must drive the tip, so the balance is
+
+.. math::  c\,\frac{d\vec X}{dt} = \vec F_\sigma(\vec X, V) - \vec F_b(\vec X)
+           + \vec F_{\rm rep}(\vec X),
+
+with :math:`\vec F_b = |F_b|\,\vec X/|\vec X|` the elastica's restoring force (it opposes
+the displacement) and :math:`\vec F_{\rm rep}` the paper's short-range repulsion.  The
+paper's ``+F_sigma`` is a sign slip (docs/errata/pillars-dynamics.md, D1): with it a
+symmetric pair below ``V_flat`` would repel.  Energy route (independent check, tested):
+at fixed ``V`` the gradient flow of ``E = sigma A + sum_i E_el(X_i)`` is
+``c dX/dt = -dE/dX = F_sigma - F_b``.
+
+Scales (all dimensionless): lengths by the spacing ``D``; forces by ``sigma D``; time by
+``tau_m`` (Appendix D: ``c = tau_m k_p``, ``k_p = 3 EI/L^3`` the small-deflection pillar
+spring).  Dividing by ``sigma D`` and writing ``t = tau_m tau``:
+
+.. math::  k_b\,\frac{dx}{d\tau} = f_\sigma - f_b + f_{\rm rep},
+           \qquad k_b = \frac{k_p}{\sigma} = \frac{3B}{\ell},
+
+so a vertical pillar relaxes elastically at rate 1 per ``tau_m`` and the growth rate of an
+instability is ``lambda/k_b`` with ``lambda`` the eigenvalue of the tip-force Jacobian of
+:mod:`.stability`.
+
+Repulsion: tips ``i``, ``j`` with gap ``g = |c_i - c_j| - 2 rho`` below the range
+``g0 = repulsion_range * 2 rho`` (paper: 10 % of the diameter) push each other apart along
+the line of centres with ``f = repulsion_strength * ((g0 - g)/g)^2`` (C^1 at ``g0``, diverges
+at contact); the mirror image across each wall counts as a tip (symmetry walls).  In
+addition the integrator rejects any step whose stages or result bring a gap below
+``min_gap_fraction * g0`` -- tips never interpenetrate, whatever the step.
+
+Volume path (Appendix E: ``tau_f << tau_m << tau_e``, so ``V`` is a slow parameter):
+``V/V_flat = max(v_end, v_start - rate tau)`` (evaporation, ``rate`` in ``1/tau_m``) or
+constant (``rate = 0``).  The kink is a step boundary.
+
+Time stepping: Bogacki-Shampine 3(2), FSAL, error per step ``max_i |err_i| / (atol + rtol
+|x_i|)`` over every tip coordinate, standard step-size controller; the interface at every
+stage is warm-started from the latest solution and solved on the reference mesh moved with
+the tips (:func:`elastocap.pillars.mesh.moved_mesh`) while every tip stays within
+``remesh_fraction`` of its room (half the distance to the nearest tip or wall, minus the
+radius) of where the mesh was built; beyond that the domain is remeshed at the current tips.
+
+Stop reasons: ``steady`` (volume at its end value and every tip speed below
+``steady_speed``), ``time_limit``, ``depinned`` (no pinned surface at the state reached:
+the step was halved down to ``depin_dt`` and the surface still failed), ``step_underflow``.
+Nothing here does I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Callable, Optional
+
+import numpy as np
+
+from elastocap.errors import ConvergenceError, NoPinnedSurfaceError, PhysicalLimitError
+
+from .interface import InterfaceSolution, InterfaceSolverSettings, flat_volume, solve_interface
+from .mesh import PillarArray, make_mesh, moved_mesh, pillar_bases
+
+__all__ = [
+    "DynamicsSettings",
+    "VolumePath",
+    "TipDynamics",
+    "DynamicsResult",
+    "initial_tips",
+    "repulsion_forces",
+    "room",
+    "tip_contact_sines",
+    "integrate",
+]
+
+# Bogacki-Shampine 3(2) tableau (FSAL)
+_BS_C = (0.0, 0.5, 0.75, 1.0)
+_BS_B3 = np.array([2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0, 0.0])
+_BS_B2 = np.array([7.0 / 24.0, 0.25, 1.0 / 3.0, 0.125])
+
+
+@dataclass(frozen=True)
+class DynamicsSettings:
+    """Numerical and model settings of the tip dynamics (dimensionless).
+
+    Attributes
+    ----------
+    atol, rtol : float
+        Error tolerance per step on every tip coordinate: absolute (units of D) and relative.
+    dt_initial, dt_max, dt_min : float
+        First, largest and smallest step (units of tau_m).
+    safety, grow_max, shrink_min : float
+        Step controller: ``dt_new = dt * clip(safety * err^(-1/3), shrink_min, grow_max)``.
+    steady_speed : float
+        Steady state when every tip speed is below this (D per tau_m) and ``V`` has reached
+        its end value.
+    t_max : float
+        Time limit (tau_m).
+    repulsion_range : float
+        Gap below which two tip discs repel, as a fraction of the tip diameter (paper 0.1).
+    repulsion_strength : float
+        Scale of the repulsion force (sigma D); the force is this at half the range.
+    min_gap_fraction : float
+        A step bringing any gap below this fraction of the repulsion range is rejected.
+    remesh_fraction : float
+        Largest tip move, as a fraction of the tip's room, before the domain is remeshed.
+    depin_dt : float
+        A step still failing for want of a pinned surface at this size (tau_m) ends the run
+        with ``stop_reason = depinned``.
+    max_steps : int
+        Cap on the number of attempted steps (accepted + rejected).
+    """
+
+    atol: float = 1e-3
+    rtol: float = 0.0
+    dt_initial: float = 0.05
+    dt_max: float = 2.0
+    dt_min: float = 1e-7
+    safety: float = 0.9
+    grow_max: float = 4.0
+    shrink_min: float = 0.2
+    steady_speed: float = 1e-4
+    t_max: float = 200.0
+    repulsion_range: float = 0.1
+    repulsion_strength: float = 0.05
+    min_gap_fraction: float = 0.2
+    remesh_fraction: float = 0.15
+    depin_dt: float = 1e-3
+    max_steps: int = 20000
+
+    def __post_init__(self):
+        if not (self.atol > 0 and self.rtol >= 0):
+            raise ValueError("atol must be positive and rtol >= 0")
+        if not 0 < self.dt_min <= self.dt_initial <= self.dt_max:
+            raise ValueError("need 0 < dt_min <= dt_initial <= dt_max")
+        if not 0 < self.repulsion_range < 1:
+            raise ValueError("repulsion_range must lie in (0, 1) tip diameters")
+        if not self.repulsion_strength > 0:
+            raise ValueError("repulsion_strength must be positive")
+        if not 0 < self.min_gap_fraction < 1:
+            raise ValueError("min_gap_fraction must lie in (0, 1)")
+        if not 0 < self.remesh_fraction < 0.6:
+            raise ValueError("remesh_fraction must lie in (0, 0.6) (the moved mesh folds beyond ~0.6)")
+        if not (self.steady_speed > 0 and self.t_max > 0):
+            raise ValueError("steady_speed and t_max must be positive")
+
+
+@dataclass(frozen=True)
+class VolumePath:
+    """``V/V_flat`` against time: from ``v_start`` down at ``rate`` (1/tau_m) to ``v_end``,
+    then constant; ``rate = 0`` (or ``v_start == v_end``) is a fixed-volume run at ``v_end``."""
+
+    v_start: float
+    v_end: float
+    rate: float = 0.0
+
+    def __post_init__(self):
+        if not (self.v_start > 0 and self.v_end > 0 and self.rate >= 0):
+            raise ValueError("volumes must be positive and the evaporation rate >= 0")
+        if self.rate > 0 and self.v_end > self.v_start:
+            raise ValueError("evaporation lowers the volume: need v_end <= v_start")
+
+    @property
+    def t_end(self) -> float:
+        """Time at which ``v_end`` is reached (0 for fixed volume)."""
+        if self.rate == 0.0 or self.v_start == self.v_end:
+            return 0.0
+        return (self.v_start - self.v_end) / self.rate
+
+    def __call__(self, t: float) -> float:
+        if self.t_end == 0.0:
+            return float(self.v_end)
+        return float(max(self.v_end, self.v_start - self.rate * t))
+
+
+# ----------------------------------------------------------------------------------------------
+# geometry helpers (vectorised over pillars)
+# ----------------------------------------------------------------------------------------------
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    i, j = np.triu_indices(n, 1)
+    return i, j
+
+
+def room(array: PillarArray, centres: np.ndarray) -> np.ndarray:
+    """Room of every tip: min(half the distance to the nearest tip, distance to a wall) minus
+    the radius (units of D); the support of :func:`elastocap.pillars.mesh.tip_cutoff`."""
+    c = np.asarray(centres, float)
+    d_wall = np.min(np.column_stack([c[:, 0], array.nx - c[:, 0], c[:, 1], array.ny - c[:, 1]]), axis=1)
+    if len(c) > 1:
+        d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
+        np.fill_diagonal(d, np.inf)
+        d_tip = 0.5 * d.min(axis=1)
+    else:
+        d_tip = np.full(len(c), np.inf)
+    return np.minimum(d_tip, d_wall) - array.tip_radius
+
+
+def gaps(array: PillarArray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(smallest tip-tip gap of every tip, smallest tip-wall-image gap of every tip) in D."""
+    c = np.asarray(centres, float)
+    rho = array.tip_radius
+    d_wall = np.min(np.column_stack([c[:, 0], array.nx - c[:, 0], c[:, 1], array.ny - c[:, 1]]), axis=1)
+    wall_gap = 2.0 * (d_wall - rho)
+    if len(c) > 1:
+        d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
+        np.fill_diagonal(d, np.inf)
+        tip_gap = d.min(axis=1) - 2 * rho
+    else:
+        tip_gap = np.full(len(c), np.inf)
+    return tip_gap, wall_gap
+
+
+def repulsion_forces(array: PillarArray, centres: np.ndarray, g0: float, strength: float
+                     ) -> tuple[np.ndarray, float]:
+    """Short-range repulsion on every tip, shape (N, 2) in sigma D, and its largest stiffness
+    ``|df/dg|`` (sigma; for the explicit stability bound).
+
+    ``f(g) = strength ((g0 - g)/g)^2`` for ``0 < g < g0`` along the line of centres, tip-tip
+    and tip-mirror image across each wall (gap ``2 (d_wall - rho)``)."""
+    c = np.asarray(centres, float)
+    n = len(c)
+    rho = array.tip_radius
+    F = np.zeros((n, 2))
+    kmax = 0.0
+
+    def mag(g):
+        g = np.maximum(g, 1e-300)
+        r = np.clip((g0 - g) / g, 0.0, None)
+        return strength * r * r, strength * 2.0 * r * g0 / (g * g)
+
+    if n > 1:
+        i, j = _pairs(n)
+        dv = c[i] - c[j]
+        d = np.linalg.norm(dv, axis=1)
+        g = d - 2 * rho
+        near = g < g0
+        if np.any(near):
+            f, k = mag(g[near])
+            u = dv[near] / d[near, None]
+            np.add.at(F, i[near], f[:, None] * u)
+            np.add.at(F, j[near], -f[:, None] * u)
+            kmax = max(kmax, float(np.max(k)))
+    # walls: image at distance 2 d_wall, the tip pushed away from the wall
+    for axis, lo, hi in ((0, 0.0, float(array.nx)), (1, 0.0, float(array.ny))):
+        for wall, sgn in ((lo, 1.0), (hi, -1.0)):
+            g = 2.0 * (sgn * (c[:, axis] - wall) - rho)
+            near = g < g0
+            if np.any(near):
+                f, k = mag(g[near])
+                F[near, axis] += sgn * f
+                kmax = max(kmax, float(np.max(k)))
+    return F, kmax
+
+
+def initial_tips(array: PillarArray, boundary_tilt: float, amplitude: float,
+                 rng: np.random.Generator, perturb_boundary: bool = False) -> np.ndarray:
+    """Initial tip displacements (N, 2) in D (Sec. III.C).
+
+    Pillars of the row/column next to a wall lean inwards (away from that wall) by
+    ``boundary_tilt`` (corner pillars along both axes); the other tips are displaced by
+    independent uniform random numbers in ``[-amplitude, amplitude]`` per component (drawn
+    for every pillar in a fixed order, so the same seed gives the same interior whatever the
+    tilt); with ``perturb_boundary`` the boundary tips get their random part too."""
+    b = pillar_bases(array)
+    i = np.floor(b[:, 0]).astype(int)
+    j = np.floor(b[:, 1]).astype(int)
+    X = np.zeros((array.n_pillars, 2))
+    rnd = rng.uniform(-1.0, 1.0, size=(array.n_pillars, 2)) * amplitude
+    bx = np.where(i == 0, 1.0, 0.0) - np.where(i == array.nx - 1, 1.0, 0.0)
+    by = np.where(j == 0, 1.0, 0.0) - np.where(j == array.ny - 1, 1.0, 0.0)
+    boundary = (i == 0) | (i == array.nx - 1) | (j == 0) | (j == array.ny - 1)
+    X[:, 0] = boundary_tilt * bx
+    X[:, 1] = boundary_tilt * by
+    add = ~boundary | bool(perturb_boundary)
+    X[add] += rnd[add]
+    return X
+
+
+def tip_contact_sines(sol: InterfaceSolution) -> np.ndarray:
+    """Largest contact-line slope ``|sin phi| = |grad S|/W`` on every tip circle, shape (N,).
+
+    Uses scikit-fem's public FacetBasis on the solution's mesh (one call per tip)."""
+    import skfem
+
+    n = sol.array.n_pillars
+    out = np.zeros(n)
+    elem = sol.basis.elem
+    for k in range(n):
+        facets = np.asarray(sol.mesh.boundaries[f"tip{k}"])
+        fb = skfem.FacetBasis(sol.mesh, elem, facets=facets, intorder=4)
+        g = np.asarray(fb.interpolate(sol.S).grad)
+        s2 = g[0] ** 2 + g[1] ** 2
+        out[k] = float(np.max(np.sqrt(s2 / (1.0 + s2))))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# right-hand side
+# ----------------------------------------------------------------------------------------------
+class _Depinned(Exception):
+    def __init__(self, volume_fraction, err):
+        super().__init__(str(err))
+        self.volume_fraction = volume_fraction
+        self.err = err
+
+
+class _TooClose(Exception):
+    pass
+
+
+@dataclass
+class _Eval:
+    t: float
+    X: np.ndarray
+    rate: np.ndarray  # dX/dtau, (N, 2)
+    F_sigma: np.ndarray
+    F_b: np.ndarray
+    F_rep: np.ndarray
+    h: np.ndarray
+    v: float
+    sol: InterfaceSolution
+    k_rep: float
+
+
+class TipDynamics:
+    """The right-hand side of the tip dynamics and its mesh / warm-start state.
+
+    Parameters
+    ----------
+    array : PillarArray
+    B : float
+        ``EI/(L^2 sigma D)``: converts the elastica's forces (``EI/L^2``) to ``sigma D``.
+    k_b : float
+        Drag over ``sigma`` in units ``tau_m``: ``c/(sigma tau_m) = k_p/sigma = 3 B/ell``.
+    interface : InterfaceSolverSettings
+    settings : DynamicsSettings
+    volume : VolumePath
+    table : elastica table or None
+    elastic : callable or None
+        ``X -> (F_b, h)`` override (tests); default the elastica via
+        :func:`elastocap.pillars.stability.elastic_forces_and_heights`.
+    """
+
+    def __init__(self, array: PillarArray, B: float, k_b: float, interface: InterfaceSolverSettings,
+                 settings: DynamicsSettings, volume: VolumePath, table=None,
+                 elastic: Optional[Callable] = None):
+        self.array, self.B, self.k_b = array, float(B), float(k_b)
+        self.interface, self.settings, self.volume = interface, settings, volume
+        self.table = table
+        self.elastic = elastic
+        self.bases = pillar_bases(array)
+        self.Vflat = flat_volume(array)
+        self.g0 = settings.repulsion_range * 2.0 * array.tip_radius
+        self.ref_X: Optional[np.ndarray] = None
+        self.ref_mesh = None
+        self.ref_room: Optional[np.ndarray] = None
+        self.last: Optional[InterfaceSolution] = None
+        self.evaluations = 0
+        self.remeshes = 0
+        self.newton_iterations = 0
+        self.mesh_failures = 0  #: solves that failed in the mesh mapping (remeshed or step rejected)
+
+    def elastic_forces(self, X):
+        if self.elastic is not None:
+            return self.elastic(X)
+        from .stability import elastic_forces_and_heights
+
+        return elastic_forces_and_heights(self.array, X, self.B, table=self.table)
+
+    def _mesh(self, X: np.ndarray):
+        c = self.bases + X
+        if self.ref_mesh is not None:
+            move = np.linalg.norm(X - self.ref_X, axis=1)
+            if np.all(move <= self.settings.remesh_fraction * self.ref_room):
+                if not np.any(move):
+                    return self.ref_mesh
+                return moved_mesh(self.ref_mesh, self.array, self.bases + self.ref_X, X - self.ref_X)
+        self.ref_mesh = make_mesh(self.array, X, self.interface)
+        self.ref_X = X.copy()
+        self.ref_room = room(self.array, c)
+        self.remeshes += 1
+        return self.ref_mesh
+
+    def __call__(self, t: float, X: np.ndarray) -> _Eval:
+        X = np.asarray(X, float).reshape(-1, 2)
+        c = self.bases + X
+        tip_gap, wall_gap = gaps(self.array, c)
+        floor = self.settings.min_gap_fraction * self.g0
+        if np.min(tip_gap) <= floor or np.min(wall_gap) <= floor:
+            raise _TooClose()
+        F_b, h = self.elastic_forces(X)
+        v = self.volume(t)
+        mesh = self._mesh(X)
+        try:
+            try:
+                sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
+                                      initial=self.last, mesh=mesh)
+            except (NoPinnedSurfaceError, ConvergenceError):
+                raise
+            except Exception:
+                # a moved mesh whose curved cells no longer map invertibly (skfem's
+                # isoparametric inverse fails): remesh at these tips and solve again
+                self.mesh_failures += 1
+                if mesh is not self.ref_mesh or self.ref_X is None or np.any(self.ref_X != X):
+                    self.ref_mesh = None
+                    mesh = self._mesh(X)
+                    try:
+                        sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
+                                              initial=self.last, mesh=mesh)
+                    except (NoPinnedSurfaceError, ConvergenceError):
+                        raise
+                    except Exception:
+                        # a fresh mesh whose curved cells overlap in a gap narrower than the
+                        # tip-edge cells: this mesh cannot represent the state; reject the step
+                        raise _TooClose() from None
+                else:
+                    raise _TooClose() from None
+        except (NoPinnedSurfaceError, ConvergenceError) as err:
+            raise _Depinned(v, err) from None
+        self.last = sol
+        self.evaluations += 1
+        self.newton_iterations += sol.newton_iterations
+        F_rep, k_rep = repulsion_forces(self.array, c, self.g0, self.settings.repulsion_strength)
+        Fs = np.asarray(sol.forces, float)
+        rate = (Fs - F_b + F_rep) / self.k_b
+        return _Eval(t, X.copy(), rate, Fs, np.asarray(F_b, float), F_rep, np.asarray(h, float), v, sol, k_rep)
+
+
+# ----------------------------------------------------------------------------------------------
+# integration
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class DynamicsResult:
+    """Trajectory at the accepted steps (index 0 = initial state) and how the run ended."""
+
+    t: np.ndarray  #: (T,) tau_m
+    X: np.ndarray  #: (T, N, 2) tip displacements / D
+    h: np.ndarray  #: (T, N) tip elevations / D
+    V: np.ndarray  #: (T,) V/V_flat
+    p: np.ndarray  #: (T,) pressure / (sigma/D)
+    F_sigma: np.ndarray  #: (T, N, 2)
+    F_b: np.ndarray  #: (T, N, 2)
+    F_rep: np.ndarray  #: (T, N, 2)
+    speed: np.ndarray  #: (T,) largest instantaneous tip speed D/tau_m
+    drift: np.ndarray  #: (T,) largest tip speed averaged over two steps (NaN for the first two)
+    contact_sine: np.ndarray  #: (T,) largest contact-line |sin phi|
+    pull_fraction: np.ndarray  #: (T,)
+    dt: np.ndarray  #: (T,) step that led to the state (0 for the first)
+    stop_reason: str
+    message: str
+    rejected: int
+    evaluations: int
+    remeshes: int
+    newton_iterations: int
+    snapshots: list = field(default_factory=list)  #: [(t, InterfaceSolution)]
+    failed_tips: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    failed_volume: float = math.nan
+    tip_sines_at_end: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _drift(rec) -> float:
+    """Largest tip speed averaged over the last two accepted steps, ``|X_n - X_{n-2}| /
+    (t_n - t_{n-2})`` (D/tau_m).  An explicit step at its stability limit makes the stiff
+    (intra-cluster) modes alternate from step to step at the error tolerance; the
+    instantaneous speed then stays finite while the state does not move, so steady state is
+    judged on this two-step average.  Infinite before three states exist."""
+    if len(rec["t"]) < 3:
+        return math.inf
+    dX = rec["X"][-1] - rec["X"][-3]
+    return float(np.max(np.linalg.norm(dX, axis=1)) / (rec["t"][-1] - rec["t"][-3]))
+
+
+def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=None) -> DynamicsResult:
+    """Integrate the tip dynamics from ``X0`` (N, 2) until steady state, the time limit or
+    depinning (module docstring).  ``progress(t)`` is called after every accepted step."""
+    st = model.settings
+    snaps_due = sorted(float(s) for s in snapshot_times)
+    X = np.asarray(X0, float).reshape(-1, 2).copy()
+    rec = {k: [] for k in ("t", "X", "h", "V", "p", "Fs", "Fb", "Fr", "speed", "sine", "pull", "dt", "drift")}
+    snapshots = []
+
+    def record(ev: _Eval, dt):
+        rec["t"].append(ev.t)
+        rec["X"].append(ev.X)
+        rec["h"].append(ev.h)
+        rec["V"].append(ev.v)
+        rec["p"].append(ev.sol.pressure)
+        rec["Fs"].append(ev.F_sigma)
+        rec["Fb"].append(ev.F_b)
+        rec["Fr"].append(ev.F_rep)
+        rec["speed"].append(float(np.max(np.linalg.norm(ev.rate, axis=1))))
+        rec["sine"].append(ev.sol.contact_sine)
+        rec["pull"].append(ev.sol.pull_fraction)
+        rec["dt"].append(dt)
+        rec["drift"].append(_drift(rec) if len(rec["t"]) >= 3 else math.nan)
+        while snaps_due and ev.t >= snaps_due[0] - 1e-12:
+            snaps_due.pop(0)
+            snapshots.append((ev.t, ev.sol))
+
+    def finish(reason, message, failed_tips=(), failed_volume=math.nan):
+        last_sol = cur.sol if cur is not None else None
+        if last_sol is not None and (not snapshots or snapshots[-1][1] is not last_sol):
+            snapshots.append((cur.t, last_sol))  # the final state is always a snapshot
+        sines = tip_contact_sines(last_sol) if last_sol is not None else np.zeros(0)
+        arr = {k: np.asarray(v) for k, v in rec.items()}
+        return DynamicsResult(
+            t=arr["t"], X=arr["X"], h=arr["h"], V=arr["V"], p=arr["p"], F_sigma=arr["Fs"], F_b=arr["Fb"],
+            F_rep=arr["Fr"], speed=arr["speed"], drift=arr["drift"], contact_sine=arr["sine"], pull_fraction=arr["pull"],
+            dt=arr["dt"], stop_reason=reason, message=message, rejected=rejected,
+            evaluations=model.evaluations, remeshes=model.remeshes,
+            newton_iterations=model.newton_iterations, snapshots=snapshots,
+            failed_tips=np.asarray(failed_tips, int), failed_volume=float(failed_volume),
+            tip_sines_at_end=sines)
+
+    cur = None
+    rejected = 0
+    try:
+        cur = model(0.0, X)
+    except _Depinned as dp:
+        raise NoPinnedSurfaceError(f"no pinned surface at the initial state, V/V_flat = "
+                                   f"{dp.volume_fraction:.4f}: {dp.err}") from None
+    except _TooClose:
+        raise PhysicalLimitError("initial tips closer than the repulsion floor") from None
+    record(cur, 0.0)
+    t = 0.0
+    dt = st.dt_initial
+    t_kink = model.volume.t_end
+    depin_fail = None
+    steps = 0
+    while True:
+        if progress is not None:
+            progress(t)
+        drift = _drift(rec)
+        if t >= model.volume.t_end - 1e-12 and drift < st.steady_speed:
+            return finish("steady", f"steady state at t = {t:.4g} tau_m: every tip drifts slower than "
+                          f"{st.steady_speed:g} D/tau_m (largest {drift:.3g}) at V/V_flat = {cur.v:.4f}")
+        if t >= st.t_max - 1e-12:
+            return finish("time_limit", f"time limit t = {st.t_max:g} tau_m reached; largest tip drift "
+                          f"{drift:.3g} D/tau_m (steady_speed {st.steady_speed:g})")
+        if steps >= st.max_steps:
+            return finish("time_limit", f"step limit {st.max_steps} reached at t = {t:.4g} tau_m")
+        steps += 1
+        dt = min(dt, st.dt_max, st.t_max - t)
+        if cur.k_rep > 0:  # explicit stability bound of the repulsion (BS3: ~2.5 / stiffness)
+            dt = min(dt, 2.0 * model.k_b / cur.k_rep)
+        if t < t_kink - 1e-12 and t + dt > t_kink:
+            dt = t_kink - t  # land on the end of evaporation
+        k = [cur.rate]
+        evs = [cur]
+        try:
+            for s in (1, 2):
+                a = (0.5, 0.75)[s - 1]
+                Xs = X + dt * (a * k[-1])
+                ev = model(t + _BS_C[s] * dt, Xs)
+                k.append(ev.rate)
+                evs.append(ev)
+            Xn = X + dt * (_BS_B3[0] * k[0] + _BS_B3[1] * k[1] + _BS_B3[2] * k[2])
+            evn = model(t + dt, Xn)
+            k.append(evn.rate)
+        except _TooClose:
+            rejected += 1
+            dt *= 0.5
+            if dt < st.dt_min:
+                return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g}: tips "
+                              "cannot approach further without crossing the repulsion floor (or a gap "
+                              "narrower than the mesh's tip-edge cells)")
+            continue
+        except _Depinned as dp:
+            rejected += 1
+            if dt <= st.depin_dt:
+                # the surface exists at (t, X) but not a depin_dt later: it ceases to exist here
+                sines = tip_contact_sines(cur.sol)
+                worst = np.nonzero(sines >= 0.98 * sines.max())[0]
+                msg = (f"depinned: no pinned liquid surface beyond t = {t:.4g} tau_m, V/V_flat = "
+                       f"{dp.volume_fraction:.4f} (last pinned state at V/V_flat = {cur.v:.4f}, "
+                       f"pull fraction {cur.sol.pull_fraction:.3f}); steepest contact line on tip(s) "
+                       f"{', '.join(str(int(w)) for w in worst)} (|sin phi| = {sines.max():.3f}); "
+                       f"interface: {dp.err}")
+                return finish("depinned", msg, worst, dp.volume_fraction)
+            dt = max(0.25 * dt, st.depin_dt)
+            continue
+        err_vec = dt * (k[0] * (_BS_B3[0] - _BS_B2[0]) + k[1] * (_BS_B3[1] - _BS_B2[1])
+                        + k[2] * (_BS_B3[2] - _BS_B2[2]) + k[3] * (0.0 - _BS_B2[3]))
+        scale = st.atol + st.rtol * np.maximum(np.abs(X), np.abs(Xn))
+        err = float(np.max(np.abs(err_vec) / scale))
+        if err <= 1.0:
+            t = t + dt
+            X = Xn
+            cur = evn
+            record(cur, dt)
+            fac = st.grow_max if err == 0 else min(st.grow_max, max(st.shrink_min, st.safety * err ** (-1 / 3)))
+            dt = dt * fac
+        else:
+            rejected += 1
+            dt = dt * max(st.shrink_min, st.safety * err ** (-1 / 3))
+            if dt < st.dt_min:
+                return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g} (error control)")

@@ -1,0 +1,156 @@
+"""Figures of the pillar-dynamics scenes (pillars_2x2, pillars, pillars_10x16): Figs 6c-g, 7, Movies 5-6.
+
+* ``<scene>_frames.png``: snapshots like Fig. 6d-g: grey scale S/D, tips as white discs, bases
+  as open black circles, dashed base-to-tip projections;
+* ``<scene>_clusters.png``: V/V_flat, cluster-size counts and largest cluster against time,
+  and the mean time at which each ring (rows from the wall) joins clusters (the front);
+* ``<scene>_final.png``: the final state (Fig. 7) with cluster members coloured, rhombus/square;
+* ``<scene>_movie.gif``: every archived step, S from the latest snapshot (Movies 5-6).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.figures import pyplot
+
+
+def _name(ds) -> str:
+    return str(ds.attrs.get("scene", "")) or f"pillars_{int(ds.attrs.get('nx', 0))}x{int(ds.attrs.get('ny', 0))}"
+
+
+def _draw(ax, ds, k: int, snap: int | None, vmin, vmax, colour_clusters=False):
+    from matplotlib.collections import LineCollection, PatchCollection
+    from matplotlib.patches import Circle
+
+    x = np.asarray(ds["x"].values)
+    y = np.asarray(ds["y"].values)
+    rho = float(ds["rho"])
+    b = np.asarray(ds["base_position"].values)
+    X = np.asarray(ds["X"].values)[k]
+    c = b + X
+    im = None
+    if snap is not None:
+        S = np.asarray(ds["S"].values)[snap]
+        im = ax.imshow(S, origin="lower", extent=(x[0], x[-1], y[0], y[-1]), cmap="gray", vmin=vmin, vmax=vmax,
+                       interpolation="bilinear")
+    ax.add_collection(LineCollection(np.stack([b, c], axis=1), colors="k", linestyles="dashed", linewidths=0.6))
+    if colour_clusters:
+        ids = np.asarray(ds["cluster_id"].values)[k]
+        cmap = pyplot().get_cmap("tab20")
+        fc = [cmap((int(i) * 7) % 20) if i >= 0 else (1, 1, 1, 1) for i in ids]
+    else:
+        fc = "white"
+    ax.add_collection(PatchCollection([Circle(p, rho) for p in c], facecolor=fc, edgecolor="k", linewidth=0.4))
+    ax.add_collection(PatchCollection([Circle(p, rho) for p in b], facecolor="none", edgecolor="k", linewidth=0.6))
+    ax.set_xlim(0, float(ds.attrs.get("nx", x[-1])))
+    ax.set_ylim(0, float(ds.attrs.get("ny", y[-1])))
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return im
+
+
+def _range(ds):
+    S = np.asarray(ds["S"].values)
+    return float(np.nanmin(S)), float(np.nanmax(S))
+
+
+def frames(ds, out: Path, n: int = 4) -> Path:
+    plt = pyplot()
+    ns = ds.sizes["snapshot"]
+    pick = np.unique(np.round(np.linspace(0, ns - 1, min(n, ns))).astype(int))
+    steps = np.asarray(ds["snapshot_step"].values)
+    st = np.asarray(ds["snapshot_tau"].values)
+    V = np.asarray(ds["V_over_Vflat"].values)
+    vmin, vmax = _range(ds)
+    nx, ny = float(ds.attrs.get("nx", 1)), float(ds.attrs.get("ny", 1))
+    w = 3.2
+    fig, axs = plt.subplots(1, len(pick), figsize=(w * len(pick), w * ny / nx + 0.6), dpi=110, squeeze=False)
+    im = None
+    for ax, s in zip(axs[0], pick):
+        im = _draw(ax, ds, int(steps[s]), int(s), vmin, vmax)
+        ax.set_title(f"tau = {st[s]:.1f}, V/Vflat = {V[steps[s]]:.3f}", fontsize=8)
+    fig.colorbar(im, ax=axs[0].tolist(), shrink=0.8, label="S / D")
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)
+
+
+def clusters(ds, out: Path) -> Path:
+    plt = pyplot()
+    t = np.asarray(ds["tau"].values)
+    counts = np.asarray(ds["cluster_counts"].values)
+    sizes = np.asarray(ds["cluster_size"].values)
+    fig, axs = plt.subplots(1, 3, figsize=(12, 3.4), dpi=110)
+    ax = axs[0]
+    ax.plot(t, ds["V_over_Vflat"].values, "k-")
+    ax.set_xlabel("t / tau_m")
+    ax.set_ylabel("V / V_flat")
+    ax2 = ax.twinx()
+    ax2.plot(t, ds["largest_cluster"].values, "r-")
+    ax2.set_ylabel("largest cluster", color="r")
+    ax = axs[1]
+    for j in range(counts.shape[1]):
+        if counts[:, j].any():
+            ax.step(t, counts[:, j], where="post", label=f"size {sizes[j]}" if j else "single")
+    ax.set_xlabel("t / tau_m")
+    ax.set_ylabel("number of clusters")
+    ax.legend(fontsize=7)
+    ax = axs[2]
+    rj = np.asarray(ds["ring_join_time"].values)
+    ax.plot(np.asarray(ds["ring_index"].values), rj, "o-")
+    ax.set_xlabel("ring (rows from the nearest wall)")
+    ax.set_ylabel("mean join time / tau_m")
+    fig.suptitle(f"{_name(ds)}: stop {ds.attrs.get('stop_reason', '')}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)
+
+
+def final(ds, out: Path) -> Path:
+    plt = pyplot()
+    nx, ny = float(ds.attrs.get("nx", 1)), float(ds.attrs.get("ny", 1))
+    fig, ax = plt.subplots(figsize=(5, 5 * ny / nx + 0.5), dpi=110)
+    vmin, vmax = _range(ds)
+    _draw(ax, ds, ds.sizes["tau"] - 1, ds.sizes["snapshot"] - 1, vmin, vmax, colour_clusters=True)
+    ax.set_title(f"{_name(ds)} final: {int(ds['n_fourfold'])} fourfold ({int(ds['n_rhombus'])} rhombi, "
+                 f"{int(ds['n_square'])} squares), V/Vflat = {float(ds['V_over_Vflat'][-1]):.3f}", fontsize=8)
+    fig.savefig(out)
+    plt.close(fig)
+    return Path(out)
+
+
+def movie(ds, out: Path, max_frames: int = 150, fps: float = 10.0) -> Path:
+    from pipeline.figures.lamellae import write_gif
+
+    plt = pyplot()
+    T = ds.sizes["tau"]
+    ks = np.unique(np.round(np.linspace(0, T - 1, min(T, max_frames))).astype(int))
+    steps = np.asarray(ds["snapshot_step"].values)
+    t = np.asarray(ds["tau"].values)
+    V = np.asarray(ds["V_over_Vflat"].values)
+    vmin, vmax = _range(ds)
+    nx, ny = float(ds.attrs.get("nx", 1)), float(ds.attrs.get("ny", 1))
+    fig, ax = plt.subplots(figsize=(4.5, 4.5 * ny / nx + 0.4), dpi=80)
+    out_frames = []
+    for k in ks:
+        ax.clear()
+        snap = int(np.searchsorted(steps, k, side="right") - 1)
+        _draw(ax, ds, int(k), max(snap, 0), vmin, vmax)
+        ax.set_title(f"t = {t[k]:6.2f} tau_m  V/Vflat = {V[k]:.3f}", fontsize=8)
+        fig.canvas.draw()
+        out_frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    return write_gif(out, out_frames, fps)
+
+
+def dynamics_figures(ds, outdir) -> list[Path]:
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    name = _name(ds)
+    return [frames(ds, outdir / f"{name}_frames.png"), clusters(ds, outdir / f"{name}_clusters.png"),
+            final(ds, outdir / f"{name}_final.png"), movie(ds, outdir / f"{name}_movie.gif")]

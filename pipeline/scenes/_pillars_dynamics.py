@@ -1,0 +1,335 @@
+"""Shared body of the pillar-dynamics scenes ``pillars_2x2``, ``pillars`` (14x14), ``pillars_10x16``.
+
+Coalescence of a pillar array into clusters (Sec. III.C, Eq. 2ddynamics, Figs 6c-g and 7,
+Movies 5-6) with :mod:`elastocap.pillars.dynamics` and :mod:`elastocap.pillars.clusters`.
+
+Volume path (``exp.volume_path``):
+
+* ``evaporation`` (default): ``V/V_flat`` falls from ``exp.V_start`` (where the vertical array
+  is stable; it must lie above the critical volume of ``pillars_stability``) at
+  ``exp.evaporation_rate`` (a rate of ``V/V_flat`` with units, e.g. ``"0.1 1/s"``: tau_e =
+  10 s, converted with tau_m of the material) to ``exp.V_end`` (the paper's volume), then
+  stays there until steady state or ``exp.t_max``;
+* ``fixed``: ``V/V_flat = exp.V_end`` from the start (only where a pinned surface exists on
+  the initial state, i.e. above ~0.94 for nearly vertical pillars).
+
+Initial state: bases on the square lattice; the row next to each wall leans inwards by
+``exp.boundary_tilt`` (D), the other tips are perturbed uniformly in ``+-exp.perturbation``
+(D) with the run's seed (``exp.perturb_boundary``: the boundary tips too).
+
+At every stage of every step the pinned surface is solved; when it ceases to exist the run
+stops with ``stop_reason = depinned`` and the archive holds the trajectory up to there (the
+message names the volume and the tips).  Other stop reasons: ``steady``, ``time_limit``,
+``step_underflow``.
+
+Solver knobs (``solver.*``, conf/solver): ``pillar_dyn_mesh_size`` (bulk mesh edge / D of the
+moving interface, on top of :data:`elastocap.pillars.interface.PRESETS` ``[solver.preset]``),
+``pillar_dyn_atol`` (error tolerance per step on the tip positions, D) and
+``pillar_dyn_dt_max`` (largest step, tau_m).  The static scenes' ``solver.mesh_size`` is not
+used: the dynamics solves the interface hundreds of times.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from pipeline.errors import ConfigError, SolverFailure
+from pipeline.runner import ExpBase
+from pipeline.scenes.pillars_interface import (COMPONENT_NAMES, check_array_size, make_array, pillar_groups,
+                                               quiet_skfem, scales, settings_record, var)
+
+log = logging.getLogger("pipeline")
+
+VOLUME_PATHS = ("evaporation", "fixed")
+
+
+@dataclass(frozen=True)
+class PillarsDynamicsExp(ExpBase):
+    nx: int = 2  #: pillars along x
+    ny: int = 2  #: pillars along y
+    volume_path: str = "evaporation"  #: evaporation | fixed
+    V_start: float = 0.98  #: V/V_flat at t = 0 (evaporation); the vertical array is stable there
+    V_end: float = 0.90  #: V/V_flat reached and then held (the paper's volume)
+    evaporation_rate: str = "0.1 1/s"  #: d(V/V_flat)/dt during evaporation, with units
+    boundary_tilt: float = 0.01  #: inward lean of the row next to each wall, units of D
+    perturbation: float = 0.005  #: amplitude of the uniform random tip perturbation, units of D
+    perturb_boundary: bool = False  #: add the random perturbation to the boundary tips as well
+    t_max: float = 200.0  #: time limit, units of tau_m
+    steady_speed: float = 1e-3  #: steady state below this tip drift speed, D per tau_m
+    repulsion_range: float = 0.1  #: repulsion acts below this gap, in tip diameters (paper: 10 %)
+    repulsion_strength: float = 0.05  #: repulsion force at half the range, units of sigma D
+    min_gap_fraction: float = 0.2  #: steps bringing a gap below this fraction of the range are rejected
+    snapshot_interval: float = 2.0  #: S is archived on a grid every this many tau_m (and at the end)
+    snapshot_times: list = field(default_factory=list)  #: extra snapshot times, tau_m
+    grid_points_per_spacing: int = 16  #: resolution of the archived S grid
+    cluster_contraction: float = 0.8  #: bond: neighbouring tips closer than this, units of D
+    square_tol: float = 0.05  #: fourfold cluster is a square when its diagonals differ less
+
+
+def _validate(ex):
+    nx, ny = check_array_size(ex)
+    if ex.volume_path not in VOLUME_PATHS:
+        raise ConfigError(f"exp.volume_path: expected one of {', '.join(VOLUME_PATHS)}, got {ex.volume_path!r}")
+    for key in ("V_start", "V_end"):
+        v = ex[key]
+        if not (math.isfinite(v) and 0.5 < v < 1.5):
+            raise ConfigError(f"exp.{key}: need 0.5 < V/V_flat < 1.5, got {v}")
+    if ex.volume_path == "evaporation" and not ex.V_end <= ex.V_start:
+        raise ConfigError(f"exp.V_end: evaporation lowers the volume; need V_end <= V_start, got "
+                          f"{ex.V_end} > {ex.V_start}")
+    for key, lo, hi in (("boundary_tilt", 0.0, 0.3), ("perturbation", 0.0, 0.2)):
+        if not lo <= ex[key] <= hi:
+            raise ConfigError(f"exp.{key}: need {lo} <= value <= {hi} (units of D), got {ex[key]}")
+    if not ex.t_max > 0:
+        raise ConfigError(f"exp.t_max: need a positive time limit (tau_m), got {ex.t_max}")
+    if not ex.steady_speed > 0:
+        raise ConfigError(f"exp.steady_speed: need a positive speed (D/tau_m), got {ex.steady_speed}")
+    if not 0.0 < ex.repulsion_range < 1.0:
+        raise ConfigError(f"exp.repulsion_range: need 0 < range < 1 (tip diameters), got {ex.repulsion_range}")
+    if not ex.repulsion_strength > 0:
+        raise ConfigError(f"exp.repulsion_strength: need a positive force (sigma D), got {ex.repulsion_strength}")
+    if not 0.0 < ex.min_gap_fraction < 1.0:
+        raise ConfigError(f"exp.min_gap_fraction: need 0 < fraction < 1, got {ex.min_gap_fraction}")
+    if not ex.snapshot_interval > 0:
+        raise ConfigError(f"exp.snapshot_interval: need a positive interval (tau_m), got {ex.snapshot_interval}")
+    try:
+        snaps = [float(s) for s in ex.snapshot_times]
+    except (TypeError, ValueError):
+        raise ConfigError(f"exp.snapshot_times: need a list of times (tau_m), got {ex.snapshot_times}") from None
+    if any(s < 0 for s in snaps):
+        raise ConfigError(f"exp.snapshot_times: times must be >= 0, got {snaps}")
+    if not 2 <= ex.grid_points_per_spacing <= 200:
+        raise ConfigError(f"exp.grid_points_per_spacing: need 2..200, got {ex.grid_points_per_spacing}")
+    if not 0.0 < ex.cluster_contraction < 1.0:
+        raise ConfigError(f"exp.cluster_contraction: need 0 < c < 1, got {ex.cluster_contraction}")
+    if not 0.0 < ex.square_tol < 1.0:
+        raise ConfigError(f"exp.square_tol: need 0 < tol < 1, got {ex.square_tol}")
+    return nx, ny, snaps
+
+
+def evaporation_rate_per_tau(ctx) -> tuple[float, float]:
+    """(rate in 1/tau_m, rate in 1/s) from ``exp.evaporation_rate``."""
+    from pipeline.units import parse_quantity
+
+    q = parse_quantity("exp.evaporation_rate", ctx.exp.evaporation_rate, "1/[time]")
+    r = float(q.to("1/s").magnitude)
+    if not r > 0:
+        raise ConfigError(f"exp.evaporation_rate: need a positive rate, got {ctx.exp.evaporation_rate}")
+    return r * float(ctx.groups["tau_m_s"]), r
+
+
+def dynamics_interface_settings(ctx):
+    """Interface settings of the dynamics: PRESETS[solver.preset] with solver.pillar_dyn_mesh_size."""
+    from elastocap.pillars.interface import PRESETS, InterfaceSolverSettings
+
+    sv = ctx.solver
+    base = PRESETS.get(str(sv.get("preset", "default")), InterfaceSolverSettings())
+    h = sv.get("pillar_dyn_mesh_size")
+    if h is not None:
+        if not 0.0 < float(h) <= 1.0:
+            raise ConfigError(f"solver.pillar_dyn_mesh_size: need 0 < size <= 1 (units of D), got {h}")
+        base = replace(base, mesh_size=float(h))
+    return base
+
+
+def dynamics_settings(ctx):
+    from elastocap.pillars.dynamics import DynamicsSettings
+
+    ex, sv = ctx.exp, ctx.solver
+    atol = float(sv.get("pillar_dyn_atol", 1e-3))
+    dt_max = float(sv.get("pillar_dyn_dt_max", 2.0))
+    if not 0.0 < atol <= 0.05:
+        raise ConfigError(f"solver.pillar_dyn_atol: need 0 < atol <= 0.05 (units of D), got {atol}")
+    if not 0.0 < dt_max <= 50.0:
+        raise ConfigError(f"solver.pillar_dyn_dt_max: need 0 < dt_max <= 50 (tau_m), got {dt_max}")
+    return DynamicsSettings(atol=atol, dt_max=dt_max, dt_initial=min(0.05, dt_max), t_max=float(ex.t_max),
+                            steady_speed=float(ex.steady_speed), repulsion_range=float(ex.repulsion_range),
+                            repulsion_strength=float(ex.repulsion_strength),
+                            min_gap_fraction=float(ex.min_gap_fraction))
+
+
+def _sample(sol, ppd: int):
+    from pipeline.scenes.pillars_interface import _sample as sample
+
+    return sample(sol, ppd)
+
+
+def simulate(ctx, progress: bool = True):
+    """Run the dynamics of ``ctx``; returns (result, array, model, setup dict)."""
+    from elastocap.pillars.dynamics import TipDynamics, VolumePath, initial_tips, integrate
+    from elastocap.pillars.elastica import ElasticaTable
+    from pipeline.progress import Progress
+
+    quiet_skfem()
+    ex = ctx.exp
+    nx, ny, snaps = _validate(ex)
+    pg = pillar_groups(ctx)
+    array = make_array(ctx, nx, ny)
+    if ex.volume_path == "evaporation":
+        rate, rate_si = evaporation_rate_per_tau(ctx)
+        path = VolumePath(float(ex.V_start), float(ex.V_end), rate)
+    else:
+        rate, rate_si = 0.0, 0.0
+        path = VolumePath(float(ex.V_end), float(ex.V_end), 0.0)
+    iface = dynamics_interface_settings(ctx)
+    dyn = dynamics_settings(ctx)
+    ctx.extra["interface_settings"] = settings_record(iface)
+    ctx.extra["dynamics_settings"] = settings_record(dyn)
+    X0 = initial_tips(array, float(ex.boundary_tilt), float(ex.perturbation), ctx.rng, bool(ex.perturb_boundary))
+    table = ElasticaTable(n=int(ctx.solver.get("elastica_table_n", 1024)))
+    model = TipDynamics(array, pg["B"], pg["k_b"], iface, dyn, path, table=table)
+    t_snap = sorted(set([float(s) for s in snaps]
+                        + list(np.arange(0.0, float(ex.t_max) + 1e-9, float(ex.snapshot_interval)))))
+    log.info("%dx%d pillars: %s from V/V_flat = %.4f to %.4f (rate %.4g per tau_m), mesh %.3g D P%d, "
+             "atol %.2g D", nx, ny, ex.volume_path, path.v_start, path.v_end, rate, iface.mesh_size,
+             iface.element_order, dyn.atol)
+    with Progress(float(ex.t_max), "tau_m", f"pillars {nx}x{ny}", enabled=None if progress else False) as bar:
+        res = integrate(model, X0, t_snap, progress=bar.update)
+    (log.warning if res.stop_reason in ("depinned", "step_underflow") else log.info)(
+        "pillars %dx%d: %s", nx, ny, res.message)
+    setup = {"path": path, "rate_si": rate_si, "rate": rate, "X0": X0, "iface": iface, "dyn": dyn, "pg": pg}
+    return res, array, model, setup
+
+
+def run(ctx):
+    import xarray as xr
+
+    from elastocap.pillars.clusters import (ClusterSettings, cluster_history, fourfold_shapes, join_times,
+                                            ring_index)
+    from elastocap.pillars.interface import flat_volume
+    from elastocap.pillars.mesh import pillar_bases
+
+    res, array, model, setup = simulate(ctx)
+    ex = ctx.exp
+    sc = scales(ctx)
+    pg = setup["pg"]
+    n = array.n_pillars
+    tau_m = float(ctx.groups["tau_m_s"])
+    cs = ClusterSettings(float(ex.cluster_contraction), float(ex.square_tol))
+    hist = cluster_history(array, res.X, cs)
+    shapes = fourfold_shapes(array, res.X[-1], hist["ids"][-1], cs)
+    tj = join_times(res.t, hist["ids"])
+    ring = ring_index(array)
+    ppd = int(ex.grid_points_per_spacing)
+    frames = [_sample(sol, ppd) for _, sol in res.snapshots]
+    xg, yg = frames[0][0], frames[0][1]
+    S = np.stack([f[2] for f in frames])
+    snap_t = np.array([t for t, _ in res.snapshots])
+    snap_idx = np.array([int(np.argmin(np.abs(res.t - t))) for t in snap_t])
+    bases = pillar_bases(array)
+    T = res.t.size
+    n_sq = sum(s["shape"] == "square" for s in shapes)
+    n_rh = sum(s["shape"] == "rhombus" for s in shapes)
+    rings = np.arange(int(ring.max()) + 1)
+    ring_join = np.array([np.nanmean(tj[ring == r]) if np.any(np.isfinite(tj[ring == r])) else np.nan
+                          for r in rings])
+    comp = {"units": "1"}
+    dvars = {
+        "X": var(("tau", "pillar", "component"), res.X, "1", "tip displacement X / D from the base"),
+        "tip_height": var(("tau", "pillar"), res.h, "1", "tip elevation h / D (elastica)"),
+        "V_over_Vflat": var(("tau",), res.V, "1", "liquid volume V/V_flat"),
+        "pressure": var(("tau",), res.p, "1", "liquid (gauge) pressure p / (sigma/D)"),
+        "pressure_Pa": var(("tau",), res.p * sc["pressure"], "Pa", "liquid (gauge) pressure p"),
+        "F_sigma": var(("tau", "pillar", "component"), res.F_sigma, "1",
+                       "capillary pull of the surface on each tip F_sigma / (sigma D)"),
+        "F_b": var(("tau", "pillar", "component"), res.F_b, "1",
+                   "elastica restoring force F_b / (sigma D) (along X; the tip feels -F_b)"),
+        "F_rep": var(("tau", "pillar", "component"), res.F_rep, "1",
+                     "short-range tip repulsion F_rep / (sigma D)"),
+        "net_force_N": var(("tau", "pillar", "component"), (res.F_sigma - res.F_b + res.F_rep) * sc["force"], "N",
+                           "net tip force F_sigma - F_b + F_rep = c dX/dt"),
+        "speed": var(("tau",), res.speed, "1", "largest instantaneous tip speed / (D/tau_m)"),
+        "drift": var(("tau",), res.drift, "1", "largest tip speed averaged over two steps / (D/tau_m)"),
+        "dt": var(("tau",), res.dt, "1", "time step that led to the state / tau_m"),
+        "contact_sine_max": var(("tau",), res.contact_sine, "1", "largest contact-line |sin phi|"),
+        "pull_fraction": var(("tau",), res.pull_fraction, "1", "|p||A|/(2 pi rho N), < 1 for a pinned surface"),
+        "cluster_id": var(("tau", "pillar"), hist["ids"].astype(np.int32), "1",
+                          "cluster of the pillar (smallest pillar index in it; -1: in no cluster)"),
+        "cluster_gap": var(("tau", "pillar"), hist["gap"], "1",
+                           "smallest tip-to-tip gap / D to another member of the pillar's cluster (NaN: none)"),
+        "cluster_counts": var(("tau", "cluster_size"), hist["counts"], "1",
+                              "number of clusters of each size (size 1: pillars in no cluster)"),
+        "largest_cluster": var(("tau",), hist["largest"].astype(np.int32), "1", "largest cluster size"),
+        "join_time": var(("pillar",), tj, "1", "time / tau_m from which the pillar stays in a cluster (NaN: never)"),
+        "ring": var(("pillar",), ring.astype(np.int32), "1", "rows between the pillar and the nearest wall"),
+        "ring_join_time": var(("ring_index",), ring_join, "1",
+                              "mean join_time / tau_m of the pillars of each ring (0: boundary row)"),
+        "S": var(("snapshot", "y", "x"), S, "1", "liquid surface height S / D on the grid (NaN inside the tips)"),
+        "snapshot_tau": var(("snapshot",), snap_t, "1", "time / tau_m of each S snapshot"),
+        "snapshot_step": var(("snapshot",), snap_idx.astype(np.int32), "1", "index on the tau axis of each snapshot"),
+        "base_position": var(("pillar", "component"), bases, "1", "pillar base position / D"),
+        "tip_contact_sine_end": var(("pillar",), res.tip_sines_at_end, "1",
+                                    "largest contact-line |sin phi| on each tip, final state"),
+        "n_fourfold": var((), np.int32(len(shapes)), "1", "number of fourfold clusters at the end"),
+        "n_square": var((), np.int32(n_sq), "1", "fourfold clusters whose tips form a square"),
+        "n_rhombus": var((), np.int32(n_rh), "1", "fourfold clusters whose tips form a rhombus"),
+        "stop_reason": var((), np.array(res.stop_reason, dtype=object), "1",
+                           "why the run ended: steady, time_limit, depinned, step_underflow", message=res.message),
+        "failed_V_over_Vflat": var((), res.failed_volume, "1", "V/V_flat at which no pinned surface was found (NaN)"),
+        "rho": var((), pg["rho"], "1", "tip radius R/D"),
+        "ell": var((), pg["ell"], "1", "pillar length L/D"),
+        "k_b": var((), pg["k_b"], "1", "drag c/(sigma tau_m) = vertical-pillar stiffness 3 EI/(sigma L^3)"),
+        "B": var((), pg["B"], "1", "elastocapillary group EI/(L^2 sigma D)"),
+        "tau_m": var((), tau_m, "s", "mechanical relaxation time tau_m (Appendix D)"),
+        "evaporation_rate": var((), setup["rate_si"], "s-1", "d(V/V_flat)/dt during evaporation"),
+        "V_flat": var((), flat_volume(array), "1", "flat-surface volume V_flat / D^3"),
+        "mesh_size": var((), setup["iface"].mesh_size, "1", "bulk mesh edge length / D"),
+        "element_order": var((), np.int8(setup["iface"].element_order), "1", "finite-element order"),
+        "atol": var((), setup["dyn"].atol, "1", "error tolerance per step on the tip positions / D"),
+        "evaluations": var((), np.int64(res.evaluations), "1", "interface solves (force evaluations)"),
+        "rejected_steps": var((), np.int64(res.rejected), "1", "rejected time steps"),
+        "remeshes": var((), np.int64(res.remeshes), "1", "times the domain was remeshed"),
+    }
+    if shapes:
+        dvars["fourfold_members"] = var(("fourfold", "corner4"), np.array([s["members"] for s in shapes], np.int32),
+                                        "1", "pillars of each fourfold cluster at the end")
+        dvars["fourfold_mismatch"] = var(("fourfold",), np.array([s["mismatch"] for s in shapes]), "1",
+                                         "diagonal mismatch (d1 - d2)/(d1 + d2) of each fourfold cluster")
+        dvars["fourfold_is_square"] = var(("fourfold",), np.array([s["shape"] == "square" for s in shapes], np.int8),
+                                          "1", "1: square, 0: rhombus")
+    coords = {
+        "tau": var(("tau",), res.t, "1", "time t / tau_m"),
+        "time_s": var(("tau",), res.t * tau_m, "s", "time t"),
+        "pillar": var(("pillar",), np.arange(n), "1", "pillar index k = j nx + i"),
+        "component_name": var(("component",), COMPONENT_NAMES, "1", "horizontal component (x or y)"),
+        "cluster_size": var(("cluster_size",), np.arange(1, n + 1), "1", "cluster size (pillars)"),
+        "ring_index": var(("ring_index",), rings, "1", "rows from the nearest wall"),
+        "snapshot": var(("snapshot",), np.arange(len(snap_t)), "1", "snapshot index"),
+        "x": var(("x",), xg, "1", "x / D"),
+        "y": var(("y",), yg, "1", "y / D"),
+    }
+    ds = xr.Dataset(dvars, coords=coords)
+    ds.attrs.update({"stop_reason": res.stop_reason, "stop_message": res.message,
+                     "volume_path": str(ex.volume_path), "nx": int(array.nx), "ny": int(array.ny)})
+    return ds
+
+
+def figures(ds, outdir):
+    from pipeline.figures.pillars_dynamics import dynamics_figures
+
+    return dynamics_figures(ds, outdir)
+
+
+def accuracy_metrics(ds_run, ds_ref) -> dict:
+    """Final tip positions (max |X_run - X_ref| / D), final cluster assignment agreement,
+    and the final time."""
+    X_run = np.asarray(ds_run["X"].values)[-1]
+    X_ref = np.asarray(ds_ref["X"].values)[-1]
+    c_run = np.asarray(ds_run["cluster_id"].values)[-1]
+    c_ref = np.asarray(ds_ref["cluster_id"].values)[-1]
+    return {"final_X_abs": float(np.max(np.abs(X_run - X_ref))),
+            "cluster_mismatch": int(np.sum(c_run != c_ref)),
+            "final_tau_rel": abs(float(ds_run.tau[-1]) / float(ds_ref.tau[-1]) - 1.0)}
+
+
+def make_scene(name: str, title: str):
+    from pipeline.scenes import Scene
+
+    return Scene(name=name, title=title, run=run, exp_schema=PillarsDynamicsExp, geometry_kind="pillars",
+                 components=("pinned_interface", "elastica", "tip_repulsion", "evaporation"),
+                 figures=figures, accuracy_metrics=accuracy_metrics)

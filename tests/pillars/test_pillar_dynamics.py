@@ -1,0 +1,217 @@
+"""Tip dynamics (Eq. 2ddynamics) and cluster detection of pillar arrays: small arrays, coarse meshes."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings as hsettings, strategies as st
+
+from elastocap.errors import NoPinnedSurfaceError
+from elastocap.pillars.clusters import (ClusterSettings, cluster_history, cluster_ids, fourfold_shapes,
+                                        join_times, ring_index)
+from elastocap.pillars.dynamics import (DynamicsSettings, TipDynamics, VolumePath, gaps, initial_tips,
+                                        integrate, repulsion_forces)
+from elastocap.pillars.interface import PRESETS, PillarArray, solve_interface
+from elastocap.pillars.mesh import pillar_bases
+
+logging.getLogger("skfem").setLevel(logging.WARNING)
+
+B = 0.08925  # paper: EI/(L^2 sigma D)
+ELL = 2.25
+K_B = 3 * B / ELL
+COARSE = replace(PRESETS["fast"], mesh_size=0.5)
+
+
+def _model(array, path, **kw):
+    return TipDynamics(array, B, K_B, COARSE, DynamicsSettings(**kw), path)
+
+
+def _towards_centre(array, frac):
+    """Every tip of a 2x2 block displaced ``frac`` D towards the block centre."""
+    b = pillar_bases(array)
+    d = np.array([array.nx / 2.0, array.ny / 2.0]) - b
+    return frac * d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def test_symmetric_pair_attracts():
+    """Derived sign c dX/dt = F_sigma - F_b: below V_flat two tips leaning together are pulled
+    further together (the paper's printed '+F_sigma' would push them apart)."""
+    a = PillarArray(2, 1)
+    X = np.array([[0.05, 0.0], [-0.05, 0.0]])
+    ev = _model(a, VolumePath(0.96, 0.96))(0.0, X)
+    assert ev.rate[0, 0] > 0 and ev.rate[1, 0] < 0  # towards each other
+    assert abs(ev.rate[0, 0] + ev.rate[1, 0]) < 1e-6 * abs(ev.rate[0, 0])  # mirror symmetric
+    # the capillary pull exceeds the elastic resistance here (unstable below the critical volume)
+    assert ev.F_sigma[0, 0] > ev.F_b[0, 0] > 0
+
+
+def test_capillary_force_is_minus_area_gradient():
+    """Energy route: at fixed V the pull equals -dA/dX (so the flow is a gradient flow)."""
+    a = PillarArray(2, 1)
+    X = np.array([[0.05, 0.02], [-0.03, 0.0]])
+    h = np.full(2, ELL)
+    V = 0.96 * a.pillar_length * a.domain_area
+    s = replace(PRESETS["default"], mesh_size=0.3)
+    from elastocap.pillars.mesh import make_mesh, moved_mesh
+
+    m0 = make_mesh(a, X, s)
+    base = solve_interface(a, X, h, V, s, mesh=m0)
+    d = 1e-4
+    A = []
+    for sgn in (1, -1):
+        D = np.zeros((2, 2))
+        D[0, 0] = sgn * d
+        sol = solve_interface(a, X + D, h, V, s, mesh=moved_mesh(m0, a, pillar_bases(a) + X, D), initial=base)
+        A.append(sol.area)
+    dA = (A[0] - A[1]) / (2 * d)
+    assert base.forces[0, 0] == pytest.approx(-dA, rel=1e-4)
+
+
+def test_elastic_resistance_and_drag_scale():
+    """Small deflections: F_b = k_b X (Appendix D spring), so a vertical pillar relaxes at rate 1/tau_m."""
+    a = PillarArray(1, 1)
+    m = _model(a, VolumePath(1.0, 1.0))
+    X = np.array([[1e-3, -2e-3]])
+    F_b, h = m.elastic_forces(X)
+    assert F_b == pytest.approx(K_B * X, rel=1e-5)
+    assert h[0] == pytest.approx(ELL * (1 - 0.6 * np.sum((X / ELL) ** 2)), rel=1e-12)
+
+
+@hsettings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-0.45, 0.45), min_size=8, max_size=8))
+def test_repulsion_is_pairwise_and_short_ranged(v):
+    a = PillarArray(2, 2)
+    X = np.asarray(v).reshape(4, 2)
+    c = pillar_bases(a) + X
+    tip_gap, wall_gap = gaps(a, c)
+    if np.min(tip_gap) <= 1e-3 or np.min(wall_gap) <= 1e-3:
+        return
+    g0 = 0.1 * 2 * a.tip_radius
+    F, k = repulsion_forces(a, c, g0, 0.05)
+    far = (tip_gap >= g0) & (wall_gap >= g0)
+    assert np.all(F[far] == 0.0)
+    if np.all(wall_gap >= g0):
+        assert np.allclose(F.sum(axis=0), 0.0, atol=1e-12)  # action = reaction
+
+
+def test_repulsion_pushes_apart_and_diverges():
+    a = PillarArray(2, 1)
+    rho = a.tip_radius
+    g0 = 0.2 * rho
+    f = []
+    for g in (0.9 * g0, 0.5 * g0, 0.01 * g0):
+        x = 0.5 - rho - g / 2
+        c = pillar_bases(a) + np.array([[x, 0.0], [-x, 0.0]])
+        F, _ = repulsion_forces(a, c, g0, 0.05)
+        assert F[0, 0] < 0 < F[1, 0]
+        f.append(-F[0, 0])
+    assert f[1] == pytest.approx(0.05)  # the strength is the force at half the range
+    assert f[0] < f[1] < f[2] and f[2] > 1e3 * f[1]
+
+
+def test_tips_never_interpenetrate_whatever_the_step():
+    """A huge artificial attraction (negative elastic stiffness) drives two tips together; the
+    integrator must never accept a state with a gap below the repulsion floor."""
+    a = PillarArray(2, 1)
+    huge = 50.0
+
+    def attract(X):
+        return -huge * X, np.full(len(X), ELL)
+
+    m = TipDynamics(a, B, K_B, COARSE, DynamicsSettings(dt_initial=1.0, dt_max=2.0, t_max=0.5, atol=5e-2, dt_min=1e-3),
+                    VolumePath(0.97, 0.97), elastic=attract)
+    r = integrate(m, np.array([[0.05, 0.0], [-0.05, 0.0]]))
+    floor = 0.2 * 0.1 * 2 * a.tip_radius
+    min_gap = min(gaps(a, pillar_bases(a) + X)[0].min() for X in r.X)
+    assert min_gap > floor
+    assert r.rejected > 0  # the floor was actually hit by trial steps
+
+
+def test_initial_tips_lean_inwards_and_are_seeded():
+    a = PillarArray(4, 3)
+    X1 = initial_tips(a, 0.02, 0.01, np.random.default_rng(3))
+    X2 = initial_tips(a, 0.02, 0.01, np.random.default_rng(3))
+    assert np.array_equal(X1, X2)
+    b = pillar_bases(a)
+    centre = np.array([2.0, 1.5])
+    ring = ring_index(a)
+    assert np.all(np.einsum("ij,ij->i", X1[ring == 0], centre - b[ring == 0]) > 0)  # boundary leans inwards
+    assert np.all(np.abs(X1[ring > 0]) <= 0.01)
+    assert np.any(X1[ring > 0] != 0)
+
+
+def test_no_pinned_surface_at_the_start_is_an_error():
+    a = PillarArray(2, 2)
+    with pytest.raises(NoPinnedSurfaceError, match="initial state"):
+        integrate(_model(a, VolumePath(0.85, 0.85)), np.zeros((4, 2)))
+
+
+def test_fast_evaporation_depins_and_names_the_volume():
+    """Evaporating fast (tau_e ~ 100 tau_m) from a nearly vertical 2x2: the array has no time to
+    collapse before the vertical surface ceases to exist, and the run says where."""
+    a = PillarArray(2, 2)
+    r = integrate(_model(a, VolumePath(0.955, 0.90, 0.01), t_max=50.0, atol=3e-3, depin_dt=0.02),
+                  _towards_centre(a, 1e-3))
+    assert r.stop_reason == "depinned"
+    assert 0.92 < r.failed_volume < 0.955
+    assert f"{r.failed_volume:.4f}" in r.message and "tip(s)" in r.message
+    assert r.failed_tips.size >= 1
+
+
+def test_2x2_forms_one_fourfold_bundle_that_stops_short_of_contact():
+    """Fig. 6c at a volume where the model holds: fixed V/V_flat = 0.95 (below the critical 0.966);
+    the four tips form one cluster and reach a steady state; with the paper's parameters the
+    elastic force wins before contact, so the tips stop outside the repulsion range."""
+    a = PillarArray(2, 2)
+    X0 = _towards_centre(a, 0.02) + np.array([[1e-3, 0], [0, 0], [0, -1e-3], [0, 0]])
+    r = integrate(_model(a, VolumePath(0.95, 0.95), t_max=150.0, steady_speed=1e-3, atol=3e-3), X0)
+    assert r.stop_reason == "steady", r.message
+    h = cluster_history(a, r.X)
+    assert np.all(h["ids"][-1] == 0) and h["largest"][-1] == 4
+    assert np.all(h["ids"][0] == -1)  # not a cluster at the start: detection follows the motion
+    g0 = 0.1 * 2 * a.tip_radius
+    assert np.nanmin(h["gap"][-1]) > g0
+    assert np.all(r.F_rep[-1] == 0)
+    assert np.all(np.abs(r.X[-1]) > 0.1)  # far beyond the perturbation
+
+
+def test_clusters_do_not_need_contact_nor_depend_on_the_perturbation():
+    a = PillarArray(4, 4)
+    from pipeline.scenes.pillars_interface import arrangement
+
+    full = arrangement("fourfold_cluster", 4, 4, a.tip_radius, 0.1, 1.0)
+    for frac in (0.5, 0.8, 1.0):  # 0.5: tips far from contact
+        ids = cluster_ids(a, frac * full)
+        assert np.unique(ids).size == 4 and np.all(ids >= 0)
+    assert np.all(cluster_ids(a, 0.1 * full) == -1)
+    # tiny random noise on top changes nothing
+    rng = np.random.default_rng(0)
+    assert np.array_equal(cluster_ids(a, 0.8 * full), cluster_ids(a, 0.8 * full + 1e-3 * rng.uniform(-1, 1, full.shape)))
+    # dimers are clusters of two
+    dim = arrangement("dimers_x", 4, 4, a.tip_radius, 0.1, 1.0)
+    h = cluster_history(a, dim[None])
+    assert h["counts"][0, 1] == 8 and h["largest"][0] == 2
+
+
+def test_rhombus_and_square():
+    a = PillarArray(2, 2)
+    from pipeline.scenes.pillars_interface import arrangement
+
+    sq = arrangement("fourfold_cluster", 2, 2, a.tip_radius, 0.1, 1.0)
+    ids = cluster_ids(a, sq)
+    assert fourfold_shapes(a, sq, ids)[0]["shape"] == "square"
+    rh = sq.copy()
+    rh[[0, 3], :] *= 1.0  # the 0-3 diagonal keeps its length
+    rh[[1, 2], :] *= 0.75  # the other diagonal gets longer
+    s = fourfold_shapes(a, rh, cluster_ids(a, rh))[0]
+    assert s["shape"] == "rhombus" and s["mismatch"] > 0.05
+
+
+def test_join_times():
+    ids = np.array([[-1, -1], [0, -1], [-1, -1], [0, 0]])
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    assert np.array_equal(join_times(t, ids), [3.0, 3.0])
+    assert np.isnan(join_times(t, np.array([[0, 0], [-1, 0]]))[0])
