@@ -14,7 +14,7 @@ exp:
   nx: 14
   ny: 14
   volume_path: evaporation   # evaporation | fixed (fixed: V/V_flat = V_end from the start)
-  V_start: 0.98
+  V_start: 0.97
   V_end: 0.90
   evaporation_rate: 0.1 1/s  # d(V/V_flat)/dt, with units (converted with the material tau_m)
   boundary_tilt: 0.01         # D, inwards

@@ -48,8 +48,11 @@ the tips (:func:`elastocap.pillars.mesh.moved_mesh`) while every tip stays withi
 ``remesh_fraction`` of its room (half the distance to the nearest tip or wall, minus the
 radius) of where the mesh was built; beyond that the domain is remeshed at the current tips.
 
-Stop reasons: ``steady`` (volume at its end value and every tip speed below
-``steady_speed``), ``time_limit``, ``depinned`` (no pinned surface at the state reached:
+The step is also capped at ``stability_factor / lambda``, ``lambda`` the secant estimate
+of the stiffest rate along the step, so that stiff modes decay instead of oscillating.
+
+Stop reasons: ``steady`` (volume at its end value and every tip speed, instantaneous and
+averaged over two steps, below ``steady_speed``), ``time_limit``, ``depinned`` (no pinned surface at the state reached:
 the step was halved down to ``depin_dt`` and the surface still failed), ``step_underflow``.
 Nothing here does I/O.
 """
@@ -115,6 +118,11 @@ class DynamicsSettings:
         with ``stop_reason = depinned``.
     max_steps : int
         Cap on the number of attempted steps (accepted + rejected).
+    stability_factor : float
+        The step is kept below ``stability_factor / lambda`` with ``lambda`` the secant
+        estimate of the stiffest rate (1/tau_m) along the step (BS3's real stability limit
+        is ~2.5); without it the step controller lets the stiff intra-cluster modes oscillate
+        at the tolerance instead of decaying.
     """
 
     atol: float = 1e-3
@@ -133,6 +141,7 @@ class DynamicsSettings:
     remesh_fraction: float = 0.15
     depin_dt: float = 1e-3
     max_steps: int = 20000
+    stability_factor: float = 2.0
 
     def __post_init__(self):
         if not (self.atol > 0 and self.rtol >= 0):
@@ -351,6 +360,11 @@ class TipDynamics:
                  settings: DynamicsSettings, volume: VolumePath, table=None,
                  elastic: Optional[Callable] = None):
         self.array, self.B, self.k_b = array, float(B), float(k_b)
+        # a warm-started solve from the neighbouring state converges in 2-3 Newton steps; a
+        # state without a pinned surface must fail fast (the static defaults halve the
+        # continuation step 8 times, minutes on 14x14) -- the integrator halves dt instead
+        interface = replace(interface, max_step_halvings=min(interface.max_step_halvings, 2),
+                            newton_max_iter=min(interface.newton_max_iter, 15))
         self.interface, self.settings, self.volume = interface, settings, volume
         self.table = table
         self.elastic = elastic
@@ -537,9 +551,10 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         if progress is not None:
             progress(t)
         drift = _drift(rec)
-        if t >= model.volume.t_end - 1e-12 and drift < st.steady_speed:
-            return finish("steady", f"steady state at t = {t:.4g} tau_m: every tip drifts slower than "
-                          f"{st.steady_speed:g} D/tau_m (largest {drift:.3g}) at V/V_flat = {cur.v:.4f}")
+        speed = rec["speed"][-1]
+        if t >= model.volume.t_end - 1e-12 and max(speed, drift) < st.steady_speed:
+            return finish("steady", f"steady state at t = {t:.4g} tau_m: every tip slower than "
+                          f"{st.steady_speed:g} D/tau_m (largest {speed:.3g}) at V/V_flat = {cur.v:.4f}")
         if t >= st.t_max - 1e-12:
             return finish("time_limit", f"time limit t = {st.t_max:g} tau_m reached; largest tip drift "
                           f"{drift:.3g} D/tau_m (steady_speed {st.steady_speed:g})")
@@ -589,6 +604,10 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                         + k[2] * (_BS_B3[2] - _BS_B2[2]) + k[3] * (0.0 - _BS_B2[3]))
         scale = st.atol + st.rtol * np.maximum(np.abs(X), np.abs(Xn))
         err = float(np.max(np.abs(err_vec) / scale))
+        # secant estimate of the stiffest rate along the step direction (as in RKC codes):
+        # |k(X + dt/2 k0) - k0| / |dt/2 k0|; BS3 is stable for dt * lambda < ~2.5 on the real axis
+        dx = 0.5 * dt * np.linalg.norm(k[0])
+        lam = float(np.linalg.norm(k[1] - k[0]) / dx) if dx > 0 else 0.0
         if err <= 1.0:
             t = t + dt
             X = Xn
@@ -596,6 +615,8 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             record(cur, dt)
             fac = st.grow_max if err == 0 else min(st.grow_max, max(st.shrink_min, st.safety * err ** (-1 / 3)))
             dt = dt * fac
+            if lam > 0:
+                dt = min(dt, st.stability_factor / lam)
         else:
             rejected += 1
             dt = dt * max(st.shrink_min, st.safety * err ** (-1 / 3))

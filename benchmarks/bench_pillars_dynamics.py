@@ -1,0 +1,167 @@
+"""Benchmark of the pillar-array dynamics (scenes pillars_2x2, pillars, pillars_10x16; Sec. III.C).
+
+Three tables, wall time beside error:
+
+1. cost of one force evaluation (one warm-started interface solve on a moved mesh, plus the
+   elastica and the repulsion) against the number of pillars, for the fast and default
+   meshes (a time step costs three);
+2. a 2x2 run to steady state at fixed V/V_flat (``--volume``, default 0.95, where the model
+   holds from the start) with each preset against a tight reference (``pillar_dyn_atol``
+   1e-4, mesh 0.15 D): wall time, steps, evaluations, final tip-position error, cluster
+   assignment;
+3. with ``--archives FAST DEFAULT [REF]``: the +exp=pillars archives of a fast and a default
+   (and optionally a tighter) run: wall time (provenance), final clusters and their match,
+   final tip error.
+
+Usage: ``python benchmarks/bench_pillars_dynamics.py [--sizes 2 4 8 14] [--doc docs/pillars-dynamics.md]``.
+Timings are minima over ``--repeat``; quote them with the load average (printed).
+No assertion is made on timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import time
+from dataclasses import replace
+
+import numpy as np
+
+B = 0.08925  # EI/(L^2 sigma D), paper parameters (pipeline/params.py derives it)
+ELL = 2.25
+K_B = 3 * B / ELL
+PRESET_KNOBS = {  # conf/solver/*.yaml pillar_dyn_mesh_size, pillar_dyn_atol
+    "fast": (0.5, 3e-3), "default": (0.3, 1e-3), "accurate": (0.2, 3e-4), "reference": (0.15, 1e-4)}
+
+
+def _iface(preset):
+    from elastocap.pillars.interface import PRESETS, InterfaceSolverSettings
+
+    base = PRESETS.get(preset, InterfaceSolverSettings())
+    return replace(base, mesh_size=PRESET_KNOBS[preset][0])
+
+
+def eval_cost(n: int, preset: str, repeat: int) -> dict:
+    from elastocap.pillars.dynamics import DynamicsSettings, TipDynamics, VolumePath, initial_tips
+    from elastocap.pillars.interface import PillarArray
+
+    a = PillarArray(n, n)
+    m = TipDynamics(a, B, K_B, _iface(preset), DynamicsSettings(), VolumePath(0.96, 0.96))
+    X = initial_tips(a, 0.01, 0.005, np.random.default_rng(0), perturb_boundary=True)
+    t0 = time.perf_counter()
+    ev = m(0.0, X)
+    cold = time.perf_counter() - t0
+    times = []
+    rng = np.random.default_rng(1)
+    for _ in range(repeat):
+        Xs = X + 1e-3 * rng.uniform(-1, 1, X.shape)
+        t0 = time.perf_counter()
+        m(0.1, Xs)
+        times.append(time.perf_counter() - t0)
+    return {"n": n * n, "preset": preset, "dofs": ev.sol.dofs, "cold": cold, "warm": min(times)}
+
+
+def run_2x2(preset: str, volume: float) -> dict:
+    from elastocap.pillars.clusters import cluster_ids
+    from elastocap.pillars.dynamics import DynamicsSettings, TipDynamics, VolumePath, integrate
+    from elastocap.pillars.interface import PillarArray
+    from elastocap.pillars.mesh import pillar_bases
+
+    a = PillarArray(2, 2)
+    b = pillar_bases(a)
+    d = np.array([1.0, 1.0]) - b
+    X0 = 0.02 * d / np.linalg.norm(d, axis=1, keepdims=True) + np.array([[1e-3, 0], [0, 0], [0, -1e-3], [0, 0]])
+    atol = PRESET_KNOBS[preset][1]
+    m = TipDynamics(a, B, K_B, _iface(preset), DynamicsSettings(atol=atol, steady_speed=1e-4, t_max=200.0),
+                    VolumePath(volume, volume))
+    t0 = time.perf_counter()
+    r = integrate(m, X0)
+    wall = time.perf_counter() - t0
+    return {"preset": preset, "wall": wall, "steps": len(r.t) - 1, "rejected": r.rejected,
+            "evals": r.evaluations, "X": r.X[-1], "t": r.t[-1], "stop": r.stop_reason,
+            "ids": cluster_ids(a, r.X[-1])}
+
+
+def compare_archives(paths):
+    import xarray as xr
+
+    from pipeline.archive import open_archive
+
+    out = []
+    ref = None
+    for p in paths:
+        ds, prov = open_archive(p)
+        row = {"path": os.path.basename(os.path.dirname(p)) or p,
+               "wall": float(getattr(prov, "extra", {}).get("wall_time_s", float("nan"))) if prov else float("nan"),
+               "X": np.asarray(ds["X"].values)[-1], "ids": np.asarray(ds["cluster_id"].values)[-1],
+               "fourfold": int(ds["n_fourfold"]), "rhombi": int(ds["n_rhombus"]), "squares": int(ds["n_square"]),
+               "stop": str(ds.attrs.get("stop_reason")), "t": float(ds["tau"].values[-1]),
+               "largest": int(np.asarray(ds["largest_cluster"].values)[-1]),
+               "mesh": float(ds["mesh_size"]), "atol": float(ds["atol"]), "evals": int(ds["evaluations"])}
+        out.append(row)
+    ref = out[-1]
+    for r in out:
+        r["dX"] = float(np.max(np.abs(r["X"] - ref["X"])))
+        r["mismatch"] = int(np.sum(r["ids"] != ref["ids"]))
+    return out
+
+
+def main(argv=None) -> int:
+    logging.getLogger("skfem").setLevel(logging.WARNING)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[2, 4, 8, 14])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--volume", type=float, default=0.95)
+    ap.add_argument("--skip-2x2", action="store_true")
+    ap.add_argument("--archives", nargs="+", default=None,
+                    help="+exp=pillars archives (fast first, the tightest last) to compare")
+    ap.add_argument("--doc", default=None, help="splice the tables into this markdown file's "
+                    "'bench_pillars_dynamics' generated block")
+    a = ap.parse_args(argv)
+    load = os.getloadavg()
+    lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; "
+             "`python benchmarks/bench_pillars_dynamics.py`).", "",
+             "Cost of one force evaluation (warm interface solve on a moved mesh; a step costs three):", "",
+             "| pillars | preset | dofs | cold solve (s) | warm evaluation (s) | per pillar (ms) |",
+             "|---|---|---|---|---|---|"]
+    for n in a.sizes:
+        for preset in ("fast", "default"):
+            r = eval_cost(n, preset, a.repeat)
+            lines.append(f"| {r['n']} | {preset} | {r['dofs']} | {r['cold']:.3f} | {r['warm']:.3f} | "
+                         f"{1e3 * r['warm'] / r['n']:.1f} |")
+            print(lines[-1], flush=True)
+    if not a.skip_2x2:
+        rows = [run_2x2(p, a.volume) for p in ("fast", "default", "accurate", "reference")]
+        ref = rows[-1]
+        lines += ["", f"2x2 at fixed V/V_flat = {a.volume} to steady state (tip drift < 1e-4 D/tau_m), "
+                  "against the reference preset:", "",
+                  "| preset | wall (s) | steps | rejected | evaluations | t_end (tau_m) | stop | "
+                  "max final tip error (D) | cluster ids as reference |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            lines.append(f"| {r['preset']} | {r['wall']:.2f} | {r['steps']} | {r['rejected']} | {r['evals']} | "
+                         f"{r['t']:.1f} | {r['stop']} | {np.max(np.abs(r['X'] - ref['X'])):.2e} | "
+                         f"{'yes' if np.array_equal(r['ids'], ref['ids']) else 'no'} |")
+            print(lines[-1], flush=True)
+    if a.archives:
+        rows = compare_archives(a.archives)
+        lines += ["", "`+exp=pillars` (14x14) archives, the last one as reference:", "",
+                  "| run | mesh (D) | atol (D) | wall (s) | evaluations | t_end (tau_m) | stop | fourfold | rhombi | "
+                  "squares | largest cluster | max final tip error (D) | pillars in another cluster |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            lines.append(f"| {r['path']} | {r['mesh']:g} | {r['atol']:g} | {r['wall']:.0f} | {r['evals']} | "
+                         f"{r['t']:.1f} | {r['stop']} | {r['fourfold']} | {r['rhombi']} | {r['squares']} | "
+                         f"{r['largest']} | {r['dX']:.2e} | {r['mismatch']} |")
+            print(lines[-1], flush=True)
+    text = "\n".join(lines)
+    print(text)
+    if a.doc:
+        from _splice import splice
+
+        splice(a.doc, "bench_pillars_dynamics", text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""Scenes pillars_2x2 / pillars / pillars_10x16 end to end, in process (coarse 2x2 runs)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.archive import open_archive
+from pipeline.errors import ConfigError
+
+FAST = ["solver=fast", "figures=false"]
+
+
+def _run(tmp_path, *overrides):
+    from pipeline.compose import compose
+    from pipeline.runner import execute, prepare
+
+    ov = [*overrides, *FAST]
+    path = execute(prepare(compose(ov), tmp_path), ov)
+    ds, prov = open_archive(path)
+    for name, v in ds.variables.items():
+        assert "units" in v.attrs and "long_name" in v.attrs, name
+    return ds, prov
+
+
+def test_2x2_fixed_volume_bundle(tmp_path):
+    """Fig. 6c where the model holds from the start: one fourfold bundle, steady, archived with
+    the trajectory, the clusters and S snapshots."""
+    ds, prov = _run(tmp_path, "+exp=pillars_2x2", "exp.volume_path=fixed", "exp.V_end=0.95", "exp.t_max=40",
+                    "exp.boundary_tilt=0.15", "exp.snapshot_interval=20")
+    assert prov.status == "complete" and prov.scene == "pillars_2x2"
+    assert set(prov.components) == {"pinned_interface", "elastica", "tip_repulsion", "evaporation"}
+    assert ds.attrs["stop_reason"] == "steady"
+    assert ds.X.dims == ("tau", "pillar", "component") and ds.sizes["pillar"] == 4
+    np.testing.assert_allclose(ds.V_over_Vflat.values, 0.95)
+    assert np.all(ds.cluster_id.values[-1] == 0) and int(ds.largest_cluster[-1]) == 4
+    assert int(ds.n_fourfold) == 1 and int(ds.n_square) + int(ds.n_rhombus) == 1
+    assert np.all(np.isfinite(ds.cluster_gap.values[-1]))
+    assert ds.S.dims == ("snapshot", "y", "x") and ds.sizes["snapshot"] >= 2
+    assert float(ds.snapshot_tau[-1]) == pytest.approx(float(ds.tau[-1]))
+    assert float(ds.time_s[-1]) == pytest.approx(float(ds.tau[-1]) * float(ds.tau_m))
+    assert np.all(np.diff(ds.tau.values) > 0)
+    # steady: the instantaneous tip speed is at the level the error control leaves (a few
+    # atol per step; the two-step drift, which decides steady state, is below steady_speed)
+    net = ds.F_sigma.values[-1] - ds.F_b.values[-1] + ds.F_rep.values[-1]
+    assert np.max(np.abs(net)) / float(ds.k_b) < 4 * float(ds.atol) / float(ds.dt[-1])
+    assert float(ds.drift[-1]) < 1e-3
+
+
+@pytest.mark.parametrize("override, key", [
+    ("exp.evaporation_rate=3 m", "exp.evaporation_rate"),
+    ("exp.V_end=0.99", "exp.V_end"),
+    ("exp.volume_path=boiling", "exp.volume_path"),
+    ("exp.repulsion_range=1.5", "exp.repulsion_range"),
+    ("solver.pillar_dyn_atol=0", "solver.pillar_dyn_atol"),
+])
+def test_bad_input_names_the_key(tmp_path, override, key):
+    from pipeline.compose import compose
+    from pipeline.runner import execute, prepare
+
+    ov = ["+exp=pillars_2x2", override, *FAST]
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        execute(prepare(compose(ov), tmp_path), ov)
+
+
+def test_large_scenes_are_configured_as_in_the_paper():
+    from pipeline.compose import compose
+
+    for scene, nx, ny, v in (("pillars", 14, 14, 0.90), ("pillars_10x16", 10, 16, 0.88)):
+        cfg = compose([f"+exp={scene}"])
+        assert (cfg.exp.nx, cfg.exp.ny, cfg.exp.V_end) == (nx, ny, v)
+        assert cfg.exp.V_start > 0.966  # above the critical volume of pillars_stability
