@@ -83,6 +83,50 @@ def run_2x2(preset: str, volume: float) -> dict:
             "ids": cluster_ids(a, r.X[-1])}
 
 
+def growth_rate(n: int, volume: float, preset: str, t_end: float = 12.0, amplitude: float = 1e-3) -> float:
+    """Growth rate (1/tau_m) of a small random perturbation of the vertical n x n array at fixed
+    V/V_flat: slope of ln max|dX/dt| over the second half of the run (the dominant mode has
+    taken over by then); positive: the vertical array collapses at this volume.  The speed,
+    not |X|, is fitted: on a mesh without the lattice symmetry the discrete vertical state
+    carries small spurious forces, which shift the equilibrium but not the rate at which the
+    velocity grows or decays (dv/dt = J v for dX/dt = J (X - X*))."""
+    from elastocap.pillars.dynamics import DynamicsSettings, TipDynamics, VolumePath, integrate
+
+    from elastocap.pillars.interface import PillarArray
+
+    a = PillarArray(n, n)
+    X0 = amplitude * np.random.default_rng(0).uniform(-1, 1, (a.n_pillars, 2))
+    m = TipDynamics(a, B, K_B, _iface(preset), DynamicsSettings(atol=1e-5, rtol=1e-3, t_max=t_end,
+                                                                steady_speed=1e-12), VolumePath(volume, volume))
+    r = integrate(m, X0)
+    amp = np.log(r.speed)
+    late = r.t >= 0.5 * r.t[-1]
+    return float(np.polyfit(r.t[late], amp[late], 1)[0])
+
+
+def collapse_sweep(sizes, volumes, preset):
+    """Growth rates on a volume grid and the interpolated collapse volume (rate = 0), with the
+    linear-stability critical volume of elastocap.pillars.stability on the same mesh settings."""
+    from elastocap.pillars.interface import PillarArray
+    from elastocap.pillars.stability import critical_volume
+
+    rows = []
+    lin = critical_volume(PillarArray(2, 2), K_B, _iface(preset), bracket=(0.95, 0.99), xtol=1e-4)
+    for n in sizes:
+        rates = np.array([growth_rate(n, v, preset) for v in volumes])
+        v = np.asarray(volumes, float)
+        order = np.argsort(v)
+        v, rt = v[order], rates[order]
+        cross = np.nonzero(np.diff(np.sign(rt)))[0]
+        vc = float("nan")
+        if cross.size:
+            i = cross[-1]
+            vc = float(v[i] - rt[i] * (v[i + 1] - v[i]) / (rt[i + 1] - rt[i]))
+        rows.append({"n": n, "volumes": v, "rates": rt, "collapse": vc})
+        print(n, list(zip(v.round(4), rt.round(4))), vc, flush=True)
+    return rows, float(lin["volume_fraction"])
+
+
 def compare_archives(paths):
     import xarray as xr
 
@@ -114,10 +158,16 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--volume", type=float, default=0.95)
     ap.add_argument("--skip-2x2", action="store_true")
+    ap.add_argument("--sweep", type=int, nargs="*", default=None,
+                    help="array sizes n (n x n) of the collapse-volume sweep, e.g. --sweep 2 4")
+    ap.add_argument("--sweep-volumes", type=float, nargs="+", default=[0.955, 0.96, 0.965, 0.97, 0.975])
+    ap.add_argument("--sweep-preset", default="default")
+    ap.add_argument("--skip-cost", action="store_true")
     ap.add_argument("--archives", nargs="+", default=None,
                     help="+exp=pillars archives (fast first, the tightest last) to compare")
     ap.add_argument("--doc", default=None, help="splice the tables into this markdown file's "
                     "'bench_pillars_dynamics' generated block")
+    ap.add_argument("--readme", default=None, help="splice the tables into this file's block as well")
     a = ap.parse_args(argv)
     load = os.getloadavg()
     lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; "
@@ -125,7 +175,7 @@ def main(argv=None) -> int:
              "Cost of one force evaluation (warm interface solve on a moved mesh; a step costs three):", "",
              "| pillars | preset | dofs | cold solve (s) | warm evaluation (s) | per pillar (ms) |",
              "|---|---|---|---|---|---|"]
-    for n in a.sizes:
+    for n in ([] if a.skip_cost else a.sizes):
         for preset in ("fast", "default"):
             r = eval_cost(n, preset, a.repeat)
             lines.append(f"| {r['n']} | {preset} | {r['dofs']} | {r['cold']:.3f} | {r['warm']:.3f} | "
@@ -143,6 +193,18 @@ def main(argv=None) -> int:
                          f"{r['t']:.1f} | {r['stop']} | {np.max(np.abs(r['X'] - ref['X'])):.2e} | "
                          f"{'yes' if np.array_equal(r['ids'], ref['ids']) else 'no'} |")
             print(lines[-1], flush=True)
+    if a.sweep:
+        rows, lin = collapse_sweep(a.sweep, a.sweep_volumes, a.sweep_preset)
+        lines += ["", f"Collapse volume from the dynamics (fixed V, random 1e-3 D perturbation of the vertical array, "
+                  f"growth rate of the largest tip speed over 6-12 tau_m; `{a.sweep_preset}` mesh) against the linear-stability "
+                  f"critical volume of `elastocap.pillars.stability` on the same mesh (2x2, lattice-symmetric): "
+                  f"**{lin:.4f}**", "",
+                  "| pillars | " + " | ".join(f"rate at {v:g}" for v in rows[0]["volumes"]) +
+                  " | collapse V/V_flat (rate = 0) | minus linear |",
+                  "|---|" + "---|" * (len(rows[0]["volumes"]) + 2)]
+        for r in rows:
+            lines.append(f"| {r['n']}x{r['n']} | " + " | ".join(f"{x:+.4f}" for x in r["rates"]) +
+                         f" | {r['collapse']:.4f} | {r['collapse'] - lin:+.4f} |")
     if a.archives:
         rows = compare_archives(a.archives)
         lines += ["", "`+exp=pillars` (14x14) archives, the last one as reference:", "",
@@ -160,6 +222,10 @@ def main(argv=None) -> int:
         from _splice import splice
 
         splice(a.doc, "bench_pillars_dynamics", text)
+    if a.readme:
+        from _splice import splice
+
+        splice(a.readme, "bench_pillars_dynamics", text)
     return 0
 
 

@@ -154,3 +154,62 @@ def dynamics_figures(ds, outdir) -> list[Path]:
     name = _name(ds)
     return [frames(ds, outdir / f"{name}_frames.png"), clusters(ds, outdir / f"{name}_clusters.png"),
             final(ds, outdir / f"{name}_final.png"), movie(ds, outdir / f"{name}_movie.gif")]
+
+
+# ----------------------------------------------------------------------------------------------
+# generated report table (docs/pillars-dynamics.md)
+# ----------------------------------------------------------------------------------------------
+def doc_rows(paths) -> str:
+    """Markdown table of the pillar-dynamics archives ``paths`` (one row each), and the front."""
+    from pipeline.archive import open_archive
+
+    head = ("| scene | pillars | volume path | V/V_flat at the end | stop | t_end (tau_m) | fourfold | rhombi | "
+            "squares | cluster sizes at the end (size: count) | tip gap in clusters (D): min / mean | "
+            "first cluster forms at V/V_flat | ring join times (tau_m, boundary first) | evaluations | wall (s) |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    notes = []
+    for p in paths:
+        ds, prov = open_archive(p)
+        counts = np.asarray(ds["cluster_counts"].values)[-1]
+        sizes = np.asarray(ds["cluster_size"].values)
+        cs = ", ".join(f"{s}: {c}" for s, c in zip(sizes, counts) if c)
+        gap = np.asarray(ds["cluster_gap"].values)[-1]
+        gtxt = f"{np.nanmin(gap):.4f} / {np.nanmean(gap):.4f}" if np.any(np.isfinite(gap)) else "n/a"
+        largest = np.asarray(ds["largest_cluster"].values)
+        first = np.nonzero(largest >= 2)[0]
+        vfirst = f"{float(ds['V_over_Vflat'].values[first[0]]):.4f}" if first.size else "none"
+        rj = np.asarray(ds["ring_join_time"].values)
+        rjt = ", ".join("-" if not np.isfinite(x) else f"{x:.1f}" for x in rj)
+        wall = (prov.extra.get("wall_time_s") if prov is not None else None) or float("nan")
+        lines.append(
+            f"| {prov.scene if prov else ''} | {int(ds.attrs.get('nx'))}x{int(ds.attrs.get('ny'))} | "
+            f"{ds.attrs.get('volume_path')} | {float(ds['V_over_Vflat'].values[-1]):.4f} | {ds.attrs.get('stop_reason')} | "
+            f"{float(ds['tau'].values[-1]):.1f} | {int(ds['n_fourfold'])} | {int(ds['n_rhombus'])} | {int(ds['n_square'])} | "
+            f"{cs} | {gtxt} | {vfirst} | {rjt} | {int(ds['evaluations'])} | {float(wall):.0f} |")
+        notes.append(f"- `{prov.scene if prov else p}`: {ds.attrs.get('stop_message')} "
+                     f"(mesh {float(ds['mesh_size']):g} D, atol {float(ds['atol']):g} D; git {prov.git_commit if prov else '?'}"
+                     f", {prov.start_time if prov else ''}, overrides {prov.overrides if prov else []})")
+    return "\n".join(lines + [""] + notes)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="tables of pillar-dynamics archives for docs/pillars-dynamics.md")
+    ap.add_argument("archives", nargs="+")
+    ap.add_argument("--doc", default=None, help="splice into this file's 'pillars_dynamics_runs' block")
+    a = ap.parse_args(argv)
+    text = doc_rows(a.archives)
+    print(text)
+    if a.doc:
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+        from _splice import splice
+
+        splice(a.doc, "pillars_dynamics_runs", text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
