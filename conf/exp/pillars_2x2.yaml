@@ -21,6 +21,7 @@ exp:
   perturbation: 0.005        # D
   perturb_boundary: true     # the random part on every tip (otherwise the 2x2 is exactly symmetric)
   t_max: 200.0               # tau_m
+  wall_time_limit: null      # s; stop and archive the state reached (null: no limit)
   steady_speed: 1.0e-3       # D per tau_m (two-step average)
   repulsion_range: 0.1       # tip diameters (paper: 10 %)
   repulsion_strength: 0.05   # sigma D at half the range

@@ -52,7 +52,7 @@ The step is also capped at ``stability_factor / lambda``, ``lambda`` the secant 
 of the stiffest rate along the step, so that stiff modes decay instead of oscillating.
 
 Stop reasons: ``steady`` (volume at its end value and every tip speed, instantaneous and
-averaged over two steps, below ``steady_speed``), ``time_limit``, ``depinned`` (no pinned surface at the state reached:
+averaged over two steps, below ``steady_speed``), ``time_limit``, ``wall_limit``, ``depinned`` (no pinned surface at the state reached:
 the step was halved down to ``depin_dt`` and the surface still failed), ``step_underflow``.
 Nothing here does I/O.
 """
@@ -60,6 +60,7 @@ Nothing here does I/O.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Callable, Optional
 
@@ -123,6 +124,9 @@ class DynamicsSettings:
         estimate of the stiffest rate (1/tau_m) along the step (BS3's real stability limit
         is ~2.5); without it the step controller lets the stiff intra-cluster modes oscillate
         at the tolerance instead of decaying.
+    wall_limit : float
+        Stop with ``stop_reason = wall_limit`` after this many seconds of wall time (the state
+        reached is returned like any other; infinite by default).
     """
 
     atol: float = 1e-3
@@ -142,6 +146,7 @@ class DynamicsSettings:
     depin_dt: float = 1e-3
     max_steps: int = 20000
     stability_factor: float = 2.0
+    wall_limit: float = math.inf
 
     def __post_init__(self):
         if not (self.atol > 0 and self.rtol >= 0):
@@ -534,6 +539,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
 
     cur = None
     rejected = 0
+    wall0 = time.perf_counter()
     try:
         cur = model(0.0, X)
     except _Depinned as dp:
@@ -558,6 +564,9 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         if t >= st.t_max - 1e-12:
             return finish("time_limit", f"time limit t = {st.t_max:g} tau_m reached; largest tip drift "
                           f"{drift:.3g} D/tau_m (steady_speed {st.steady_speed:g})")
+        if time.perf_counter() - wall0 > st.wall_limit:
+            return finish("wall_limit", f"wall-time limit {st.wall_limit:g} s reached at t = {t:.4g} tau_m, "
+                          f"V/V_flat = {cur.v:.4f}; largest tip speed {speed:.3g} D/tau_m")
         if steps >= st.max_steps:
             return finish("time_limit", f"step limit {st.max_steps} reached at t = {t:.4g} tau_m")
         steps += 1

@@ -34,6 +34,9 @@ def _draw(ax, ds, k: int, snap: int | None, vmin, vmax, colour_clusters=False):
     im = None
     if snap is not None:
         S = np.asarray(ds["S"].values)[snap]
+        # grid points inside a tip (NaN) take the tip height, the highest value (white), so
+        # that the coarse grid shows no square halo around the tip discs drawn on top
+        S = np.where(np.isnan(S), np.nanmax(S), S)
         im = ax.imshow(S, origin="lower", extent=(x[0], x[-1], y[0], y[-1]), cmap="gray", vmin=vmin, vmax=vmax,
                        interpolation="bilinear")
     ax.add_collection(LineCollection(np.stack([b, c], axis=1), colors="k", linestyles="dashed", linewidths=0.6))

@@ -60,6 +60,7 @@ class PillarsDynamicsExp(ExpBase):
     perturbation: float = 0.005  #: amplitude of the uniform random tip perturbation, units of D
     perturb_boundary: bool = False  #: add the random perturbation to the boundary tips as well
     t_max: float = 200.0  #: time limit, units of tau_m
+    wall_time_limit: Optional[float] = None  #: stop (and archive the state) after this many seconds; null: none
     steady_speed: float = 1e-3  #: steady state below this tip drift speed, D per tau_m
     repulsion_range: float = 0.1  #: repulsion acts below this gap, in tip diameters (paper: 10 %)
     repulsion_strength: float = 0.05  #: repulsion force at half the range, units of sigma D
@@ -87,6 +88,8 @@ def _validate(ex):
             raise ConfigError(f"exp.{key}: need {lo} <= value <= {hi} (units of D), got {ex[key]}")
     if not ex.t_max > 0:
         raise ConfigError(f"exp.t_max: need a positive time limit (tau_m), got {ex.t_max}")
+    if ex.wall_time_limit is not None and not ex.wall_time_limit > 0:
+        raise ConfigError(f"exp.wall_time_limit: need a positive number of seconds or null, got {ex.wall_time_limit}")
     if not ex.steady_speed > 0:
         raise ConfigError(f"exp.steady_speed: need a positive speed (D/tau_m), got {ex.steady_speed}")
     if not 0.0 < ex.repulsion_range < 1.0:
@@ -150,7 +153,8 @@ def dynamics_settings(ctx):
     return DynamicsSettings(atol=atol, dt_max=dt_max, dt_initial=min(0.05, dt_max), t_max=float(ex.t_max),
                             steady_speed=float(ex.steady_speed), repulsion_range=float(ex.repulsion_range),
                             repulsion_strength=float(ex.repulsion_strength),
-                            min_gap_fraction=float(ex.min_gap_fraction))
+                            min_gap_fraction=float(ex.min_gap_fraction),
+                            wall_limit=math.inf if ex.wall_time_limit is None else float(ex.wall_time_limit))
 
 
 def _sample(sol, ppd: int):
@@ -269,7 +273,7 @@ def run(ctx):
         "n_square": var((), np.int32(n_sq), "1", "fourfold clusters whose tips form a square"),
         "n_rhombus": var((), np.int32(n_rh), "1", "fourfold clusters whose tips form a rhombus"),
         "stop_reason": var((), np.array(res.stop_reason, dtype=object), "1",
-                           "why the run ended: steady, time_limit, depinned, step_underflow", message=res.message),
+                           "why the run ended: steady, time_limit, wall_limit, depinned, step_underflow", message=res.message),
         "failed_V_over_Vflat": var((), res.failed_volume, "1", "V/V_flat at which no pinned surface was found (NaN)"),
         "rho": var((), pg["rho"], "1", "tip radius R/D"),
         "ell": var((), pg["ell"], "1", "pillar length L/D"),

@@ -215,3 +215,9 @@ def test_join_times():
     t = np.array([0.0, 1.0, 2.0, 3.0])
     assert np.array_equal(join_times(t, ids), [3.0, 3.0])
     assert np.isnan(join_times(t, np.array([[0, 0], [-1, 0]]))[0])
+
+
+def test_wall_limit_returns_the_state_reached():
+    a = PillarArray(2, 1)
+    r = integrate(_model(a, VolumePath(0.97, 0.97), wall_limit=0.0), np.array([[0.01, 0.0], [-0.01, 0.0]]))
+    assert r.stop_reason == "wall_limit" and r.t.size == 1 and "wall-time" in r.message
