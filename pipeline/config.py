@@ -268,6 +268,11 @@ class SolverConf:
     ring_segments: Optional[int] = num(None, "[8,100000]", "a tip circle needs at least 8 segments (fewer crash Triangle or miss the pressure)")
     layer_growth: Optional[float] = num(None, "[1,4]", "ring thicknesses grow outward by a factor of at least 1")
     layer_first: Optional[float] = num(None, "(0,1]", "the first ring is a positive fraction of the steep layer's width")
+    # pillar dynamics (pillars_2x2, pillars, pillars_10x16): the moving interface is solved
+    # at every stage of every step, so it has its own (coarser) mesh knob
+    pillar_dyn_mesh_size: float = num(0.3, "(0,1]", "bulk mesh edge of the moving interface, units of D")
+    pillar_dyn_atol: float = num(1e-3, "(0,0.1]", "a positive error tolerance per step on the tip positions, units of D")
+    pillar_dyn_dt_max: float = num(2.0, ">0", "a positive largest time step, units of tau_m")
     # elastica table
     elastica_table_n: int = num(2000, "[10,10000000]", "the elastica table needs enough points to interpolate")
 

@@ -12,3 +12,5 @@ elastica_table_n: 8000
 ring_segments: 24
 layer_growth: 1.4
 layer_first: 0.26667
+pillar_dyn_mesh_size: 0.2
+pillar_dyn_atol: 3.0e-4

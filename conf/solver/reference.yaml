@@ -18,3 +18,6 @@ elastica_table_n: 16000
 ring_segments: 48
 layer_growth: 1.2
 layer_first: 0.13333
+pillar_dyn_mesh_size: 0.15
+pillar_dyn_atol: 1.0e-4
+pillar_dyn_dt_max: 1.0
