@@ -244,13 +244,22 @@ def test_cli_sweep_dry_run_lists_runs(capsys, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cli_sweep_exit_status_1_when_a_run_fails(cli, tmp_path):
-    """One real process: a run that fails makes the sweep exit 1, and says which run."""
-    r = cli("sweep", "+exp=params", "material.nu=0.3,0.7", "dask.n_workers=0", "--root", str(tmp_path))
+def test_cli_sweep_exit_status_1_when_a_run_fails(cli, toy_scene, tmp_path):
+    """One real process: a run that fails while it runs (its inputs are valid, so the checks
+    before the sweep pass it) makes the sweep exit 1, and says which run."""
+    r = cli("sweep", "+exp.scene=toy", "+exp.a=1,1000", "dask.n_workers=0", "--root", str(tmp_path))
     assert r.returncode == 1, r.stderr
-    assert "1 complete" in r.stdout and "1 error" in r.stdout
-    assert "material.nu=0.7" in r.stderr and "must be in [0,0.5]" in r.stderr
+    assert "1 complete, 1 failed" in r.stdout, r.stdout
+    assert "exp.a=1000" in r.stderr and "failed: rate a=1000.0 above" in r.stderr, r.stderr
     assert Path(r.stdout.strip().splitlines()[-1]).exists()
+
+
+def test_cli_sweep_with_a_bad_value_runs_nothing(cli, tmp_path):
+    """A value out of its range in any run of the sweep: exit 2 before the first run, nothing on disk."""
+    r = cli("sweep", "+exp=params", "material.nu=0.3,0.7", "dask.n_workers=0", "--root", str(tmp_path))
+    assert r.returncode == 2, r.stderr
+    assert "material.nu=0.7" in r.stderr and "must be in [0,0.5]" in r.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_local_workers_get_their_share_of_the_cores(monkeypatch):
