@@ -59,7 +59,8 @@ def wait_stopped(p: subprocess.Popen) -> None:
 
 def test_second_run_into_a_directory_in_use_exits_2_naming_the_holder(tmp_path):
     """The reproduction of issue #15 item 1: A has written its temporary archive and is about to
-    rename it; B (another out_name, as in the issue) starts in the same directory."""
+    rename it; B, the identical command, starts in the same directory.  (Before the lock, B
+    deleted A's temporary, both exited 0 and the archive had no variables.)"""
     d = tmp_path / "run"
     a = start([*RUN, f"hydra.run.dir={d}"], script=_STOP_AFTER_TMP)
     try:
@@ -67,16 +68,14 @@ def test_second_run_into_a_directory_in_use_exits_2_naming_the_holder(tmp_path):
         tmp = d / f".{ARCHIVE}.tmp-{a.pid}"
         assert tmp.exists() and is_locked(d) and read_holder(d)["pid"] == a.pid
         size = tmp.stat().st_size
-        b = subprocess.run([sys.executable, "-m", "pipeline", "run", *RUN[1:], "out_name=other.nc",
-                            f"hydra.run.dir={d}"], cwd=ROOT, env=ENV, capture_output=True, text=True,
-                           timeout=300)
+        b = subprocess.run([sys.executable, "-m", "pipeline", *RUN, f"hydra.run.dir={d}"], cwd=ROOT, env=ENV,
+                           capture_output=True, text=True, timeout=300)
         assert b.returncode == 2, b.stderr
         lines = b.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"error: hydra.run.dir: the run directory {d} is in use "
                                                        f"by process {a.pid} on "), b.stderr
         assert "wait for that run to finish, or choose another directory" in lines[0]
         assert tmp.exists() and tmp.stat().st_size == size  # the live writer's file is untouched
-        assert not (d / "other.nc").exists()
     finally:
         a.send_signal(signal.SIGCONT)
     out, err = a.communicate(timeout=300)
