@@ -74,9 +74,11 @@ class SolverConf:
     #: restart the BDF stepper at every drying event (order 1) instead of continuing it with the
     #: dried volumes frozen; False saves the restarts of long arrays (see benchmarks/bench_drying.py)
     restart_at_drying: bool = True
-    #: tips closer than this (units L) to the neighbouring plate count as touching: the lamella run
-    #: ends there (stop_reason = contact), since the model has no contact mechanics
+    #: contact distance of two lamella tips (units L): closer tips touch (a unilateral constraint)
     contact_gap: float = 1e-6
+    #: true: contacts are unilateral constraints and the run carries on; false: the run stops at
+    #: the first contact (stop_reason = contact), the model before contact mechanics
+    contact_mechanics: bool = True
     output_dt: float = 0.25  #: output interval in units of tau_m
     # volume grids (stability scenes)
     n_volumes: int = 1000

@@ -12,7 +12,7 @@ exp:
   defect_cell: 98
   defect: 0.02
   drying_time: 7 s
-  t_end: 1000.0
+  t_end: 4000.0   # safety bound: the run ends when every cell is dry (all_dry) or the liquid is trapped
   t_after_dry: 5.0
   bundle_threshold: null   # rad; null: 0.001 * pi/2 (the Fig. 4 rule)
   display_plates: 32

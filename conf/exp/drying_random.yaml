@@ -11,7 +11,7 @@ exp:
   V_over_d: 0.92
   amplitude: 0.05
   drying_time: 7 s
-  t_end: 1000.0
+  t_end: 4000.0   # safety bound: the run ends when every cell is dry (all_dry) or the liquid is trapped
   t_after_dry: 5.0
   bundle_threshold: null   # rad; null: amplitude * pi/2
   display_plates: 31

@@ -580,7 +580,7 @@ def _locate_switch(model, sol, t_a, t_b, c_a, c_b, wet, tol):
 def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorSettings | None = None, *,
               wet0=None, steady: Optional[Callable] = None, stop_when_dry: Optional[float] = None,
               progress: Optional[Callable[[float], None]] = None, checkpoint: Any = None,
-              resume: bool = False) -> Trajectory:
+              resume: bool = False, segment_check: Optional[Callable] = None) -> Trajectory:
     """Integrate the plate array from ``(theta0, V0)`` at t = 0 to ``t_end`` (tau_m).
 
     Drying is terminal per cell: when a wet cell's meniscus reaches the substrate
@@ -608,6 +608,9 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         Stop this long (tau_m) after the last cell has dried (status "all_dry").
     progress : callable, optional
         Called with the current time after each step.
+    segment_check : callable, optional
+        ``segment_check(t, theta, V, wet) -> str | None`` at each plain segment boundary (the
+        current state only, cheap); a string ends the run with that status (e.g. "trapped").
     checkpoint : object, optional
         Duck-typed checkpointer (``due()``, ``save(state, meta)``, ``load()``); saved at
         segment boundaries when due.
@@ -741,6 +744,13 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                         g_ev = tip_gaps(y[:n], model.d)
                         new_c = np.flatnonzero(~cset.mask() & (g_ev < _detect_gap(s, armed)))
                         if new_c.size:
+                            pinned = new_c[wet[new_c] & np.isin(c_ev[new_c], _pinned_cases(model))]
+                            if pinned.size:
+                                raise ConvergenceError(
+                                    f"tips touch at t = {t_ev:.6g} tau_m in cell(s) {pinned[:8].tolist()} with the "
+                                    f"meniscus pinned between them: its moment grows like 1/gap and a liquid-filled "
+                                    f"closed cell is not modelled, so the run cannot go on through this contact "
+                                    f"(solver.contact_mechanics=false stops there with stop_reason = contact)")
                             cset = cset.add(new_c, y[:n])
                             stats["n_contact_events"] += int(new_c.size)
                         stats["n_restarts"] += 1
@@ -812,6 +822,11 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
             if cut:
                 continue
             carry = _bdf_carry(stepper)  # a plain segment boundary: keep the multistep history
+            if segment_check is not None:
+                why = segment_check(t, y[:n], y[n:], wet)
+                if why:
+                    status, t_stop = str(why), float(t)
+                    break
             if steady is not None and len(out_t) > n_checked:
                 k = _first_steady(model, out_t, out_y, dry_time, wet_init, n_checked, steady, out_c)
                 n_checked = len(out_t)
@@ -855,6 +870,11 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
     tr.contact_cells, tr.contact_gaps = np.asarray(contact, int), np.asarray(contact_gap, float)
     tr.n_contact_events, tr.n_release_events = stats["n_contact_events"], stats["n_release_events"]
     return tr
+
+
+def _pinned_cases(model) -> np.ndarray:
+    """Meniscus case codes pinned at both tips (names "pinned_..." of the backend's CASES)."""
+    return np.array([c for c, nm in model.backend.CASES.items() if str(nm).startswith("pinned")], int)
 
 
 def _detect_gap(s: IntegratorSettings, armed=None):

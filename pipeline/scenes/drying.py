@@ -38,7 +38,7 @@ class DryingExp(ExpBase):
     defect_cell: int = 98  #: 0-based cell index (the paper's 1-based V_99)
     defect: float = 0.02  #: relative volume deficit of the defect cell
     drying_time: str = "7 s"  #: tau_e: time in which the uniform vertical array dries
-    t_end: float = 1000.0  #: time limit, tau_m (about 3.2 drying times)
+    t_end: float = 4000.0  #: safety bound, tau_m (about 13 drying times); runs end all_dry or trapped
     t_after_dry: float = 5.0  #: keep integrating this long after the last cell is dry, tau_m
     bundle_threshold: Optional[float] = None  #: rad; default 0.001 * pi/2 (the Fig. 4 rule)
     display_plates: int = 32  #: plates shown in snapshots and movies (paper: 32)
@@ -136,7 +136,9 @@ def evaporation(ctx, V0: float):
         raise ConfigError(f"exp.drying_time: must be > 0 (drying takes a positive time), got {raw!r}")
     tol = meniscus.MeniscusTolerances(root_tol=float(ctx.solver.meniscus_root_tol),
                                       max_iter=int(ctx.solver.meniscus_max_iter))
-    er = evaporation_rate(float(ctx.groups["d"]), float(ctx.groups["alpha"]), V0, tau_e / ctx.groups["tau_m_s"], tol)
+    law, depth = evaporation_law(ctx)
+    er = evaporation_rate(float(ctx.groups["d"]), float(ctx.groups["alpha"]), V0, tau_e / ctx.groups["tau_m_s"], tol,
+                          law=law, depth=depth)
     return er, tau_e
 
 
@@ -190,9 +192,8 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
         "tip_gap_final": _var(("cell",), tip_gaps(traj.theta[-1], float(g["d"])), "1",
                               "distance / L between the plates of the cell near their tips at the stop "
                               "(0: crossing)"),
-        "in_contact": _var(("cell",), np.isin(np.arange(N), traj.contact_cells).astype(np.int8), "1",
-                           "1 if the cell's plates touch at the stop (stop_reason = contact): the model has "
-                           "no contact mechanics, so the run ends there"),
+        "in_contact_final": _var(("cell",), np.isin(np.arange(N), traj.contact_cells).astype(np.int8), "1",
+                                 "1 if the cell's tips touch at the stop"),
         "V_over_d_nominal": _var((), np.float64(V_nominal), "1", "nominal initial V/V_flat"),
         "bundle_threshold": _var((), np.float64(threshold), "rad",
                                  "bundle link threshold on theta_{n+1} - theta_n (Fig. 4 rule)"),
@@ -201,8 +202,30 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
         "alpha": _var((), np.float64(g["alpha"]), "rad", "critical contact angle"),
         "tau_m": _var((), np.float64(tau_m), "s", "mechanical relaxation time"),
     }
+    if traj.in_contact is not None:
+        from elastocap.lamellae.contact import contact_bundles
+
+        data["in_contact"] = _var(("t", "cell"), traj.in_contact.astype(np.int8), "1",
+                                  "1 where the cell's tips touch (active unilateral contact constraint)",
+                                  flag_values=np.array([0, 1], np.int8), flag_meanings="open contact")
+        data["contact_force"] = _var(("t", "cell"), traj.contact_force, "1",
+                                     "contact force per unit depth / sigma (> 0 compressive, < 0 held by "
+                                     "adhesion; NaN: no contact)")
+        data["contact_bundle_size"] = _var(("t", "plate"), contact_bundles(traj.in_contact), "1",
+                                           "size of the plate's bundle by contact (runs of contacting cells)")
+    law, depth = evaporation_law(ctx)
+    w_adh, pull_off, E_star, R_tip = adhesion(ctx)
+    data.update({
+        "adhesion": _var((), np.float64(w_adh), "J/m^2", "work of adhesion of contacting plates (material.adhesion)"),
+        "pull_off_force": _var((), np.float64(pull_off), "1",
+                               "pull-off force per unit depth / sigma: (3/4)(4 pi E* w^2 R)^(1/3) / sigma, R = h/2 "
+                               "(JKR line contact)"),
+        "contact_gap": _var((), np.float64(float(ctx.solver.contact_gap)), "1", "contact distance g0 / L"),
+    })
     if evap is not None:
         data.update({
+            "evaporation_depth": _var((), np.float64(depth if law == "diffusive" else np.inf), "1",
+                                      "W/L of the finite-depth evaporation law (inf: the paper's law)"),
             "eps": _var((), np.float64(evap.eps), "1", "evaporation constant: dV/dt = -eps s (time in tau_m)"),
             "c_e": _var((), np.float64(evap.c_e), "1",
                         "int_0^V0 dV / s(V) of the vertical array (eps = c_e tau_m / tau_e)"),
@@ -221,6 +244,9 @@ def trajectory_dataset(ctx, traj, *, threshold: float, V_nominal: float, evap=No
     an = analyse(ds)
     ds = xr.merge([ds, an.drop_vars([v for v in ("analysis_threshold",) if v in an])], compat="override")
     ds.attrs["stop_reason"] = traj.status
+    ds.attrs["evaporation_law"] = law
+    ds.attrs["n_contact_events"] = int(traj.n_contact_events)
+    ds.attrs["n_release_events"] = int(traj.n_release_events)
     for k, v in traj.stats.items():
         ds.attrs[f"solver_{k}"] = float(v) if isinstance(v, float) else int(v)
     return ds
@@ -249,7 +275,8 @@ def check_output_size(t_end: float, output_dt: float, n: int) -> float:
     return size
 
 
-def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop_when_dry=None, to_dataset=None):
+def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop_when_dry=None, to_dataset=None,
+                 segment_check=None):
     """Integrate with progress and checkpointing; a failure becomes SolverFailure with the partial data."""
     from elastocap.errors import ElastocapError
     from elastocap.lamellae.dynamics import integrate
@@ -262,18 +289,23 @@ def run_dynamics(ctx, theta0, V0, *, t_end: float, eps: float, steady=None, stop
     resume = bool(ctx.cfg.get("resume", False))
     with Progress(total=t_end, unit="tau_m", desc=str(ctx.exp.scene)) as bar:
         try:
+            check = segment_check(model) if segment_check is not None else None
             traj = integrate(model, theta0, V0, t_end, s, steady=steady, stop_when_dry=stop_when_dry,
-                             progress=bar.update, checkpoint=ctx.checkpoint, resume=resume)
+                             progress=bar.update, checkpoint=ctx.checkpoint, resume=resume, segment_check=check)
         except ElastocapError as err:
             part = getattr(err, "trajectory", None)
             ds = to_dataset(part) if (part is not None and to_dataset is not None and part.t.size) else None
             raise SolverFailure(str(err), dataset=ds) from err
     st = traj.stats
     if traj.status == "contact":
-        log.warning("%s: the plates of cell(s) %s touch at t = %.4g tau_m (gap(s) %s L): the model has no "
-                    "contact mechanics, the run ends there (stop_reason = contact)", ctx.exp.scene,
+        log.warning("%s: the plates of cell(s) %s touch at t = %.4g tau_m (gap(s) %s L): contact mechanics is "
+                    "off (solver.contact_mechanics=false), the run ends there (stop_reason = contact)", ctx.exp.scene,
                     ", ".join(str(int(c)) for c in traj.contact_cells[:8]), traj.t_stop,
                     ", ".join(f"{g:.2g}" for g in traj.contact_gaps[:8]))
+    if traj.status == "trapped":
+        log.warning("%s: drying stalled at t = %.4g tau_m: %d cells still wet, each would need more than %g "
+                    "drying times at its current rate (stop_reason = trapped)", ctx.exp.scene, traj.t_stop,
+                    int(traj.wet[-1].sum()), TRAPPED_FACTOR)
     log.info("%s: %s at t = %.4g tau_m; %d steps, %d restarts (%d drying events), %d f-evals, %d jacobians",
              ctx.exp.scene, traj.status, traj.t_stop, st["n_steps"], st["n_restarts"], st["n_dry_events"],
              st["nfev"], st["njev"])
@@ -295,9 +327,34 @@ def run_drying_scene(ctx, theta0, V0, threshold: float, V_nominal: float, extra_
         return trajectory_dataset(ctx, traj, threshold=threshold, V_nominal=V_nominal, evap=er, tau_e=tau_e,
                                   extra_vars=extra_vars)
 
+    def check(model):
+        return trapped_check(model, er.tau_e_over_tau_m) if er is not None else None
+
     _, traj = run_dynamics(ctx, theta0, V0, t_end=float(ctx.exp.t_end), eps=eps,
-                           stop_when_dry=float(ctx.exp.t_after_dry), to_dataset=to_dataset)
+                           stop_when_dry=float(ctx.exp.t_after_dry), to_dataset=to_dataset, segment_check=check)
     return to_dataset(traj)
+
+
+#: a drying run stops as "trapped" when every wet cell would need more than this many drying
+#: times (tau_e) to lose its liquid at its current rate (which only falls as the tips close)
+TRAPPED_FACTOR = 10.0
+
+
+def trapped_check(model, tau_e_over_tau_m: float):
+    """The drying scenes' stated stop: ``"trapped"`` when the liquid left no longer dries (every
+    wet cell's V / |dV/dt| above TRAPPED_FACTOR drying times), else None; or when it dries: the
+    run ends ``t_after_dry`` after the last cell is dry ("all_dry")."""
+
+    def check(t, theta, V, wet):
+        if not wet.any():
+            return None
+        st = model.cells(theta, V, wet)
+        rate = -model.volume_rates(st.arc_length, model.effective_volume(V, wet), wet)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            left = np.where(wet, V / rate, np.inf)
+        return "trapped" if np.min(left[wet]) > TRAPPED_FACTOR * tau_e_over_tau_m else None
+
+    return check
 
 
 # ------------------------------------------------------------------------------------------

@@ -27,7 +27,7 @@ class DryingRandomExp(ExpBase):
     V_over_d: float = 0.92  #: mean initial V_n / V_flat
     amplitude: float = 0.05  #: maximum relative perturbation of theta_n and V_n
     drying_time: str = "7 s"  #: tau_e: time in which the unperturbed vertical array dries
-    t_end: float = 1000.0  #: time limit, tau_m (about 3.2 drying times)
+    t_end: float = 4000.0  #: safety bound, tau_m (about 13 drying times); runs end all_dry or trapped
     t_after_dry: float = 5.0  #: keep integrating this long after the last cell is dry, tau_m
     bundle_threshold: Optional[float] = None  #: rad; default amplitude * pi/2
     display_plates: int = 31  #: plates shown in snapshots and movies (paper's Movie 4: 31)

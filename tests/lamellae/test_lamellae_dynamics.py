@@ -164,6 +164,52 @@ def test_evaporation_rate_dries_vertical_array_in_the_requested_time():
     np.testing.assert_allclose(tr.dry_time, T, rtol=1e-6)
 
 
+def test_finite_depth_evaporation_law_closed_form_and_calibration():
+    # slid vertical meniscus: s constant, so dV/dt = -eps (s + 2 V / w) integrates in closed form:
+    # T = (w / (2 eps)) ln((s + 2 V0/w) / (s + 2 V_td/w)); the calibration inverts it
+    T, w = 40.0, 1.0
+    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, T, tol=TOL, law="diffusive", depth=w)
+    s = D * (np.pi - 2 * ALPHA) / (2 * np.cos(ALPHA))
+    c_e = (w / 2) * np.log((s + 2 * 0.92 * D / w) / (s + 2 * er.touchdown_volume / w))
+    assert er.c_e == pytest.approx(c_e, rel=1e-10) and er.law == "diffusive"
+    # the paper's law is the limit W -> infinity
+    paper = ld.evaporation_rate(D, ALPHA, 0.92 * D, T, tol=TOL)
+    deep = ld.evaporation_rate(D, ALPHA, 0.92 * D, T, tol=TOL, law="diffusive", depth=1e8)
+    assert deep.c_e == pytest.approx(paper.c_e, rel=1e-7)
+    # integrated: the vertical array dries in T under its own law
+    n = 4
+    m = model(n, eps=er.eps, k_b=1e4, evaporation="diffusive", depth=w)
+    tr = ld.integrate(m, np.full(n, H), np.full(n, 0.92 * D), 100.0, ld.IntegratorSettings(output_dt=0.5),
+                      stop_when_dry=2.0)
+    assert tr.status == "all_dry"
+    np.testing.assert_allclose(tr.dry_time, T, rtol=1e-6)
+    # a cell sealed by contact loses liquid only through its ends
+    from elastocap.lamellae import evaporation as ev
+
+    assert ev.evaporating_length(0.3, 0.1, "diffusive", 2.0, open_top=False) == pytest.approx(0.1)
+    assert ev.evaporating_length(0.3, 0.1, "paper", 2.0, open_top=False) == 0.0
+    with pytest.raises(ValueError):
+        model(2, evaporation="fast")
+
+
+def test_jacobian_of_the_finite_depth_law_matches_finite_differences():
+    m = model(6, eps=0.01, evaporation="diffusive", depth=1.5)
+    rng = np.random.default_rng(5)
+    th = H + 0.01 * rng.standard_normal(6)
+    V = D * (0.9 + 0.02 * rng.standard_normal(6))
+    wet = np.ones(6, bool)
+    J = m.jacobian(th, V, wet).toarray()
+    y = np.concatenate([th, V])
+
+    def f(y):
+        dth, dV, _ = m.rates(y[:6], y[6:], wet)
+        return np.concatenate([dth, dV])
+
+    e = 1e-7
+    Jfd = np.array([(f(y + e * np.eye(12)[k]) - f(y - e * np.eye(12)[k])) / (2 * e) for k in range(12)]).T
+    np.testing.assert_allclose(J[6:], Jfd[6:], atol=1e-6 * np.abs(Jfd[6:]).max())
+
+
 def test_evaporation_bookkeeping_and_dry_cells_stay_dry():
     n = 6
     er = ld.evaporation_rate(D, ALPHA, 0.9 * D, 30.0, tol=TOL)
