@@ -15,6 +15,10 @@ Modules, with the paper's equations they hold:
   cubic coefficient (Sec. II.C, Fig. 3).
 - :mod:`.dynamics`: the equation of motion of the array with evaporation (Eqs. 2Ddynamics,
   dvdt; Sec. II.D).
+- :mod:`.eom`: the equation of motion of a plate (Eq. 1storder, sign derived), one copy.
+- :mod:`.array_model`: the array's rates, energy, Jacobian; :mod:`.observables`: output fields.
+- :mod:`.evaporation`: Eq. dvdt and the finite-depth law (cell ends), calibration of eps.
+- :mod:`.contact`: tips in contact as a unilateral constraint; JKR pull-off (adhesion).
 - :mod:`.dimer`: two-plate periodic simulations (Fig. 3b).
 - :mod:`.bundles`: bundle detection on tilt arrays.
 
@@ -37,6 +41,9 @@ _PUBLIC = {
     "dynamics": ("ArrayModel", "IntegratorSettings", "Trajectory", "integrate", "observables",
                  "evaporation_rate", "tip_gaps"),
     "dimer": ("DimerSettings", "DimerResult", "simulate_dimers", "dimer_coarsening_eigenvalue"),
+    "contact": ("ContactSet", "face_gaps", "contact_bundles", "pull_off_force"),
+    "evaporation": ("EvaporationRate", "evaporating_length"),
+    "eom": ("plate_rates",),
     "bundles": ("Bundles", "detect", "largest_bundle", "front_positions"),
 }
 _WHERE = {name: mod for mod, names in _PUBLIC.items() for name in names}

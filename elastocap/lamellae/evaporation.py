@@ -106,7 +106,7 @@ def evaporation_rate(d, alpha, V0, drying_time, tol=None, backend=None, n_quad: 
         Evaporation law and W/L (module docstring).
     """
     from elastocap.errors import PhysicalLimitError
-    from elastocap.lamellae.dynamics import ArrayModel
+    from elastocap.lamellae.array_model import ArrayModel
 
     check_law(law, depth)
     model = ArrayModel(n=1, d=d, alpha=alpha, k_b=1.0, tol=tol, backend=backend)
