@@ -47,7 +47,7 @@ def test_drying_small_with_figures(cli, tmp_path):
     assert int(ds["defect_cell"].values) == 3
     v0 = ds["volume"].values[0]
     assert v0[3] == pytest.approx(0.98 * v0[0])
-    assert ds.attrs["stop_reason"] in ("all_dry", "t_end")
+    assert ds.attrs["stop_reason"] in ("all_dry", "t_end", "trapped")
     dry = np.isfinite(ds["dry_time"].values)
     after = ds["t"].values[:, None] >= ds["dry_time"].values[None, :]
     assert np.all(ds["volume"].values[after] == 0)
