@@ -1,11 +1,11 @@
 """How drying ends, by evaporation law: the generated table of docs/lamellae-dynamics.md.
 
-    python -m pipeline.scenes.drying_end --doc docs/lamellae-dynamics.md ARCHIVE...
+    python benchmarks/drying_end.py --doc docs/lamellae-dynamics.md ARCHIVE...
 
 Each archive is a ``drying`` or ``drying_random`` run (any ``model.evaporation``); the table gives,
 from the archive alone, how the run stopped, when the cells dried, whether the bundles
 separated and the array ended vertical, and the end time in seconds against the paper's
-"about 7 s" (Appendix F, Movies 3-4).  Not a scene (no ``SCENE``): a report helper.
+"about 7 s" (Appendix F, Movies 3-4).  A doc generator beside the benchmarks (the modules of pipeline/scenes are scenes).
 """
 
 from __future__ import annotations
@@ -79,10 +79,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     text = table(a.archives)
     if a.doc:
-        sys.path.insert(0, "benchmarks")
+        sys.path.insert(0, __import__("os").path.dirname(__file__))
         from _splice import splice
 
-        splice(a.doc, "python -m pipeline.scenes.drying_end --doc", text)
+        splice(a.doc, "python benchmarks/drying_end.py --doc", text)
     else:
         print(text)
     return 0
