@@ -249,9 +249,11 @@ class SolverConf:
     #: restart the BDF stepper at every drying event (order 1) instead of continuing it with the
     #: dried volumes frozen; False saves the restarts of long arrays (see benchmarks/bench_drying.py)
     restart_at_drying: bool = flag(True, "restart or continue the stepper at drying events")
-    #: tips closer than this (units L) to the neighbouring plate count as touching: the lamella run
-    #: ends there (stop_reason = contact), since the model has no contact mechanics
-    contact_gap: float = num(1e-6, "(0,0.1)", "a contact gap is positive and small against the plate height")
+    #: contact distance of two lamella tips (units L): closer tips touch (a unilateral constraint)
+    contact_gap: float = num(1e-6, "(0,0.1)", "a contact distance is positive and small against the plate height")
+    #: true: contacts are unilateral constraints and the run carries on; false: the run stops at
+    #: the first contact (stop_reason = contact), the model before contact mechanics
+    contact_mechanics: bool = flag(True, "carry runs through contact (true) or stop at the first contact (false)")
     output_dt: float = num(0.25, ">0", "the output interval (tau_m) must be positive")
     # volume grids (stability scenes)
     n_volumes: int = num(1000, "[2,10000000]", "a volume grid needs at least two points")

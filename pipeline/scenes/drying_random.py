@@ -26,7 +26,7 @@ class DryingRandomExp(ExpBase):
     V_over_d: float = num(0.92, "(0,1.2]", "liquid between the plates")  #: mean initial V_n / V_flat
     amplitude: float = num(0.05, "[0,0.5)", "a perturbation, not a new state")  #: maximum relative perturbation of theta_n and V_n
     drying_time: str = custom("7 s", drying_time_rule, "tau_e: a positive time, or empty for material.tau_e")  #: tau_e: time in which the unperturbed vertical array dries
-    t_end: float = num(1000.0, ">0", "a positive time limit (tau_m)")  #: time limit, tau_m (about 3.2 drying times)
+    t_end: float = num(4000.0, ">0", "a positive time limit (tau_m)")  #: safety bound, tau_m (about 13 drying times); runs end all_dry or trapped
     t_after_dry: float = num(5.0, ">=0", "a time after the last cell dried (tau_m) is not negative")  #: keep integrating this long after the last cell is dry, tau_m
     display_plates: int = num(31, ">=1", "at least one plate is shown")  #: plates shown in snapshots and movies (paper's Movie 4: 31)
 
