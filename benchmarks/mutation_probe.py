@@ -135,9 +135,6 @@ REASONS = {
     "jacobian_identity_x1.1": "equivalent for the results: the ODE Jacobian only steers the Newton iterations of "
                               "the implicit stepper (the residual decides convergence), so the trajectory changes "
                               "by less than the tolerances; caught only through the cost counters.",
-    "scene_alpha_x1.5": "alpha = 15 deg stays below alpha_c = 22.3 deg, where the pinned branch and V* do not "
-                        "depend on alpha; only the slid-branch dynamics moves, and the claims hold there too "
-                        "(the paper gives no alpha; docs/errata/lamellae.md).",
 }
 
 
