@@ -132,9 +132,6 @@ MUTANTS = [
 
 #: written reasons for mutants that may survive (shown in the table when they do)
 REASONS = {
-    "jacobian_identity_x1.1": "equivalent for the results: the ODE Jacobian only steers the Newton iterations of "
-                              "the implicit stepper (the residual decides convergence), so the trajectory changes "
-                              "by less than the tolerances; caught only through the cost counters.",
 }
 
 
