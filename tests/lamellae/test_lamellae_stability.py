@@ -497,3 +497,17 @@ def test_gradient_flow_sign_decreases_energy():
     dE = total(theta + dt * rate) - total(theta - dt * rate)
     assert dE / (2 * dt) == pytest.approx(-KB * np.sum(rate**2), rel=1e-5)
     assert dE < 0
+
+
+@pytest.mark.parametrize("f", [2 * np.pi / 3, np.pi / 2])
+def test_thresholds_of_an_interior_wavenumber_solve_eq_eigenvalues(f):
+    """critical_volumes for a wavenumber inside the band (not a band end): at each threshold
+    lambda(f) = k_b + 2 k2 - 2 k1 cos f (Eq. eigenvalues) vanishes, with k1, k2 of the model's
+    vertical cell (found by the mutation probe: that branch was untested)."""
+    cv = critical_volumes(D, ALPHA, KB, f=f)
+    assert int(cv.n_intervals) >= 1
+    for v in (float(cv.lower), float(cv.upper)):
+        if bool(cv.upper_at_depinning) and v == float(cv.upper):
+            continue
+        k1, k2, _ = vertical_array_stiffness(v, D, ALPHA)
+        assert KB + 2 * float(k2) - 2 * float(k1) * np.cos(f) == pytest.approx(0.0, abs=1e-6)
