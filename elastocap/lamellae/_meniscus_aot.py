@@ -72,7 +72,8 @@ KERNELS = {
 }
 
 _HERE = Path(__file__).resolve().parent
-_SOURCES = ("_meniscus_jit.py", "_meniscus_codes.py", "_meniscus_aot.py")
+_SOURCES = ("_meniscus_jit.py", "_meniscus_jit_cell.py", "_meniscus_jit_deriv.py", "_meniscus_codes.py",
+            "_meniscus_aot.py")
 _PREFIX = "_meniscus_aot_"
 
 
