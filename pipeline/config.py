@@ -202,7 +202,7 @@ class MaterialConf:
     mu: str = qty(MISSING, "[pressure]*[time]", ">0", "viscosity dissipates energy, so it is positive")
     g: str = qty("9.8 m/s^2", "[length]/[time]**2", ">=0", "gravity points down or is absent")  #: Bond number only
     #: critical (receding) contact angle of the liquid on the solid; 0 has no pinned meniscus
-    alpha: str = qty("10 deg", "[]", "(0,90)deg", "a wetting liquid recedes at a contact angle in (0, 90) deg")
+    alpha: str = qty("10 deg", "[]", "[0,90)deg", "a wetting liquid recedes at a contact angle in [0, 90) deg; 0 is perfectly wetting")
     rho_solid: Optional[str] = qty(None, "[mass]/[length]**3", ">0", _DENS)  #: inertial time scale only
     tau_m: Optional[str] = qty(None, "[time]", ">0", "relaxation times are positive")  #: if measured directly
     #: loss tangent of the solid at loss_omega; tau_m = tan(delta)/omega needs a lossy solid

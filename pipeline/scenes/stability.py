@@ -44,7 +44,7 @@ class StabilityExp(ExpBase):
     V_over_d_max: float = num(1.2, ">0", "a positive liquid volume V/d")
     routes: list = custom(None, routes_rule, "routes of the stability analysis", factory=lambda: ["model", "corrected", "printed"])
     alpha_deg_grid: list = items(lambda: [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0,
-                                                          40.0, 45.0, 50.0, 55.0, 60.0], "(0,90)", "contact angles of a wetting liquid, deg")
+                                                          40.0, 45.0, 50.0, 55.0, 60.0], "[0,90)", "contact angles of a wetting liquid, deg (0: perfectly wetting)")
     k_b_grid: list = items(lambda: [1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 13.5, 20.0,
                                                     30.0, 50.0], ">0", "hinge stiffnesses are positive")
     mode_V_over_d: float = num(0.9, ">0", "a positive liquid volume V/d")  #: volume at which the primary mode is reported

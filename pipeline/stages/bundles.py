@@ -67,7 +67,7 @@ def front_speed(t, pos, n_plates: int) -> float:
 
 
 #: name of the contact set in a dynamics archive: (t, cell), nonzero where the cell's tips touch
-CONTACT_VAR = "contact"
+CONTACT_VAR = "in_contact"  # the lamella scenes archive the contact set as in_contact(t, cell)
 
 
 def analyse(ds, origin: float | None = None, gap_fraction: float | None = None):

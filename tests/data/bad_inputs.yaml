@@ -64,10 +64,10 @@
   message: "material.nu: expected a float, got 'half'"
 - id: alpha_above_90
   args: [run, +exp=params, "material.alpha=95 deg"]
-  message: "material.alpha: must be in (0,90) deg (a wetting liquid recedes at a contact angle in (0, 90) deg), got 95 deg"
+  message: "material.alpha: must be in [0,90) deg (a wetting liquid recedes at a contact angle in [0, 90) deg; 0 is perfectly wetting), got 95 deg"
 - id: alpha_negative
   args: [run, +exp=params, "material.alpha=-5 deg"]
-  message: "material.alpha: must be in (0,90) deg"
+  message: "material.alpha: must be in [0,90) deg"
 - id: alpha_wrong_dimension
   args: [run, +exp=params, "material.alpha=30 m"]
   message: "material.alpha: expected an angle or dimensionless number"
@@ -319,9 +319,6 @@
 - id: seed_negative
   args: [run, +exp=drying_random, seed=-3]
   message: "seed: must be an integer in [0, 2**63)"
-- id: alpha_zero
-  args: [run, +exp=drying, "material.alpha=0 deg"]
-  message: "material.alpha: must be in (0,90) deg"
 - id: multirun_scene_value_bad_in_second_job
   args: [run, -m, +exp=drying, "exp.t_end=5,-5"]
   message: "exp.t_end: must be > 0 (a positive time limit (tau_m)), got -5.0 (sweep job 1 of 2: exp.t_end=-5)"

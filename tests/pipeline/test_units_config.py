@@ -35,7 +35,7 @@ def test_pillar_geometry_and_material_compose():
     ("material.sigma=0.022 N", "surface tension"),
     ("material.nu=0.7", "material.nu: must be in [0,0.5]"),
     ("material.nu=-0.1", "material.nu"),
-    ("material.alpha=95 deg", "material.alpha: must be in (0,90) deg"),
+    ("material.alpha=95 deg", "material.alpha: must be in [0,90) deg"),
     ("material.alpha=-5 deg", "material.alpha"),
     ("geometry.L=-3 um", "geometry.L: must be > 0"),
     ("geometry.D=0 um", "geometry.D: must be > 0"),
