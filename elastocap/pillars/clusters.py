@@ -16,8 +16,10 @@ perturbation that led to it, and tips that stop short of contact (Sec. 4 of issu
 form a cluster.
 
 Fourfold shape: the four tip centres, ordered by angle about their centroid, form a
-quadrilateral with diagonals ``d1 >= d2``; it is a *square* when ``(d1 - d2)/(d1 + d2) <
-square_tol`` and a *rhombus* otherwise (the paper: rhombi are the more likely, being stable
+quadrilateral with diagonals ``d1 >= d2`` and sides ``s``; with equal sides
+(``(s_max - s_min)/(s_max + s_min) < square_tol``) it is a *square* when ``(d1 - d2)/(d1 +
+d2) < square_tol`` and a *rhombus* otherwise; with unequal sides (e.g. a rectangle of two
+dimers) it is *irregular* (the paper: rhombi are the more likely, being stable
 against shear when friction is neglected).
 
 Everything is vectorised over pillars; the connected components use scipy.sparse.csgraph.
@@ -145,8 +147,14 @@ def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
         d1 = float(np.linalg.norm(q[0] - q[2]))
         d2 = float(np.linalg.norm(q[1] - q[3]))
         mis = abs(d1 - d2) / (d1 + d2)
+        sides = np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)
+        side_mis = float((sides.max() - sides.min()) / (sides.max() + sides.min()))
+        if side_mis >= settings.square_tol:
+            shape = "irregular"  # e.g. a rectangle: two dimers side by side (equal diagonals)
+        else:
+            shape = "square" if mis < settings.square_tol else "rhombus"
         out.append({"id": int(cid), "members": mem.tolist(), "diagonals": (max(d1, d2), min(d1, d2)),
-                    "mismatch": mis, "shape": "square" if mis < settings.square_tol else "rhombus"})
+                    "mismatch": mis, "side_mismatch": side_mis, "shape": shape})
     return out
 
 

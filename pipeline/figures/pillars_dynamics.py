@@ -167,7 +167,7 @@ def doc_rows(paths) -> str:
     from pipeline.archive import open_archive
 
     head = ("| scene | pillars | volume path | V/V_flat at the end | stop | t_end (tau_m) | fourfold | rhombi | "
-            "squares | cluster sizes at the end (size: count) | tip gap in clusters (D): min / mean | "
+            "squares (irregular) | cluster sizes at the end (size: count) | tip gap in clusters (D): min / mean | "
             "first cluster forms at V/V_flat | ring join times (tau_m, boundary first) | evaluations | wall (s) |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     notes = []
@@ -184,10 +184,19 @@ def doc_rows(paths) -> str:
         rj = np.asarray(ds["ring_join_time"].values)
         rjt = ", ".join("-" if not np.isfinite(x) else f"{x:.1f}" for x in rj)
         wall = (prov.extra.get("wall_time_s") if prov is not None else None) or float("nan")
+        # shapes recomputed from the final state with the current classifier
+        from elastocap.pillars.clusters import fourfold_shapes
+        from elastocap.pillars.mesh import PillarArray
+
+        arr = PillarArray(int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds["rho"]), float(ds["ell"]))
+        shapes = fourfold_shapes(arr, np.asarray(ds["X"].values)[-1], np.asarray(ds["cluster_id"].values)[-1])
+        n_rh = sum(x["shape"] == "rhombus" for x in shapes)
+        n_sq = sum(x["shape"] == "square" for x in shapes)
+        n_ir = sum(x["shape"] == "irregular" for x in shapes)
         lines.append(
             f"| {prov.scene if prov else ''} | {int(ds.attrs.get('nx'))}x{int(ds.attrs.get('ny'))} | "
             f"{ds.attrs.get('volume_path')} | {float(ds['V_over_Vflat'].values[-1]):.4f} | {ds.attrs.get('stop_reason')} | "
-            f"{float(ds['tau'].values[-1]):.1f} | {int(ds['n_fourfold'])} | {int(ds['n_rhombus'])} | {int(ds['n_square'])} | "
+            f"{float(ds['tau'].values[-1]):.1f} | {len(shapes)} | {n_rh} | {n_sq} ({n_ir} irregular) | "
             f"{cs} | {gtxt} | {vfirst} | {rjt} | {int(ds['evaluations'])} | {float(wall):.0f} |")
         notes.append(f"- `{prov.scene if prov else p}`: {ds.attrs.get('stop_message')} "
                      f"(mesh {float(ds['mesh_size']):g} D, atol {float(ds['atol']):g} D; git {prov.git_commit if prov else '?'}"

@@ -272,6 +272,8 @@ def run(ctx):
         "n_fourfold": var((), np.int32(len(shapes)), "1", "number of fourfold clusters at the end"),
         "n_square": var((), np.int32(n_sq), "1", "fourfold clusters whose tips form a square"),
         "n_rhombus": var((), np.int32(n_rh), "1", "fourfold clusters whose tips form a rhombus"),
+        "n_irregular": var((), np.int32(len(shapes) - n_sq - n_rh), "1",
+                           "fourfold clusters with unequal sides (e.g. two dimers side by side)"),
         "stop_reason": var((), np.array(res.stop_reason, dtype=object), "1",
                            "why the run ended: steady, time_limit, wall_limit, depinned, step_underflow", message=res.message),
         "failed_V_over_Vflat": var((), res.failed_volume, "1", "V/V_flat at which no pinned surface was found (NaN)"),

@@ -221,3 +221,14 @@ def test_wall_limit_returns_the_state_reached():
     a = PillarArray(2, 1)
     r = integrate(_model(a, VolumePath(0.97, 0.97), wall_limit=0.0), np.array([[0.01, 0.0], [-0.01, 0.0]]))
     assert r.stop_reason == "wall_limit" and r.t.size == 1 and "wall-time" in r.message
+
+
+def test_two_dimers_side_by_side_are_not_a_square():
+    a = PillarArray(2, 2)
+    from pipeline.scenes.pillars_interface import arrangement
+
+    X = arrangement("dimers_x", 2, 2, a.tip_radius, 0.1, 1.0)
+    X[:, 1] = 0.15 * np.array([1, 1, -1, -1])  # the two dimers lean together a little
+    ids = cluster_ids(a, X)
+    assert np.all(ids == 0)
+    assert fourfold_shapes(a, X, ids)[0]["shape"] == "irregular"
