@@ -39,6 +39,7 @@ from typing import Optional
 import numpy as np
 
 from pipeline.errors import ConfigError, SolverFailure
+from pipeline.config import choice, flag, items, num, qty
 from pipeline.runner import ExpBase
 from pipeline.scenes.pillars_interface import (COMPONENT_NAMES, check_array_size, make_array, pillar_groups,
                                                quiet_skfem, scales, settings_record, var)
@@ -50,26 +51,41 @@ VOLUME_PATHS = ("evaporation", "fixed")
 
 @dataclass(frozen=True)
 class PillarsDynamicsExp(ExpBase):
-    nx: int = 2  #: pillars along x
-    ny: int = 2  #: pillars along y
-    volume_path: str = "evaporation"  #: evaporation | fixed
-    V_start: float = 0.98  #: V/V_flat at t = 0 (evaporation); the vertical array is stable there
-    V_end: float = 0.90  #: V/V_flat reached and then held (the paper's volume)
-    evaporation_rate: str = "0.1 1/s"  #: d(V/V_flat)/dt during evaporation, with units
-    boundary_tilt: float = 0.01  #: inward lean of the row next to each wall, units of D
-    perturbation: float = 0.005  #: amplitude of the uniform random tip perturbation, units of D
-    perturb_boundary: bool = False  #: add the random perturbation to the boundary tips as well
-    t_max: float = 200.0  #: time limit, units of tau_m
-    wall_time_limit: Optional[float] = None  #: stop (and archive the state) after this many seconds; null: none
-    steady_speed: float = 1e-3  #: steady state below this tip drift speed, D per tau_m
-    repulsion_range: float = 0.1  #: repulsion acts below this gap, in tip diameters (paper: 10 %)
-    repulsion_strength: float = 0.05  #: repulsion force at half the range, units of sigma D
-    min_gap_fraction: float = 0.2  #: steps bringing a gap below this fraction of the range are rejected
-    snapshot_interval: float = 2.0  #: S is archived on a grid every this many tau_m (and at the end)
-    snapshot_times: list = field(default_factory=list)  #: extra snapshot times, tau_m
-    grid_points_per_spacing: int = 16  #: resolution of the archived S grid
-    cluster_contraction: float = 0.8  #: bond: neighbouring tips closer than this, units of D
-    square_tol: float = 0.05  #: fourfold cluster is a square when its diagonals differ less
+    nx: int = num(2, ">=1", "at least one pillar along x")  #: pillars along x
+    ny: int = num(2, ">=1", "at least one pillar along y")  #: pillars along y
+    volume_path: str = choice("evaporation", VOLUME_PATHS, "the liquid evaporates or its volume is held fixed")
+    #: V/V_flat at t = 0 (evaporation); the vertical array is stable there
+    V_start: float = num(0.98, "(0.5,1.5)", "a pinned surface holds between half and one and a half flat volumes")
+    #: V/V_flat reached and then held (the paper's volume)
+    V_end: float = num(0.90, "(0.5,1.5)", "a pinned surface holds between half and one and a half flat volumes")
+    #: d(V/V_flat)/dt during evaporation, with units
+    evaporation_rate: str = qty("0.1 1/s", "1/[time]", ">0", "evaporation lowers the volume at a positive rate")
+    #: inward lean of the row next to each wall, units of D
+    boundary_tilt: float = num(0.01, "[0,0.3]", "a lean (units of D) that keeps the tips inside their cells")
+    #: amplitude of the uniform random tip perturbation, units of D
+    perturbation: float = num(0.005, "[0,0.2]", "a perturbation (units of D), not a new state")
+    perturb_boundary: bool = flag(False, "add the random perturbation to the boundary tips as well")
+    t_max: float = num(200.0, ">0", "a positive time limit (tau_m)")  #: time limit, units of tau_m
+    #: stop (and archive the state) after this many seconds; null: none
+    wall_time_limit: Optional[float] = num(None, ">0", "a positive wall-time budget in seconds, or null")
+    #: steady state below this tip drift speed, D per tau_m
+    steady_speed: float = num(1e-3, ">0", "a positive speed threshold (D per tau_m)")
+    #: repulsion acts below this gap, in tip diameters (paper: 10 %)
+    repulsion_range: float = num(0.1, "(0,1)", "a short-range repulsion: a positive fraction of a tip diameter")
+    #: repulsion force at half the range, units of sigma D
+    repulsion_strength: float = num(0.05, ">0", "a repulsion pushes the tips apart (positive, units of sigma D)")
+    #: steps bringing a gap below this fraction of the range are rejected
+    min_gap_fraction: float = num(0.2, "(0,1)", "a fraction of the repulsion range")
+    #: S is archived on a grid every this many tau_m (and at the end)
+    snapshot_interval: float = num(2.0, ">0", "a positive snapshot interval (tau_m)")
+    #: extra snapshot times, tau_m
+    snapshot_times: list = items(list, ">=0", "snapshot times (tau_m) are not negative")
+    #: resolution of the archived S grid
+    grid_points_per_spacing: int = num(16, "[2,200]", "at least two samples per spacing")
+    #: bond: neighbouring tips closer than this, units of D
+    cluster_contraction: float = num(0.8, "(0,1)", "a bond distance shorter than the lattice spacing D")
+    #: fourfold cluster is a square when its diagonals differ less
+    square_tol: float = num(0.05, "(0,1)", "a relative tolerance on the diagonals")
 
 
 def _validate(ex):
