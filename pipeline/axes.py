@@ -95,7 +95,10 @@ def axis_long_name(inp: Any, key: str) -> str:
     the description of a derived quantity or group, else the key itself (a config key)."""
     cfg = inp.provenance.config or {}
     if config_value(cfg, key, default=_MISSING) is not _MISSING:
-        return key
+        from pipeline.params import input_description
+
+        desc = input_description(key)
+        return f"{desc} ({key})" if desc != key.rsplit(".", 1)[-1] else key
     ds = inp.dataset
     if key in ds.variables and ds[key].ndim == 0:
         return str(ds[key].attrs.get("long_name", key))

@@ -45,11 +45,28 @@ def _tau_m(p: dict) -> tuple[pint.Quantity, str]:
                       "or material.loss_tangent and material.loss_omega, or the AFM hysteresis keys")
 
 
+def input_description(key: str) -> str:
+    """What a configuration key is: the ``#:`` comment of its field in :mod:`pipeline.config`
+    (the config schema is the one place it is written), else the key's last part."""
+    import inspect
+    import re
+
+    from pipeline import config
+
+    group, _, name = key.partition(".")
+    cls = {"material": config.MaterialConf, "geometry": config.GeometryConf, "solver": config.SolverConf,
+           "model": config.ModelConf}.get(group)
+    if cls is None or not name:
+        return key.rsplit(".", 1)[-1]
+    m = re.search(rf"^\s+{re.escape(name)}\s*:[^\n]*#:\s*(.+)$", inspect.getsource(cls), re.M)
+    return m.group(1).strip() if m else name
+
+
 def derive(p: dict[str, Any]) -> list[Row]:
     """All inputs, derived quantities and dimensionless groups, as table rows."""
     from elastocap import derived as dv
 
-    rows = [Row(k, k.split(".", 1)[1], v, "input") for k, v in p.items() if not isinstance(v, str)]
+    rows = [Row(k, input_description(k), v, "input") for k, v in p.items() if not isinstance(v, str)]
     shear = p.get("model.hinge_shear", "cowper")
     E, nu, sigma, L, D = (p["material.E"], p["material.nu"], p["material.sigma"],
                           p["geometry.L"], p["geometry.D"])

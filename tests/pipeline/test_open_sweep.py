@@ -49,7 +49,7 @@ def _sweep(root, *axes):
 
 def test_two_key_sweep_is_one_dataset_selectable_by_value(ramp, tmp_path):
     from pipeline.archive import open_archive
-    from pipeline.sweep_index import open_sweep
+    from pipeline import open_sweep
 
     res = _sweep(tmp_path / "s", "+exp.rate=0.5,2,100", "+exp.n_out=3,5")
     ds = open_sweep(res.index)
