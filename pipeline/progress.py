@@ -34,12 +34,22 @@ class Progress:
         self.start = time.perf_counter()
         self._bar = None
         self._last_log = self.start
+        self._redirect = None
         if self.enabled:
             from tqdm import tqdm
+            from tqdm.contrib.logging import logging_redirect_tqdm
 
+            # ETA from the recent rate (smoothing near 1): a run's rate in simulated time changes
+            # by orders of magnitude (bundling early, a long quiet tail), so the average since
+            # the start, or tqdm's default moving average, is far off
             self._bar = tqdm(total=self.total, unit=unit, desc=desc, leave=False, file=sys.stderr,
+                             smoothing=0.9, mininterval=0.5,
                              bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} "
                                         + unit + " [{elapsed}<{remaining}]")
+            # log lines (the 30-second progress line, warnings) are written above the bar
+            # instead of through it
+            self._redirect = logging_redirect_tqdm(loggers=[logging.getLogger(), log])
+            self._redirect.__enter__()
         self._n = 0.0
 
     def update(self, value: float) -> None:
@@ -54,6 +64,9 @@ class Progress:
             log.info("%s: %.4g / %.4g %s after %.1f s", self.desc, self._n, self.total, self.unit, now - self.start)
 
     def close(self) -> None:
+        if self._redirect is not None:
+            self._redirect.__exit__(None, None, None)
+            self._redirect = None
         if self._bar is not None:
             self._bar.close()
             self._bar = None

@@ -321,3 +321,27 @@ def test_failed_write_leaves_no_empty_files(tmp_path, monkeypatch):
     assert "No space left" in res.records[1].error
     assert not [p for p in tmp_path.rglob("*") if p.is_file() and p.stat().st_size == 0]
     assert [r.status for r in read_index(res.index)] == ["complete", "error"]
+
+
+def test_progress_bar_routes_log_lines_above_it(monkeypatch):
+    """While a bar is shown, console log handlers write through tqdm (the 30-second log line
+    does not break the bar); they are restored when it closes."""
+    import io
+    import logging
+
+    from pipeline.progress import Progress
+
+    stream = io.StringIO()
+    monkeypatch.setattr("sys.stderr", stream)
+    root = logging.getLogger()
+    handler = logging.StreamHandler(stream)
+    root.addHandler(handler)
+    try:
+        with Progress(10, "tau_m", "x", enabled=True) as p:
+            p.update(3)
+            assert handler not in root.handlers  # replaced by tqdm's handler for the bar's stream
+            logging.getLogger("pipeline").warning("a log line")
+        assert handler in root.handlers
+        assert "a log line" in stream.getvalue()
+    finally:
+        root.removeHandler(handler)
