@@ -335,7 +335,8 @@ def _on_common_times(parts: list, dim: str = "t") -> list:
         if others:
             pieces.append(p[others].reindex({dim: inside}, method="ffill"))
         rest = p.drop_vars(along)
-        q = xr.merge([rest.drop_dims(dim, errors="ignore"), *pieces], combine_attrs="override")
+        q = xr.merge([rest.drop_dims(dim, errors="ignore"), *pieces], compat="override", join="outer",
+                     combine_attrs="override")
         q[dim].attrs = p[dim].attrs
         out.append(q)
     return out
