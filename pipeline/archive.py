@@ -367,8 +367,15 @@ def follow_dynamics(ds: xr.Dataset, dim: str = "t", rtol: float = TIME_RTOL) -> 
 
 def archive_layout(config: dict | None) -> dict:
     """``archive.*`` of a run's configuration, with defaults: time_rtol, float32."""
+    import math
+
+    from pipeline.errors import ConfigError
+
     a = (config or {}).get("archive") or {}
-    return {"time_rtol": float(a.get("time_rtol", TIME_RTOL)), "float32": bool(a.get("float32", False))}
+    rtol = a.get("time_rtol", TIME_RTOL)
+    if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not (math.isfinite(rtol) and 0 <= rtol < 1):
+        raise ConfigError(f"archive.time_rtol: expected a number in [0, 1) (0 keeps every output time), got {rtol!r}")
+    return {"time_rtol": float(rtol), "float32": bool(a.get("float32", False))}
 
 
 def apply_layout(ds: xr.Dataset, config: dict | None, dim: str = "t") -> xr.Dataset:
