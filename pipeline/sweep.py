@@ -306,7 +306,7 @@ def _run_one(spec: RunSpec) -> RunRecord:
                     rec.status = "complete"
                 except SolverFailure as err:
                     path, rec.status, rec.error = out, "failed", str(err)
-        except OSError:
+        except Exception:  # a full disk (OSError, or the one-line error of pipeline.diskspace), or any other
             _remove_empty_leftovers(run_dir, fresh)
             raise
         rec.archive = str(path)
