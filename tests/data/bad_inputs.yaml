@@ -172,7 +172,7 @@
   args: [sweep, +exp=nope, "seed=1,2"]
   message: "exp: unknown option 'nope'"
 - id: sweep_bad_value_in_every_run
-  # (a bad value in only some runs of a `sweep` runs the others and exits 1: docs/sweeps.md)
+  # (a bad value in any run of a `sweep` is refused before the first runs: docs/sweeps.md)
   args: [sweep, +exp=params, material.nu=0.7, "seed=1,2"]
   message: "material.nu: must be in [0,0.5]"
 - id: sweep_root_not_writable
