@@ -56,15 +56,19 @@ def parse(argv: list[str]) -> dict:
         elif a.startswith("-"):
             raise ConfigError(f"{a}: unknown option; {USAGE}")
         elif a.startswith("dask.address="):
+            from pipeline.config import DaskConf, rule_of
+
             opts["address"] = a.split("=", 1)[1] or None
+            rule_of(DaskConf, "address").check("dask.address", opts["address"])
         elif a.startswith("dask.n_workers="):
+            from pipeline.config import DaskConf, rule_of
+
             v = a.split("=", 1)[1]
             try:
                 opts["n_workers"] = int(v)
             except ValueError:
                 raise ConfigError(f"dask.n_workers: expected an integer, got {v!r}") from None
-            if opts["n_workers"] < 0:
-                raise ConfigError(f"dask.n_workers: expected >= 0, got {v!r}")
+            rule_of(DaskConf, "n_workers").check("dask.n_workers", opts["n_workers"])
         elif a.lstrip("+~").startswith("hydra.") and not a.lstrip("+~").startswith("hydra.searchpath"):
             # Inputs: `sweep` runs on dask, not on Hydra's launcher, so Hydra's output keys would
             # be ignored; refuse them with the option that does it (issue #14)

@@ -346,7 +346,7 @@
   message: "exp.t_end: must be > 0"
 - id: sweep_dask_workers_negative
   args: [sweep, +exp=params, "seed=1,2", dask.n_workers=-1]
-  message: "dask.n_workers"
+  message: "dask.n_workers: must be in [0,4096] (LocalCluster size; 0 runs without dask), got -1"
 - id: value_split_by_the_shell
   args: [run, +exp=params, material.E=1.5, MPa]
   message: "'MPa': not an override KEY=VALUE; if it is the rest of the value material.E='1.5', the shell split it at a space: write \"material.E='1.5 MPa'\""
@@ -462,3 +462,6 @@
 - id: exp_interpolation_missing_key
   args: [run, +exp=drying, "exp.t_end=${{nosuch.key}}"]
   message: "exp.t_end: "
+- id: sweep_dask_address_malformed
+  args: [sweep, +exp=params, "seed=1,2", dask.address=localhost]
+  message: "dask.address: expected a scheduler address such as tcp://HOST:PORT, got 'localhost'"
