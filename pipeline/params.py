@@ -46,7 +46,34 @@ def _tau_m(p: dict) -> tuple[pint.Quantity, str]:
 
 
 def derive(p: dict[str, Any]) -> list[Row]:
-    """All inputs, derived quantities and dimensionless groups, as table rows."""
+    """All inputs, derived quantities and dimensionless groups, as table rows.
+
+    Raises
+    ------
+    ConfigError
+        When the inputs, each in its range, combine into a derived quantity that is not a
+        finite number (an arithmetic overflow or a division by zero): one line, exit status 2.
+    """
+    import math
+
+    try:
+        rows = _derive(p)
+    except (ZeroDivisionError, OverflowError, FloatingPointError) as err:
+        raise ConfigError(f"inputs: the derived quantities cannot be computed from these values "
+                          f"({type(err).__name__}: {err}); check the magnitudes of material.* and geometry.*") from None
+    for r in rows:
+        mag = r.value.magnitude if isinstance(r.value, pint.Quantity) else r.value
+        try:
+            bad = not math.isfinite(float(mag))
+        except (TypeError, ValueError, OverflowError):
+            bad = False
+        if bad:
+            raise ConfigError(f"{r.key}: the derived {r.description} is {mag} for these inputs; check the "
+                              f"magnitudes of material.* and geometry.*")
+    return rows
+
+
+def _derive(p: dict[str, Any]) -> list[Row]:
     from elastocap import derived as dv
 
     rows = [Row(k, k.split(".", 1)[1], v, "input") for k, v in p.items() if not isinstance(v, str)]
