@@ -172,7 +172,7 @@
   args: [sweep, +exp=nope, "seed=1,2"]
   message: "exp: unknown option 'nope'"
 - id: sweep_bad_value_in_every_run
-  # (a bad value in only some runs of a `sweep` runs the others and exits 1: docs/sweeps.md)
+  # (a bad value in any run of a `sweep` is refused before the first runs: docs/sweeps.md)
   args: [sweep, +exp=params, material.nu=0.7, "seed=1,2"]
   message: "material.nu: must be in [0,0.5]"
 - id: sweep_root_not_writable
@@ -343,7 +343,7 @@
   message: "exp.t_end: must be > 0"
 - id: sweep_dask_workers_negative
   args: [sweep, +exp=params, "seed=1,2", dask.n_workers=-1]
-  message: "dask.n_workers"
+  message: "dask.n_workers: must be in [0,4096] (LocalCluster size; 0 runs without dask), got -1"
 - id: value_split_by_the_shell
   args: [run, +exp=params, material.E=1.5, MPa]
   message: "'MPa': not an override KEY=VALUE; if it is the rest of the value material.E='1.5', the shell split it at a space: write \"material.E='1.5 MPa'\""
@@ -459,3 +459,6 @@
 - id: exp_interpolation_missing_key
   args: [run, +exp=drying, "exp.t_end=${{nosuch.key}}"]
   message: "exp.t_end: "
+- id: sweep_dask_address_malformed
+  args: [sweep, +exp=params, "seed=1,2", dask.address=localhost]
+  message: "dask.address: expected a scheduler address such as tcp://HOST:PORT, got 'localhost'"
