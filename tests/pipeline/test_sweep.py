@@ -242,13 +242,14 @@ def test_cli_sweep_dry_run_lists_runs(capsys, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cli_sweep_exit_status_1_when_a_run_fails(cli, tmp_path):
-    """One real process: a run that fails makes the sweep exit 1, and says which run."""
-    r = cli("sweep", "+exp=params", "material.nu=0.3,0.7", "dask.n_workers=0", "--root", str(tmp_path))
-    assert r.returncode == 1, r.stderr
-    assert "1 complete" in r.stdout and "1 error" in r.stdout
-    assert "material.nu=0.7" in r.stderr and "must be in [0,0.5]" in r.stderr
-    assert Path(r.stdout.strip().splitlines()[-1]).exists()
+def test_cli_sweep_bad_value_in_one_run_is_refused_before_any_runs(cli, tmp_path):
+    """One real process: bad input in any run is exit 2, one line naming the run, nothing written
+    (every run is checked before the first starts, issue #14; failures while running exit 1:
+    test_results_do_not_depend_on_the_number_of_workers)."""
+    r = cli("sweep", "+exp=params", "material.nu=0.3,0.7", "dask.n_workers=0", "--root", str(tmp_path / "root"))
+    assert r.returncode == 2, r.stderr
+    assert "(sweep run 1 of 2: material.nu=0.7)" in r.stderr and "must be in [0,0.5]" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "root").exists()
 
 
 def test_local_workers_get_their_share_of_the_cores(monkeypatch):
