@@ -79,7 +79,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import skfem
 
-from elastocap.errors import PhysicalLimitError
+from elastocap.errors import ConvergenceError, NoPinnedSurfaceError, PhysicalLimitError
 from .interface_fe import _Discretisation
 from .interface_newton import _initial_linear, _solve_core, _state_checks, _tip_sines, _warm_start
 from .mesh import (PillarArray, check_tip_positions, cutoff_radii, layer_width, make_mesh,
@@ -375,7 +375,17 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
                           else _layer_design(settings, design, n))
         else:
             m = None
-        disc, S, p, it = _solve_on(array, X, h, volume, settings, initial, m, check_limits)
+        try:
+            disc, S, p, it = _solve_on(array, X, h, volume, settings, initial, m, check_limits)
+        except (NoPinnedSurfaceError, ConvergenceError):
+            # near a limit the first layer may be far too coarse for the surface (a cold
+            # start designed for layer_sine): retry on steeper designs before giving up
+            cur = _layer_design(settings, design, n)
+            if not adapt or pass_ == passes or np.all(cur >= 0.999 * settings.max_contact_sine):
+                raise
+            design = np.maximum(cur, 1.0 - 0.1 * (1.0 - cur))  # 1 - sin shrinks tenfold
+            followed = None
+            continue
         total_it += it
         if pass_ == passes or layer_fits(settings, disc.mesh, _tip_sines(disc, S)):
             break
