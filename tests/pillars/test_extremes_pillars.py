@@ -135,7 +135,7 @@ def test_scene_warns_when_the_mesh_size_is_not_honoured(tmp_path, caplog):
     assert msg.startswith("solver.mesh_size:")
 
 
-FINE = dict(mesh_size=0.025, element_order=2, newton_tol=1e-14, newton_max_iter=30)
+FINE = dict(tip_layer=False, mesh_size=0.025, element_order=2, newton_tol=1e-14, newton_max_iter=30)
 
 
 @pytest.mark.parametrize("v", [1.0, 0.96])
