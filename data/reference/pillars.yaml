@@ -82,7 +82,7 @@ existence_limit_vertical_lower:
   units: dimensionless
   source: "ours (the paper gives none; Sec. III.B: 'for very small V the pinned assumption breaks down')"
   tolerance: 1.0e-2
-  computed: 0.9409
+  computed: 0.9335
   note: >-
     V/V_flat on the 2x2 block with mirror walls (= the infinite lattice) where the surface
     turns vertical at the tip edges (phi = 90 deg, extrapolated along the branch on graded
@@ -98,7 +98,7 @@ existence_limit_vertical_upper:
   units: dimensionless
   source: "ours"
   tolerance: 1.0e-2
-  computed: 1.0591
+  computed: 1.0665
   note: "Exactly 2 - lower by the z -> 2 ell - z symmetry of vertical arrays."
 
 existence_limit_fourfold_cluster_lower:
