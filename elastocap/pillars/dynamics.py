@@ -299,9 +299,13 @@ def initial_tips(array: PillarArray, boundary_tilt: float, amplitude: float,
 def tip_contact_sines(sol: InterfaceSolution) -> np.ndarray:
     """Largest contact-line slope ``|sin phi| = |grad S|/W`` on every tip circle, shape (N,).
 
-    Uses scikit-fem's public FacetBasis on the solution's mesh (one call per tip)."""
+    The interface solver reports it per tip (``InterfaceSolution.tip_contact_sine``, evaluated
+    on its own, possibly curved, discretisation); older solutions without it are evaluated here
+    with scikit-fem's public FacetBasis (one call per tip)."""
     import skfem
 
+    if getattr(sol, "tip_contact_sine", None) is not None:
+        return np.asarray(sol.tip_contact_sine, float)
     n = sol.array.n_pillars
     out = np.zeros(n)
     elem = sol.basis.elem
