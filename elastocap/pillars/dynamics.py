@@ -419,7 +419,11 @@ class TipDynamics:
             raise _TooClose()
         F_b, h = self.elastic_forces(X)
         v = self.volume(t)
-        mesh = self._mesh(X)
+        # With graded tip layers the interface moves or remeshes its own mesh so that the layer
+        # follows the surface's steepness (solve_interface with mesh=None and a previous
+        # solution); a mesh given from outside keeps its layer, which a steepening surface outgrows.
+        layered = bool(getattr(self.interface, "tip_layer", False))
+        mesh = None if layered else self._mesh(X)
         try:
             try:
                 sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
