@@ -33,12 +33,12 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
 
-from pipeline.errors import ConfigError, SolverFailure
+from pipeline.errors import ConfigError
 from pipeline.config import choice, flag, items, num, qty
 from pipeline.runner import ExpBase
 from pipeline.scenes.pillars_interface import (COMPONENT_NAMES, check_array_size, make_array, pillar_groups,

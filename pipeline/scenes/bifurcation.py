@@ -116,8 +116,7 @@ def run(ctx):
     perr = np.sqrt(np.diag(pcov))
     Vfit = np.linspace(v_star - w, popt[1], 50)
 
-    def var(dims, data, units, long_name, **attrs):
-        return xr.Variable(dims, data, attrs={"units": units, "long_name": long_name, **attrs})
+    from pipeline.variable import var
 
     ctx.extra["n_rhs"] = int(sim.n_rhs)
     return xr.Dataset(

@@ -141,10 +141,7 @@ def evaporation(ctx, V0: float):
     return er, tau_e
 
 
-def _var(dims, data, units, long_name, **attrs):
-    import xarray as xr
-
-    return xr.Variable(dims, data, attrs={"units": units, "long_name": long_name, **attrs})
+from pipeline.variable import var as _var  # noqa: E402
 
 
 def trajectory_dataset(ctx, traj, *, V_nominal: float, evap=None, tau_e: float = float("inf"),

@@ -223,10 +223,7 @@ def quiet_skfem():
     logging.getLogger("skfem").setLevel(logging.WARNING)
 
 
-def var(dims, data, units, long_name, **attrs):
-    import xarray as xr
-
-    return xr.Variable(dims, data, attrs={"units": units, "long_name": long_name, **attrs})
+from pipeline.variable import var  # noqa: E402,F401  (re-exported to the pillar scenes)
 
 
 def _pair_offsets(n: int) -> np.ndarray:

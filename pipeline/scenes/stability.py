@@ -17,7 +17,7 @@ mode goes unstable first").
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -125,8 +125,7 @@ def run(ctx):
                  "k_b in %s", [float(x) for x in kb_grid[tilt_k]])
     v_dep = float(ls.depinning_volume(d, alpha, tol))
 
-    def var(dims, data, units, long_name, **attrs):
-        return xr.Variable(dims, data, attrs={"units": units, "long_name": long_name, **attrs})
+    from pipeline.variable import var
 
     # a threshold is NaN when it does not exist (elastocap.lamellae.stability.critical_volumes):
     # no unstable range at all (n_unstable_intervals = 0, e.g. very stiff hinges), or for the

@@ -46,10 +46,7 @@ SENSITIVITY_TIMES = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 _FRONT_MEET_MARGIN = 2.0
 
 
-def _var(dims, data, units, long_name, **attrs):
-    import xarray as xr
-
-    return xr.Variable(dims, data, attrs={"units": units, "long_name": long_name, **attrs})
+from pipeline.variable import var as _var  # noqa: E402
 
 
 def front_speed(t, pos, n_plates: int) -> float:
