@@ -38,7 +38,7 @@ _PUBLIC = {
                   "closed_form_stiffness", "bloch_eigenvalues", "critical_volumes",
                   "primary_mode", "depinning_volume", "touchdown_volume",
                   "dimer_cubic_coefficient", "dimer_asymptotic_amplitude"),
-    "dynamics": ("ArrayModel", "IntegratorSettings", "Trajectory", "integrate", "observables",
+    "dynamics": ("ArrayModel", "IntegratorSettings", "Trajectory", "integrate",
                  "evaporation_rate", "tip_gaps"),
     "dimer": ("DimerSettings", "DimerResult", "simulate_dimers", "dimer_coarsening_eigenvalue"),
     "contact": ("ContactSet", "face_gaps", "contact_bundles", "pull_off_force"),

@@ -505,7 +505,10 @@ def test_background_observables_are_bitwise_the_serial_ones(monkeypatch, block_c
     # the contact mechanics does not yet carry through: see docs/lamellae-dynamics.md)
     s = ld.IntegratorSettings(output_dt=0.05, contact_mechanics=scenario != "drying")
     monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")  # whatever the machine: a second thread allowed
-    assert ld._BackgroundObservables.wanted(m)  # the compiled kernels release the GIL
+    # the ahead-of-time kernels hold the GIL since pycc's internals are no longer used (the JIT
+    # kernels release it); the equality of the two paths does not depend on who holds it
+    monkeypatch.setattr(m.backend, "releases_gil", lambda: True)
+    assert ld._BackgroundObservables.wanted(m)
     monkeypatch.setattr(ld._BackgroundObservables, "BLOCK_CELLS", block_cells)
     bg = ld.integrate(m, th0, V0, run["t_end"], s, **run["kw"])
     monkeypatch.setattr(ld._BackgroundObservables, "wanted", staticmethod(lambda model: False))
@@ -537,6 +540,7 @@ def test_background_observables_reraise_what_observables_raises(monkeypatch):
 
 def test_background_observables_follow_the_thread_limit(monkeypatch):
     m = model(4)
+    monkeypatch.setattr(m.backend, "releases_gil", lambda: True)  # kernels that release the GIL
     monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "1")  # e.g. one of n dask workers on n cores
     assert not ld._BackgroundObservables.wanted(m)
     monkeypatch.setenv("ELASTOCAP_NUM_THREADS", "2")
