@@ -16,7 +16,9 @@ def test_reference_preset_is_tighter_than_accurate():
     assert ref.preset == "reference"
     for knob in ("meniscus_root_tol", "rtol", "atol", "max_step", "newton_tol", "event_tol", "mesh_size"):
         assert ref[knob] < acc[knob], knob
-    for knob in ("n_volumes", "elastica_table_n", "continuation_steps"):
+    # (continuation_steps is a path to the solution, not an accuracy knob: the converged surface
+    # does not depend on it, and the graded presets need fewer steps, not more)
+    for knob in ("n_volumes", "elastica_table_n"):
         assert ref[knob] > acc[knob], knob
     assert ref.output_dt == acc.output_dt  # one output grid for every preset
 

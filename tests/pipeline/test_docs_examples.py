@@ -40,6 +40,11 @@ def commands() -> list[tuple[str, str]]:
             for i, line in enumerate(lines):
                 line = line.strip().lstrip("$ ").split("  #")[0].strip()
                 m = re.search(r"python3? -m pipeline (\S.*)$", line)
+                # not here: a user's own --config-dir example (its directory is the user's; the
+                # README's example is run by tests/pipeline/test_install.py), and the
+                # command a message quotes with "..." for the elided part
+                if m and ("--config-dir" in m.group(1) or " ..." in f" {m.group(1)}"):
+                    continue
                 if m and not m.group(1).startswith((".", "stages", "figures")):
                     # an example of an error message: the next line shows the error
                     expect_error = i + 1 < len(lines) and lines[i + 1].lstrip().startswith("error")

@@ -259,14 +259,15 @@ def test_solver_failure_keeps_the_trajectory_up_to_the_failure(tmp_path, monkeyp
 
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as info:
-        main(["run", *HINGE, "+exp.fail_at=80", "+exp.fail_kind=solver", f"hydra.run.dir={tmp_path}/run"])
+        main(["run", *HINGE, "archive.time_rtol=0", "+exp.fail_at=80", "+exp.fail_kind=solver",
+              f"hydra.run.dir={tmp_path}/run"])
     assert info.value.code == 1
     out, err = capsys.readouterr()
     assert "error: the run failed: step-size underflow at step 80" in err
     ds, prov = open_archive(tmp_path / "run" / "reltest_hinge.nc")
     assert prov.status == "failed" and prov.failure_reason.startswith("step-size underflow at step 80")
     assert ds.sizes["t"] == 81 and ds["t"].values[-1] == pytest.approx(0.8)
-    full, _ = open_archive(produce(HINGE, tmp_path / "full"))
+    full, _ = open_archive(produce([*HINGE, "archive.time_rtol=0"], tmp_path / "full"))  # every output time kept
     np.testing.assert_array_equal(ds["theta"].values, full["theta"].values[:81])
 
 
