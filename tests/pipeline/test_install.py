@@ -107,7 +107,11 @@ def test_wheel_readme_commands_from_an_unrelated_directory(args, status, tmp_pat
     assert p.returncode == status, (args, p.stderr[-2000:])
     where = subprocess.run([WHEEL_PYTHON, "-c", "import pipeline; print(pipeline.__file__)"], cwd=tmp_path,
                            capture_output=True, text=True, check=True).stdout.strip()
-    assert str(ROOT) not in where, f"the source tree was imported, not the wheel: {where}"
+    # (the wheel's venv may itself lie inside the checkout, as .ci/run's .venv-wheel does: what
+    # must not be imported is the source package ROOT/pipeline)
+    assert not Path(where).resolve().is_relative_to((ROOT / "pipeline").resolve()), \
+        f"the source tree was imported, not the wheel: {where}"
+    assert "site-packages" in Path(where).parts, where
 
 
 # ------------------------------------------------------------------------------------------
