@@ -29,7 +29,7 @@ so that ``import elastocap.lamellae`` stays cheap.  Nothing here imports
 
 from __future__ import annotations
 
-import importlib
+from elastocap._lazy import lazy_names
 
 _PUBLIC = {
     "meniscus": ("MeniscusTolerances", "CellState", "CellDerivatives", "cell_state",
@@ -46,15 +46,4 @@ _PUBLIC = {
     "eom": ("plate_rates",),
     "bundles": ("Bundles", "detect", "largest_bundle", "front_positions"),
 }
-_WHERE = {name: mod for mod, names in _PUBLIC.items() for name in names}
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__, __all__ = lazy_names(__name__, _PUBLIC)

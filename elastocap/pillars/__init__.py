@@ -26,7 +26,7 @@ Nothing here imports :mod:`elastocap.lamellae`.
 
 from __future__ import annotations
 
-import importlib
+from elastocap._lazy import lazy_names
 
 _PUBLIC = {
     "elastica": ("ElasticaTolerances", "ElasticaTable", "tip_force_and_height",
@@ -37,17 +37,6 @@ _PUBLIC = {
                   "existence_limit", "flat_volume", "pressure_bound", "layer_fits"),
     "stability": ("stability_spectrum", "critical_volume", "primary_mode", "elastic_forces_and_heights"),
 }
-_WHERE = {name: mod for mod, names in _PUBLIC.items() for name in names}
 # tip_force_jacobian exists in both elastica and stability; the package name means the
 # elastica's (one pillar); the array's is elastocap.pillars.stability.tip_force_jacobian.
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__, __all__ = lazy_names(__name__, _PUBLIC)
