@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from pipeline.commands import take_config_dir
 from pipeline.errors import ConfigError, PipelineError, SolverFailure
 
 #: Hydra flags that take a value
@@ -26,16 +27,8 @@ def split_args(argv: list[str]) -> tuple[list[str], list[str]]:
     flags, overrides, config_dirs, i = [], [], [], 0
     while i < len(argv):
         a = argv[i]
-        if a in ("--config-dir", "-cd") or a.startswith("--config-dir="):
-            # Inputs: a user's own config directory goes on Hydra's search path (an override, so
-            # that every composition, the checks' and the run's, sees it)
-            if "=" in a:
-                config_dirs.append(a.split("=", 1)[1])
-            elif i + 1 < len(argv):
-                config_dirs.append(argv[i + 1])
-                i += 1
-            else:
-                raise ConfigError(f"{a}: needs a directory")
+        if (j := take_config_dir(argv, i, config_dirs)) >= 0:
+            i = j
         elif a.startswith("-"):
             flags.append(a)
             if a in _FLAGS_WITH_VALUE and i + 1 < len(argv) and not argv[i + 1].startswith("-"):

@@ -25,6 +25,7 @@ import os
 import sys
 from pathlib import Path
 
+from pipeline.commands import take_config_dir
 from pipeline.errors import ConfigError
 
 USAGE = ("usage: python -m pipeline sweep +exp=NAME key=v1,v2 ... [dask.address=tcp://HOST:PORT] "
@@ -50,14 +51,8 @@ def parse(argv: list[str]) -> dict:
         elif a.startswith(("--id=", "--root=")):
             k, v = a[2:].split("=", 1)
             opts["sweep_id" if k == "id" else "root"] = v
-        elif a in ("--config-dir", "-cd") or a.startswith("--config-dir="):
-            if "=" in a:
-                config_dirs.append(a.split("=", 1)[1])
-            elif i + 1 < len(argv):
-                config_dirs.append(argv[i + 1])
-                i += 1
-            else:
-                raise ConfigError(f"{a}: needs a directory")
+        elif (j := take_config_dir(argv, i, config_dirs)) >= 0:
+            i = j
         elif a.startswith("-"):
             raise ConfigError(f"{a}: unknown option; {USAGE}")
         elif a.startswith("dask.address="):
