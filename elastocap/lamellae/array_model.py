@@ -105,6 +105,9 @@ class ArrayModel:
     #: a contact opens only when the force pulling the plates apart exceeds it
     pull_off: float = 0.0
     depth: float = float("inf")  #: W/L, the depth of the lamellae (finite-depth law only)
+    #: the end menisci of every cell: a column whose suction exceeds the entry pressure recedes
+    #: from the cell's open ends (:mod:`elastocap.lamellae.ends`; off: the paper's 2-D cells)
+    ends: bool = False
 
     def __post_init__(self):
         if self.derivatives not in ("fd", "exact"):
@@ -160,9 +163,8 @@ class ArrayModel:
         n = self.n
         return self._menisc("cell_state", theta[cells], theta[(cells + 1) % n], V[cells])
 
-    def cells(self, theta, V, wet=None, closed=None):
-        """CellState of every cell (cell n between plates n and n+1 mod N); ``closed``: per cell
-        the closed cells (:class:`elastocap.lamellae.contact.Closed`), or None."""
+    def _cells2d(self, theta, V, wet=None, closed=None):
+        """CellState of every cell without the receding ends."""
         theta = np.asarray(theta, float)
         wet = np.ones(theta.shape[-1], bool) if wet is None else wet
         Ve = self.effective_volume(np.asarray(V, float), wet)
@@ -171,6 +173,20 @@ class ArrayModel:
         c = closed.mask
         st = self._menisc("cell_state", theta, np.roll(theta, -1, axis=-1), np.where(c, 0.0, Ve))
         return self.closed_state(theta, np.roll(theta, -1, axis=-1), Ve, closed, st)
+
+    def cells(self, theta, V, wet=None, closed=None):
+        """CellState of every cell (cell n between plates n and n+1 mod N); ``closed``: per cell
+        the closed cells (:class:`elastocap.lamellae.contact.Closed`), or None; with ``ends``, the
+        receded columns' fields (:func:`elastocap.lamellae.ends.apply`)."""
+        st = self._cells2d(theta, V, wet, closed)
+        if self.ends:
+            from elastocap.lamellae import ends as _ends
+
+            theta = np.asarray(theta, float)
+            wet = np.ones(theta.shape[-1], bool) if wet is None else wet
+            st, _ = _ends.apply(self, theta, np.roll(theta, -1, axis=-1),
+                                self.effective_volume(np.asarray(V, float), wet), st, closed)
+        return st
 
     def closed_state(self, theta_l, theta_r, Ve, closed, st):
         """``st`` (a CellState from the meniscus, the closed cells given no volume) with the closed
@@ -187,7 +203,7 @@ class ArrayModel:
             return st
         E, ML, MR, p, A, s, _ = closed_cell(np.asarray(theta_l)[c], np.asarray(theta_r)[c],
                                             np.asarray(Ve)[c] + np.asarray(closed.shift)[c],
-                                            self.d, self.alpha, self.depth, side[c])
+                                            self.d, self.alpha, self.depth, side[c], self.ends)
         f = {}
         for name, val in (("case", CLOSED_CASE), ("M_left", ML), ("M_right", MR), ("energy", E),
                           ("arc_length", 0.0), ("curvature", -p), ("radius", np.inf), ("half_angle", 0.0),
@@ -212,16 +228,30 @@ class ArrayModel:
             _, st = self._menisc("plate_moments", theta, np.where(c, 0.0, Ve))
             st = self.closed_state(theta, np.roll(theta, -1), Ve, closed, st)
             M = np.where(wet, st.M_left, 0.0) + np.roll(np.where(wet, st.M_right, 0.0), 1)
+        face = None
+        if self.ends:
+            from elastocap.lamellae import ends as _ends
+
+            st0 = st
+            st, face = _ends.apply(self, theta, np.roll(theta, -1), Ve, st, closed)
+            if st is not st0:
+                M = np.where(wet, st.M_left, 0.0) + np.roll(np.where(wet, st.M_right, 0.0), 1)
         dth = plate_rates(theta, M, self.k_b)
-        dV = self.volume_rates(st.arc_length, Ve, wet, sealed, closed, theta)
+        dV = self.volume_rates(st.arc_length, Ve, wet, sealed, closed, theta, face)
         return dth, dV, st
 
-    def volume_rates(self, arc, Ve, wet, sealed=None, closed=None, theta=None):
+    def volume_rates(self, arc, Ve, wet, sealed=None, closed=None, theta=None, face=None):
         """dV/dt = -eps S (wet cells), S the evaporating length of the model's law; closed cells
-        evaporate through their two end faces only (:func:`contact.closed_evaporating_length`)."""
+        evaporate through their two end faces only (:func:`contact.closed_evaporating_length`).
+        ``face``: per cell the area of its end faces (receding ends, :func:`ends.apply`)."""
         if not self.eps:
             return np.zeros(np.shape(Ve))
         open_top = True if sealed is None else ~np.asarray(sealed, bool)
+        if face is not None:
+            if closed is not None:
+                open_top = open_top & ~np.asarray(closed.mask)
+            return np.where(wet, -self.eps * _evap.evaporating_length(arc, face, self.evaporation, self.depth,
+                                                                     open_top), 0.0)
         S = _evap.evaporating_length(arc, Ve, self.evaporation, self.depth, open_top)
         if closed is not None and np.any(closed.mask):
             from elastocap.lamellae.contact import closed_evaporating_length, closed_geometry
@@ -307,6 +337,17 @@ class ArrayModel:
             Ve = Ve.copy()
             V_closed = Ve[cl] + closed.shift[cl]
             Ve[cl] = 0.0  # the meniscus part of a closed cell is empty; its own block is added below
+        rc = None
+        if self.ends:  # receded columns: their own block (ends.jacobian_block) replaces the 2-D one
+            from elastocap.lamellae import ends as _ends
+
+            st = self._menisc("cell_state", theta, np.roll(theta, -1), Ve)
+            rc = np.flatnonzero(_ends.receding(st.case, Ve, -np.asarray(st.curvature), st.energy, self.d, self.alpha,
+                                               self.is_terminal(st.case)))
+            if rc.size:
+                V_rc = Ve[rc].copy()
+                Ve = Ve.copy()
+                Ve[rc] = 0.0
         dl, dr, ds = self._cell_derivatives(theta, Ve)
         nm = np.roll(np.arange(n), 1)
         wm = w[nm]
@@ -324,6 +365,12 @@ class ArrayModel:
         J = sp.coo_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n)).tocsc()  # sums duplicates
         if cl is not None:
             J = J + self._closed_jacobian(theta, cl, V_closed, closed.side[cl], e_end[cl])
+        if rc is not None and rc.size:
+            Vr = np.zeros(n)
+            Vr[rc] = V_rc
+            r_, c_, v_ = _ends.jacobian_block(self, theta, Vr, rc, wet)
+            r_, c_, v_ = np.concatenate([r_, n + rc]), np.concatenate([c_, n + rc]), np.concatenate([v_, -e_end[rc]])
+            J = J + sp.coo_matrix((v_, (r_, c_)), shape=(2 * n, 2 * n)).tocsc()
         return J
 
     def _closed_jacobian(self, theta, cl, Vc, side, e_end):
@@ -343,8 +390,8 @@ class ArrayModel:
             args_p, args_m = [tl.copy(), tr.copy(), Vc.copy()], [tl.copy(), tr.copy(), Vc.copy()]
             args_p[k] = args_p[k] + h
             args_m[k] = args_m[k] - h
-            rp = closed_cell(*args_p, self.d, self.alpha, self.depth, side)
-            rm = closed_cell(*args_m, self.d, self.alpha, self.depth, side)
+            rp = closed_cell(*args_p, self.d, self.alpha, self.depth, side, self.ends)
+            rm = closed_cell(*args_m, self.d, self.alpha, self.depth, side, self.ends)
             dML, dMR = (rp[1] - rm[1]) / (2 * h), (rp[2] - rm[2]) / (2 * h)
             Sp = closed_evaporating_length(closed_geometry(args_p[0], args_p[1], self.d, side)[0], self.evaporation,
                                            self.depth)

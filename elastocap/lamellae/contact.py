@@ -331,35 +331,43 @@ def closed_geometry(theta_l, theta_r, d, side):
     return np.where(a, A0, A1), s, g
 
 
-def _closed_parts(theta_l, theta_r, V, d, alpha, depth, side):
-    """Energy, -pressure and the geometry of closed cells (complex-safe in theta)."""
+def _closed_parts(theta_l, theta_r, V, d, alpha, depth, side, entry=False):
+    """Energy, -pressure and the geometry of closed cells (complex-safe in theta and V).
+
+    ``entry``: the column recedes from the cell's open ends at the entry pressure (module
+    :mod:`elastocap.lamellae.ends`): with ``e(v) = -cos(alpha)(2 + d) + g + k (A - v)^2 / 2``
+    (the substrate included) and ``p = -k (A - v)``, ``p v = e`` is the quadratic
+    ``p^2/(2k) + A p + C = 0``, ``C = cos(alpha)(2 + d) - g``, whose root near ``-C/A`` is
+    ``p* = -2C / (A + sqrt(A^2 - 2C/k))``; below ``v* = A + p*/k`` the energy is
+    ``E = V p* + d cos(alpha)`` (the column of cross-section v* over the fraction V/v* of the
+    depth).  Without it the end menisci stay pinned: ``Phi = k delta^2 / 2`` for every deficit."""
     A, s, g = closed_geometry(theta_l, theta_r, d, side)
     ca = np.cos(alpha)
-    P = 1.0 + s + d  # wetted perimeter of the cross-section: plate, plate up to the foot, substrate
-    p_e = ca * P / A  # |entry pressure| of the receding end meniscus (Mayer-Stowe / Princen)
     T = A * d * d / 24.0  # Saint-Venant constant of the thin cross-section (width ~ d (1 - y/h))
     delta = A - V  # volume deficit per unit depth
     k = depth / (2.0 * T)  # stiffness of the two pinned end menisci, -dp/ddelta
-    d_star = p_e / k  # deficit at which the end menisci reach the entry pressure
-    # the end menisci stay pinned (no piston): Phi = k delta^2 / 2 for every deficit.  The entry
-    # deficit d_star is reported (``pinned_ends``: below it) but not applied: in the same runs the
-    # 2-D menisci of the neighbouring open cells reach pressures far below -p_e (a pinned meniscus
-    # over a gap of 0.01 L: ~ -100 sigma/L), so capping the closed cell alone at -p_e lets its
-    # neighbours pull it open at once; a consistent cap needs the end menisci of every cell
+    C = ca * (2.0 + d) - g
+    disc = A * A - 2.0 * C / k
+    disc = np.where(np.real(disc) > 0, disc, 0.0 * disc)  # (no root: A < C d^2/(6 w), the column leaves)
+    p_star = -2.0 * C / (A + np.sqrt(disc))  # entry pressure (< 0) of the receding ends
+    d_star = -p_star / k  # deficit at which the end menisci reach it
     pinned = np.real(delta) <= np.real(d_star)
     phi = 0.5 * k * delta ** 2
-    dphi = k * delta  # = -pressure
     E = -2.0 * ca + g + phi  # both wetted lengths stay 1 (see closed_cell)
+    dphi = k * delta  # = -pressure
+    if entry:
+        E = np.where(pinned, E, V * p_star + d * ca)
+        dphi = np.where(pinned, dphi, -p_star)
     return E, dphi, A, s, g, pinned, k, d_star
 
 
-def closed_cell_energy(theta_l, theta_r, V, d, alpha, depth, side):
+def closed_cell_energy(theta_l, theta_r, V, d, alpha, depth, side, entry=False):
     """E of closed cells (units sigma L^2 per depth; the convention of the meniscus: the wet
     substrate is not counted)."""
-    return _closed_parts(theta_l, theta_r, V, d, alpha, depth, side)[0]
+    return _closed_parts(theta_l, theta_r, V, d, alpha, depth, side, entry)[0]
 
 
-def closed_cell(theta_l, theta_r, V, d, alpha, depth, side):
+def closed_cell(theta_l, theta_r, V, d, alpha, depth, side, entry=False):
     """(E, M_left, M_right, pressure, A, s, pinned_ends) of closed cells.
 
     ``E = -2 cos(alpha) + g + Phi(A - V)``: the wetted lengths stay those of the pinned meniscus
@@ -371,28 +379,31 @@ def closed_cell(theta_l, theta_r, V, d, alpha, depth, side):
         M = -dg/dtheta + p dA/dtheta - dPhi/dtheta|_(A - V)
 
     (the top meniscus a lifting tip opens, the liquid pressure ``p = dE/dV = -Phi'`` on the
-    change of the cross-section, the change of the end menisci's compliance); the geometric
-    derivatives by complex step (exact to round-off).
-    Finite for every state: nothing in it grows like 1/gap (tested against differences of E)."""
+    change of the cross-section, the change of the end menisci's compliance), computed as the
+    complex-step derivative of ``E`` (exact to round-off).  ``entry``: with the receding ends
+    (:func:`_closed_parts`).  Finite for every state: nothing in it grows like 1/gap (tested
+    against differences of E)."""
     if not np.isfinite(depth):
         raise ValueError("a closed cell needs a finite depth W/L (geometry.W): its liquid leaves through the "
                          "two open ends of the cell")
     tl, tr, V = (np.asarray(x, float) for x in (theta_l, theta_r, V))
     side = np.asarray(side)
     h = 1e-30
-    E, dphi, A, s, g, pinned, _, _ = _closed_parts(tl, tr, V, d, alpha, depth, side)
-    out = []
-    for bump in ((1j * h, 0.0), (0.0, 1j * h)):
-        Ac, sc, gc = closed_geometry(tl + bump[0], tr + bump[1], d, side)
-        dA, ds, dg = np.imag(Ac) / h, np.imag(sc) / h, np.imag(gc) / h
-        # Phi's own theta dependence at fixed deficit: V bumped along with A
-        Ec = _closed_parts(tl + bump[0], tr + bump[1], V + (Ac - A), d, alpha, depth, side)[0]
-        dphi_theta = np.imag(Ec) / h - dg  # the Phi part of dE/dtheta at fixed delta
-        out.append(-dg - dphi * dA - dphi_theta)
-    return E, out[0], out[1], -dphi, A, s, pinned
+    E, dphi, A, s, g, pinned, _, _ = _closed_parts(tl, tr, V, d, alpha, depth, side, entry)
+    ML = -np.imag(_closed_parts(tl + 1j * h, tr, V, d, alpha, depth, side, entry)[0]) / h
+    MR = -np.imag(_closed_parts(tl, tr + 1j * h, V, d, alpha, depth, side, entry)[0]) / h
+    return np.real(E), ML, MR, -np.real(dphi), A, s, pinned
 
 
-def closing_shift(theta_l, theta_r, V, pressure, d, alpha, depth, side):
+def closed_face(theta_l, theta_r, V, d, alpha, depth, side):
+    """Area of each end face of closed cells with receding ends: the cross-section of the liquid,
+    ``V`` for a full column (at most A), ``v* = A - d_star`` for a receded one."""
+    _, _, A, _, _, _, _, d_star = _closed_parts(np.asarray(theta_l, float), np.asarray(theta_r, float),
+                                                np.asarray(V, float), d, alpha, depth, np.asarray(side))
+    return np.minimum(np.maximum(np.asarray(V, float), A - d_star), A)
+
+
+def closing_shift(theta_l, theta_r, V, pressure, d, alpha, depth, side, entry=False):
     """Volume shift of cells that close at liquid pressure ``pressure`` (units sigma/L; the
     pinned meniscus's ``-curvature`` at the closing): the end menisci of the cell (which the
     2-D meniscus does not see) sag at that pressure, so the closed cell starts at it: the
@@ -400,11 +411,26 @@ def closing_shift(theta_l, theta_r, V, pressure, d, alpha, depth, side):
     the 2-D meniscus between nearly touching tips can report any pressure (its sag holds only
     ~gap^2 of liquid, so ``V - A`` of order gap^2 swings it between -inf and +inf), the end
     menisci of the real cell hold it at most flat (a bulging end would spill the liquid on the
-    outer faces, not modelled)."""
-    _, _, A, _, _, _, k, d_star = _closed_parts(np.asarray(theta_l, float), np.asarray(theta_r, float),
-                                                 np.asarray(V, float), d, alpha, depth, np.asarray(side))
-    delta = np.maximum(-np.asarray(pressure, float) / k, 0.0)
-    return A - delta - np.asarray(V, float)
+    outer faces, not modelled).  ``entry``: a cell whose column had receded from its ends
+    (:mod:`elastocap.lamellae.ends`, fraction ``f = V / v(pressure)`` of the depth) closes with
+    the same fraction: ``V + shift = f (A - d_star)`` (the closed cell's own entry deficit: its
+    entry pressure differs from the open cell's by the compliance of its pinned end menisci,
+    a few per cent)."""
+    tl, tr, V = np.asarray(theta_l, float), np.asarray(theta_r, float), np.asarray(V, float)
+    _, _, A, _, _, _, k, d_star = _closed_parts(tl, tr, V, d, alpha, depth, np.asarray(side), entry)
+    pressure = np.asarray(pressure, float)
+    delta = np.maximum(-pressure / k, 0.0)
+    f = np.ones(np.shape(V))
+    if entry:
+        from elastocap.lamellae.ends import pinned_arc
+
+        sag = pressure < 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v_open = pinned_arc(tl, tr, np.where(sag, pressure, -1.0), d, alpha)[0]
+        f = np.where(sag & np.isfinite(v_open), np.minimum(1.0, V / np.where(sag, v_open, 1.0)), 1.0)
+        # a receded column closes at the closed cell's entry state with the same fraction f
+        delta = np.where(f < 1.0, d_star, np.minimum(delta, d_star))
+    return f * (A - delta) - V
 
 
 def closed_evaporating_length(A, law: str, depth: float):

@@ -350,6 +350,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
     cset = ContactSet(n, model.d, s.contact_gap)
     n_closing = np.zeros(n, int)  #: contacts closed per cell (chatter guard, MAX_CLOSINGS)
     armed = np.ones(n, bool)  #: free cells that may close a contact (a just-opened one once its gap grew)
+    g_rel = np.zeros(n)  #: per cell not armed: its largest gap since its contact opened (_returning)
     if s.contact_mechanics:  # tips that start in contact
         g0 = tip_gaps(y[:n], model.d)
         if np.any(g0 < _detect_gap(s)):
@@ -419,8 +420,9 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                 t_new, y_new, sol = stepper.t, stepper.y, stepper.dense_output()
                 g_new = tip_gaps(y_new[:n], model.d)
                 if s.contact_mechanics:  # --- contacts close or open: events, the step is cut there
-                    armed |= g_new > max(s.contact_gap, 2.0 * CLOSE_GAP)  # (CLOSE_GAP: no re-capture at once)
-                    t_ev = _contact_event(model, rhs, cset, sol, t_old, t_new, g_new, s, armed)
+                    armed |= g_new > _arm_gap(model, s)  # (CLOSE_GAP: no re-capture at once)
+                    g_rel = np.where(armed, 0.0, np.maximum(g_rel, g_new))
+                    t_ev = _contact_event(model, rhs, cset, sol, t_old, t_new, g_new, s, armed, g_rel)
                     if t_ev is not None:
                         y = np.asarray(sol(t_ev), float).copy()
                         c_ev = np.asarray(model.cells(y[:n], y[n:], wet, rhs.closed).case)
@@ -442,13 +444,14 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                             if gone.size:  # pulled apart: the contact opens
                                 cset = cset.remove(gone)
                                 armed[gone] = False  # re-armed once the gap exceeds the contact distance
+                                g_rel[gone] = 0.0
                                 stats["n_release_events"] += int(gone.size)
                             if slid.size:  # the touching tip slid past the other's tip: the other tip
                                 cset = cset.switch_side(slid, y[:n])  # now touches (new side)
                                 stats["n_side_switches"] = stats.get("n_side_switches", 0) + int(slid.size)
                         g_ev = tip_gaps(y[:n], model.d)
                         new_c = np.flatnonzero(~cset.mask() & (g_ev < _detect_gap(s, armed)))
-                        new_c = _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s)
+                        new_c = _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel)
                         if new_c.size:
                             # a meniscus pinned between the touching tips closes the cell over its
                             # liquid (contact.closed_cell); a slid one stays below the contact
@@ -588,7 +591,7 @@ MAX_CLOSINGS = 200
 CLOSE_GAP = 1e-3
 
 
-def _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s):
+def _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel=None):
     """The cells that close at a contact event: those at the contact distance, and every armed
     free cell with a pinned meniscus and a gap below CLOSE_GAP.  Why: a pinned meniscus pulls
     nearly touching tips together with a moment ~ 1/gap (its stiffness ~ 1/gap^2), so such a cell
@@ -598,8 +601,9 @@ def _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s):
     less than the sag of the end menisci that take over in the closed cell (section 12)."""
     if not np.isfinite(model.depth):  # no closed cells without the depth (their end menisci)
         return new_c
-    free = ~cset.mask() & armed & wet & np.isin(c_ev, _sagging_cases(model))
-    near = np.flatnonzero(free & (g_ev < max(CLOSE_GAP, float(s.contact_gap))))
+    free = ~cset.mask() & wet & np.isin(c_ev, _sagging_cases(model))
+    near = np.flatnonzero(free & ((armed & (g_ev < max(CLOSE_GAP, float(s.contact_gap))))
+                                  | _returning(s, armed, g_rel, g_ev)))
     return np.union1d(new_c, near)
 
 
@@ -615,8 +619,23 @@ def _close_contacts(model, cset, new_c, closes, y, wet, closed_now):
         st = model.cells(y[:n], y[n:], wet, closed_now)
         side = contact_side(y[c], y[(c + 1) % n], model.d)
         shift[closes] = closing_shift(y[c], y[(c + 1) % n], y[n + c], -np.asarray(st.curvature)[c], model.d,
-                                      model.alpha, model.depth, side)
+                                      model.alpha, model.depth, side, model.ends)
     return cset.add(new_c, y[:n], closed=closes, shift=shift)
+
+
+def _arm_gap(model, s) -> float:
+    """Gap past which a cell whose contact opened may close again at CLOSE_GAP."""
+    return max(float(s.contact_gap), 2.0 * CLOSE_GAP)
+
+
+def _returning(s, armed, g_rel, g):
+    """Cells whose contact opened and that come back before they are re-armed: the gap, having
+    grown past twice the contact distance, falls below half its largest value since the opening
+    (a released cell whose tips the meniscus pulls together again; without this such a cell
+    reaches the stiff wall of its full pinned meniscus, V = A_chord, and no step crosses it)."""
+    if g_rel is None:
+        return np.zeros(np.shape(armed), bool)
+    return ~armed & (g_rel > 2.0 * float(s.contact_gap)) & (g < 0.5 * g_rel)
 
 
 def _sagging_cases(model) -> np.ndarray:
@@ -644,7 +663,7 @@ def _slid(cset, y, foot):
     return (foot > 1.0) & (other <= 1.0)
 
 
-def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed):
+def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed, g_rel=None):
     """Earliest time in (t_a, t_b] at which a free cell's tip gap drops below the detection gap
     or an active contact opens (its force below -pull_off, or the touching tip slid past the
     other's tip); None if neither happens in the step.  Bisection on the dense output."""
@@ -652,8 +671,10 @@ def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed):
     free = ~cset.mask()
     det = np.broadcast_to(_detect_gap(s, armed), (n,))
     if s.contact_mechanics and rhs.last_case is not None and np.isfinite(model.depth):  # close at CLOSE_GAP
-        det = np.where(armed & rhs.wet & np.isin(rhs.last_case, _sagging_cases(model)),
-                       max(CLOSE_GAP, float(s.contact_gap)), det)
+        sag = rhs.wet & np.isin(rhs.last_case, _sagging_cases(model))
+        det = np.where(armed & sag, max(CLOSE_GAP, float(s.contact_gap)), det)
+        if g_rel is not None:  # released cells coming back (_returning)
+            det = np.where(~armed & sag & (g_rel > 2.0 * float(s.contact_gap)), np.maximum(det, 0.5 * g_rel), det)
     det = det[free]
     closes = bool(np.any(g_b[free] < det))
     opens = False

@@ -33,6 +33,10 @@ def observables(model: ArrayModel, theta, V, wet, closed=None) -> dict:
         st = model.closed_state(th.ravel(), th_r, Ve.ravel(), cs, st)
     else:
         st = model._menisc("cell_state", th.ravel(), th_r, Ve.ravel())
+    if getattr(model, "ends", False):  # receded columns (elastocap.lamellae.ends)
+        from elastocap.lamellae import ends as _ends
+
+        st, _ = _ends.apply(model, th.ravel(), th_r, Ve.ravel(), st, closed.ravel() if closed is not None else None)
 
     def grid(x):
         return np.asarray(x).reshape(T, n)

@@ -86,9 +86,13 @@ def build_model(ctx, eps: float):
                                       max_iter=int(ctx.solver.meniscus_max_iter))
     law, depth = evaporation_law(ctx)
     _, pull_off, _, _ = adhesion(ctx)
-    # the depth enters the paper's law nowhere; it sets the mechanics of a closed cell (its end menisci)
+    # the depth enters the paper's law nowhere; it sets the mechanics of a closed cell (its end menisci).
+    # The finite-depth law comes with the end menisci of every cell (a column whose suction passes
+    # the entry pressure recedes from the open ends, elastocap/lamellae/ends.py); the paper's law
+    # keeps the paper's 2-D cells
     return ArrayModel(n=int(ctx.exp.n_plates), d=float(g["d"]), alpha=float(g["alpha"]), k_b=float(g["k_b"]),
-                      eps=float(eps), tol=tol, evaporation=law, depth=depth, pull_off=pull_off)
+                      eps=float(eps), tol=tol, evaporation=law, depth=depth, pull_off=pull_off,
+                      ends=(law == "diffusive"))
 
 
 def check_wet_volume(ctx, key: str, V_over_d: float, given) -> None:
