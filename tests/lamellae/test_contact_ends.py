@@ -156,3 +156,15 @@ def test_receding_ends_end_term_uses_the_column_cross_section():
     _, dV, st_ = m.rates(th, VV, wet)
     _, _, _, _, f, v, arc = ends.receded(np.array([tl]), np.array([tr]), np.array([0.5 * A]), D, ALPHA)
     assert -dV[0] == pytest.approx(f[0] * arc[0] + 2 * v[0] / W, rel=1e-12)
+
+
+def test_a_released_cell_that_comes_back_is_captured_again():
+    from elastocap.lamellae.dynamics import IntegratorSettings, _returning
+
+    s = IntegratorSettings(contact_gap=1e-6)
+    armed = np.array([False, False, False, True])
+    g_rel = np.array([1e-4, 1e-4, 1.5e-6, 1e-4])  # largest gaps since the opening
+    g = np.array([4e-5, 6e-5, 1e-7, 1e-5])
+    # back below half its largest gap: captured; not yet: free; never past 2 g0 (just opened): free;
+    # armed cells follow the ordinary rules
+    assert _returning(s, armed, g_rel, g).tolist() == [True, False, False, False]
