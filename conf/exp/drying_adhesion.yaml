@@ -1,11 +1,13 @@
 # @package _global_
 # Scene `drying_adhesion` (Fig. 1a, Movie 1): the `drying` scene under the finite-depth law with a
-# work of adhesion between contacting tips; the default reproduces Fig. 1a's end state (the
-# quadrimers separate, the dimers persist); docs/adhesion.md.
+# work of adhesion between contacting tips (material.adhesion, set here). Its goal is Fig. 1a's end
+# state (the quadrimers separate, the dimers persist); NOT reproduced yet: docs/adhesion.md.
 defaults:
   - /exp_schema/drying_adhesion@exp
 model:
   evaporation: diffusive
+material:
+  adhesion: 0.003 J/m^2
 exp:
   scene: drying_adhesion
   description: drying with contact adhesion (Fig. 1a)
@@ -14,7 +16,6 @@ exp:
   V_over_d: 0.92
   defect_cell: 98
   defect: 0.02
-  adhesion: 0.003 J/m^2
   drying_time: 7 s
   t_end: 4000.0
   t_after_dry: 5.0

@@ -4,10 +4,12 @@ The ``drying`` scene (vertical plates, one defect cell; pipeline/scenes/drying.p
 finite-depth law (``model.evaporation=diffusive``: the liquid leaves through the meniscus and the
 two open ends of each cell, whose end menisci recede at the entry pressure,
 elastocap/lamellae/ends.py) and with a work of adhesion between contacting tips
-(``exp.adhesion``, which sets ``material.adhesion`` for this run; the pull-off force per unit
+(``material.adhesion``, which this scene's yaml sets to 3 mJ/m^2; the pull-off force per unit
 depth ``(3/4)(4 pi E* w^2 R)^(1/3)``, R = h/2, :func:`elastocap.lamellae.contact.pull_off_force`).
 The paper, Fig. 1a: the quadrimers separate as the liquid evaporates and the dimers persist,
-held by adhesion.  Which value does that, and how it compares with PDMS: docs/adhesion.md.
+held by adhesion.  That end state is NOT reproduced yet: under the finite-depth law the run
+fails when the quadrimers' outer cells close (docs/adhesion.md, docs/errata/lamellae.md
+section 12); the window of adhesion values and how it compares with PDMS: docs/adhesion.md.
 
 The archive records ``adhesion``, ``pull_off_force`` and, per frame, the contact set and the
 bundles by contact (``contact_bundle_size``); the summary ``final_contact_bundle_max`` (largest
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.config import custom, drying_time_rule, num, qty
+from pipeline.config import custom, drying_time_rule, num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
 from pipeline.scenes.drying import COMPONENTS as _DRY, _var, accuracy_metrics, check_wet_volume, run_drying_scene
@@ -35,8 +37,6 @@ class DryingAdhesionExp(ExpBase):
     V_over_d: float = num(0.92, "(0,1.2]", "liquid between the plates")  #: initial V_n / V_flat
     defect_cell: int = num(98, ">=0", "a 0-based cell index below exp.n_plates")  #: 0-based cell index
     defect: float = num(0.02, "[0,1)", "a relative volume deficit; 1 would empty the cell")  #: relative deficit
-    #: work of adhesion of contacting tips (overrides material.adhesion for this scene)
-    adhesion: str = qty("0.003 J/m^2", "[force]/[length]", ">=0", "a work of adhesion (energy per area) is not negative")
     drying_time: str = custom("7 s", drying_time_rule, "tau_e: a positive time, or empty for material.tau_e")
     t_end: float = num(4000.0, ">0", "a positive time limit (tau_m)")  #: safety bound, tau_m
     t_after_dry: float = num(5.0, ">=0", "a time after the last cell dried (tau_m) is not negative")
@@ -56,14 +56,12 @@ def bundle_counts(in_contact_final):
 
 def run(ctx):
     from pipeline.errors import ConfigError
-    from pipeline.units import parse_quantity
 
     e = ctx.exp
     N = int(e.n_plates)
     if not 0 <= int(e.defect_cell) < N:
         raise ConfigError(f"exp.defect_cell: must be a 0-based cell index in [0, {N - 1}], got {e.defect_cell}")
     check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - max(float(e.defect), 0.0)), e.V_over_d)
-    ctx.inputs["material.adhesion"] = parse_quantity("exp.adhesion", e.adhesion, "[force]/[length]")
     d = float(ctx.groups["d"])
     V0 = np.full(N, e.V_over_d * d)
     V0[int(e.defect_cell)] *= 1.0 - float(e.defect)
@@ -97,6 +95,6 @@ def check(ctx) -> None:
     lamella_memory_guard(ctx, int(e.n_plates), float(e.t_end))
 
 
-SCENE = Scene(name="drying_adhesion", title="elastocap: drying with contact adhesion (Fig. 1a's end state)",
+SCENE = Scene(name="drying_adhesion", title="elastocap: drying with contact adhesion (towards Fig. 1a's end state)",
               run=run, exp_schema=DryingAdhesionExp, geometry_kind="lamellae", components=COMPONENTS, check=check,
               figures=figures, accuracy_metrics=accuracy_metrics)

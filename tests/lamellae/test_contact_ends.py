@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from elastocap.lamellae import contact as C
 from elastocap.lamellae import ends
 from elastocap.lamellae.array_model import ArrayModel
+from test_contact_closed import _touching_pair  # imported here, not inside a @given test (nested-given health check)
 
 D, ALPHA, W = 0.25, np.deg2rad(10.0), 1.0
 
@@ -82,8 +83,6 @@ def test_receded_energy_is_the_minimum_over_the_column_length():
 @given(phi=st.floats(0.05, 0.2), lean=st.floats(-0.1, 0.1), side=st.sampled_from([0, 1]),
        deficit=st.floats(0.0, 0.05))
 def test_closed_cell_with_entry_moments_are_minus_the_energy_gradient(phi, lean, side, deficit):
-    from test_contact_closed import _touching_pair
-
     tA, tB = _touching_pair(phi, lean, side)
     A = C.closed_geometry(tA, tB, D, side)[0]
     V = A - deficit
