@@ -1,0 +1,221 @@
+"""Where the defect scene's cost goes as N grows (issue #12 section 3): steps, rejected steps,
+right-hand sides, Jacobians, LU factorisations and discontinuity restarts versus N.
+
+Usage::
+
+    python benchmarks/bench_scaling.py                         # N = 100, 200, 400, 1000
+    python benchmarks/bench_scaling.py --sizes 100 1000 --doc docs/lamellae-dynamics.md
+
+Each row is one ``+exp=drying`` run with ``exp.n_plates=N``, ``exp.defect_cell=N-2``,
+``solver.output_dt=1`` to ``exp.t_end`` (``--t-end``, default 1000 tau_m as in
+bench_drying's table 2) or the scene's own stop, the default preset otherwise.  The stepper
+factory :func:`elastocap.lamellae.stepper.make` is wrapped (our own module, no library
+internals) to count per stepper: accepted steps, step attempts (an attempt is a distinct time
+``t + h`` at which the Newton iteration evaluates the right-hand side during one ``step()``;
+attempts - 1 are rejected or Newton-failed tries), LU factorisations (scipy's documented
+``nlu``) and the time spent in the right-hand side and the Jacobian.  "After a restart" counts
+the accepted steps among the first 10 of a stepper whose start was a discontinuity (a drying
+or contact event; the first stepper and segment boundaries excluded).  CPU is process time.
+Nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+NAME = "python benchmarks/bench_scaling.py --doc"
+K_AFTER = 10  #: steps counted as "after a restart"
+
+
+class _Counting:
+    """Wraps a stepper of :mod:`elastocap.lamellae.stepper`: counts, per stepper, accepted steps,
+    attempts and LU factorisations, and times the right-hand side and the Jacobian."""
+
+    log: list = []
+
+    def __init__(self, make, method, fun, jac, t0, y0, t_bound, **kw):
+        self.rec = dict(t0=float(t0), steps=0, attempts=0, nlu=0, fun_s=0.0, jac_s=0.0, nfev=0, njev=0,
+                        t_bound=float(t_bound))
+        self._times = set()
+
+        rec, times = self.rec, self._times
+
+        class Fun:  # the right-hand side object, timed (attributes forwarded: the multirate stepper uses them)
+            def __call__(self, t, y):
+                c = time.process_time()
+                out = fun(t, y)
+                rec["fun_s"] += time.process_time() - c
+                rec["nfev"] += 1
+                times.add(float(t))
+                return out
+
+            def __getattr__(self, name):
+                return getattr(fun, name)
+
+            def __setattr__(self, name, value):
+                setattr(fun, name, value)
+
+        f = Fun()
+
+        def j(t, y):
+            c = time.process_time()
+            out = jac(t, y)
+            self.rec["jac_s"] += time.process_time() - c
+            self.rec["njev"] += 1
+            return out
+
+        self._s = make(method, f, j, t0, y0, t_bound, **kw)
+        _Counting.log.append(self.rec)
+
+    t = property(lambda self: self._s.t)
+    y = property(lambda self: self._s.y)
+    status = property(lambda self: self._s.status)
+    step_size = property(lambda self: self._s.step_size)
+
+    def step(self):
+        t_a = self._s.t
+        self._times.clear()
+        self._s.step()
+        self.rec["steps"] += 1
+        self.rec["attempts"] += max(1, len({t for t in self._times if t != t_a}))
+        self.rec["nlu"] = int(getattr(self._s, "nlu", 0))
+        st = getattr(self._s, "stats", None)
+        if st is not None:  # the multirate stepper: refined work
+            self.rec.update(refined_units=int(st["refined_units"]), refined_steps=int(st["refined_steps"]),
+                            max_level=int(st["max_level"]), macro_rejected=int(st["macro_rejected"]))
+
+    def dense_output(self):
+        return self._s.dense_output()
+
+
+def simulate(N, t_end=None, settings_over=None, overrides=()):
+    """(trajectory, CPU s, wall s) of the drying scene with N plates from its own initial state to
+    ``t_end`` or its own stop (the integration alone: composition and set-up not timed)."""
+    import dataclasses
+
+    from bench_drying import _ctx
+    from elastocap.lamellae.dynamics import integrate
+    from pipeline.scenes import drying
+
+    ctx = _ctx("drying", [f"exp.n_plates={N}", f"exp.defect_cell={N - 2}", "solver.output_dt=1.0", *overrides])
+    e = ctx.exp
+    theta0, V0 = drying.initial_state(ctx)[:2]
+    er, _ = drying.evaporation(ctx, e.V_over_d * float(ctx.groups["d"]))
+    model = drying.build_model(ctx, er.eps)
+    s = drying.settings(ctx)
+    if settings_over:
+        s = dataclasses.replace(s, **settings_over)
+    check = drying.trapped_check(model, er.tau_e_over_tau_m)
+    c0, w0 = time.process_time(), time.perf_counter()
+    tr = integrate(model, theta0, V0, float(t_end if t_end is not None else e.t_end), s,
+                   stop_when_dry=float(e.t_after_dry), segment_check=check)
+    return tr, time.process_time() - c0, time.perf_counter() - w0
+
+
+def run(N, t_end, settings_over=None, overrides=()):
+    """(row dict, trajectory) of one instrumented drying run with N plates."""
+    from elastocap.lamellae import stepper
+
+    make = stepper.make
+    _Counting.log = []
+    stepper.make = lambda method, fun, jac, t0, y0, t_bound, **kw: _Counting(make, method, fun, jac, t0, y0,
+                                                                            t_bound, **kw)
+    try:
+        tr, cpu, wall = simulate(N, t_end, settings_over, overrides)
+    finally:
+        stepper.make = make
+    log = _Counting.log
+    seg = float(50.0)
+    # a stepper that starts on a segment boundary (or at t = 0) follows no discontinuity
+    disc = [r for r in log if r["t0"] > 0 and abs(r["t0"] / seg - round(r["t0"] / seg)) > 1e-9]
+    steps = sum(r["steps"] for r in log)
+    after = sum(min(r["steps"], K_AFTER) for r in disc)
+    row = dict(N=N, cpu=cpu, wall=wall, load=os.getloadavg()[0], steps=steps,
+               rejected=sum(r["attempts"] - r["steps"] for r in log), nfev=sum(r["nfev"] for r in log),
+               njev=sum(r["njev"] for r in log), nlu=sum(r["nlu"] for r in log), restarts=len(disc),
+               steppers=len(log), after=after, fun_s=sum(r["fun_s"] for r in log),
+               jac_s=sum(r["jac_s"] for r in log), dried=int(np.isfinite(tr.dry_time).sum()),
+               stop=f"{tr.status} at {tr.t_stop:.4g}",
+               steps_per_restart=float(np.mean([r["steps"] for r in disc])) if disc else float("nan"),
+               refined_units=sum(r.get("refined_units", 0) for r in log),
+               refined_steps=sum(r.get("refined_steps", 0) for r in log),
+               max_level=max([r.get("max_level", 0) for r in log] or [0]),
+               rejected_macro=sum(r.get("macro_rejected", 0) for r in log))
+    return row, tr
+
+
+HEAD = ("| N | CPU (s) | wall (s) | load | steps | rejected | right-hand sides | Jacobians | LU | "
+        "restarts (events) | steps per restart | steps <= 10 after a restart | CPU in RHS / Jacobian (s) | "
+        "CPU per step (ms) | cells dried | stop |")
+
+
+def fmt(r) -> str:
+    return (f"| {r['N']} | {r['cpu']:.2f} | {r['wall']:.2f} | {r['load']:.1f} | {r['steps']} | {r['rejected']} | "
+            f"{r['nfev']} | {r['njev']} | {r['nlu']} | {r['restarts']} | {r['steps_per_restart']:.1f} | "
+            f"{r['after']} ({100 * r['after'] / max(r['steps'], 1):.0f}%) | {r['fun_s']:.2f} / {r['jac_s']:.2f} | "
+            f"{1e3 * r['cpu'] / max(r['steps'], 1):.2f} | {r['dried']} | {r['stop']} |")
+
+
+def exponents(rows) -> str:
+    N = np.log([r["N"] for r in rows])
+    out = []
+    for key, lab in (("cpu", "CPU"), ("steps", "steps"), ("restarts", "restarts"), ("nfev", "right-hand sides")):
+        v = np.array([max(r[key], 1e-12) for r in rows], float)
+        out.append(f"{lab} ~ N^{np.polyfit(N, np.log(v), 1)[0]:.2f}")
+    per = np.array([r["cpu"] / max(r["steps"], 1) for r in rows])
+    out.append(f"CPU per step ~ N^{np.polyfit(N, np.log(per), 1)[0]:.2f}")
+    return "Fitted over the rows (log-log least squares): " + ", ".join(out) + "."
+
+
+def main(argv=None) -> int:
+    import platform
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", nargs="+", type=int, default=[100, 200, 400, 1000])
+    ap.add_argument("--t-end", type=float, default=1000.0)
+    ap.add_argument("--doc", type=Path, default=None)
+    ap.add_argument("--method", default=None, help="solver.method (default: the preset's)")
+    ap.add_argument("--rtol", type=float, default=None, help="solver.rtol (atol = 1e-3 rtol)")
+    a = ap.parse_args(argv)
+    so = {}
+    if a.method:
+        so["method"] = a.method
+    if a.rtol:
+        so.update(rtol=a.rtol, atol=1e-3 * a.rtol)
+    import elastocap.lamellae.meniscus_jit  # noqa: F401  (kernels loaded before any timing)
+
+    head = (f"Machine: {platform.platform()}, {os.cpu_count()} cpus, Python {platform.python_version()}; "
+            f"load average at the start: {os.getloadavg()[0]:.2f}.")
+    simulate(100, 5.0)  # warm-up: imports, kernels, caches
+    rows, lines = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)]
+    for N in a.sizes:
+        r, _ = run(N, a.t_end, so or None)
+        rows.append(r)
+        lines.append(fmt(r))
+        print(lines[-1], flush=True)
+        if r["refined_steps"]:
+            print(f"  multirate: refined steps {r['refined_steps']}, refined unit-steps {r['refined_units']} "
+                  f"({r['refined_units'] / max(r['steps'] * N, 1):.3f} of N per macro step), deepest level "
+                  f"{r['max_level']}, macro rejections {r['rejected_macro']}", flush=True)
+    text = "\n".join([head, "", *lines, "", exponents(rows), "",
+                      f"Load average at the end: {os.getloadavg()[0]:.2f}."])
+    print(text)
+    if a.doc:
+        from _splice import splice
+
+        splice(a.doc, NAME, text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
