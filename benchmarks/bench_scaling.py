@@ -177,6 +177,50 @@ def exponents(rows) -> str:
     return "Fitted over the rows (log-log least squares): " + ", ".join(out) + "."
 
 
+def final_errors(tr, ref):
+    """(max |final tilt - reference| over plates, at the last common output time; cells whose
+    dried state differs at the end; max |dry time - reference| over cells dried in both)."""
+    k = min(tr.t.size, ref.t.size) - 1
+    e_th = float(np.max(np.abs(tr.theta[k] - ref.theta[k])))
+    both = np.isfinite(tr.dry_time) & np.isfinite(ref.dry_time)
+    e_dry = float(np.max(np.abs(tr.dry_time[both] - ref.dry_time[both]))) if both.any() else float("nan")
+    return e_th, int(np.sum(np.isfinite(tr.dry_time) != np.isfinite(ref.dry_time))), e_dry, float(tr.t[k])
+
+
+LADDER_HEAD = ("| N | stepper | rtol | final tilt error (rad) | dried-cell mismatch | dry-time error (tau_m) | "
+               "cells dried | macro / global steps | CPU (s) | wall (s) | load | stop |")
+
+
+def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None) -> list[str]:
+    """Rows of the accuracy ladder: each (method, rtol) against a BDF run at ``ref_rtol``
+    (atol = 1e-3 rtol, max_step 0.25), cached as .npz in ``cache``."""
+    import pickle
+
+    cache.mkdir(parents=True, exist_ok=True)
+    rows = [LADDER_HEAD, "|" + "---|" * (LADDER_HEAD.count("|") - 1)]
+    for N in sizes:
+        f = cache / f"ref_N{N}_rtol{ref_rtol:.0e}_t{t_end}.pkl"
+        if f.exists():
+            ref, cpu_r, wall_r, load_r = pickle.loads(f.read_bytes())
+        else:
+            ref, cpu_r, wall_r = simulate(N, t_end, dict(method="BDF", rtol=ref_rtol, atol=1e-3 * ref_rtol,
+                                                         max_step=0.25))
+            load_r = os.getloadavg()[0]
+            f.write_bytes(pickle.dumps((ref, cpu_r, wall_r, load_r)))
+        rows.append(f"| {N} | reference: BDF, max_step 0.25 | {ref_rtol:.0e} | - | - | - | "
+                    f"{int(np.isfinite(ref.dry_time).sum())} | {ref.stats['n_steps']} | {cpu_r:.2f} | {wall_r:.2f} | "
+                    f"{load_r:.1f} | {ref.status} at {ref.t_stop:.4g} |")
+        print(rows[-1], flush=True)
+        for method, rtol in entries:
+            tr, cpu, wall = simulate(N, t_end, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
+            e_th, mism, e_dry, _ = final_errors(tr, ref)
+            rows.append(f"| {N} | {method} | {rtol:.0e} | {e_th:.2e} | {mism} | {e_dry:.2e} | "
+                        f"{int(np.isfinite(tr.dry_time).sum())} | {tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | "
+                        f"{os.getloadavg()[0]:.1f} | {tr.status} at {tr.t_stop:.4g} |")
+            print(rows[-1], flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     import platform
 
@@ -186,6 +230,10 @@ def main(argv=None) -> int:
     ap.add_argument("--doc", type=Path, default=None)
     ap.add_argument("--method", default=None, help="solver.method (default: the preset's)")
     ap.add_argument("--rtol", type=float, default=None, help="solver.rtol (atol = 1e-3 rtol)")
+    ap.add_argument("--ladder", nargs="*", default=None, metavar="METHOD:RTOL",
+                    help="accuracy ladder instead of the diagnosis, e.g. BDF:1e-6 multirate:1e-6")
+    ap.add_argument("--ref-rtol", type=float, default=1e-9)
+    ap.add_argument("--cache", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "elastocap_bench_scaling")
     a = ap.parse_args(argv)
     so = {}
     if a.method:
@@ -197,6 +245,16 @@ def main(argv=None) -> int:
     head = (f"Machine: {platform.platform()}, {os.cpu_count()} cpus, Python {platform.python_version()}; "
             f"load average at the start: {os.getloadavg()[0]:.2f}.")
     simulate(100, 5.0)  # warm-up: imports, kernels, caches
+    if a.ladder is not None:
+        entries = [(e.split(":")[0], float(e.split(":")[1])) for e in (a.ladder or ["BDF:1e-6", "multirate:1e-6"])]
+        rows = ladder(a.sizes, entries, a.ref_rtol, a.cache, None if a.t_end == 1000.0 else a.t_end)
+        text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
+        print(text)
+        if a.doc:
+            from _splice import splice
+
+            splice(a.doc, NAME + " --ladder", text)
+        return 0
     rows, lines = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)]
     for N in a.sizes:
         r, _ = run(N, a.t_end, so or None)
@@ -213,7 +271,7 @@ def main(argv=None) -> int:
     if a.doc:
         from _splice import splice
 
-        splice(a.doc, NAME, text)
+        splice(a.doc, NAME + (f" --method {a.method}" if a.method else ""), text)
     return 0
 
 

@@ -240,7 +240,7 @@ class SolverConf:
     # time integration (lamellae and pillar dynamics)
     #: CVODE (SUNDIALS through scikit-sundae) is optional: pip install elastocap[cvode]; measured
     #: against BDF in benchmarks/bench_stepper.py (docs/lamellae-dynamics.md, "Integrator")
-    method: str = choice("BDF", ("BDF", "Radau", "CVODE"), "the implicit integrators the stiff plate dynamics run on")
+    method: str = choice("BDF", ("BDF", "Radau", "CVODE", "multirate"), "the implicit integrators the stiff plate dynamics run on")
     rtol: float = num(1e-6, "(0,0.1]", "a relative error tolerance is positive; above 0.1 nothing is resolved")
     atol: float = num(1e-9, ">0", "an absolute error tolerance is positive")
     #: largest time step, tau_m.  The error control sets the step during bundling (~0.02 tau_m);

@@ -505,6 +505,11 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                     y[n + newly] = 0.0
                     dry_time[newly] = ts
                     stats["n_dry_events"] += int(newly.size)
+                    if hasattr(stepper, "set_dry") and stepper.status == "running":  # a one-step method:
+                        rhs.wet = wet  # the event is applied in place, no restart (multirate.py)
+                        stepper.set_dry(newly, y)
+                        t = t_new
+                        continue
                     stats["n_restarts"] += 1
                     t, cut = t_new, True
                     break

@@ -4,6 +4,8 @@ One small interface over two libraries, each used through its public API only:
 
 * ``scipy`` (``scipy.integrate.BDF`` / ``Radau``, the ``OdeSolver`` interface: ``step()``,
   ``t``, ``y``, ``status``, ``step_size``, ``dense_output()``);
+* ``multirate``: the multirate Rosenbrock W-method of :mod:`elastocap.lamellae.multirate` (our
+  own code; its drying events are applied in place, ``set_dry``, without a new stepper);
 * ``cvode``: SUNDIALS CVODE (variable-order BDF) through ``scikit-sundae``
   (``sksundae.cvode.CVODE``: ``init_step``, ``step(t, "onestep", tstop)``; the dense output
   is CVODE's own interpolant, ``step(t_out, "normal")`` with ``t_out`` inside the last step,
@@ -23,7 +25,7 @@ from typing import Callable, Optional
 import numpy as np
 
 #: integrator names accepted by ``solver.method`` (case-insensitive)
-METHODS = ("BDF", "Radau", "CVODE")
+METHODS = ("BDF", "Radau", "CVODE", "multirate")
 
 
 class ScipyStepper:
@@ -43,6 +45,8 @@ class ScipyStepper:
     y = property(lambda self: self._s.y)
     status = property(lambda self: self._s.status)
     step_size = property(lambda self: self._s.step_size)
+    #: LU factorisations so far (the documented ``OdeSolver.nlu`` counter)
+    nlu = property(lambda self: self._s.nlu)
 
     def step(self):
         self._s.step()
@@ -154,6 +158,10 @@ def make(method: str, fun, jac, t0, y0, t_bound, *, rtol, atol, max_step, first_
         first_step = float(min(first_step, t_bound - t0, max_step))
     if name in ("bdf", "radau"):
         return ScipyStepper(name, fun, jac, t0, y0, t_bound, rtol, atol, max_step, first_step)
+    if name == "multirate":
+        from elastocap.lamellae.multirate import MultirateStepper
+
+        return MultirateStepper(fun, jac, t0, y0, t_bound, rtol, atol, max_step, first_step)
     if name == "cvode":
         return CvodeStepper(fun, jac, t0, y0, t_bound, rtol, atol, max_step, first_step, pattern)
     raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")

@@ -1,0 +1,148 @@
+"""The multirate ROS34PW2 stepper (elastocap/lamellae/multirate.py, ``solver.method=multirate``):
+its W-method order, the subset right-hand side against the full one, the locality of the
+refinement, drying events applied without a restart, and agreement with BDF on a small drying
+array within what the tolerances claim."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from elastocap.lamellae import dynamics as ld
+from elastocap.lamellae import meniscus
+from elastocap.lamellae import multirate as mr
+
+D, ALPHA, KB = 0.25, np.pi / 6, 13.239187996469552
+TOL = meniscus.MeniscusTolerances(root_tol=1e-13)
+H = 0.5 * np.pi
+
+
+def _model(n, eps=0.0):
+    return ld.ArrayModel(n=n, d=D, alpha=ALPHA, k_b=KB, eps=eps, tol=TOL)
+
+
+@pytest.mark.parametrize("w_scale", [1.0, 0.5, 0.0])
+def test_ros34pw2_is_third_order_for_any_matrix(w_scale):
+    """A W-method: order 3 whether W is the Jacobian, half of it or zero (a nonlinear, mildly
+    stiff test problem; fixed steps; the observed order of the global error at t = 1)."""
+    lam = -5.0
+
+    def f(t, y):
+        return np.array([lam * (y[0] - np.cos(t)) - np.sin(t), -y[1] ** 2 + y[0]])
+
+    def jac(y):
+        return np.array([[lam, 0.0], [1.0, -2.0 * y[1]]])
+
+    def solve(nsteps):
+        y, t, h = np.array([1.0, 0.5]), 0.0, 1.0 / nsteps
+        for _ in range(nsteps):
+            W = sp.csc_matrix(w_scale * jac(y))
+            lu = splu(sp.csc_matrix(sp.identity(2) - mr.GAMMA * h * W))
+            y, _ = mr.ros_step(f, lu, W, t, y, f(t, y), h)
+            t += h
+        return y
+
+    y = [solve(k) for k in (10, 20, 40, 80)]
+    e = [np.max(np.abs(a - b)) for a, b in zip(y[:-1], y[1:])]  # successive differences ~ h^3
+    orders = np.log2(np.array(e[:-1]) / np.array(e[1:]))
+    assert np.all((orders > 2.7) & (orders < 3.4)), orders
+
+
+def test_embedded_error_is_second_order():
+    """The error estimate h sum (b - b_hat) k shrinks like h^3 (local error of the order-2
+    embedded solution)."""
+    f = lambda t, y: -y ** 2  # noqa: E731
+    errs = []
+    for h in (0.1, 0.05):
+        W = sp.csc_matrix(np.array([[-2.0]]))
+        lu = splu(sp.csc_matrix(sp.identity(1) - mr.GAMMA * h * W))
+        _, e = mr.ros_step(f, lu, W, 0.0, np.array([1.0]), f(0.0, np.array([1.0])), h)
+        errs.append(abs(e[0]))
+    assert 2.7 < np.log2(errs[0] / errs[1]) < 3.3
+
+
+def test_subset_rhs_matches_the_full_one():
+    """The right-hand side of a set of units (wrapping round the periodic array, next to a dry
+    cell) equals the full evaluation at those components."""
+    n = 10
+    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 20.0, tol=TOL)
+    m = _model(n, er.eps)
+    rng = np.random.default_rng(3)
+    theta = H + 0.02 * rng.standard_normal(n)
+    V = 0.9 * D * (1 + 0.02 * rng.standard_normal(n))
+    wet = np.ones(n, bool)
+    wet[4] = False
+    V[4] = 0.0
+    rhs = ld._Rhs(m, wet)
+    y = np.concatenate([theta, V])
+    full = rhs(0.0, y)
+    sub = mr.SubsetRhs(rhs)
+    for S in (np.array([0, 1, 9]), np.array([3, 4, 5]), np.array([7])):
+        got = sub(0.0, S, np.concatenate([y[S], y[n + S]]), lambda t, comps: y[comps])
+        np.testing.assert_allclose(got, np.concatenate([full[S], full[n + S]]), rtol=1e-12, atol=1e-14)
+
+
+def test_refinement_stays_near_the_disturbance():
+    """A vertical array at rest with one plate tilted: the refined sets hold a few units around
+    it, not the array."""
+    n = 60
+    m = _model(n)
+    theta = np.full(n, H)
+    theta[30] += 0.05
+    s = ld.IntegratorSettings(method="multirate", rtol=1e-6, atol=1e-9, max_step=1.0, segment_length=50.0,
+                              contact_mechanics=False)
+    rhs = ld._Rhs(m, np.ones(n, bool))
+    st = mr.MultirateStepper(rhs, rhs.jac, 0.0, np.concatenate([theta, np.full(n, 0.9 * D)]), 2.0, s.rtol,
+                             s.atol, s.max_step, 0.05)
+    while st.status == "running":
+        st.step()
+    assert st.status == "finished"
+    assert st.stats["refined_steps"] > 0
+    assert st.stats["refined_units"] / st.stats["refined_steps"] < n / 4
+
+
+def _drying(method, rtol):
+    n = 6
+    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 20.0, tol=TOL)
+    m = _model(n, er.eps)
+    V0 = np.full(n, 0.92 * D)
+    V0[2] *= 0.98
+    s = ld.IntegratorSettings(method=method, rtol=rtol, atol=1e-3 * rtol, segment_length=5.0, max_step=1.0)
+    return ld.integrate(m, np.full(n, H), V0, 24.0, s, stop_when_dry=2.0)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return _drying("BDF", 1e-10)
+
+
+@pytest.fixture(scope="module")
+def multirate6():
+    return _drying("multirate", 1e-6)
+
+
+def test_multirate_reproduces_bdf_on_a_small_drying_array(reference, multirate6):
+    """The new path and the old (BDF at the default rtol) both within their tolerance of a tight
+    BDF reference: tilts on the output grid, the dried cells and their drying times.
+    Measured: multirate at rtol 1e-6 3.0e-5 rad and 4.9e-5 tau_m; BDF at 1e-6 2.4e-4 and 5.5e-4."""
+    ref = reference
+    for tr, tol_th, tol_dry in ((multirate6, 1e-4, 2e-4), (_drying("BDF", 1e-6), 1e-3, 2e-3)):
+        assert tr.status == ref.status
+        k = min(tr.t.size, ref.t.size)
+        assert np.max(np.abs(tr.theta[:k] - ref.theta[:k])) < tol_th
+        np.testing.assert_array_equal(np.isfinite(tr.dry_time), np.isfinite(ref.dry_time))
+        np.testing.assert_allclose(tr.dry_time, ref.dry_time, atol=tol_dry)
+
+
+def test_multirate_error_shrinks_with_the_tolerance(reference, multirate6):
+    """Measured: 3.2e-4 rad at rtol 1e-5, 3.0e-5 at 1e-6 (an order-3 method: error ~ tolerance)."""
+    e = []
+    for tr in (_drying("multirate", 1e-5), multirate6):
+        k = min(tr.t.size, reference.t.size)
+        e.append(np.max(np.abs(tr.theta[:k] - reference.theta[:k])))
+    assert e[1] < 0.3 * e[0], e
+
+
+def test_drying_events_are_applied_without_a_restart(multirate6):
+    assert multirate6.stats["n_dry_events"] > 0
+    assert multirate6.stats["n_restarts"] == 0  # BDF restarts at each (tests above: the same answer)
