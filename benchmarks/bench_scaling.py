@@ -255,23 +255,27 @@ def main(argv=None) -> int:
 
             splice(a.doc, NAME + " --ladder", text)
         return 0
-    rows, lines = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)]
+    rows, lines, notes = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)], []
     for N in a.sizes:
         r, _ = run(N, a.t_end, so or None)
         rows.append(r)
         lines.append(fmt(r))
         print(lines[-1], flush=True)
         if r["refined_steps"]:
+            notes.append(f"N = {N}, multirate: refined steps {r['refined_steps']}, refined unit-steps "
+                         f"{r['refined_units']} ({r['refined_units'] / max(r['steps'] * N, 1):.3f} of N per macro "
+                         f"step), deepest level {r['max_level']}, macro rejections {r['rejected_macro']}.")
             print(f"  multirate: refined steps {r['refined_steps']}, refined unit-steps {r['refined_units']} "
                   f"({r['refined_units'] / max(r['steps'] * N, 1):.3f} of N per macro step), deepest level "
                   f"{r['max_level']}, macro rejections {r['rejected_macro']}", flush=True)
-    text = "\n".join([head, "", *lines, "", exponents(rows), "",
+    text = "\n".join([head, "", *lines, "", exponents(rows), "", *([" ".join(notes), ""] if notes else []),
                       f"Load average at the end: {os.getloadavg()[0]:.2f}."])
     print(text)
     if a.doc:
         from _splice import splice
 
-        splice(a.doc, NAME + (f" --method {a.method}" if a.method else ""), text)
+        splice(a.doc, NAME + (f" --method {a.method}" if a.method else "")
+               + (f" --t-end {a.t_end:g}" if a.t_end != 1000.0 else ""), text)
     return 0
 
 

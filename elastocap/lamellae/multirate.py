@@ -373,13 +373,14 @@ class MultirateStepper:
                 def inner(tq, comps, yc=yc, fc=fc, yb=yb, fb=fb, tc=tc, te=te):
                     # components of S from this half step's interpolant, the rest from outside
                     comps = np.asarray(comps)
-                    out = np.asarray(outer(tq, comps), float) if comps.size else np.zeros(0)
                     u = comps % n
                     li = np.searchsorted(S, u)
                     inS = (li < m) & (S[np.minimum(li, m - 1)] == u)
+                    out = np.empty(comps.size)
+                    if not inS.all():  # only what lies outside S is asked of the enclosing level
+                        out[~inS] = outer(tq, comps[~inS])
                     if inS.any():
                         loc = li[inS] + np.where(comps[inS] >= n, m, 0)
-                        out = out.copy()
                         out[inS] = _hermite(tq, tc, te, yc[loc], fc[loc], yb[loc], fb[loc])
                     return out
 
