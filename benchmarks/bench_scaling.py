@@ -212,7 +212,12 @@ def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None) -> list[str]:
                     f"{load_r:.1f} | {ref.status} at {ref.t_stop:.4g} |")
         print(rows[-1], flush=True)
         for method, rtol in entries:
-            tr, cpu, wall = simulate(N, t_end, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
+            try:
+                tr, cpu, wall = simulate(N, t_end, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
+            except ValueError as err:  # a combination the stepper refuses (multirate above MAX_RTOL)
+                rows.append(f"| {N} | {method} | {rtol:.0e} | refused: {err} | | | | | | | | |")
+                print(rows[-1], flush=True)
+                continue
             e_th, mism, e_dry, _ = final_errors(tr, ref)
             rows.append(f"| {N} | {method} | {rtol:.0e} | {e_th:.2e} | {mism} | {e_dry:.2e} | "
                         f"{int(np.isfinite(tr.dry_time).sum())} | {tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | "

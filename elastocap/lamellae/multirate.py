@@ -55,6 +55,9 @@ B_HAT = np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 5.0e-01, 2.17
 C = A.sum(axis=1)  #: stage times (fractions of h)
 ORDER_EMB = 2  #: order of the embedded solution: the controller's exponent is 1 / (ORDER_EMB + 1)
 EXP = 1.0 / (ORDER_EMB + 1)
+#: loosest rtol accepted (stepper.make): at 1e-5 the defect scene (N = 100) dried 35 cells out of
+#: turn against the reference (benchmarks/bench_scaling.py --ladder), at 1e-6 none
+MAX_RTOL = 1e-6
 
 
 def ros_step(fun, lu, W, t, y, f0, h):

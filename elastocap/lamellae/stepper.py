@@ -159,7 +159,11 @@ def make(method: str, fun, jac, t0, y0, t_bound, *, rtol, atol, max_step, first_
     if name in ("bdf", "radau"):
         return ScipyStepper(name, fun, jac, t0, y0, t_bound, rtol, atol, max_step, first_step)
     if name == "multirate":
-        from elastocap.lamellae.multirate import MultirateStepper
+        from elastocap.lamellae.multirate import MAX_RTOL, MultirateStepper
+
+        if rtol > MAX_RTOL:
+            raise ValueError(f"method=multirate: rtol must be <= {MAX_RTOL:g}, got {rtol:g} (looser, the defect "
+                             f"scene dries cells out of turn: docs/lamellae-dynamics.md, the accuracy ladder)")
 
         return MultirateStepper(fun, jac, t0, y0, t_bound, rtol, atol, max_step, first_step)
     if name == "cvode":

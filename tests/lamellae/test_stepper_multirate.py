@@ -135,9 +135,9 @@ def test_multirate_reproduces_bdf_on_a_small_drying_array(reference, multirate6)
 
 
 def test_multirate_error_shrinks_with_the_tolerance(reference, multirate6):
-    """Measured: 3.2e-4 rad at rtol 1e-5, 3.0e-5 at 1e-6 (an order-3 method: error ~ tolerance)."""
+    """An order-3 method: error ~ tolerance."""
     e = []
-    for tr in (_drying("multirate", 1e-5), multirate6):
+    for tr in (multirate6, _drying("multirate", 1e-7)):
         k = min(tr.t.size, reference.t.size)
         e.append(np.max(np.abs(tr.theta[:k] - reference.theta[:k])))
     assert e[1] < 0.3 * e[0], e
@@ -146,3 +146,8 @@ def test_multirate_error_shrinks_with_the_tolerance(reference, multirate6):
 def test_drying_events_are_applied_without_a_restart(multirate6):
     assert multirate6.stats["n_dry_events"] > 0
     assert multirate6.stats["n_restarts"] == 0  # BDF restarts at each (tests above: the same answer)
+
+
+def test_multirate_refuses_a_loose_tolerance():
+    with pytest.raises(ValueError, match="method=multirate: rtol must be <= 1e-06"):
+        _drying("multirate", 1e-5)
