@@ -29,8 +29,8 @@ outside a refined set both keep the order; L-stable; embedded solution of order 
 
 A failed right-hand side (no meniscus at a stage state: plates crossing) in the macro step
 shrinks H (the linear solve couples every component); in a refined set it refines the set.
-With contacts or closed cells the set's right-hand side falls back to the full evaluation
-(correct, O(N)).  The drying event of a cell (its meniscus reaches the substrate) is
+With contacts, closed cells or receding end menisci the set's right-hand side falls back to
+the full evaluation (correct, O(N)).  The drying event of a cell (its meniscus reaches the substrate) is
 integrated by the refinement (the step that crosses it resolves the jump of the moment under
 error control) and then applied in place (:meth:`MultirateStepper.set_dry`) without a new
 stepper: a one-step method carries no history, and the only right-hand sides that change are
@@ -127,7 +127,9 @@ class SubsetRhs:
     def __init__(self, rhs):
         self.rhs = rhs
         self.n = rhs.n
-        self.full_only = rhs.contact is not None or rhs.closed is not None
+        # contacts, closed cells and receding end menisci (ArrayModel.ends, where the model has
+        # it) couple cells beyond the set's neighbours or change the cell state: the full evaluation
+        self.full_only = rhs.contact is not None or rhs.closed is not None or bool(getattr(rhs.model, "ends", False))
         self.nunits = 0  #: units evaluated in all (a full evaluation counts n)
         self._plans = {}
 
