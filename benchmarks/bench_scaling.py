@@ -239,7 +239,13 @@ def main(argv=None) -> int:
                     help="accuracy ladder instead of the diagnosis, e.g. BDF:1e-6 multirate:1e-6")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--cache", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "elastocap_bench_scaling")
+    ap.add_argument("--refine-fraction", type=float, default=None,
+                    help="multirate: the fraction of units allowed to fail the macro step (default 0.05)")
     a = ap.parse_args(argv)
+    if a.refine_fraction is not None:
+        from elastocap.lamellae import multirate
+
+        multirate.MultirateStepper.__init__.__kwdefaults__["refine_fraction"] = a.refine_fraction
     so = {}
     if a.method:
         so["method"] = a.method
@@ -258,7 +264,8 @@ def main(argv=None) -> int:
         if a.doc:
             from _splice import splice
 
-            splice(a.doc, NAME + " --ladder", text)
+            splice(a.doc, NAME + " --ladder"
+                   + (f" --refine-fraction {a.refine_fraction:g}" if a.refine_fraction is not None else ""), text)
         return 0
     rows, lines, notes = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)], []
     for N in a.sizes:
@@ -280,7 +287,8 @@ def main(argv=None) -> int:
         from _splice import splice
 
         splice(a.doc, NAME + (f" --method {a.method}" if a.method else "")
-               + (f" --t-end {a.t_end:g}" if a.t_end != 1000.0 else ""), text)
+               + (f" --t-end {a.t_end:g}" if a.t_end != 1000.0 else "")
+               + (f" --refine-fraction {a.refine_fraction:g}" if a.refine_fraction is not None else ""), text)
     return 0
 
 
