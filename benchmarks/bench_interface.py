@@ -156,8 +156,10 @@ def table(ref, rows, large, load):
 
 def existence_study(levels, arrangement):
     """The existence limits of a 2x2 block (vertical, or tip 0 displaced as above) on the
-    default preset refined by each factor in ``levels``: the physical limit (phi = 90 deg,
-    extrapolated), its extrapolation error, the last admissible volume, and the wall time."""
+    default preset refined by each factor in ``levels``: the physical limit (the root of the
+    angle gap pi/2 - phi_max on one fixed mesh per level, :func:`existence_limit`), its fit
+    error, the last admissible volume, the fixed mesh's dofs and the CPU time; then the limit
+    at zero mesh size (:func:`richardson`)."""
     from elastocap.pillars.interface import existence_limit
 
     a, X, h, _ = state(2)
@@ -169,66 +171,91 @@ def existence_study(levels, arrangement):
         c0 = time.process_time()
         r = existence_limit(a, X, h, s)
         rows.append((f, r["lower"], r["upper"], time.process_time() - c0))
+        print(f"f = {f:g}: lower {r['lower']['volume_fraction']:.7f} upper "
+              f"{r['upper']['volume_fraction']:.7f} ({rows[-1][3]:.0f} s CPU)", flush=True)
     lines = [f"Existence range of the pinned surface, 2x2 block, {arrangement} tips "
              f"({'tip 0 displaced %g D at angle %g rad' % (DISPLACEMENT, ANGLE) if arrangement != 'vertical' else 'all at their bases'}), "
              "`default` preset refined by f (bulk size / f, ring segments x f, ring growth 1 + (q-1)/f, first ring / f). "
-             "Limit: the volume where the largest contact-line angle reaches 90 deg (extrapolated from the "
-             "admissible states with sin phi >= 0.9; error: quadratic vs linear fit).", "",
-             "| f | lower V/V_flat | its error | last solved | tip | upper V/V_flat | its error | CPU (s) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "Limit: the volume where the largest contact-line angle reaches 90 deg, the simple root of the "
+             "angle gap g = pi/2 - phi_max: V(g) fitted (cubic) through the states with g <= 0.2 solved on one "
+             "fixed mesh per level whose tip layers resolve sin phi up to 0.9999 (lattice-symmetric for vertical "
+             "tips, that mesh moved with the tips for displaced ones); its error: cubic vs quadratic fit.", "",
+             "| f | dofs (fixed mesh) | lower V/V_flat | its error | last solved | tip | upper V/V_flat | its error | CPU (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for f, lo, hi, c in rows:
-        lines.append(f"| {f:g} | {lo['volume_fraction']:.5f} | {lo['extrapolation_error']:.1e} | "
-                     f"{lo['last_admissible']:.5f} | {lo['tip']} | {hi['volume_fraction']:.5f} | "
+        lines.append(f"| {f:g} | {lo['fit']['dofs']} | {lo['volume_fraction']:.6f} | {lo['extrapolation_error']:.1e} | "
+                     f"{lo['last_admissible']:.6f} | {lo['tip']} | {hi['volume_fraction']:.6f} | "
                      f"{hi['extrapolation_error']:.1e} | {c:.0f} |")
     if len(rows) > 1:
         d = abs(rows[-1][1]["volume_fraction"] - rows[-2][1]["volume_fraction"])
         lines += ["", f"Change of the lower limit between the two finest levels: {d:.1e}."]
     for side in ("lower", "upper"):
-        ext = richardson([r[0] for r in rows], [r[1 if side == "lower" else 2]["volume_fraction"]
-                                                for r in rows])
+        k = 1 if side == "lower" else 2
+        ext = richardson([r[0] for r in rows], [r[k]["volume_fraction"] for r in rows],
+                         fit_error=rows[-1][k]["extrapolation_error"])
         if ext is not None:
             lines += ["", f"{side.capitalize()} limit extrapolated to zero mesh size: "
-                      f"**{ext['value']:.5f} +- {ext['error']:.1e}** ({ext['how']})."]
+                      f"**{ext['value']:.6f} +- {ext['error']:.1e}** ({ext['how']})."]
     return "\n".join(lines) + "\n"
 
 
-def richardson(levels, values):
-    """Limit of ``values`` at zero mesh size from refinement factors ``levels`` (mesh size
-    ~ 1/f).  Three or more levels: the observed order ``q`` from the three finest (solved
-    from the ratio of the successive differences), the limit ``v_3 + (v_3 - v_2) /
-    ((f_3/f_2)^q - 1)`` and as its error the distance to the finest value plus the change of
-    that extrapolation when ``q`` is replaced by the nominal 2; with monotone convergence
-    only.  Otherwise (two levels, or non-monotone differences) ``None`` if fewer than two
-    levels, else the finest value with the last change as its error."""
+def _order(h, v):
+    """Observed order from three levels (mesh sizes ``h``, values ``v``, monotone), or None."""
     from scipy.optimize import brentq
 
-    f = np.asarray(levels, dtype=float)
-    v = np.asarray(values, dtype=float)
-    if len(f) < 2:
+    if np.sign(v[2] - v[1]) != np.sign(v[1] - v[0]) or v[2] == v[1]:
         return None
-    if len(f) < 3 or np.sign(v[-1] - v[-2]) != np.sign(v[-2] - v[-3]) or v[-1] == v[-2]:
-        return {"value": float(v[-1]), "error": float(abs(v[-1] - v[-2])), "order": float("nan"),
-                "how": "finest level; error: its change from the previous level"}
-    h = 1.0 / f[-3:]
-    ratio = (v[-3] - v[-2]) / (v[-2] - v[-1])
+    ratio = (v[0] - v[1]) / (v[1] - v[2])
 
     def g(q):
         return (h[0] ** q - h[1] ** q) / (h[1] ** q - h[2] ** q) - ratio
 
     try:
-        q = brentq(g, 0.05, 12.0)
+        return float(brentq(g, 0.05, 12.0))
     except ValueError:
-        return {"value": float(v[-1]), "error": float(abs(v[-1] - v[-2])), "order": float("nan"),
-                "how": "finest level (no order in 0.05-12 fits); error: its change from the previous level"}
+        return None
+
+
+def richardson(levels, values, fit_error=0.0):
+    """Limit of ``values`` at zero mesh size from refinement factors ``levels`` (mesh size
+    ~ 1/f).  Three or more levels: the observed order ``q`` from the three finest (solved
+    from the ratio of the successive differences; with four or more levels also from the
+    three before, as a check of the asymptotic range), the limit ``v_n + (v_n - v_{n-1}) /
+    ((f_n/f_{n-1})^q - 1)`` and as its error the distance to the finest value plus the
+    change of that extrapolation when ``q`` is replaced by the nominal 2 plus the finest
+    level's own ``fit_error``; with monotone convergence only.  Otherwise (two levels, or
+    non-monotone differences) ``None`` if fewer than two levels, else the finest value with
+    the last change as its error."""
+    f = np.asarray(levels, dtype=float)
+    v = np.asarray(values, dtype=float)
+    fe = float(fit_error) if np.isfinite(fit_error) else 0.0
+    if len(f) < 2:
+        return None
+    h = 1.0 / f
+    q = _order(h[-3:], v[-3:]) if len(f) >= 3 else None
+    if q is None:
+        # no order (two levels, or the last three not monotone): the finest level, with the
+        # largest distance of the (up to) two levels before it as the error
+        spread = float(np.max(np.abs(v[-3:-1] - v[-1])))
+        why = "two levels only" if len(f) < 3 else (
+            f"the levels f = {', '.join(f'{x:g}' for x in f[-3:])} do not converge monotonically, no order")
+        return {"value": float(v[-1]), "error": spread + fe, "order": float("nan"),
+                "how": f"finest level ({why}); error: the largest distance of the two levels before it "
+                       "from it + its fit error"}
+    q_prev = _order(h[-4:-1], v[-4:-1]) if len(f) >= 4 else None
 
     def extrap(qq):
-        return v[-1] + (v[-1] - v[-2]) / ((h[1] / h[2]) ** qq - 1.0)
+        return v[-1] + (v[-1] - v[-2]) / ((h[-2] / h[-1]) ** qq - 1.0)
 
     val = float(extrap(q))
-    err = float(abs(val - v[-1]) + abs(val - extrap(2.0)))
-    return {"value": val, "error": err, "order": float(q),
-            "how": f"Richardson from f = {', '.join(f'{x:g}' for x in f[-3:])}, observed order {q:.2f}; "
-                   "error: distance to the finest level + change with order 2"}
+    err = float(abs(val - v[-1]) + abs(val - extrap(2.0)) + fe)
+    check = (f"; from f = {', '.join(f'{x:g}' for x in f[-4:-1])}: {q_prev:.2f}"
+             if q_prev is not None else ("; the three coarser levels are not monotone"
+                                         if len(f) >= 4 else ""))
+    return {"value": val, "error": err, "order": float(q), "order_previous": q_prev,
+            "how": f"Richardson from f = {', '.join(f'{x:g}' for x in f[-3:])}, observed order {q:.2f}"
+                   f"{check}; error: distance to the finest level + change with order 2 + the finest "
+                   "level's fit error"}
 
 
 def main():

@@ -81,27 +81,30 @@ existence_limit_vertical_lower:
   value: null
   units: dimensionless
   source: "ours (the paper gives none; Sec. III.B: 'for very small V the pinned assumption breaks down')"
-  tolerance: 1.2e-3
-  computed: 0.9344
+  tolerance: 8.5e-6
+  computed: 0.934305
   note: >-
     V/V_flat on the 2x2 block with mirror walls (= the infinite lattice) where the surface
-    turns vertical at the tip edges (phi = 90 deg, extrapolated along the branch on graded
-    tip layers; the pull fraction stays below 1 there), extrapolated to zero mesh size from
-    the default preset refined by f = 1, 1.5, 2 (Richardson at the observed order); the
-    tolerance (relative) is the stated error of that extrapolation.  Generated into
+    turns vertical at the tip edges (phi = 90 deg): the simple root of the angle gap
+    pi/2 - phi_max, fitted on one fixed lattice-symmetric mesh per level resolving
+    sin phi up to 0.9999 (the pull fraction stays below 1 there), extrapolated to zero mesh
+    size from the default preset refined by f = 1, 1.5, 2, 3 (Richardson at the observed
+    order, about 3).  The tolerance (relative) is the stated error of that extrapolation,
+    rounded up; the claim for an existence limit is 1e-3 (issue #18).  Generated into
     docs/errata/pillars-interface.md (I4) by `python benchmarks/bench_interface.py
-    --existence vertical --levels 1,1.5,2 --readme docs/errata/pillars-interface.md`;
+    --existence vertical --levels 1,1.5,2,3 --readme docs/errata/pillars-interface.md`;
     tests/pillars/test_pillars_stability.py checks this entry against that block (value,
-    error, monotone convergence).  The former 0.9409 (and ~0.940 in the docs) came from
+    error, monotone convergence) and recomputes the f = 1 level.  The former 0.9344 +- 1.1e-3
+    came from per-state adapted meshes (order 0.68), 0.9409 (and ~0.940 in the docs) from
     ungraded meshes that overestimated |p|.  Axisymmetric-cell model: 0.9347.
 
 existence_limit_vertical_upper:
   value: null
   units: dimensionless
   source: "ours"
-  tolerance: 1.1e-3
-  computed: 1.0656
-  note: "2 - lower by the z -> 2 ell - z symmetry of vertical arrays; the same generated study."
+  tolerance: 7.5e-6
+  computed: 1.065695
+  note: "2 - lower by the z -> 2 ell - z symmetry of vertical arrays (located separately); the same generated study."
 
 existence_limit_fourfold_cluster_lower:
   value: null

@@ -1,20 +1,88 @@
 """Existence range of a pinned surface: continuation in the volume to where the surface
-turns vertical at a tip edge, extrapolated to phi = 90 deg.
+turns vertical at a tip edge, located as the simple root of the contact-line angle gap.
 
-Split out of :mod:`elastocap.pillars.interface`.
+Split out of :mod:`elastocap.pillars.interface`.  Derivation: docs/errata/pillars-interface.md, I4.
+
+Why the angle gap, and not ``sin phi`` or the graph slope
+---------------------------------------------------------
+Along the branch of pinned surfaces (parametrised surfaces, not graphs) the steepest
+contact-line angle ``phi*(V)`` is a smooth function of the volume that passes through
+``pi/2`` with a non-zero derivative at the limit ``V*``: nothing happens to the surface
+there, it only stops being a graph ``z = S(x, y)``.  Hence, with ``g = pi/2 - phi*``
+(the *angle gap*, ``g = arccos(max sin phi)``),
+
+    g(V) = c1 (V - V*) + c2 (V - V*)^2 + ...,   c1 != 0,
+
+while ``1 - sin phi* = g^2/2 + ...`` touches zero quadratically (``V - V*`` ~
+``sqrt(1 - sin phi*)``: a root of ``sin phi* = 1`` has a square-root sensitivity to any
+error in the sine) and the graph slope ``|grad S| = cot g`` has a pole.  The limit is
+therefore located as the simple root of ``g``: ``V(g)`` is fitted by a polynomial through
+states with ``g <= window`` and evaluated at ``g = 0``.
+
+Why one fixed mesh near the limit
+---------------------------------
+The discrete ``g_h(V)`` is a smooth function of ``V`` only on a fixed mesh; rebuilding
+the graded tip layer for every state (as :func:`solve_interface` does) makes the
+discretisation error jump between states and the per-mesh limit meaningless at the
+1e-4 level.  The near-limit states are therefore solved on one mesh whose ring layers
+are designed for the steepest resolvable surface (``settings.max_contact_sine``), so
+that every state of the fit is resolved, and a refinement of ``settings`` refines every
+state of the fit consistently.  For tips at their bases the mesh has the lattice
+symmetry (``make_mesh(symmetric=True)``).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
 from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
 
+#: phase 1 (adaptive meshes, steps of ``step``) ends at the first state this steep
+SWITCH_SINE = 0.95
+#: the states of the fit: angle gap ``g = pi/2 - phi_max`` at most this (rad, 11.5 deg)
+FIT_WINDOW = 0.2
 
+
+def angle_gap(sol) -> tuple[float, int]:
+    """Smallest angle gap ``g = pi/2 - phi`` over all contact lines of ``sol`` and its tip.
+
+    ``g = arccos |sin phi|`` at the facet quadrature points of each tip circle, ordered
+    by their polar angle; the minimum is refined by the quartic through the smallest value
+    and its two neighbours on each side along the circle (``g`` is smooth along the contact
+    line, so this removes the offset of the quadrature points from the steepest point to
+    fifth order in their spacing; a parabola through three points leaves a cubic term that
+    does not vanish by symmetry on displaced tips and scatters the per-level limits)."""
+    d = sol._disc
+    g = np.arccos(np.clip(np.abs(d.contact_sine(sol.S)), 0.0, 1.0))  # (nf, nq)
+    th = np.arctan2(-d.fnormals[1], -d.fnormals[0])  # polar angle (normal points into the tip)
+    best, tip = np.inf, -1
+    for k in range(sol.array.n_pillars):
+        sel = d.tip_of_facet == k
+        gg, tt = g[sel].ravel(), th[sel].ravel()
+        if gg.size < 3:
+            continue
+        o = np.argsort(tt)
+        gg, tt = gg[o], tt[o]
+        i, n = int(np.argmin(gg)), len(gg)
+        j = [(i + o) % n for o in range(-2, 3)]
+        t5 = np.unwrap(tt[j]) - np.unwrap(tt[j])[2]
+        span = t5[4] - t5[0]
+        if gg.size < 5 or not span > 0 or np.any(np.diff(t5) <= 1e-12 * span):
+            gm = float(gg[i])  # too few distinct points on this circle (P1, coarse)
+        else:
+            u = t5 / span  # scaled abscissa: a well-conditioned quartic
+            c = np.polyfit(u, gg[j], 4)
+            gm = float(min(max(np.polyval(c, np.linspace(u[1], u[3], 201)).min(), 0.0), gg[i]))
+        if gm < best:
+            best, tip = gm, k
+    return best, tip
 
 
 def existence_limit(array, tip_positions, tip_heights,
-                    settings=None, step: float = 0.005, volume_tol: float = 2e-4) -> dict:
+                    settings=None, step: float = 0.005, volume_tol: float = 2e-4,
+                    sides=("lower", "upper"), fit_step: float | None = None) -> dict:
     """Range of ``V/V_flat`` over which a surface pinned on every tip exists.
 
     Physical criterion (docs/errata/pillars-interface.md, I4): a pinned graph exists while
@@ -22,35 +90,36 @@ def existence_limit(array, tip_positions, tip_heights,
     balance ``|p||A| = sum_i oint sin(phi_i) ds`` makes the pull fraction
     ``|p||A|/(2 pi rho N)`` the *mean* of ``sin phi`` over all contact lines, so it reaches 1
     only when every contact line is vertical everywhere: the local criterion (the largest
-    ``sin phi`` reaching 1, the surface vertical at one point of one tip edge, where a
-    wetting liquid depins) always comes first, and the force balance is a necessary bound
-    only.
+    ``sin phi`` reaching 1) always comes first; the force balance is a necessary bound only.
 
-    Continuation in ``V`` from ``V_flat`` downwards and upwards in steps of ``step``
-    (``V/V_flat = 1 +- k step``), each state solved by :func:`solve_interface` on a mesh
-    whose tip layers follow the steepening surface, the step halved on failure down to
-    ``volume_tol``.  The last admissible states approach ``phi = 90 deg``; ``phi_max`` is a
-    smooth function along the branch (the surface passes through the vertical smoothly, it
-    is ``sin phi`` that has a maximum there), so the limit volume is the extrapolation of
-    ``V(phi_max)`` to ``phi_max = 90 deg`` (least-squares quadratic through the states
-    with ``sin phi_max >= 0.9``; ``'extrapolation_error'``: its difference from the linear
-    fit through the last three).
+    Phase 1: continuation in ``V`` from ``V_flat`` in steps of ``step`` (``V/V_flat = 1 +-
+    k step``, the same volumes on every mesh), each state solved by :func:`solve_interface`
+    (tip layers adapted to the state), the step halved on failure down to ``volume_tol``,
+    until the largest contact sine reaches :data:`SWITCH_SINE`.  Phase 2: from there, on
+    one fixed mesh designed for ``settings.max_contact_sine`` (module docstring), a step
+    into the fit window, then steps of ``fit_step`` (``None``: ``step / 5``), at most 35 %
+    of the way to the root predicted by the last two states, until the angle gap ``g`` is below
+    0.85 ``arccos(max_contact_sine)``; the limit is the value at ``g = 0`` of the cubic
+    (quadratic with fewer than five states) least-squares fit of ``V(g)`` through the
+    phase-2 states with ``g <= FIT_WINDOW``; ``'extrapolation_error'``: its difference
+    from the fit one degree lower.
+
+    ``sides``: which limits to locate (``'lower'``, ``'upper'``).
 
     Returns ``{'lower': {...}, 'upper': {...}, 'range': (v_lo, v_hi),
     'pressure_bound': 2 pi rho N/|A|, 'flat_volume': V_flat}`` with, per side,
     ``'volume_fraction'`` (the limit: ``V/V_flat`` at ``phi_max = 90 deg``), ``'reason'``
     (``'vertical'``; ``'pull'`` / ``'newton'`` if the branch ended before any state was
     steep enough to extrapolate), ``'tip'`` (where the surface turns vertical),
-    ``'last_admissible'`` (the last ``V/V_flat`` solved), ``'extrapolation_error'``,
-    ``'pressure'``, ``'contact_sine'``, ``'pull_fraction'`` at the last admissible state,
-    and ``'force_balance_volume_fraction'`` (kept for old callers: the same limit; the
-    force balance alone bounds nothing tighter); and ``'path'``: the admissible states at
-    ``V/V_flat = 1 +- k step`` (the same volumes on every mesh) and those near the limits,
-    ascending in ``V``, as lists ``'volume_fraction'``, ``'pressure'``, ``'area'``,
-    ``'contact_sine'``.
+    ``'last_admissible'`` (the last ``V/V_flat`` solved with a contact sine below
+    ``max_contact_sine``), ``'extrapolation_error'``, ``'pressure'``, ``'contact_sine'``,
+    ``'pull_fraction'`` at that state, ``'fit'`` (the phase-2 states: lists
+    ``'volume_fraction'``, ``'angle_gap'``; ``'dofs'`` of the fixed mesh), and
+    ``'force_balance_volume_fraction'`` (kept for old callers: the same limit); and
+    ``'path'``: the admissible states, ascending in ``V``, as lists ``'volume_fraction'``,
+    ``'pressure'``, ``'area'``, ``'contact_sine'``.
     """
-    from .interface import (InterfaceSolverSettings, flat_volume, layer_fits, pressure_bound,
-                            solve_interface)
+    from .interface import InterfaceSolverSettings, flat_volume, layer_fits, pressure_bound, solve_interface
 
     settings = InterfaceSolverSettings() if settings is None else settings
     n = array.n_pillars
@@ -62,12 +131,17 @@ def existence_limit(array, tip_positions, tip_heights,
     base = solve_interface(array, X, h, Vf, settings, check_limits=False)
     out = {"pressure_bound": pressure_bound(array), "flat_volume": Vf}
     path = {1.0: (float(base.pressure), float(base.area), float(base.contact_sine))}
+    g_stop = 0.85 * float(np.arccos(settings.max_contact_sine))
+    fixed = replace(settings, max_step_halvings=min(int(settings.max_step_halvings), 2))
+
+    def record(v, sol):
+        path[float(v)] = (float(sol.pressure), float(sol.area), float(sol.contact_sine))
 
     def side(sign):
+        # phase 1: adaptive meshes up to SWITCH_SINE
         sol, v, dv = base, 1.0, step
         reason = None
-        states = []  # (v, phi_max, tip) of admissible states
-        while dv > volume_tol:
+        while dv > volume_tol and sol.contact_sine < SWITCH_SINE:
             vt = round(v + sign * dv, 12)
             keep = settings.tip_layer and layer_fits(settings, sol.mesh, sol.tip_contact_sine)
             try:
@@ -79,34 +153,122 @@ def existence_limit(array, tip_positions, tip_heights,
                 dv *= 0.5
                 continue
             sol, v = new, vt
-            st = np.asarray(new.tip_contact_sine)
-            states.append((v, float(np.arcsin(min(float(st.max()), 1.0))), int(np.argmax(st))))
-            path[float(v)] = (float(new.pressure), float(new.area), float(new.contact_sine))
+            record(v, sol)
             if abs(v - 1.0) > 1.0 or np.min(new.S) <= 0.0:
-                reason = "unbounded"
+                return _unbounded(v, sol)
+        # phase 2: one mesh resolving every state up to max_contact_sine
+        mesh = _fixed_mesh(array, X, settings) if settings.tip_layer else sol.mesh
+        cur = None
+        for init in (None, sol):  # cold (small-slope start) first: the surface interpolated
+            try:                  # from the adaptive mesh is a poor start in the thin rings
+                cur = solve_interface(array, X, h, v * Vf, fixed, initial=init, mesh=mesh,
+                                      check_limits=False)
                 break
-        res = {"last_admissible": float(v), "pressure": float(sol.pressure),
-               "contact_sine": float(sol.contact_sine), "pull_fraction": float(sol.pull_fraction),
-               "tip": int(states[-1][2]) if states else None}
-        steep = [(vv, ph) for vv, ph, _ in states if np.sin(ph) >= 0.9]
-        if reason != "unbounded" and len(steep) >= 3:
-            vv, ph = np.array(steep).T
-            x = ph - 0.5 * np.pi
-            deg = 2 if len(steep) >= 4 else 1
-            v_q = float(np.polyval(np.polyfit(x, vv, deg), 0.0))
-            v_l = float(np.polyval(np.polyfit(x[-3:], vv[-3:], 1), 0.0))
-            res.update(volume_fraction=v_q, reason="vertical", extrapolation_error=abs(v_q - v_l))
+            except ConvergenceError:
+                continue
+        states, last, last_v = [], sol, v
+        dstep = 0.2 * step if fit_step is None else float(fit_step)
+        dv = dstep
+        while cur is not None and dv > 1e-3 * volume_tol:
+            g, tip = angle_gap(cur)
+            states.append((v, g, tip))
+            if cur.contact_sine < settings.max_contact_sine:
+                last, last_v = cur, v
+                record(v, cur)
+            if g < g_stop:
+                break
+            if len(states) >= 2 and states[-1][1] < states[-2][1]:
+                # g is close to linear in V: the next volume from the last two states,
+                # 80 % of the way into the fit window while outside it, then at most
+                # ``dstep`` and at most 35 % of the way to the predicted root
+                (v1, g1, _), (v2, g2, _) = states[-2], states[-1]
+                slope = (g1 - g2) / abs(v2 - v1)
+                if g2 > FIT_WINDOW:
+                    dv = max(dstep, 0.8 * (g2 - FIT_WINDOW) / slope)
+                else:
+                    dv = min(dstep, max(0.35 * g2 / slope, 1e-3 * volume_tol))
+            while dv > 1e-3 * volume_tol:
+                vt = round(v + sign * dv, 12)
+                try:
+                    new = solve_interface(array, X, h, vt * Vf, fixed, initial=cur, mesh=mesh,
+                                          check_limits=False)
+                except (NoPinnedSurfaceError, ConvergenceError):
+                    dv *= 0.5
+                    continue
+                if angle_gap(new)[0] < g_stop / 3.0 and new.pull_fraction > 1.0 - 1e-3:
+                    # past the limit: the discrete graph turns into a cliff at a tip edge
+                    # (sin phi = 1 all round, the tips carrying the whole pull)
+                    dv *= 0.5
+                    continue
+                cur, v = new, vt
+                break
+            else:
+                break
+        res = {"last_admissible": float(last_v),
+               "pressure": float(last.pressure), "contact_sine": float(last.contact_sine),
+               "pull_fraction": float(last.pull_fraction),
+               "tip": int(states[-1][2]) if states else None,
+               "fit": {"volume_fraction": [float(s[0]) for s in states],
+                       "angle_gap": [float(s[1]) for s in states],
+                       "dofs": int(cur.dofs) if cur is not None else None}}
+        g_min = float(np.arccos(settings.max_contact_sine))  # steeper than the layer design
+        fit = np.array([(vv, gg) for vv, gg, _ in states if g_min <= gg <= FIT_WINDOW])
+        if len(fit) >= 3:
+            deg = 3 if len(fit) >= 5 else 2
+            v_hi = float(np.polyval(np.polyfit(fit[:, 1], fit[:, 0], deg), 0.0))
+            v_lo = float(np.polyval(np.polyfit(fit[:, 1], fit[:, 0], deg - 1), 0.0))
+            res.update(volume_fraction=v_hi, reason="vertical", extrapolation_error=abs(v_hi - v_lo))
         else:
-            res.update(volume_fraction=float(v), reason=reason, extrapolation_error=float("nan"))
-        res["force_balance_volume_fraction"] = (None if reason == "unbounded"
-                                                else res["volume_fraction"])
+            res.update(volume_fraction=float(v), reason=reason or "newton",
+                       extrapolation_error=float("nan"))
+        res["force_balance_volume_fraction"] = res["volume_fraction"]
         res["force_balance_reason"] = res["reason"]
         return res
 
-    out["lower"] = side(-1.0)
-    out["upper"] = side(1.0)
-    out["range"] = (out["lower"]["volume_fraction"], out["upper"]["volume_fraction"])
+    for name, sign in (("lower", -1.0), ("upper", 1.0)):
+        if name in sides:
+            out[name] = side(sign)
+    out["range"] = tuple(out[k]["volume_fraction"] if k in out else float("nan")
+                         for k in ("lower", "upper"))
     vs = sorted(path)
     out["path"] = {"volume_fraction": vs, "pressure": [path[v][0] for v in vs],
                    "area": [path[v][1] for v in vs], "contact_sine": [path[v][2] for v in vs]}
     return out
+
+
+def _fixed_mesh(array, X, settings):
+    """The phase-2 mesh: ring layers designed for ``settings.max_contact_sine`` on every tip.
+    Tips at their bases: the lattice-symmetric mesh.  Displaced tips: that mesh moved with
+    the tips (:func:`elastocap.pillars.mesh.moved_mesh`: the tip layers translate rigidly,
+    the bulk follows a smooth cutoff), so that refining ``settings`` refines one structured
+    family and the per-level limits converge smoothly (an unstructured Triangle bulk adds a
+    mesh-to-mesh scatter of a few 1e-5 to the displaced limit); the unstructured mesh when
+    the moved mesh would have an inverted or badly distorted cell (large displacements)."""
+    from .mesh import make_mesh, moved_mesh, pillar_bases
+
+    n = array.n_pillars
+    design = np.full(n, float(settings.max_contact_sine))
+    if np.all(X == 0.0):
+        return make_mesh(array, X, settings, symmetric=True, contact_sine=design)
+    m0 = make_mesh(array, np.zeros_like(X), settings, symmetric=True, contact_sine=design)
+    m = moved_mesh(m0, array, pillar_bases(array), X)
+
+    def areas(mm):
+        p, t = mm.p, mm.t
+        a, b, c = p[:, t[0]], p[:, t[1]], p[:, t[2]]
+        return 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+    ratio = areas(m) / areas(m0)
+    if np.all(ratio > 0.5) and np.all(ratio < 2.0):
+        return m
+    return make_mesh(array, X, settings, contact_sine=design)
+
+
+def _unbounded(v, sol):
+    res = {"last_admissible": float(v), "pressure": float(sol.pressure),
+           "contact_sine": float(sol.contact_sine), "pull_fraction": float(sol.pull_fraction),
+           "tip": None, "volume_fraction": float(v), "reason": "unbounded",
+           "extrapolation_error": float("nan"), "fit": {"volume_fraction": [], "angle_gap": [],
+                                                       "dofs": None},
+           "force_balance_volume_fraction": None, "force_balance_reason": "unbounded"}
+    return res

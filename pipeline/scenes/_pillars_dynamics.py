@@ -11,7 +11,7 @@ Volume path (``exp.volume_path``):
   10 s, converted with tau_m of the material) to ``exp.V_end`` (the paper's volume), then
   stays there until steady state or ``exp.t_max``;
 * ``fixed``: ``V/V_flat = exp.V_end`` from the start (only where a pinned surface exists on
-  the initial state, i.e. above ~0.94 for nearly vertical pillars).
+  the initial state, i.e. above ~0.934 for nearly vertical pillars, errata I4).
 
 Initial state: bases on the square lattice; the row next to each wall leans inwards by
 ``exp.boundary_tilt`` (D), the other tips are perturbed uniformly in ``+-exp.perturbation``

@@ -197,8 +197,8 @@ def test_elastic_stiffness_factor_is_the_cantilever_3_and_a_broken_elastica_fail
 
 def _generated_existence(arrangement="vertical"):
     """The refinement study generated into docs/errata/pillars-interface.md (I4) by
-    ``benchmarks/bench_interface.py --existence``: the per-level lower limits and the
-    extrapolated limits ``{side: (value, error)}``."""
+    ``benchmarks/bench_interface.py --existence``: the per-level ``(f, lower, upper)`` and
+    the extrapolated limits ``{side: (value, error)}``."""
     import re
     from pathlib import Path
 
@@ -206,37 +206,83 @@ def _generated_existence(arrangement="vertical"):
             / "pillars-interface.md").read_text()
     block = text.split(f"<!-- BEGIN GENERATED: existence_{arrangement} -->")[1].split(
         "<!-- END GENERATED")[0]
+    # | f | dofs | lower | its error | last solved | tip | upper | its error | CPU |
     levels = [(float(m[1]), float(m[2]), float(m[3]))
-              for m in re.finditer(r"^\| ([0-9.]+) \| ([0-9.]+) \| [^|]+\| [^|]+\| [^|]+\| ([0-9.]+) \|",
-                                   block, re.M)]
+              for m in re.finditer(r"^\| ([0-9.]+) \| [0-9]+ \| ([0-9.]+) \| [^|]+\| [^|]+\| [^|]+\| "
+                                   r"([0-9.]+) \|", block, re.M)]
     ext = {m[1].lower(): (float(m[2]), float(m[3])) for m in re.finditer(
         r"(Lower|Upper) limit extrapolated to zero mesh size: \*\*([0-9.]+) \+- ([0-9.e+-]+)\*\*",
         block)}
     return levels, ext
 
 
-def test_reference_existence_limit_is_the_converged_generated_value():
-    """data/reference/pillars.yaml's existence limits are the generated refinement study's
-    extrapolated values, with its stated error as their tolerance: at least three levels,
-    the lower limit moving monotonically with shrinking changes (convergence), the upper
-    one its mirror 2 - lower (z -> 2 ell - z), and an error within 2e-3."""
+#: the accuracy the reference data claim for an existence limit (issue #18, item 4)
+EXISTENCE_CLAIM = 1e-3
+
+
+@pytest.mark.parametrize("arrangement", ["vertical", "displaced"])
+def test_reference_existence_limit_is_the_converged_generated_value(arrangement):
+    """The generated refinement studies (vertical and displaced 2x2) converge: at least three
+    levels, the lower limit moving monotonically with shrinking changes, the upper one its
+    mirror 2 - lower (z -> 2 ell - z: every tip at height ell), an extrapolated limit beyond
+    the finest level with a stated error within the claimed 1e-3; and
+    data/reference/pillars.yaml holds the vertical one with that error as its tolerance."""
     import yaml
     from pathlib import Path
 
-    ref = yaml.safe_load((Path(__file__).resolve().parents[2] / "data" / "reference"
-                          / "pillars.yaml").read_text())
-    levels, ext = _generated_existence("vertical")
+    levels, ext = _generated_existence(arrangement)
     assert len(levels) >= 3 and set(ext) == {"lower", "upper"}
     f, lo, hi = np.array(levels).T
     assert np.all(np.diff(f) > 0)
     d = np.diff(lo)
-    assert np.all(np.sign(d) == np.sign(d[0])) and np.all(np.abs(d[1:]) < np.abs(d[:-1]))
-    np.testing.assert_allclose(lo + hi, 2.0, atol=2e-5)  # rounding of the 5-digit table
+    monotone = bool(np.all(np.sign(d) == np.sign(d[0])) and np.all(np.abs(d[1:]) < np.abs(d[:-1])))
+    assert monotone or arrangement == "displaced"  # vertical: lattice-symmetric meshes
+    np.testing.assert_allclose(lo + hi, 2.0, atol=2e-6)  # rounding of the 6-digit table
+    ref = yaml.safe_load((Path(__file__).resolve().parents[2] / "data" / "reference"
+                          / "pillars.yaml").read_text())
     for side in ("lower", "upper"):
         value, err = ext[side]
-        r = ref[f"existence_limit_vertical_{side}"]
-        assert err <= 2e-3
-        assert r["computed"] == pytest.approx(value, abs=5e-5)  # the 4-digit rounding of it
-        assert r["tolerance"] * value >= err  # relative tolerance covers the stated error
-        # the extrapolation lies beyond the finest level, on the side the levels move to
-        assert (value - lo[-1] if side == "lower" else hi[-1] - value) * np.sign(d[0]) >= 0
+        vals = lo if side == "lower" else hi
+        assert err <= EXISTENCE_CLAIM
+        if monotone:
+            # the extrapolation lies beyond the finest level, on the side the levels move
+            # to, and no farther from it than the stated error
+            beyond = (value - vals[-1]) * np.sign(d[0]) * (1 if side == "lower" else -1)
+            assert -1e-6 <= beyond <= err
+        else:
+            # no order: the finest level, and no level of the last three farther from it
+            # than the stated error
+            assert value == pytest.approx(vals[-1], abs=1e-6)
+            assert np.max(np.abs(vals[-3:] - value)) <= err + 1e-6
+        if arrangement == "vertical":
+            r = ref[f"existence_limit_vertical_{side}"]
+            assert r["computed"] == pytest.approx(value, abs=5e-7)  # the 6-digit rounding
+            # the relative tolerance is the stated error (rounded up), not wider than the claim
+            assert err <= r["tolerance"] * value <= max(1.5 * err, err + 1e-6)
+            assert r["tolerance"] * value <= EXISTENCE_CLAIM
+
+
+def test_existence_limit_single_mesh_reproduces_the_generated_level():
+    """A fast independent recomputation of the generated study's coarsest level (vertical
+    2x2, ``default`` preset, lower side only, coarser continuation steps): the limit agrees
+    with the generated f = 1 row to the spread of the root fit over the continuation steps
+    (measured 1.7e-6 between step 0.005 and 0.01), so the converged value it was
+    extrapolated from is within the stated error plus the f = 1 row's distance to it; and
+    the limit is where the surface turns vertical with the pull fraction still below 1."""
+    from elastocap.pillars.interface import PRESETS, existence_limit
+
+    levels, ext = _generated_existence("vertical")
+    f, lo, _ = np.array(levels).T
+    assert f[0] == 1.0
+    value, err = ext["lower"]
+    r = existence_limit(A22, np.zeros((4, 2)), A22.pillar_length, PRESETS["default"],
+                        step=0.01, sides=("lower",))["lower"]
+    assert r["reason"] == "vertical" and r["extrapolation_error"] < 1e-5
+    assert r["volume_fraction"] == pytest.approx(lo[0], abs=1e-5)
+    assert abs(r["volume_fraction"] - value) <= err + abs(lo[0] - value) + 1e-5
+    # the fitted states approach g = pi/2 - phi = 0 linearly in V (a simple root)
+    v, g = np.array(r["fit"]["volume_fraction"]), np.array(r["fit"]["angle_gap"])
+    w = (g < 0.2) & (g > 0.014)
+    slope = np.diff(g[w]) / np.diff(v[w])
+    assert np.all(slope > 0) and slope.max() / slope.min() < 1.2
+    assert r["pull_fraction"] < 1.0 and r["contact_sine"] > 0.999
