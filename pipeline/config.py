@@ -447,6 +447,12 @@ def check_config(cfg: DictConfig) -> dict[str, Any]:
                         raise _unknown_key(f"{top}.{sub}")
         elif top not in known:
             raise _unknown_key(top)
+    if out.get("solver.method") == "multirate":
+        from elastocap.lamellae.multirate import MAX_RTOL
+
+        if out["solver.rtol"] > MAX_RTOL:
+            raise ConfigError(f"solver.rtol: solver.method=multirate needs rtol <= {MAX_RTOL:g}, got "
+                              f"{out['solver.rtol']:g} (looser, it dries cells out of turn: docs/lamellae-dynamics.md)")
     return out
 
 

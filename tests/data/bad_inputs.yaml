@@ -310,6 +310,9 @@
 - id: solver_rtol_negative
   args: [run, +exp=drying, solver.rtol=-1]
   message: "solver.rtol: must be in (0,0.1]"
+- id: solver_multirate_rtol_too_loose
+  args: [run, +exp=drying, solver.method=multirate, solver.rtol=1e-5]
+  message: "solver.rtol: solver.method=multirate needs rtol <= 1e-06, got 1e-05"
 - id: solver_output_dt_zero
   args: [run, +exp=drying, solver.output_dt=0]
   message: "solver.output_dt: must be > 0"
