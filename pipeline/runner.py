@@ -109,11 +109,81 @@ def execute(prep: Prepared, overrides: list[str]) -> Path:
         return _execute_locked(prep, overrides)
 
 
+class _Phases:
+    """Wall and CPU seconds of the phases of a run (Speed, issue 17), logged as one line.
+
+    ``start-up`` is everything before the run's own work (interpreter, imports, composing
+    and checking the configuration), measured from the process's start where the platform
+    tells it (Linux ``/proc``), else from the first mark; ``cpu`` is this process's CPU time
+    (user + system), plus the figure helper's where it has one.
+    """
+
+    def __init__(self):
+        self.marks = [("start-up", _process_age(), time.process_time())]
+        self.t0 = time.perf_counter() - self.marks[0][1]
+        self.helper_cpu = 0.0
+
+    def mark(self, name: str) -> None:
+        """End phase ``name`` now."""
+        self.marks.append((name, time.perf_counter() - self.t0, time.process_time()))
+
+    def line(self) -> str:
+        parts, (w0, c0) = [], (0.0, 0.0)
+        for name, w, c in self.marks:
+            parts.append(f"{name} {w - w0:.2f} s (cpu {c - c0:.2f} s)")
+            w0, c0 = w, c
+        tail = f"; figure helper cpu {self.helper_cpu:.2f} s" if self.helper_cpu else ""
+        return (f"timings: {', '.join(parts)}; total {w0:.2f} s, process cpu {c0:.2f} s" + tail)
+
+
+def _process_age() -> float:
+    """Seconds since this process started (Linux: from /proc; elsewhere 0)."""
+    try:
+        with open("/proc/self/stat") as fh:
+            start_ticks = float(fh.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as fh:
+            up = float(fh.read().split()[0])
+        import os
+
+        return max(0.0, up - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0.0
+
+
+def _figure_helper(scene, ctx):
+    """Speed: the figure helper (:mod:`pipeline.figures.parallel`) for scenes whose figures
+    use it, when figures are on; None otherwise."""
+    if not (ctx.cfg.get("figures", True) and scene.figures is not None):
+        return None
+    from pipeline.figures import lamellae
+
+    if scene.name not in lamellae.HELPED_SCENES:
+        return None
+    from pipeline.figures import parallel
+
+    return parallel.start()
+
+
 def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
+    phases = _Phases()
+    from pipeline.figures import parallel
+
+    try:
+        path = _execute_phases(prep, overrides, phases)
+    except BaseException:
+        parallel.stop(kill=True)
+        raise
+    phases.helper_cpu = parallel.stop()
+    log.info(phases.line())
+    return path
+
+
+def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Path:
+    scene, ctx = prep.scene, prep.ctx
+    _figure_helper(scene, ctx)  # before anything else: it imports matplotlib while this process works
     from pipeline.archive import Provenance, write_archive
     from pipeline.diskspace import DiskFull
 
-    scene, ctx = prep.scene, prep.ctx
     solver = OmegaConf.to_container(ctx.solver, resolve=True)
     prov = Provenance.new(scene=scene.name, config=prep.config, overrides=overrides,
                           seed=int(ctx.cfg.seed), solver_settings=solver, components=list(ctx.components))
@@ -133,6 +203,7 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
     ckpt = ctx.checkpoint
     if ckpt is not None and ctx.cfg.get("resume", False):
         ckpt.check()
+    phases.mark("imports")
     try:
         try:
             ds = scene.run(ctx)
@@ -153,6 +224,7 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
             prov.status, prov.failure_reason = "failed", str(failure)
         prov.extra.update(ctx.extra)
         prov.extra["wall_time_s"] = round(time.perf_counter() - t0, 4)
+        phases.mark("simulation")
         try:
             write_archive(ds, path, prov, title=scene.title)
         except DiskFull as err:  # Reliability: say that a checkpoint was kept
@@ -165,6 +237,7 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
         from pipeline.checkpoint import RunInterrupted
 
         raise RunInterrupted(_kept_after_interrupt(ctx, path)) from None
+    phases.mark("archive")
     log.info("archive written: %s (%s, %.2f s)", path, prov.status, prov.extra["wall_time_s"])
     if ckpt is not None:
         ckpt.clear()  # the archive supersedes the checkpoint
@@ -189,6 +262,7 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
 
             raise RunInterrupted(f"the archive {path} is complete and was kept; some figures were "
                                  "not rendered (run again with the same overrides to render them)") from None
+        phases.mark("figures")
     return path
 
 

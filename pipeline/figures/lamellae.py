@@ -39,8 +39,8 @@ def window(ds, centre: float | None = None) -> np.ndarray:
     return start + np.arange(P)
 
 
-def meniscus_arcs(theta, l1, l2, beta, d, idx):
-    """Arc points (K, _N_ARC, 2) of cells ``idx[:-1]`` (unwrapped plate indices) and the hinges
+def meniscus_arcs(theta, l1, l2, beta, d, idx, n_arc: int = _N_ARC):
+    """Arc points (K, n_arc, 2) of cells ``idx[:-1]`` (unwrapped plate indices) and the hinges
     (K, 2) of their left and right plates."""
     N = theta.size
     n = np.asarray(idx[:-1])
@@ -58,7 +58,7 @@ def meniscus_arcs(theta, l1, l2, beta, d, idx):
     tvec = chord / np.maximum(2 * a, 1e-300)[:, None]
     nvec = np.stack([-tvec[:, 1], tvec[:, 0]], -1)
     mid = 0.5 * (P1 + P2)
-    u = np.linspace(0.0, 1.0, _N_ARC)
+    u = np.linspace(0.0, 1.0, n_arc)
     small = np.abs(b) < 1e-9
     bs = np.where(small, 1.0, b)
     centre = mid + nvec * (a / np.tan(bs))[:, None]
@@ -175,6 +175,11 @@ PAPER_PANELS = {
     "drying_random": {"snapshots": "Fig. 5c", "counts": "Fig. 5d", "phi_std": "cf. Fig. 5c",
                       "hierarchy": "cf. Fig. 5c-d"},
 }
+
+
+#: scenes whose figures are :func:`scene_figures` (the runner starts the figure helper of
+#: :mod:`pipeline.figures.parallel` for them)
+HELPED_SCENES = ("controlled", "drying", "drying_random")
 
 
 def _paper(ds, figure: str) -> str:
@@ -331,16 +336,56 @@ def write_gif(out: Path, frames, fps: float, colors: int = 64) -> Path:
     return _write(out, frames, fps, colors)
 
 
-def scene_figures(ds, outdir) -> list[Path]:
-    """Scene.figures for controlled, drying and drying_random."""
+def static_figures(ds, outdir) -> list[Path]:
+    """The four PNGs of :func:`scene_figures` (snapshots, counts, phi_std, hierarchy)."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     name = _name(ds)
-    paths = [snapshots(ds, outdir / f"{name}_snapshots.png"), counts(ds, outdir / f"{name}_counts.png"),
-             phi_std(ds, outdir / f"{name}_phi_std.png"), hierarchy(ds, outdir / f"{name}_hierarchy.png")]
-    if "eps" in ds:
-        paths.append(movie(ds, outdir / f"{name}_movie.gif"))
-    return paths
+    return [snapshots(ds, outdir / f"{name}_snapshots.png"), counts(ds, outdir / f"{name}_counts.png"),
+            phi_std(ds, outdir / f"{name}_phi_std.png"), hierarchy(ds, outdir / f"{name}_hierarchy.png")]
+
+
+def static_figures_of(archive: str, outdir: str) -> list[str]:
+    """:func:`static_figures` of the archive at ``archive`` (the job of the figure helper)."""
+    from pipeline.archive import open_archive
+
+    ds, _ = open_archive(archive)
+    return [str(p) for p in static_figures(ds, outdir)]
+
+
+def scene_figures(ds, outdir) -> list[Path]:
+    """Scene.figures for controlled, drying and drying_random.
+
+    Speed: when the run has a figure helper (:mod:`pipeline.figures.parallel`, a second
+    process that imported matplotlib while this one simulated) and ``ds`` was read from an
+    archive, the helper draws the four PNGs from that archive while this process draws the
+    movie; if the helper fails, they are drawn here.  The files are the same either way.
+    """
+    import logging
+
+    from pipeline.figures import parallel
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    name = _name(ds)
+    helper, src = parallel.current(), ds.encoding.get("source")
+    offloaded = False
+    if helper is not None and src and Path(src).is_file():
+        try:
+            helper.submit(__name__, "static_figures_of", str(src), str(outdir))
+            offloaded = True
+        except parallel.HelperFailed:
+            pass
+    moviepath = movie(ds, outdir / f"{name}_movie.gif") if "eps" in ds else None
+    paths = None
+    if offloaded:
+        try:
+            paths = [Path(p) for p in helper.result()]
+        except parallel.HelperFailed as err:
+            logging.getLogger("pipeline").warning("figures: the helper process failed (%s); drawing them here", err)
+    if paths is None:
+        paths = static_figures(ds, outdir)
+    return paths + ([moviepath] if moviepath is not None else [])
 
 
 def analysis_figures(ds, outdir) -> list[Path]:

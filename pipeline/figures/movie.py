@@ -10,8 +10,11 @@ header gives the scene, dimensionless time, largest bundle and a colour key, in 
 of the next row is repeated faintly at the end of each row to close its last cell.
 
 Speed: frames are drawn with Pillow's ``ImageDraw`` (polygons and polylines, filled in C)
-at twice the output size and reduced 2x (anti-aliasing), not by matplotlib: ~5 ms a frame
-for 100 plates instead of ~40 ms for 32 with matplotlib's blitting.
+in the palette's colours, not by matplotlib: ~5 ms a frame for 100 plates instead of ~40 ms
+for 32 with matplotlib's blitting.  A meniscus is :data:`N_ARC` points (a segment spans a
+few pixels at 800 px for 25 plates a row); its 2-px line is three 1-px polylines offset by
+one pixel right and down (Pillow's wide polylines draw a polygon per segment, ten times
+the cost); coordinates go to Pillow as flat lists.
 
 Writers: an H.264 MP4 through ``ffmpeg`` where it is on PATH (``shutil.which``), the RGB
 frames piped raw; otherwise (or when ffmpeg fails) a looping GIF with one palette
@@ -37,6 +40,8 @@ _TEXT = (20, 20, 20)
 _BUNDLE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
 _SS = 1  # supersampling factor (2: anti-aliased, 4x the drawing cost)
+#: points of a meniscus arc in the movie (the figures use 24: they are drawn larger)
+N_ARC = 7
 
 
 def bundle_colour(size: int) -> tuple:
@@ -94,7 +99,7 @@ class _Frames:
         th = self.theta[k]
         N = th.size
         arcs, h1, h2 = meniscus_arcs(th, np.nan_to_num(self.l1[k]), np.nan_to_num(self.l2[k]),
-                                     np.nan_to_num(self.beta[k]), self.d, np.arange(N + 1))
+                                     np.nan_to_num(self.beta[k]), self.d, np.arange(N + 1), N_ARC)
         polys = np.concatenate([h1[:, None], arcs, h2[:, None]], 1)
         tips = np.stack([np.arange(N) * self.d + np.cos(th), np.sin(th)], -1)
         return tips, arcs, polys, self.wet[k]
@@ -114,6 +119,11 @@ def bundle_ink(size: int) -> int:
     return _ink(bundle_colour(size))
 
 
+def _offsets(width: int) -> list:
+    """Pixel offsets of the 1-px polylines that together draw a line ``width`` px wide."""
+    return [np.array(o, float) for o in [(0, 0)] + [(i, 0) for i in range(1, width)] + [(0, i) for i in range(1, width)]]
+
+
 def render_frames(ds, ks, per_row: int = 25, width: int = 800) -> list:
     """Palette frames (Pillow "P" images, :data:`PALETTE`) of output times ``ks``: every plate,
     in rows (see the module doc)."""
@@ -130,6 +140,7 @@ def render_frames(ds, ks, per_row: int = 25, width: int = 800) -> list:
     vd = float(ds["V_over_d_nominal"].values) if "V_over_d_nominal" in ds else float("nan")
     sizes = [int(s) for s in np.unique(bsz)] if bsz is not None else [1]
     lw_plate, lw_arc = max(2, int(0.035 * lay.scale)), max(2, int(0.022 * lay.scale))
+    arc_offsets = _offsets(lw_arc)
     flat_pal = [c for rgb in PALETTE for c in rgb]
     txt_ink, liq, men, ghost = _ink(_TEXT), _ink(_LIQUID), _ink(_MENISCUS), _ink(_GHOST)
 
@@ -164,15 +175,20 @@ def render_frames(ds, ks, per_row: int = 25, width: int = 800) -> list:
         for r in range(lay.rows):
             a, b = r * lay.per_row, min(N, (r + 1) * lay.per_row)
             shift = np.array([a * d, 0.0])
-            P = lay.to_px(r, polys[a:b] - shift).tolist()
-            A = lay.to_px(r, arcs[a:b] - shift).tolist()
             w = wet[a:b]
-            for j in range(b - a):
-                if w[j]:
-                    dr.polygon([tuple(p) for p in P[j]], fill=liq)
-            for j in range(b - a):
-                if w[j]:
-                    dr.line([tuple(p) for p in A[j]], fill=men, width=lw_arc)
+            if w.any():
+                wj = np.flatnonzero(w)
+                for poly in lay.to_px(r, polys[a:b][wj] - shift).reshape(wj.size, -1).tolist():
+                    dr.polygon(poly, fill=liq)  # (one polygon for the row costs more: Pillow's fill is edges x rows)
+                # the menisci of consecutive wet cells are one polyline: the link from one
+                # cell's right contact point to the next cell's left one runs along the plate
+                # between them, which is drawn over it below
+                A = lay.to_px(r, arcs[a:b] - shift)
+                edges = np.flatnonzero(np.diff(np.concatenate([[0], w.astype(np.int8), [0]])))
+                for s0, s1 in zip(edges[0::2], edges[1::2]):
+                    run = A[s0:s1].reshape(-1, 2)
+                    for off in arc_offsets:  # a line lw_arc px wide: 1-px lines offset by a pixel
+                        dr.line((run + off).ravel().tolist(), fill=men, width=1)
             nxt = b % N  # the next row's first plate closes this row's last cell
             th_n = tips[nxt] - hinge[nxt]
             g = lay.to_px(r, np.array([[(b - a) * d, 0.0], [(b - a) * d + th_n[0], th_n[1]]])).ravel().tolist()
