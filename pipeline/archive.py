@@ -349,8 +349,12 @@ def follow_dynamics(ds: xr.Dataset, dim: str = "t", rtol: float = TIME_RTOL) -> 
             aL = A[L]
             d = A[rows]
             d -= aL
-            d -= w.astype(np.float32) * (A[R] - aL)
-            err[rows] = np.abs(d).max(axis=1)
+            step = A[R]  # (A[R] - aL) * w in place: the same float32 operations, fewer temporaries
+            step -= aL
+            step *= w.astype(np.float32)
+            d -= step
+            np.abs(d, out=d)
+            err[rows] = d.max(axis=1)
         err[keep] = 0.0
         seg = np.maximum.reduceat(err, k[:-1])  # worst error in each interval [k_j, k_j+1)
         bad = np.flatnonzero(seg > 1.0)

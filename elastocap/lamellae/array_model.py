@@ -320,8 +320,7 @@ class ArrayModel:
                                (wm * dr[nm, 0]) / self.k_b, np.full(n, -1.0), (w * dl[:, 2]) / self.k_b,
                                (wm * dr[nm, 2]) / self.k_b, e_top * ds[:, 0], e_top * ds[:, 1],
                                e_top * ds[:, 2] + e_end])
-        rows, cols = _jacobian_pattern(n)
-        J = sp.coo_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n)).tocsc()  # sums duplicates
+        J = _assemble_csc(vals, n)
         if cl is not None:
             J = J + self._closed_jacobian(theta, cl, V_closed, closed.side[cl], e_end[cl])
         return J
@@ -359,6 +358,49 @@ class ArrayModel:
         vals.append(-e_end)
         return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                              shape=(2 * n, 2 * n)).tocsc()
+
+
+def _assemble_csc(vals: np.ndarray, n: int):
+    """The (2N x 2N) CSC matrix with ``vals`` on :func:`_jacobian_pattern` (duplicates summed).
+
+    Speed: the structure (indptr, indices, which value goes to which slot) is computed once per
+    N (:func:`_csc_layout`); assembling is then a gather and a few adds instead of
+    ``coo_matrix(...).tocsc()`` (a millisecond of scipy.sparse overhead per Jacobian).  The
+    result is the one ``coo_matrix((vals, pattern)).tocsc()`` gives, bit for bit: the same
+    structure, explicit zeros kept, duplicates added in the order they are listed
+    (``tests/lamellae/test_array_model_speed.py`` compares the two).
+    """
+    import scipy.sparse as sp
+
+    indptr, indices, first, extra = _csc_layout(n)
+    data = vals[first]
+    for slots, src in extra:
+        data[slots] += vals[src]
+    return sp.csc_matrix((data, indices, indptr), shape=(2 * n, 2 * n))
+
+
+@functools.lru_cache(maxsize=8)
+def _csc_layout(n: int):
+    """(indptr, indices, first, extra) of :func:`_assemble_csc`: the CSC structure of the
+    pattern, for each slot the position (in the pattern's order) of its first value, and per
+    further duplicate level the slots that have one and its position."""
+    rows, cols = _jacobian_pattern(n)
+    pos = np.arange(rows.size)
+    order = np.lexsort((pos, rows, cols))  # by column, then row, then position (stable)
+    r, c = rows[order], cols[order]
+    new = np.ones(order.size, bool)
+    new[1:] = (r[1:] != r[:-1]) | (c[1:] != c[:-1])
+    slot = np.cumsum(new) - 1  # slot of each sorted entry
+    first = order[new]
+    indices = r[new].astype(np.int32)
+    indptr = np.zeros(2 * n + 1, np.int32)
+    np.add.at(indptr, c[new] + 1, 1)
+    indptr = np.cumsum(indptr).astype(np.int32)
+    rank = np.arange(order.size) - np.flatnonzero(new)[slot]  # 0 for the first of a slot, 1, 2 ... after
+    extra = tuple((slot[rank == k], order[rank == k]) for k in range(1, int(rank.max(initial=0)) + 1))
+    for a in (indptr, indices, first, *[x for e in extra for x in e]):
+        a.setflags(write=False)
+    return indptr, indices, first, extra
 
 
 @functools.lru_cache(maxsize=8)
