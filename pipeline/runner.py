@@ -180,9 +180,12 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
 
 def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Path:
     scene, ctx = prep.scene, prep.ctx
-    _figure_helper(scene, ctx)  # before anything else: it imports matplotlib while this process works
     from pipeline.archive import Provenance, write_archive
     from pipeline.diskspace import DiskFull
+
+    # after xarray's import (the helper inherits it), before the simulation (while it runs,
+    # the helper imports matplotlib on the other core)
+    _figure_helper(scene, ctx)
 
     solver = OmegaConf.to_container(ctx.solver, resolve=True)
     prov = Provenance.new(scene=scene.name, config=prep.config, overrides=overrides,

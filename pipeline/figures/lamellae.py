@@ -345,11 +345,13 @@ def static_figures(ds, outdir) -> list[Path]:
             phi_std(ds, outdir / f"{name}_phi_std.png"), hierarchy(ds, outdir / f"{name}_hierarchy.png")]
 
 
-def static_figures_of(archive: str, outdir: str) -> list[str]:
-    """:func:`static_figures` of the archive at ``archive`` (the job of the figure helper)."""
-    from pipeline.archive import open_archive
+def static_figures_of(ds, outdir: str) -> list[str]:
+    """:func:`static_figures` as the figure helper's job: ``ds`` (pickled to it: the dataset
+    this process read from the archive) or the path of an archive, which it then reads."""
+    if isinstance(ds, (str, Path)):
+        from pipeline.archive import open_archive
 
-    ds, _ = open_archive(archive)
+        ds, _ = open_archive(ds)
     return [str(p) for p in static_figures(ds, outdir)]
 
 
@@ -357,9 +359,10 @@ def scene_figures(ds, outdir) -> list[Path]:
     """Scene.figures for controlled, drying and drying_random.
 
     Speed: when the run has a figure helper (:mod:`pipeline.figures.parallel`, a second
-    process that imported matplotlib while this one simulated) and ``ds`` was read from an
-    archive, the helper draws the four PNGs from that archive while this process draws the
-    movie; if the helper fails, they are drawn here.  The files are the same either way.
+    process that imported matplotlib while this one simulated), the helper draws the four
+    PNGs of ``ds`` (pickled to it: the dataset the runner read from the archive) while this
+    process draws the movie; if the helper fails, they are drawn here.  The files are the
+    same either way.
     """
     import logging
 
@@ -368,11 +371,11 @@ def scene_figures(ds, outdir) -> list[Path]:
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     name = _name(ds)
-    helper, src = parallel.current(), ds.encoding.get("source")
+    helper = parallel.current()
     offloaded = False
-    if helper is not None and src and Path(src).is_file():
+    if helper is not None:
         try:
-            helper.submit(__name__, "static_figures_of", str(src), str(outdir))
+            helper.submit(__name__, "static_figures_of", ds, str(outdir))
             offloaded = True
         except parallel.HelperFailed:
             pass

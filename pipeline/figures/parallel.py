@@ -6,11 +6,11 @@ movie.  Done one after the other they add to the wall time; on a machine with tw
 they need not.
 
 How: :func:`start` forks the run's process *before* the simulation (``os.fork``; the child
-inherits everything imported so far).  The child imports :data:`PRELOAD` (matplotlib,
-xarray, the figure modules) while the parent simulates, then waits for jobs on a pipe.
-A job is a module-level function named by module and name, with picklable arguments (an
-archive path and an output directory, say); the child runs it and sends back its result
-or the error's one-line description.  :meth:`Helper.result` returns the result, or raises
+inherits everything imported so far, xarray included).  The child imports :data:`PRELOAD`
+(matplotlib, the figure modules) while the parent simulates, then waits for jobs on a pipe.
+A job is a module-level function named by module and name, with picklable arguments (the
+dataset read from the archive and an output directory, say); the child runs it and sends
+back its result or the error's one-line description.  :meth:`Helper.result` returns the result, or raises
 :class:`HelperFailed`, after which the caller draws those figures itself, in its own
 process, with the usual errors (a full disk, say): the helper can make a run faster, never
 change what it writes or how it fails.  The figures are the same bytes either way
@@ -33,12 +33,13 @@ import os
 import pickle
 import signal
 import struct
+import sys
 import threading
 from typing import Any, Optional
 
 #: what the child imports while the parent simulates (what the lamella figures need)
 PRELOAD = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.collections",
-           "matplotlib.colors", "matplotlib.ticker", "pipeline.archive", "pipeline.figures.lamellae")
+           "matplotlib.colors", "matplotlib.ticker", "pipeline.figures.lamellae")
 
 _HEAD = struct.Struct("!Q")
 _current: Optional["Helper"] = None
@@ -83,6 +84,23 @@ def _recv(fd: int) -> Any:
     return pickle.loads(exactly(n))
 
 
+def _drop_inherited_locks() -> None:
+    """In the child: close its copies of the run-directory lock descriptors
+    (:mod:`pipeline.runlock`).  A ``flock`` lock belongs to the open file, which the fork
+    shares; closing the child's descriptor (not unlocking it) leaves the parent's lock as it
+    is and makes sure the lock ends with the parent, as runlock promises, not with the child."""
+    rl = sys.modules.get("pipeline.runlock")
+    held = getattr(rl, "_HELD", None) if rl is not None else None
+    if not held:
+        return
+    for entry in list(held.values()):
+        try:
+            os.close(entry[0])
+        except (OSError, IndexError, TypeError):
+            pass
+    held.clear()
+
+
 def _serve(r: int, w: int, preload) -> None:
     """The child: import ``preload``, then run jobs until the pipe closes."""
     for name in preload:
@@ -118,6 +136,7 @@ class Helper:
             try:
                 os.close(w1)
                 os.close(r2)
+                _drop_inherited_locks()
                 signal.signal(signal.SIGINT, signal.SIG_IGN)
                 _serve(r1, w2, preload)
             except BaseException:  # noqa: BLE001 - the child never returns into the parent's code
@@ -128,23 +147,43 @@ class Helper:
         os.close(w2)
         self.pid, self._w, self._r = pid, w1, r2
         self._pending = 0
+        self._writer: Optional[threading.Thread] = None
+        self._errors: list = []
         self.cpu_s = 0.0  #: the child's CPU time (user + system), known after close()
 
     def submit(self, module: str, func: str, *args) -> None:
-        """Ask the child to run ``module.func(*args)`` (results come back in order: :meth:`result`)."""
+        """Ask the child to run ``module.func(*args)`` (results come back in order: :meth:`result`).
+
+        The job is written to the pipe by a thread, so that this process goes on at once even
+        when the job is large (a dataset) and the child is still importing :data:`PRELOAD`."""
         if self._w < 0:
             raise HelperFailed("the helper is closed")
-        try:
-            _send(self._w, (module, func, args))
-        except OSError as err:
-            raise HelperFailed(f"the helper is gone ({err})") from None
+        data = (module, func, args)
+        errors = self._errors
+
+        def write():
+            try:
+                _send(self._w, data)
+            except OSError as err:
+                errors.append(f"the helper is gone ({err})")
+
+        self._writer = threading.Thread(target=write, daemon=True)
+        self._writer.start()
         self._pending += 1
+
+    def _join_writer(self) -> None:
+        if self._writer is not None:
+            self._writer.join()
+            self._writer = None
 
     def result(self) -> Any:
         """The value of the oldest submitted job; HelperFailed if it failed or the child died."""
         if self._pending <= 0:
             raise HelperFailed("no job was submitted")
         self._pending -= 1
+        self._join_writer()
+        if self._errors:
+            raise HelperFailed(self._errors.pop(0))
         try:
             status, value = _recv(self._r)
         except (EOFError, OSError) as err:
@@ -157,13 +196,14 @@ class Helper:
         """End the child (closing its pipe; ``kill``: at once, with SIGKILL, not after its
         current job) and reap it; idempotent."""
         if self._w >= 0:
-            os.close(self._w)
-            self._w = -1
-            if kill:
+            if kill:  # a writer blocked on a full pipe gets EPIPE once the child is gone
                 try:
                     os.kill(self.pid, signal.SIGKILL)
                 except ProcessLookupError:
                     pass
+            self._join_writer()
+            os.close(self._w)
+            self._w = -1
             try:
                 _, status, usage = os.wait4(self.pid, 0)
                 self.cpu_s = usage.ru_utime + usage.ru_stime

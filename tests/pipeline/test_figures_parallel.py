@@ -47,6 +47,22 @@ def test_a_dead_helper_is_a_failure_not_a_hang():
     h.close()  # the child is already reaped: no error
 
 
+def test_the_helper_does_not_keep_the_run_directory_locked(tmp_path):
+    """The run directory's flock is shared by the fork: the child closes its copy, so the lock
+    ends with the run's process (pipeline/runlock.py), not with the helper."""
+    from pipeline.runlock import is_locked, run_dir_lock
+
+    with run_dir_lock(tmp_path):
+        h = parallel.Helper(preload=())
+        h.submit("os", "getpid")
+        assert h.result() != os.getpid()  # the child has started (and dropped its copy)
+        assert is_locked(tmp_path)
+    try:
+        assert not is_locked(tmp_path)
+    finally:
+        h.close()
+
+
 def test_disabled_by_the_environment(monkeypatch):
     monkeypatch.setenv("ELASTOCAP_FIGURE_HELPER", "0")
     assert not parallel.enabled() and parallel.start() is None and parallel.current() is None
@@ -66,8 +82,10 @@ def test_drying_figures_are_the_same_bytes_with_and_without_the_helper(cli, tmp_
     here = lamellae.static_figures(ds, tmp_path)
     h = parallel.Helper(preload=())
     try:
-        h.submit(lamellae.__name__, "static_figures_of", src, str(tmp_path / "helper"))
+        h.submit(lamellae.__name__, "static_figures_of", ds, str(tmp_path / "helper"))  # as scene_figures does
         there = [Path(p) for p in h.result()]
+        h.submit(lamellae.__name__, "static_figures_of", src, str(tmp_path / "helper"))  # from the file
+        assert [Path(p) for p in h.result()] == there
     finally:
         h.close()
     assert [p.name for p in here] == [p.name for p in there] == [
@@ -91,11 +109,8 @@ def test_figures_are_drawn_here_when_the_helper_dies(tmp_path, monkeypatch):
 
     monkeypatch.setattr(lamellae, "static_figures", fake_static)
     monkeypatch.setattr(lamellae, "movie", lambda ds, out: Path(out))
-    src = tmp_path / "a.nc"
-    src.write_text("")
     ds = xr.Dataset(attrs={"scene": "drying"})
-    ds.encoding["source"] = str(src)
-    monkeypatch.setattr(lamellae, "static_figures_of", lambda archive, outdir: [str(p) for p in fake_static(ds, outdir)])
+    monkeypatch.setattr(lamellae, "static_figures_of", lambda ds, outdir: [str(p) for p in fake_static(ds, outdir)])
     for dead in (False, True):
         monkeypatch.setattr(parallel, "_current", parallel.Helper(preload=()))
         child = parallel._current.pid
