@@ -77,6 +77,11 @@ def test_drying_figures_are_the_same_bytes_with_and_without_the_helper(cli, tmp_
     res = cli("run", "+exp=drying", "exp.n_plates=6", "exp.defect_cell=2", "exp.drying_time=0.1 s",
               "exp.t_end=3", "exp.display_plates=6", "figures=false", f"hydra.run.dir={tmp_path / 'run'}")
     assert res.returncode == 0, res.stderr[-2000:]
+    # the run's log says where its time went (pipeline.runner._Phases; figures off: no figure phase)
+    line = next(ln for ln in (tmp_path / "run" / "run.log").read_text().splitlines() if "timings:" in ln)
+    for phase in ("start-up", "imports", "simulation", "archive", "total"):
+        assert f" {phase} " in line, line
+    assert "figures" not in line and "figure helper" not in line
     src = res.stdout.strip().splitlines()[-1]
     ds, _ = open_archive(src)
     here = lamellae.static_figures(ds, tmp_path)
