@@ -44,6 +44,20 @@ _HELD: dict[str, list] = {}
 _HELD_LOCK = threading.Lock()
 
 
+def forget_in_forked_child() -> None:
+    """In a child made by ``os.fork``: close the child's copies of the run-directory lock
+    descriptors and forget them.  A ``flock`` lock belongs to the open file, which the fork
+    shares; closing the child's descriptor (not unlocking it) leaves the parent's lock as it is,
+    so the lock ends with the parent's run, as this module promises, not with the child
+    (used by :mod:`pipeline.figures.parallel`)."""
+    for entry in list(_HELD.values()):
+        try:
+            os.close(entry[0])
+        except OSError:
+            pass
+    _HELD.clear()
+
+
 class RunDirBusy(ConfigError):
     """The run directory is in use by another live run (exit status 2)."""
 

@@ -85,20 +85,10 @@ def _recv(fd: int) -> Any:
 
 
 def _drop_inherited_locks() -> None:
-    """In the child: close its copies of the run-directory lock descriptors
-    (:mod:`pipeline.runlock`).  A ``flock`` lock belongs to the open file, which the fork
-    shares; closing the child's descriptor (not unlocking it) leaves the parent's lock as it
-    is and makes sure the lock ends with the parent, as runlock promises, not with the child."""
+    """In the child: give up its copies of the run-directory locks (:func:`pipeline.runlock.forget_in_forked_child`)."""
     rl = sys.modules.get("pipeline.runlock")
-    held = getattr(rl, "_HELD", None) if rl is not None else None
-    if not held:
-        return
-    for entry in list(held.values()):
-        try:
-            os.close(entry[0])
-        except (OSError, IndexError, TypeError):
-            pass
-    held.clear()
+    if rl is not None:  # not imported: this process holds no run directory
+        rl.forget_in_forked_child()
 
 
 def _serve(r: int, w: int, preload) -> None:
