@@ -51,9 +51,22 @@ radius) of where the mesh was built; beyond that the domain is remeshed at the c
 The step is also capped at ``stability_factor / lambda``, ``lambda`` the secant estimate
 of the stiffest rate along the step, so that stiff modes decay instead of oscillating.
 
+A failed interface solve is not depinning.  A warm-started Newton solve that fails (from a
+start that may be far: a stage of a rejected step, a capped iteration count) is retried by
+continuation from the accepted state's converged surface in tips, heights and volume, then
+from a cold start (:meth:`TipDynamics._retry`); only if both fail is the step shortened.  A
+step of ``depin_dt`` that still finds no surface triggers the existence check
+(:meth:`TipDynamics.existence`, the physical criterion of
+:func:`elastocap.pillars.interface_existence.existence_limit`: continuation in the volume from
+``V_flat`` at the trial tips to where the surface turns vertical at a tip edge).
+
 Stop reasons: ``steady`` (volume at its end value and every tip speed, instantaneous and
-averaged over two steps, below ``steady_speed``), ``time_limit``, ``wall_limit``, ``depinned`` (no pinned surface at the state reached:
-the step was halved down to ``depin_dt`` and the surface still failed), ``step_underflow``.
+averaged over two steps, below ``steady_speed``), ``time_limit``, ``wall_limit``,
+``depinned`` (the existence check shows that no pinned surface exists at the trial state:
+its branch from ``V_flat`` ends above the trial volume with the surface vertical at a tip
+edge; the message names the volume, the limit and the tips), ``interface_failure`` (the
+solve kept failing down to ``dt_min`` although the existence check found a surface, or
+could not decide), ``step_underflow``.
 Nothing here does I/O.
 """
 
@@ -124,6 +137,12 @@ class DynamicsSettings:
     depin_dt : float
         A step still failing for want of a pinned surface at this size (tau_m) ends the run
         with ``stop_reason = depinned``.
+    depin_margin : float
+        When the existence check finds a surface at the failing trial state but less than
+        ``max(depin_margin, extrapolation error)`` (in ``V/V_flat``) above the existence limit
+        at those tips, the run ends ``depinned`` too: it has reached the limit within the
+        limit's own accuracy (errata I4: ~1e-3), and creeping towards it in ever smaller
+        steps would only resolve the solver's reach, not physics.
     max_steps : int
         Cap on the number of attempted steps (accepted + rejected).
     stability_factor : float
@@ -168,6 +187,7 @@ class DynamicsSettings:
     min_gap_fraction: float = 0.2
     remesh_fraction: float = 0.15
     depin_dt: float = 1e-3
+    depin_margin: float = 2e-3
     max_steps: int = 20000
     stability_factor: float = 2.0
     wall_limit: float = math.inf
@@ -356,14 +376,33 @@ def tip_contact_sines(sol: InterfaceSolution) -> np.ndarray:
 # right-hand side
 # ----------------------------------------------------------------------------------------------
 class _Depinned(Exception):
-    def __init__(self, volume_fraction, err):
+    """No surface found at a trial state (warm start, continuation and cold start all failed).
+
+    Not yet a verdict: the integrator shortens the step, and only the existence check
+    (:meth:`TipDynamics.existence`) turns it into ``stop_reason = depinned``."""
+
+    def __init__(self, volume_fraction, err, X=None, h=None):
         super().__init__(str(err))
         self.volume_fraction = volume_fraction
         self.err = err
+        self.X = X
+        self.h = h
 
 
 class _TooClose(Exception):
     pass
+
+
+#: continuation retry of a failed warm solve: tips, heights and volume moved from the accepted
+#: state to the trial state in this many equal steps
+RETRY_SUBSTEPS = 2
+#: continuation-step halvings allowed to each retry solve (the static default, 8, costs minutes
+#: on a state without a surface; the existence check is the arbiter, not the retries)
+RETRY_HALVINGS = 4
+#: cold retry: continuation steps in the volume from the small-slope start
+RETRY_COLD_STEPS = 4
+#: volume step (V/V_flat) of the existence check's continuation from V_flat
+EXISTENCE_STEP = 0.01
 
 
 @dataclass
@@ -401,8 +440,9 @@ class TipDynamics:
 
     def __init__(self, array: PillarArray, B: float, k_b: float, interface: InterfaceSolverSettings,
                  settings: DynamicsSettings, volume: VolumePath, table=None,
-                 elastic: Optional[Callable] = None):
+                 elastic: Optional[Callable] = None, retry_interface: Optional[InterfaceSolverSettings] = None):
         self.array, self.B, self.k_b = array, float(B), float(k_b)
+        self.interface_full = interface
         # a warm-started solve from the neighbouring state converges in 2-3 Newton steps; a
         # state without a pinned surface must fail fast (the static defaults halve the
         # continuation step 8 times, minutes on 14x14) -- the integrator halves dt instead
@@ -423,6 +463,21 @@ class TipDynamics:
         self.newton_iterations = 0
         self.mesh_failures = 0  #: solves that failed in the mesh mapping (remeshed or step rejected)
         self.solve_seconds = 0.0  #: wall time spent in solve_interface (the profile's share)
+        #: the interface settings of the retries and of the existence check: the static
+        #: solver's own caps (a retry must not fail for want of Newton iterations)
+        self.retry_interface = retry_interface if retry_interface is not None else replace(
+            self.interface_full, max_step_halvings=min(self.interface_full.max_step_halvings, RETRY_HALVINGS))
+        #: the accepted state's solution (set by :func:`integrate`): the anchor of the
+        #: continuation retry (``last`` may be a stage of a rejected step far away)
+        self.anchor: Optional[InterfaceSolution] = None
+        self.rescue = True  #: retry failed warm solves (off inside the finite-difference Jacobian)
+        self.solves = 0  #: every solve_interface call, retries and existence checks excluded
+        self.retry_solves = 0  #: solve_interface calls of the retries
+        self.retries = 0  #: evaluations whose warm solve failed and were retried
+        self.rescued = {"continuation": 0, "cold": 0}  #: retries that found the surface, by kind
+        self.unrescued = 0  #: evaluations that failed after every retry
+        self.existence_checks = 0  #: existence_limit calls (each a continuation from V_flat)
+        self.existence_seconds = 0.0
 
     def elastic_forces(self, X):
         if self.elastic is not None:
@@ -485,9 +540,15 @@ class TipDynamics:
                 else:
                     raise _TooClose() from None
         except (NoPinnedSurfaceError, ConvergenceError) as err:
-            raise _Depinned(v, err) from None
+            sol = None
+            first_err = err
         finally:
             self.solve_seconds += time.perf_counter() - t_solve
+        self.solves += 1
+        if sol is None:
+            if not self.rescue:
+                raise _Depinned(v, first_err, X.copy(), np.asarray(h, float)) from None
+            sol = self._retry(X, np.asarray(h, float), v, first_err)
         self.last = sol
         self.evaluations += 1
         self.newton_iterations += sol.newton_iterations
@@ -495,6 +556,95 @@ class TipDynamics:
         Fs = np.asarray(sol.forces, float)
         rate = (Fs - F_b + F_rep) / self.k_b
         return _Eval(t, X.copy(), rate, Fs, np.asarray(F_b, float), F_rep, np.asarray(h, float), v, sol, k_rep)
+
+    def _solve_retry(self, X, h, v, initial):
+        t0 = time.perf_counter()
+        self.retry_solves += 1
+        try:
+            return solve_interface(self.array, X, h, v * self.Vflat, self.retry_interface, initial=initial)
+        finally:
+            self.solve_seconds += time.perf_counter() - t0
+
+    def _retry(self, X, h, v, err) -> InterfaceSolution:
+        """A warm-started solve failed at ``(X, v)``.  A Newton failure from a (possibly far)
+        start says nothing about the existence of the surface, so first
+
+        1. continue from the accepted state's converged surface (``anchor``) to ``(X, h, v)``
+           in ``RETRY_SUBSTEPS`` equal steps of tips, heights and volume together, each
+           warm-started from the previous one (the mesh follows, or is rebuilt for, the tips);
+        2. then a cold start (small-slope linear surface at the target, the volume ramped in
+           ``RETRY_COLD_STEPS`` continuation steps),
+
+        with the static solver's caps (``retry_interface``).  If both fail, :class:`_Depinned`
+        goes to the integrator, which shortens the step; only the existence check turns that
+        into ``depinned``."""
+        self.retries += 1
+        anchor = self.anchor if self.anchor is not None else self.last
+        errs = [f"warm start: {err}"]
+        if anchor is not None and len(anchor.tip_positions) == len(X):
+            X0 = np.asarray(anchor.tip_positions, float)
+            h0 = np.asarray(anchor.tip_heights, float)
+            v0 = float(anchor.volume) / self.Vflat
+            prev = anchor
+            try:
+                for s in np.arange(1, RETRY_SUBSTEPS + 1) / RETRY_SUBSTEPS:
+                    prev = self._solve_retry(X0 + s * (X - X0), h0 + s * (h - h0), v0 + s * (v - v0), prev)
+                self.rescued["continuation"] += 1
+                return prev
+            except (NoPinnedSurfaceError, ConvergenceError) as e:
+                errs.append(f"continuation from the accepted state: {e}")
+            except PhysicalLimitError as e:
+                errs.append(f"continuation from the accepted state: {e}")
+        cold = replace(self.retry_interface, continuation_steps=max(self.retry_interface.continuation_steps,
+                                                                     RETRY_COLD_STEPS))
+        t0 = time.perf_counter()
+        self.retry_solves += 1
+        try:
+            sol = solve_interface(self.array, X, h, v * self.Vflat, cold)
+            self.rescued["cold"] += 1
+            return sol
+        except (NoPinnedSurfaceError, ConvergenceError) as e:
+            errs.append(f"cold start: {e}")
+        finally:
+            self.solve_seconds += time.perf_counter() - t0
+        self.unrescued += 1
+        raise _Depinned(v, "; ".join(errs), X.copy(), h.copy())
+
+    def existence(self, X, h, v) -> dict:
+        """Whether a pinned surface exists at tips ``X`` (heights ``h``) and ``V/V_flat = v``,
+        by the physical criterion of :func:`elastocap.pillars.interface_existence.existence_limit`
+        (continuation in the volume from ``V_flat`` at these tips, on a mesh whose tip layers
+        follow the steepening surface, to where the surface turns vertical at a tip edge).
+
+        Returns ``{'exists': bool | None, 'limit', 'error', 'last_admissible', 'reason',
+        'tip'}``: ``exists`` is True when the branch was solved at or below ``v``, False when
+        it ends above ``v`` with the surface vertical at a tip edge (or the tips carrying the
+        whole pull), None when it ended on a Newton failure (no verdict)."""
+        from .interface_existence import existence_limit
+
+        t0 = time.perf_counter()
+        self.existence_checks += 1
+        try:
+            # each solve of the continuation fails fast (its own volume step is halved down to
+            # volume_tol instead); the mesh and tolerances are the dynamics' own
+            res = existence_limit(self.array, X, h, replace(self.retry_interface, max_step_halvings=1),
+                                  step=EXISTENCE_STEP)
+        except (NoPinnedSurfaceError, ConvergenceError, PhysicalLimitError) as e:
+            return {"exists": None, "limit": math.nan, "error": math.nan, "last_admissible": math.nan,
+                    "reason": f"existence check failed: {e}", "tip": None}
+        finally:
+            self.existence_seconds += time.perf_counter() - t0
+        lo = res["lower"]
+        last = float(lo["last_admissible"])
+        if last <= v + 1e-12:
+            exists = True
+        elif lo["reason"] in ("vertical", "pull"):
+            exists = False
+        else:
+            exists = None
+        return {"exists": exists, "limit": float(lo["volume_fraction"]),
+                "error": float(lo.get("extrapolation_error", math.nan)), "last_admissible": last,
+                "reason": str(lo["reason"]), "tip": lo.get("tip")}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -526,7 +676,9 @@ def fd_jacobian(model: "TipDynamics", t: float, X: np.ndarray, cur: "_Eval", eps
     n = model.array.n_pillars
     colour, near = jacobian_colours(model.array)
     J = np.zeros((2 * n, 2 * n))
-    last = model.last
+    last, rescue = model.last, getattr(model, "rescue", None)
+    if rescue is not None:
+        model.rescue = False  # a perturbed state without a quick solution: the Jacobian is given up
     try:
         for c in np.unique(colour):
             members = np.nonzero(colour == c)[0]
@@ -547,6 +699,8 @@ def fd_jacobian(model: "TipDynamics", t: float, X: np.ndarray, cur: "_Eval", eps
                     J[2 * rows + a, 2 * members[cols] + comp] = df[rows, a]
     finally:
         model.last = last
+        if rescue is not None:
+            model.rescue = rescue
     return J
 
 
@@ -584,10 +738,24 @@ class DynamicsResult:
     failed_volume: float = math.nan
     tip_sines_at_end: np.ndarray = field(default_factory=lambda: np.zeros(0))
     jacobians: int = 0  #: finite-difference Jacobians built (ros2; their solves are in ``evaluations``)
+    #: interface bookkeeping: ``solves`` (warm solves), ``retries`` (failed warm solves retried),
+    #: ``retry_solves``, ``rescued_continuation``, ``rescued_cold``, ``unrescued``,
+    #: ``existence_checks`` (with their verdicts in ``existence_verdicts``), ``existence_seconds``
+    interface_stats: dict = field(default_factory=dict)
+    existence_verdicts: list = field(default_factory=list)
     jacobian_failures: int = 0  #: Jacobians abandoned (a perturbed state had no solution; the last one kept)
     wall: float = 0.0  #: wall time of the integration (s)
     solve_seconds: float = 0.0  #: of which in solve_interface (s)
     method: str = "bs3"
+
+
+def _interface_stats(model) -> dict:
+    keys = ("solves", "retries", "retry_solves", "unrescued", "existence_checks", "existence_seconds")
+    out = {k: getattr(model, k, 0) for k in keys}
+    res = getattr(model, "rescued", {}) or {}
+    out["rescued_continuation"] = int(res.get("continuation", 0))
+    out["rescued_cold"] = int(res.get("cold", 0))
+    return out
 
 
 def _drift(rec) -> float:
@@ -644,10 +812,12 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             newton_iterations=model.newton_iterations, snapshots=snapshots,
             failed_tips=np.asarray(failed_tips, int), failed_volume=float(failed_volume),
             tip_sines_at_end=sines, jacobians=jacobians, jacobian_failures=jacobian_failures, method=st.method,
+            interface_stats=_interface_stats(model), existence_verdicts=list(verdicts),
             wall=time.perf_counter() - wall0, solve_seconds=float(getattr(model, "solve_seconds", 0.0)))
 
     cur = None
     rejected = 0
+    verdicts = []
     wall0 = time.perf_counter()
     try:
         cur = model(0.0, X)
@@ -657,6 +827,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     except _TooClose:
         raise PhysicalLimitError("initial tips closer than the repulsion floor") from None
     limit = "initial"
+    model.anchor = cur.sol
     record(cur, 0.0)
     t = 0.0
     dt = st.dt_initial
@@ -669,16 +840,25 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     jac_age, jac_stale, jacobians, jacobian_failures = 0, False, 0, 0
     lu, lu_dt = None, None
 
-    def depinned(dp):
-        # the surface exists at (t, X) but not a depin_dt later: it ceases to exist here
+    def depinned(dp, vd):
+        # the surface exists at (t, X) but, by the existence check at the trial state a
+        # depin_dt later, not there: it ceases to exist here
         sines = tip_contact_sines(cur.sol)
         worst = np.nonzero(sines >= 0.98 * sines.max())[0]
-        msg = (f"depinned: no pinned liquid surface beyond t = {t:.4g} tau_m, V/V_flat = "
-               f"{dp.volume_fraction:.4f} (last pinned state at V/V_flat = {cur.v:.4f}, "
-               f"pull fraction {cur.sol.pull_fraction:.3f}); steepest contact line on tip(s) "
-               f"{', '.join(str(int(w)) for w in worst)} (|sin phi| = {sines.max():.3f}); "
-               f"interface: {dp.err}")
+        if vd.get("tip") is not None and int(vd["tip"]) not in worst:
+            worst = np.append(worst, int(vd["tip"]))
+        within = "" if vd["exists"] is False else (
+            f" (a surface was still found there, within {max(st.depin_margin, vd['error']):.1e} of the limit)")
+        msg = (f"depinned{within}: no pinned liquid surface at V/V_flat = {dp.volume_fraction:.4f} beyond t = "
+               f"{t:.4g} tau_m: continued from V_flat at the tips reached, the surface "
+               f"{'turns vertical at the edge of tip ' + str(vd['tip']) if vd['reason'] == 'vertical' else 'makes the tips carry the whole pull'}"
+               f" at V/V_flat = {vd['limit']:.4f} +- {vd['error']:.1e} (last solved {vd['last_admissible']:.4f}); "
+               f"last pinned state at V/V_flat = {cur.v:.4f}, pull fraction {cur.sol.pull_fraction:.3f}, "
+               f"steepest contact line on tip(s) {', '.join(str(int(w)) for w in worst)} "
+               f"(|sin phi| = {sines.max():.3f})")
         return finish("depinned", msg, worst, dp.volume_fraction)
+
+    checked_at = None  # (accepted-step count, verdict) of the last existence check
     while True:
         if progress is not None:
             progress(t)
@@ -753,7 +933,32 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         except _Depinned as dp:
             rejected += 1
             if dt <= st.depin_dt:
-                return depinned(dp)
+                # a step of depin_dt still finds no surface after every retry: ask whether one
+                # exists there (once per accepted state: the check is a continuation from V_flat)
+                n_acc = len(rec["t"])
+                if checked_at is None or checked_at[0] != n_acc:
+                    h_try = dp.h if dp.h is not None else model.elastic_forces(dp.X)[1]
+                    vd = model.existence(dp.X if dp.X is not None else X, h_try, dp.volume_fraction)
+                    vd.update(t=t, v=dp.volume_fraction)
+                    verdicts.append(vd)
+                    checked_at = (n_acc, vd)
+                vd = checked_at[1]
+                near = vd["exists"] is True and dp.volume_fraction < vd["limit"] + max(
+                    st.depin_margin, vd["error"] if math.isfinite(vd["error"]) else 0.0)
+                if vd["exists"] is False or near:
+                    return depinned(dp, vd)
+                # the surface exists (or the check is inconclusive): a numerical failure, not
+                # physics -- shorten the step further, down to dt_min
+                dt *= 0.25
+                limit = "no_surface"
+                if dt < st.dt_min:
+                    what = ("a pinned surface exists there" if vd["exists"] else
+                            "the existence check was inconclusive") + (
+                        f" (existence limit at these tips V/V_flat = {vd['limit']:.4f}, {vd['reason']})")
+                    return finish("interface_failure", f"interface_failure: the interface solve failed at "
+                                  f"V/V_flat = {dp.volume_fraction:.4f}, t = {t:.4g} tau_m, for every step down to "
+                                  f"{st.dt_min:g} tau_m, but {what}; interface: {dp.err}")
+                continue
             dt = max(0.25 * dt, st.depin_dt)
             limit = "no_surface"
             continue
@@ -775,6 +980,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             t = t + dt
             X = Xn
             cur = evn
+            model.anchor = cur.sol
             record(cur, dt)
             fac = st.grow_max if err == 0 else min(st.grow_max, max(st.shrink_min, st.safety * err ** (-1 / order)))
             dt = dt * fac

@@ -204,6 +204,70 @@ def dynamics_figures(ds, outdir) -> list[Path]:
 # ----------------------------------------------------------------------------------------------
 # generated report table (docs/pillars-dynamics.md)
 # ----------------------------------------------------------------------------------------------
+def _step_stats(ds, prov) -> dict:
+    """Accepted steps, interface solves per accepted step (with the retries' solves), CPU."""
+    steps = int(ds["accepted_steps"]) if "accepted_steps" in ds else int(ds.sizes["tau"]) - 1
+    ex = prov.extra if prov is not None else {}
+    cpu = ex.get("dynamics_cpu_s")
+    if "interface_solves" in ds:
+        solves = int(ds["interface_solves"]) + int(ds["interface_retry_solves"])
+        spp = f"{solves / max(steps, 1):.2f} ({int(ds['interface_retries'])} retries, {int(ds['interface_retry_solves'])} solves)"
+    else:
+        solves = int(ds["evaluations"])
+        spp = f"{solves / max(steps, 1):.2f} (not recorded)"
+    return {"steps": steps, "solves": solves, "spp": spp, "cpu": cpu,
+            "cpu_txt": "not recorded" if cpu is None else f"{float(cpu):.0f}"}
+
+
+def cost_rows(paths, targets=((14, 14), (10, 16)), steps_target=None) -> str:
+    """Cost per accepted step against the number of pillars (CPU time: robust under load),
+    a power law fitted through the runs, and its extrapolation to the paper's arrays."""
+    from pipeline.archive import open_archive
+
+    rows = []
+    for p in paths:
+        ds, prov = open_archive(p)
+        st = _step_stats(ds, prov)
+        if st["cpu"] is None or st["steps"] < 1:
+            continue
+        ex = prov.extra if prov is not None else {}
+        n = int(ds.attrs["nx"]) * int(ds.attrs["ny"])
+        rows.append(dict(n=n, shape=f"{int(ds.attrs['nx'])}x{int(ds.attrs['ny'])}", steps=st["steps"],
+                         cpu=float(st["cpu"]), wall=float(ex.get("dynamics_wall_s", float("nan"))),
+                         solves=st["solves"], t_end=float(ds["tau"].values[-1]), stop=str(ds.attrs.get("stop_reason")),
+                         load=ex.get("load_average_start"), mesh=float(ds["mesh_size"])))
+    if not rows:
+        return "(no archive with recorded CPU time)"
+    rows.sort(key=lambda r: r["n"])
+    head = ("| pillars | N | mesh (D) | stop | t_end (tau_m) | accepted steps | interface solves | CPU per step (s) | "
+            "CPU per solve (s) | CPU per solve per pillar (ms) | wall (s) | load at start |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        lines.append(f"| {r['shape']} | {r['n']} | {r['mesh']:g} | {r['stop']} | {r['t_end']:.1f} | {r['steps']} | "
+                     f"{r['solves']} | {r['cpu'] / r['steps']:.2f} | {r['cpu'] / r['solves']:.3f} | "
+                     f"{1e3 * r['cpu'] / r['solves'] / r['n']:.1f} | {r['wall']:.0f} | "
+                     + (f"{r['load'][0]:.1f} |" if r["load"] else "n/a |"))
+    ns = np.array([r["n"] for r in rows], float)
+    per_step = np.array([r["cpu"] / r["steps"] for r in rows])
+    per_solve = np.array([r["cpu"] / r["solves"] for r in rows])
+    out = lines + [""]
+    if np.unique(ns).size >= 2:
+        a, b = np.polyfit(np.log(ns), np.log(per_solve), 1)
+        steps_big = max(r["steps"] for r in rows)
+        solves_per_step = float(np.median([r["solves"] / r["steps"] for r in rows]))
+        out.append(f"CPU per interface solve ~ N^{a:.2f} over N = {int(ns.min())}..{int(ns.max())} (least squares in log-log); "
+                   f"median {solves_per_step:.2f} solves per accepted step.")
+        for nx, ny in targets:
+            N = nx * ny
+            c_solve = float(np.exp(b) * N ** a)
+            c_step = c_solve * solves_per_step
+            run = c_step * steps_big
+            out.append(f"- {nx}x{ny} (N = {N}): extrapolated {c_solve:.1f} s CPU per solve, {c_step:.1f} s per step; "
+                       f"with {steps_big} accepted steps (the most any run above took) {run / 60:.0f} min CPU on one core; "
+                       f"the 10-minute target needs {run / 600:.1f}x less, the 2-minute target {run / 120:.1f}x less.")
+    return "\n".join(out)
+
+
 def doc_rows(paths) -> str:
     """Markdown table of the pillar-dynamics archives ``paths`` (one row each), and the front."""
     from pipeline.archive import open_archive
@@ -211,7 +275,7 @@ def doc_rows(paths) -> str:
     head = ("| scene | pillars | volume path | V/V_flat at the end | stop | t_end (tau_m) | fourfold | rhombi | "
             "squares (irregular) | cluster sizes at the end (size: count) | tip gap in clusters (D): min / mean | "
             "first cluster forms at V/V_flat | ring join times (tau_m, boundary first) | stepping | evaluations | "
-            "wall (s) | load average (start, end) |")
+            "accepted steps | interface solves per step (retries) | wall (s) | CPU (s) | load average (start, end) |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     notes = []
     tot = {"fourfold": 0, "rhombus": 0, "square": 0, "irregular": 0}
@@ -232,6 +296,7 @@ def doc_rows(paths) -> str:
         l0, l1 = ex.get("load_average_start"), ex.get("load_average_end")
         ltxt = f"{l0[0]:.1f}, {l1[0]:.1f}" if l0 and l1 else "not recorded"
         method = str(ds["time_stepping"].values) if "time_stepping" in ds else "bs3"
+        st = _step_stats(ds, prov)
         # shapes recomputed from the final state with the current classifier
         from elastocap.pillars.clusters import fourfold_shapes
         from elastocap.pillars.mesh import PillarArray
@@ -247,7 +312,8 @@ def doc_rows(paths) -> str:
             f"| {prov.scene if prov else ''} | {int(ds.attrs.get('nx'))}x{int(ds.attrs.get('ny'))} | "
             f"{ds.attrs.get('volume_path')} | {float(ds['V_over_Vflat'].values[-1]):.4f} | {ds.attrs.get('stop_reason')} | "
             f"{float(ds['tau'].values[-1]):.1f} | {len(shapes)} | {n_rh} | {n_sq} ({n_ir} irregular) | "
-            f"{cs} | {gtxt} | {vfirst} | {rjt} | {method} | {int(ds['evaluations'])} | {float(wall):.0f} | {ltxt} |")
+            f"{cs} | {gtxt} | {vfirst} | {rjt} | {method} | {int(ds['evaluations'])} | {st['steps']} | {st['spp']} | "
+            f"{float(wall):.0f} | {st['cpu_txt']} | {ltxt} |")
         notes.append(f"- `{prov.scene if prov else p}`: {ds.attrs.get('stop_message')} "
                      f"(mesh {float(ds['mesh_size']):g} D, atol {float(ds['atol']):g} D; git {prov.git_commit if prov else '?'}"
                      f", {prov.start_time if prov else ''}, overrides {prov.overrides if prov else []})")
@@ -263,6 +329,8 @@ def main(argv=None) -> int:
     ap.add_argument("archives", nargs="+")
     ap.add_argument("--doc", default=None, help="splice into this file's 'pillars_dynamics_runs' block")
     ap.add_argument("--block", default="pillars_dynamics_runs", help="name of the generated block")
+    ap.add_argument("--cost-block", default=None, help="also splice the cost-per-step table (cost_rows) of the "
+                    "same archives into this block")
     ap.add_argument("--figures", default=None, help="render the first archive's figures into this directory "
                     "(frames.png, clusters.png, front.png, final.png, movie.gif; small, for the docs)")
     a = ap.parse_args(argv)
@@ -284,6 +352,10 @@ def main(argv=None) -> int:
         from _splice import splice
 
         splice(a.doc, a.block, text)
+        if a.cost_block:
+            cost = cost_rows(a.archives)
+            print(cost)
+            splice(a.doc, a.cost_block, cost)
     return 0
 
 

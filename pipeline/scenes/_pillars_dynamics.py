@@ -215,14 +215,15 @@ def simulate(ctx, progress: bool = True):
     import os
     import time
 
-    load0, wall0 = os.getloadavg(), time.perf_counter()
+    load0, wall0, cpu0 = os.getloadavg(), time.perf_counter(), time.process_time()
     with Progress(float(ex.t_max), "tau_m", f"pillars {nx}x{ny}", enabled=None if progress else False) as bar:
         res = integrate(model, X0, t_snap, progress=bar.update)
     # the machine is shared: every wall time is quoted with the load average beside it
     ctx.extra["dynamics_wall_s"] = round(time.perf_counter() - wall0, 2)
+    ctx.extra["dynamics_cpu_s"] = round(time.process_time() - cpu0, 2)
     ctx.extra["load_average_start"] = [round(x, 2) for x in load0]
     ctx.extra["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
-    (log.warning if res.stop_reason in ("depinned", "step_underflow") else log.info)(
+    (log.warning if res.stop_reason in ("depinned", "interface_failure", "step_underflow") else log.info)(
         "pillars %dx%d: %s", nx, ny, res.message)
     setup = {"path": path, "rate_si": rate_si, "rate": rate, "X0": X0, "iface": iface, "dyn": dyn, "pg": pg}
     return res, array, model, setup
@@ -306,7 +307,7 @@ def run(ctx):
         "n_irregular": var((), np.int32(len(shapes) - n_sq - n_rh), "1",
                            "fourfold clusters with unequal sides (e.g. two dimers side by side)"),
         "stop_reason": var((), np.array(res.stop_reason, dtype=object), "1",
-                           "why the run ended: steady, time_limit, wall_limit, depinned, step_underflow", message=res.message),
+                           "why the run ended: steady, time_limit, wall_limit, depinned, interface_failure, step_underflow", message=res.message),
         "failed_V_over_Vflat": var((), res.failed_volume, "1", "V/V_flat at which no pinned surface was found (NaN)"),
         "rho": var((), pg["rho"], "1", "tip radius R/D"),
         "ell": var((), pg["ell"], "1", "pillar length L/D"),
@@ -324,6 +325,21 @@ def run(ctx):
                          "finite-difference Jacobians built (ros2; their solves are counted in evaluations)"),
         "time_stepping": var((), np.array(res.method, dtype=object), "1", "time-stepping method (bs3 or ros2)"),
         "remeshes": var((), np.int64(res.remeshes), "1", "times the domain was remeshed"),
+        "accepted_steps": var((), np.int64(res.t.size - 1), "1", "accepted time steps"),
+        "interface_solves": var((), np.int64(res.interface_stats.get("solves", 0)), "1",
+                                "warm-started interface solves (every force evaluation attempted)"),
+        "interface_retries": var((), np.int64(res.interface_stats.get("retries", 0)), "1",
+                                 "failed warm solves retried (continuation from the accepted surface, then cold)"),
+        "interface_retry_solves": var((), np.int64(res.interface_stats.get("retry_solves", 0)), "1",
+                                      "interface solves spent in those retries"),
+        "interface_rescued": var((), np.int64(res.interface_stats.get("rescued_continuation", 0)
+                                             + res.interface_stats.get("rescued_cold", 0)), "1",
+                                 "retries that found the surface"),
+        "interface_unrescued": var((), np.int64(res.interface_stats.get("unrescued", 0)), "1",
+                                   "evaluations that failed after every retry (the step was shortened)"),
+        "existence_checks": var((), np.int64(res.interface_stats.get("existence_checks", 0)), "1",
+                                "existence_limit continuations from V_flat (only when a step of depin_dt failed)"),
+        "solve_seconds": var((), float(res.solve_seconds), "s", "wall time in solve_interface"),
     }
     if shapes:
         dvars["fourfold_members"] = var(("fourfold", "corner4"), np.array([s["members"] for s in shapes], np.int32),

@@ -153,12 +153,40 @@ def test_fast_evaporation_depins_and_names_the_volume():
     """Evaporating fast (tau_e ~ 100 tau_m) from a nearly vertical 2x2: the array has no time to
     collapse before the vertical surface ceases to exist, and the run says where."""
     a = PillarArray(2, 2)
-    r = integrate(_model(a, VolumePath(0.955, 0.90, 0.01), t_max=50.0, atol=3e-3, depin_dt=0.02),
+    r = integrate(_model(a, VolumePath(0.945, 0.90, 0.02), t_max=50.0, atol=3e-3, depin_dt=0.05),
                   _towards_centre(a, 1e-3))
     assert r.stop_reason == "depinned"
-    assert 0.92 < r.failed_volume < 0.955
+    assert 0.92 < r.failed_volume < 0.945
     assert f"{r.failed_volume:.4f}" in r.message and "tip(s)" in r.message
     assert r.failed_tips.size >= 1
+    # the verdict is the existence check's (physical criterion), not a failed Newton solve
+    vd = r.existence_verdicts[-1]
+    assert vd["reason"] == "vertical" and "turns vertical" in r.message and f"{vd['limit']:.4f}" in r.message
+    assert vd["limit"] < r.failed_volume < vd["limit"] + 2e-3 or vd["exists"] is False
+    assert 0.93 < vd["limit"] < 0.94  # the vertical 2x2's limit (errata I4: 0.934 converged)
+
+
+def test_warm_start_failure_is_not_depinning():
+    """A warm-started Newton solve capped at one iteration (a warm start needs 2-3) fails at every
+    evaluation, at a volume where a pinned surface exists: each failure is retried (continuation
+    from the accepted surface, then a cold start) and the run carries on -- it used to end
+    ``depinned``.  The tips move as in the uncapped run (the retries solve on rebuilt meshes,
+    the warm path on moved ones: on this 0.5-D test mesh the forces differ by up to ~20 %)."""
+    a = PillarArray(2, 2)
+    X0 = _towards_centre(a, 0.02)
+    kw = dict(t_max=0.25, atol=3e-3, dt_initial=0.05)
+    r = integrate(_model(a, VolumePath(0.95, 0.95), solve_newton_iter=1, solve_halvings=0, **kw), X0)
+    assert r.stop_reason == "time_limit", r.message
+    st = r.interface_stats
+    assert st["retries"] >= r.evaluations - 1 >= 3  # every warm solve but the first failed
+    assert st["unrescued"] == 0 and st["existence_checks"] == 0 and r.rejected == 0
+    assert st["rescued_continuation"] + st["rescued_cold"] == st["retries"]
+    ref = integrate(_model(a, VolumePath(0.95, 0.95), **kw), X0)
+    assert ref.interface_stats["retries"] == 0
+    move, move_ref = r.X[-1] - X0, ref.X[-1] - X0
+    inward = -(pillar_bases(a) - np.array([1.0, 1.0]))
+    assert np.all(np.einsum("ij,ij->i", move, inward) > 0)  # pulled towards the centre, as in the reference
+    np.testing.assert_allclose(np.linalg.norm(move, axis=1), np.linalg.norm(move_ref, axis=1), rtol=0.3)
 
 
 def test_2x2_forms_one_fourfold_bundle_that_stops_short_of_contact():
