@@ -208,6 +208,74 @@ def compare_archives(paths):
     return out
 
 
+EXISTENCE_MESHES = ("fast", "default", "default_x1.5")
+
+
+def _existence_settings(name):
+    from elastocap.pillars.interface import PRESETS
+
+    if name == "fast":
+        return replace(PRESETS["fast"], mesh_size=PRESET_KNOBS["fast"][0])  # the dynamics' fast mesh
+    if name == "default_x1.5":
+        return PRESETS["default"].refined(1.5)
+    return PRESETS[name]
+
+
+def existence_at(archive, meshes=EXISTENCE_MESHES, log=None):
+    """Existence limit (interface_existence.existence_limit: continuation from V_flat to where the
+    surface turns vertical at a tip edge) at the tips of the archive's last state, on meshes refined
+    in turn; one JSON line per mesh to ``log`` (append) and stdout."""
+    import json
+
+    from elastocap.pillars.interface import PillarArray, existence_limit
+    from pipeline.archive import open_archive
+
+    ds, _ = open_archive(archive)
+    X = np.asarray(ds["X"].values)[-1]
+    h = np.asarray(ds["tip_height"].values)[-1]
+    arr = PillarArray(int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds["rho"]), float(ds["ell"]))
+    rows = []
+    for name in meshes:
+        t0 = time.process_time()
+        r = existence_limit(arr, X, h, _existence_settings(name), step=0.01)
+        lo = r["lower"]
+        row = dict(mesh=name, limit=lo["volume_fraction"], err=lo.get("extrapolation_error"), reason=lo["reason"],
+                   last=lo["last_admissible"], tip=lo["tip"], cpu=round(time.process_time() - t0, 1),
+                   load=os.getloadavg()[0])
+        print(json.dumps(row), flush=True)
+        if log:
+            with open(log, "a") as f:
+                f.write(json.dumps(row) + "\n")
+        rows.append(row)
+    return rows
+
+
+def existence_block(archive, rows) -> str:
+    from pipeline.archive import open_archive
+
+    ds, prov = open_archive(archive)
+    X = np.asarray(ds["X"].values)[-1]
+    b = np.asarray(ds["base_position"].values)
+    c = b + X
+    d = np.linalg.norm(c[:, None] - c[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    gap = float(d.min() - 2 * float(ds["rho"]))
+    lines = [f"Last pinned state of `{archive}` ({prov.scene if prov else ''}, overrides {prov.overrides if prov else []}, "
+             f"git {prov.git_commit[:8] if prov else '?'}): stop `{ds.attrs.get('stop_reason')}` at "
+             f"V/V_flat = {float(ds['V_over_Vflat'].values[-1]):.4f}, t = {float(ds['tau'].values[-1]):.2f} tau_m, "
+             f"smallest tip gap {gap:.3f} D, largest |X| {np.max(np.linalg.norm(X, axis=1)):.3f} D.", "",
+             "Existence limit of a pinned surface at exactly these tips (continuation from V_flat, "
+             "`existence_limit`, step 0.01):", "",
+             "| mesh | lower existence limit V/V_flat | extrapolation error | criterion | last solved | tip | CPU (s) | load |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['mesh']} | {r['limit']:.4f} | {r['err']:.1e} | {r['reason']} | {r['last']:.4f} | "
+                     f"{r['tip']} | {r['cpu']:.0f} | {r['load']:.1f} |" if r.get("load") is not None else
+                     f"| {r['mesh']} | {r['limit']:.4f} | {r['err']:.1e} | {r['reason']} | {r['last']:.4f} | "
+                     f"{r['tip']} | {r['cpu']:.0f} | n/a |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     logging.getLogger("skfem").setLevel(logging.WARNING)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -231,7 +299,27 @@ def main(argv=None) -> int:
     ap.add_argument("--doc", default=None, help="splice the tables into this markdown file's "
                     "'bench_pillars_dynamics' generated block")
     ap.add_argument("--readme", default=None, help="splice the tables into this file's block as well")
+    ap.add_argument("--existence-at", default=None, help="archive: existence limit at its last state's tips on "
+                    "refined meshes, into the 'pillars_2x2_final_existence' block of --errata")
+    ap.add_argument("--existence-log", default=None, help="JSON lines: append the rows computed here; with "
+                    "--existence-from-log render that log instead of computing")
+    ap.add_argument("--existence-from-log", action="store_true")
+    ap.add_argument("--errata", default=None, help="errata markdown file of the existence block")
     a = ap.parse_args(argv)
+    if a.existence_at:
+        import json
+
+        if a.existence_from_log:
+            rows = [json.loads(x) for x in open(a.existence_log) if x.strip()]
+        else:
+            rows = existence_at(a.existence_at, log=a.existence_log)
+        text = existence_block(a.existence_at, rows)
+        print(text)
+        if a.errata:
+            from _splice import splice
+
+            splice(a.errata, "pillars_2x2_final_existence", text)
+        return 0
     load = os.getloadavg()
     lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; "
              "`python benchmarks/bench_pillars_dynamics.py`).", "",

@@ -204,6 +204,33 @@ def dynamics_figures(ds, outdir) -> list[Path]:
 # ----------------------------------------------------------------------------------------------
 # generated report table (docs/pillars-dynamics.md)
 # ----------------------------------------------------------------------------------------------
+def _history_note(ds) -> str:
+    """Cluster-size counts against time (only where they change) and where coalescence starts."""
+    t = np.asarray(ds["tau"].values)
+    V = np.asarray(ds["V_over_Vflat"].values)
+    counts = np.asarray(ds["cluster_counts"].values)
+    sizes = np.asarray(ds["cluster_size"].values)
+    ids = np.asarray(ds["cluster_id"].values)
+    ring = np.asarray(ds["ring"].values)
+    parts, prev = [], None
+    for k in range(len(t)):
+        key = tuple(counts[k])
+        if key != prev:
+            cs = ", ".join(f"{sz}: {c}" for sz, c in zip(sizes, counts[k]) if c)
+            parts.append(f"t {t[k]:.1f} (V {V[k]:.3f}) {{{cs}}}")
+            prev = key
+    if len(parts) > 14:
+        parts = parts[:7] + ["..."] + parts[-6:]
+    first = np.nonzero(np.any(ids >= 0, axis=1))[0]
+    if first.size:
+        k = first[0]
+        rings = sorted(set(int(r) for r in ring[ids[k] >= 0]))
+        start = f"first cluster at t {t[k]:.1f}, members in ring(s) {rings} (0: next to a wall)"
+    else:
+        start = "no cluster formed"
+    return f"- cluster-size counts (size: count) vs time: {'; '.join(parts)}; {start}"
+
+
 def _step_stats(ds, prov) -> dict:
     """Accepted steps, interface solves per accepted step (with the retries' solves), CPU."""
     steps = int(ds["accepted_steps"]) if "accepted_steps" in ds else int(ds.sizes["tau"]) - 1
@@ -314,6 +341,7 @@ def doc_rows(paths) -> str:
             f"{float(ds['tau'].values[-1]):.1f} | {len(shapes)} | {n_rh} | {n_sq} ({n_ir} irregular) | "
             f"{cs} | {gtxt} | {vfirst} | {rjt} | {method} | {int(ds['evaluations'])} | {st['steps']} | {st['spp']} | "
             f"{float(wall):.0f} | {st['cpu_txt']} | {ltxt} |")
+        notes.append(_history_note(ds))
         notes.append(f"- `{prov.scene if prov else p}`: {ds.attrs.get('stop_message')} "
                      f"(mesh {float(ds['mesh_size']):g} D, atol {float(ds['atol']):g} D; git {prov.git_commit if prov else '?'}"
                      f", {prov.start_time if prov else ''}, overrides {prov.overrides if prov else []})")
