@@ -17,10 +17,13 @@ Initial state: bases on the square lattice; the row next to each wall leans inwa
 ``exp.boundary_tilt`` (D), the other tips are perturbed uniformly in ``+-exp.perturbation``
 (D) with the run's seed (``exp.perturb_boundary``: the boundary tips too).
 
-At every stage of every step the pinned surface is solved; when it ceases to exist the run
-stops with ``stop_reason = depinned`` and the archive holds the trajectory up to there (the
-message names the volume and the tips).  Other stop reasons: ``steady``, ``time_limit``,
-``step_underflow``.
+At every stage of every step the pinned surface is solved; a failed warm-started solve is
+retried (continuation from the accepted surface, then cold) before the step is shortened, and
+only when the existence check (``existence_limit`` at the trial tips) shows that no pinned
+surface exists does the run stop with ``stop_reason = depinned``; the archive holds the
+trajectory up to there (the message names the volume, the existence limit and the tips).
+Other stop reasons: ``steady``, ``time_limit``, ``wall_limit``, ``interface_failure`` (the
+solve kept failing although a surface exists), ``step_underflow``.
 
 Solver knobs (``solver.*``, conf/solver): ``pillar_dyn_mesh_size`` (bulk mesh edge / D of the
 moving interface, on top of :data:`elastocap.pillars.interface.PRESETS` ``[solver.preset]``),

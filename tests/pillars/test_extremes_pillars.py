@@ -50,9 +50,7 @@ def _assert_physical(sol, volume):
 @pytest.fixture(scope="module", params=[1, 2], ids=["P1", "P2"])
 def limits(request):
     s = coarse(request.param)
-    # continuation step 0.01 (was 0.005): the limit is located to VOLUME_TOL by the halvings
-    # near it whatever the step; the coarser step halves the states solved far from it
-    return s, existence_limit(A22, X0, ELL, s, step=0.01, volume_tol=VOLUME_TOL)
+    return s, existence_limit(A22, X0, ELL, s, step=0.005, volume_tol=VOLUME_TOL)
 
 
 def test_existence_range_is_symmetric_and_finite(limits):

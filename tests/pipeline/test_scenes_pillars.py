@@ -11,10 +11,6 @@ from pipeline.errors import ConfigError
 pytestmark = pytest.mark.slow
 
 COARSE = ("solver=fast", "solver.element_order=2", "solver.mesh_size=0.3")
-#: cheaper knobs that no assertion below depends on: the existence continuation in steps of
-#: 0.01 (the limit is still located to existence_volume_tol by halving), no displaced-tip force
-#: probe (only the accuracy ladder reads it), a coarser S grid (symmetry still exact on it)
-CHEAP = ("exp.existence_step=0.01", "exp.force_probe=false", "exp.grid_points_per_spacing=16")
 
 
 def _run(cli, tmp_path, *args, status=0):
@@ -30,7 +26,7 @@ def _run(cli, tmp_path, *args, status=0):
 def test_default_vertical_block_volume_adjusted(cli, tmp_path):
     """Fig. 6a-b: 2x2 vertical pillars at the paper's 0.85 -> no pinned surface; the scene
     solves at the nearest admissible volume and says so."""
-    ds, prov, res = _run(cli, tmp_path, "+exp=pillars_interface", *CHEAP)
+    ds, prov, res = _run(cli, tmp_path, "+exp=pillars_interface")
     assert prov.status == "complete" and prov.scene == "pillars_interface"
     assert float(ds.requested_V_over_Vflat) == pytest.approx(0.85)
     lo = float(ds.existence_lower_V_over_Vflat)
@@ -60,8 +56,7 @@ def test_displaced_tips_attract(cli, tmp_path):
     vertical, feel the asymmetric surface only weakly."""
     X = "[[0.1,0],[-0.1,0],[0,0],[0,0]]"
     ds, prov, _ = _run(cli, tmp_path, "+exp=pillars_interface", f"exp.tip_displacements={X}",
-                       "exp.V_over_Vflat=0.97", "exp.compute_existence_limit=false", "figures=false",
-                       "exp.force_probe=false")
+                       "exp.V_over_Vflat=0.97", "exp.compute_existence_limit=false", "figures=false")
     F = ds.forces.values
     assert int(ds.volume_adjusted) == 0 and float(ds.used_V_over_Vflat) == pytest.approx(0.97)
     assert F[0, 0] > 1e-3 and F[1, 0] < -1e-3          # attraction
@@ -77,7 +72,7 @@ def test_displaced_tips_attract(cli, tmp_path):
 
 def test_explicit_volume_without_surface_fails(cli, tmp_path):
     ds, prov, res = _run(cli, tmp_path, "+exp=pillars_interface", "exp.V_over_Vflat=0.85", "figures=false",
-                         *CHEAP, status=1)
+                         status=1)
     assert prov.status == "failed"
     assert "no pinned liquid surface" in prov.failure_reason and "V/V_flat <=" in prov.failure_reason
     assert "exists for 0.9" in res.stderr
@@ -86,8 +81,7 @@ def test_explicit_volume_without_surface_fails(cli, tmp_path):
 
 def test_stability_critical_volume_and_dimer_mode(cli, tmp_path):
     ds, prov, _ = _run(cli, tmp_path, "+exp=pillars_stability", "exp.n_volumes=3", "exp.V_min=0.95",
-                       "exp.V_max=0.99", "exp.critical_xtol=1e-3",
-                       "exp.existence_step=0.01")
+                       "exp.V_max=0.99", "exp.critical_xtol=1e-3")
     assert prov.status == "complete"
     vc = float(ds.critical_V_over_Vflat)
     assert 0.955 < vc < 0.975  # 0.9654 (docs/errata I5)
