@@ -218,6 +218,8 @@ def _existence_settings(name):
         return replace(PRESETS["fast"], mesh_size=PRESET_KNOBS["fast"][0])  # the dynamics' fast mesh
     if name == "default_x1.5":
         return PRESETS["default"].refined(1.5)
+    if name == "fast_x1.5":
+        return replace(PRESETS["fast"], mesh_size=PRESET_KNOBS["fast"][0]).refined(1.5)
     return PRESETS[name]
 
 
@@ -304,6 +306,8 @@ def main(argv=None) -> int:
     ap.add_argument("--existence-log", default=None, help="JSON lines: append the rows computed here; with "
                     "--existence-from-log render that log instead of computing")
     ap.add_argument("--existence-from-log", action="store_true")
+    ap.add_argument("--existence-meshes", nargs="+", default=list(EXISTENCE_MESHES),
+                    help="meshes of the existence table: fast, fast_x1.5, default, default_x1.5")
     ap.add_argument("--errata", default=None, help="errata markdown file of the existence block")
     a = ap.parse_args(argv)
     if a.existence_at:
@@ -312,7 +316,9 @@ def main(argv=None) -> int:
         if a.existence_from_log:
             rows = [json.loads(x) for x in open(a.existence_log) if x.strip()]
         else:
-            rows = existence_at(a.existence_at, log=a.existence_log)
+            rows = existence_at(a.existence_at, meshes=a.existence_meshes, log=a.existence_log)
+            if a.existence_log:  # every mesh computed so far (this call appended its rows)
+                rows = [json.loads(x) for x in open(a.existence_log) if x.strip()]
         text = existence_block(a.existence_at, rows)
         print(text)
         if a.errata:
