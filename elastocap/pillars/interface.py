@@ -81,7 +81,7 @@ import skfem
 
 from elastocap.errors import ConvergenceError, NoPinnedSurfaceError, PhysicalLimitError
 from .interface_fe import _Discretisation
-from .interface_newton import _initial_linear, _solve_core, _state_checks, _tip_sines, _warm_start
+from .interface_newton import LINEAR_SOLVERS, _initial_linear, _solve_core, _state_checks, _tip_sines, _warm_start
 from .mesh import (PillarArray, check_tip_positions, cutoff_radii, layer_width, make_mesh,
                    moved_mesh, pillar_bases)
 
@@ -122,9 +122,12 @@ class InterfaceSolverSettings:
     reduce it: then the state is a solution to working precision however small
     ``newton_tol`` is -- at most ``newton_max_iter`` iterations per continuation step.
     The step is scaled by ``damping`` and halved by a backtracking line search on the
-    residual norm down to ``min_step``.  Linear algebra: sparse LU (SuperLU, column
-    ordering ``ordering``; ``'MMD_AT_PLUS_A'``: symmetric mode, diagonal pivots) of the SPD
-    Jacobian; with ``reuse_factorization`` the latest LU
+    residual norm down to ``min_step``.  Linear algebra: a sparse factorisation of the SPD
+    Jacobian, ``linear_solver``: ``'cholmod'`` (supernodal Cholesky, SuiteSparse through
+    cvxopt, the optional extra ``elastocap[fast]``; the symbolic analysis is kept per mesh
+    topology), ``'superlu'`` (scipy's SuperLU, column ordering ``ordering``;
+    ``'MMD_AT_PLUS_A'``: symmetric mode, diagonal pivots) or ``'auto'`` (CHOLMOD when cvxopt
+    is installed, else SuperLU; both solve the same equations to the same tolerances); with ``reuse_factorization`` the latest LU
     (kept across solves on the same mesh topology, e.g. a mesh moved with
     :func:`elastocap.pillars.mesh.moved_mesh`) preconditions conjugate gradients to relative
     tolerance ``cg_tol`` (inexact Newton), refactorising when CG needs more than
@@ -178,6 +181,7 @@ class InterfaceSolverSettings:
     min_step: float = 1.0 / 64.0
     reuse_factorization: bool = True
     ordering: str = "MMD_AT_PLUS_A"
+    linear_solver: str = "auto"
     cg_tol: float = 1e-7
     cg_max_iter: int = 40
     cg_refactor_iter: int = 8
@@ -219,6 +223,9 @@ class InterfaceSolverSettings:
             # Triangle's quality refinement usually does not terminate above ~34 deg
             raise ValueError(f"min_angle must lie in [0, 34] degrees (got {self.min_angle}): "
                              "Triangle's refinement does not terminate for larger bounds")
+        if self.linear_solver not in LINEAR_SOLVERS:
+            raise ValueError(f"linear_solver must be one of {', '.join(LINEAR_SOLVERS)} "
+                             f"(got {self.linear_solver!r})")
         if not self.newton_tol > 0 or int(self.newton_max_iter) < 1:
             raise ValueError("newton_tol must be positive and newton_max_iter >= 1")
 

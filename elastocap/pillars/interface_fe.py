@@ -12,6 +12,7 @@ import scipy.sparse as sp
 import skfem
 
 from elastocap.errors import ConvergenceError
+from . import _interface_kernels as _kern
 from .mesh import check_tip_positions, cutoff_radii, locate_points, make_mesh, tip_cutoff
 
 
@@ -175,6 +176,8 @@ class _Discretisation:
         nb = self.edofs.shape[0]
         if reuse is not None:
             self._keep, self._inv, self._nnz = reuse._keep, reuse._inv, reuse._nnz
+            self._slot = getattr(reuse, "_slot", None)
+            self._chol = getattr(reuse, "_chol", None)  # CHOLMOD's symbolic analysis
             self._indices, self._indptr, self.nfree = (reuse._indices, reuse._indptr,
                                                        reuse.nfree)
         else:
@@ -211,8 +214,8 @@ class _Discretisation:
         self.N = b.N
         self.dphi = np.array([bf[0].grad for bf in b.basis])
         self.phi = np.array([np.asarray(bf[0]) for bf in b.basis])  # DiscreteField is the values
-        self.dx = b.dx
-        self.edofs = b.element_dofs
+        self.dx = np.ascontiguousarray(b.dx, dtype=float)
+        self.edofs = np.ascontiguousarray(b.element_dofs, dtype=np.int64)
         self.doflocs = b.doflocs
         self._ref = None
         gd = self.mesh.dofs.element_dofs
@@ -251,12 +254,13 @@ class _Discretisation:
         return float(_dot(self.bvec, S) + _dot(self.hole_area, heights)
                      - a.n_pillars * np.pi * a.tip_radius ** 2 * a.pillar_length)
 
+    def _kernel_args(self, S):
+        return (self.dphi, self.dx, self.edofs, np.ascontiguousarray(S, dtype=float))
+
     def residual(self, S, p, linear=False):
-        g = self.grad(S)
-        W = 1.0 if linear else np.sqrt(1.0 + np.sum(g * g, axis=0))
-        loc = np.einsum("ikeq,keq->ie", self.dphi, g * (self.dx / W)[None])
-        r = np.zeros(self.N)
-        np.add.at(r, self.edofs, loc)
+        """``int grad v . grad S / W - p int v`` on the free dofs (compiled cell loop,
+        :func:`elastocap.pillars._interface_kernels.residual_full`)."""
+        r = _kern.residual_full(*self._kernel_args(S), self.N, bool(linear))
         r -= p * self.bvec
         return r[self.free]
 
@@ -276,10 +280,7 @@ class _Discretisation:
         the attainable accuracy.
         """
         eps = np.finfo(float).eps
-        gabs = np.einsum("ikeq,ie->keq", np.abs(self.dphi), np.abs(S[self.edofs]))
-        loc = np.einsum("ikeq,keq->ie", np.abs(self.dphi), gabs * self.dx[None])
-        ra = np.zeros(self.N)
-        np.add.at(ra, self.edofs, loc)
+        ra = _kern.residual_abs_full(*self._kernel_args(S), self.N)
         ra += abs(p) * np.abs(self.bvec)
         ra = ra[self.free]
         a = self.array
@@ -290,19 +291,12 @@ class _Discretisation:
     def jacobian(self, S):
         """Reduced Jacobian ``int grad u . M grad v``, ``M = I/W - grad S grad S^T / W^3``
         (the 2x2 tensor at every quadrature point; one pass over the cells)."""
-        g = self.grad(S)
-        W2 = 1.0 + np.sum(g * g, axis=0)
-        W = np.sqrt(W2)
-        w1 = self.dx / W
-        w3 = self.dx / (W * W2)
-        mxx = w1 - g[0] * g[0] * w3
-        mxy = -g[0] * g[1] * w3
-        myy = w1 - g[1] * g[1] * w3
-        d0, d1 = self.dphi[:, 0], self.dphi[:, 1]  # (nb, ne, nq)
-        B0 = mxx[None] * d0 + mxy[None] * d1
-        B1 = mxy[None] * d0 + myy[None] * d1
-        K = np.einsum("ieq,jeq->ije", d0, B0) + np.einsum("ieq,jeq->ije", d1, B1)
-        data = np.bincount(self._inv, weights=K.ravel()[self._keep], minlength=self._nnz)
+        if getattr(self, "_slot", None) is None:
+            nb, ne = self.edofs.shape
+            slot = np.full(nb * nb * ne, -1, dtype=np.int64)
+            slot[self._keep] = self._inv
+            self._slot = slot.reshape(nb, nb, ne)
+        data = _kern.jacobian_data(*self._kernel_args(S), self._slot, self._nnz)
         return sp.csr_matrix((data, self._indices, self._indptr),
                              shape=(self.nfree, self.nfree))
 

@@ -17,13 +17,115 @@ from .interface_fe import _Discretisation, _dot
 #: the diagonal pivots of the SPD Jacobian), the ordering computed on ``A + A^T``
 _SYMMETRIC_ORDERINGS = ("MMD_AT_PLUS_A",)
 
+#: values of ``InterfaceSolverSettings.linear_solver``
+LINEAR_SOLVERS = ("auto", "cholmod", "superlu")
 
-def _factor(K, ordering):
-    """Sparse LU of the SPD Jacobian.  ``'MMD_AT_PLUS_A'`` (default): minimum degree on the
-    symmetric pattern, diagonal pivots (SuperLU ``SymmetricMode``, ``diag_pivot_thresh=0``:
+
+def _cvxopt():
+    """cvxopt (its CHOLMOD interface ``cvxopt.cholmod``) or ``None`` when not installed (the
+    optional extra ``elastocap[fast]``)."""
+    try:
+        import cvxopt
+        import cvxopt.cholmod  # noqa: F401
+    except ImportError:
+        return None
+    return cvxopt
+
+
+def linear_backend(settings) -> str:
+    """The sparse factorisation actually used: ``'cholmod'`` (supernodal Cholesky of
+    SuiteSparse, through cvxopt's public ``cvxopt.cholmod``: symbolic analysis once per
+    sparsity pattern, BLAS-3 numeric factorisation) or ``'superlu'`` (scipy's SuperLU in
+    symmetric mode).  ``settings.linear_solver='auto'`` picks CHOLMOD when cvxopt is
+    installed; ``'cholmod'`` without cvxopt is an error."""
+    name = getattr(settings, "linear_solver", "auto")
+    if name == "superlu":
+        return "superlu"
+    if _cvxopt() is None:
+        if name == "cholmod":
+            raise ImportError("linear_solver='cholmod' needs cvxopt (pip install 'elastocap[fast]'); "
+                              "use 'auto' or 'superlu' without it")
+        return "superlu"
+    return "cholmod"
+
+
+class _CholmodPattern:
+    """CHOLMOD's symbolic factorisation of one sparsity pattern of the reduced Jacobian.
+
+    Built from the CSR structure ``(indices, indptr)`` of the symmetric matrix: its upper
+    triangle in row-major order is the lower triangle in column-major order, the order of
+    the values of a cvxopt ``spmatrix`` (``A.V``), so a new matrix on the same pattern is one
+    gather of its CSR data (``upper``) and an assignment to ``A.V`` (public, documented as
+    the way to change values without changing the pattern).  The symbolic analysis
+    (fill-reducing ordering, elimination tree, supernodes) is done once and every later
+    ``numeric`` call reuses it: across Newton iterations, the small-slope start, and warm
+    solves on a moved mesh (same topology).  Measured on the 14x14 default mesh (177k free
+    dofs): symbolic 0.6-0.7 s, numeric 0.6-0.7 s, one solve 0.06 s, against 5.5 s for a
+    SuperLU factorisation (benchmarks/bench_interface.py)."""
+
+    def __init__(self, indices, indptr):
+        cvx = _cvxopt()
+        n = len(indptr) - 1
+        row = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        self.upper = indices >= row
+        self.n, self.indices, self.indptr = n, np.asarray(indices), np.asarray(indptr)
+        self._cvx = cvx
+        self.A = cvx.spmatrix(np.ones(int(self.upper.sum())), indices[self.upper].astype(np.int64),
+                              row[self.upper], (n, n))
+        self.F = None
+        self.generation = 0  # numeric factorisations done on F
+
+    def matches(self, K) -> bool:
+        return (K.shape[0] == self.n and K.nnz == len(self.indices)
+                and np.array_equal(K.indptr, self.indptr) and np.array_equal(K.indices, self.indices))
+
+    def factor(self, K):
+        cm = self._cvx.cholmod
+        self.A.V = self._cvx.matrix(np.ascontiguousarray(K.data[self.upper], dtype=float))
+        if self.F is None:
+            self.F = cm.symbolic(self.A, uplo="L")
+        try:
+            cm.numeric(self.A, self.F)
+        except ArithmeticError as exc:
+            self.F = None  # CHOLMOD leaves a failed factor unusable: analyse afresh next time
+            raise RuntimeError(f"Cholesky factorisation failed at column {exc.args[0] if exc.args else '?'}"
+                               " (Jacobian not positive definite)") from exc
+        self.generation += 1
+        return _Cholesky(self, self.generation)
+
+
+class _Cholesky:
+    """Solve with the latest CHOLMOD factor of a :class:`_CholmodPattern` (``.solve`` like
+    SuperLU's: a vector or an (n, k) array).  The numeric factor lives in the pattern and is
+    overwritten by the next factorisation on that pattern (a warm solve on a moved mesh
+    shares it): an older ``_Cholesky`` then solves with that newer factor, which only serves
+    as a preconditioner of a nearby Jacobian (CG still solves to its tolerance)."""
+
+    def __init__(self, pattern, generation):
+        self.pattern, self.generation = pattern, generation
+
+    def solve(self, rhs):
+        cvx = self.pattern._cvx
+        B = cvx.matrix(np.ascontiguousarray(rhs, dtype=float))
+        cvx.cholmod.solve(self.pattern.F, B)
+        return np.asarray(B).reshape(np.shape(rhs))
+
+
+def _factor(K, ordering, disc=None):
+    """Factorisation of the SPD reduced Jacobian ``K`` with ``.solve``.
+
+    With CHOLMOD (:func:`linear_backend`; ``disc`` given) the symbolic analysis is kept on
+    ``disc`` (shared by the discretisations of one topology) and only the numeric
+    factorisation is redone.  SuperLU: ``'MMD_AT_PLUS_A'`` (default) is minimum degree on
+    the symmetric pattern, diagonal pivots (``SymmetricMode``, ``diag_pivot_thresh=0``:
     exact for SPD); measured on the 14x14 default mesh (170k free dofs) 12.2 M factor
     entries and 3.9 s against COLAMD's column ordering with partial pivoting, 30-50 s
     (benchmarks/bench_interface.py --scaling)."""
+    if disc is not None and linear_backend(disc.settings) == "cholmod":
+        pat = getattr(disc, "_chol", None)
+        if pat is None or not pat.matches(K):
+            pat = disc._chol = _CholmodPattern(K.indices, K.indptr)
+        return pat.factor(K)
     if ordering in _SYMMETRIC_ORDERINGS:
         return spla.splu(K.tocsc(), permc_spec=ordering, diag_pivot_thresh=0.0,
                          options=dict(SymmetricMode=True))
@@ -36,7 +138,7 @@ def _initial_linear(disc: _Discretisation, heights, volume):
     S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
     K = disc.jacobian(np.zeros(disc.N))
     r0 = disc.residual(S, 0.0, linear=True)  # = K_ID S_D
-    lu = _factor(K, disc.settings.ordering)
+    lu = _factor(K, disc.settings.ordering, disc)
     # the Laplacian's LU preconditions the nonlinear Jacobian badly once the surface is
     # steep at the tip edges (CG would run to cg_max_iter and refactorise at every step):
     # it is not kept for the Newton solves
@@ -53,12 +155,20 @@ def _initial_linear(disc: _Discretisation, heights, volume):
 
 
 def _pcg(K, rhs, lu, x0, rtol, maxiter):
-    """Conjugate gradients for the SPD Jacobian, preconditioned by a (nearby) LU."""
-    x = lu.solve(rhs) if x0 is None else x0.copy()
-    r = rhs - K @ x
+    """Conjugate gradients for the SPD Jacobian, preconditioned by a (nearby) factorisation.
+
+    Without ``x0`` the start is ``x = 0``: the first iterate is then the energy-optimal
+    multiple of ``lu.solve(rhs)``, one preconditioner solve cheaper than starting from
+    ``lu.solve(rhs)`` itself (each solve is most of the cost of an iteration)."""
     nb = np.sqrt(_dot(rhs, rhs))
     if nb == 0.0:
         return np.zeros_like(rhs), 0, True
+    if x0 is None:
+        x = np.zeros_like(rhs)
+        r = rhs.copy()
+    else:
+        x = x0.copy()
+        r = rhs - K @ x
     z = lu.solve(r)
     d = z.copy()
     rz = _dot(r, z)
@@ -135,7 +245,7 @@ def _newton(disc, S, p, heights, volume, settings, tol):
             disc.lu_stale = solved and max(n1, n2) > settings.cg_refactor_iter
         if not solved:
             try:
-                lu = _factor(K, settings.ordering)
+                lu = _factor(K, settings.ordering, disc)
             except RuntimeError as exc:  # singular factor
                 raise ConvergenceError(f"singular interface Jacobian: {exc}") from exc
             disc.lu = lu
@@ -184,6 +294,7 @@ def _warm_start(disc: _Discretisation, initial, heights):
         S = initial.S.copy()
         S[disc.dirichlet] = heights[disc.dof_tip[disc.dirichlet]]
         disc.lu = old.lu
+        disc._chol = getattr(old, "_chol", None)
         disc.lu_stale = getattr(old, "lu_stale", False)
         return S, float(initial.pressure)
     x = disc.doflocs

@@ -1,0 +1,122 @@
+"""Compiled cell loops of the interface discretisation (:mod:`elastocap.pillars.interface_fe`).
+
+The residual, the Jacobian and the round-off bound of the Newton merit are sums over cells
+and quadrature points of products of the basis gradients ``dphi`` (nb, 2, ne, nq) with the
+surface gradient at that point.  Written as numpy ``einsum`` chains they make (nb, nb, ne)
+and (nb, ne, nq) temporaries and read ``dphi`` several times: on the 14x14 default mesh
+(90k P2 cells, 7 points) the Jacobian took 0.44 s and the residual 0.12 s, more than a
+CHOLMOD solve.  These loops read every array once (per cell: gather, point loop, scatter)
+and are the same arithmetic as the einsum formulas of the module (they agree to rounding;
+``tests/pillars/test_interface_speed.py``).  Compiled with numba (a dependency of the
+package; ``cache=True``: compiled once per machine).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def jacobian_data(dphi, dx, edofs, S, slot, nnz):
+    """Values of the Jacobian ``int grad u . M grad v`` with
+    ``M = I/W - grad S grad S^T / W^3`` on the reduced CSR pattern: the local entry
+    ``(i, j)`` of cell ``e`` is added to ``data[slot[i, j, e]]`` (``slot < 0``: a row or
+    column of a tip dof, dropped)."""
+    nb, _, ne, nq = dphi.shape
+    data = np.zeros(nnz)
+    Se = np.empty(nb)
+    Kl = np.empty((nb, nb))
+    for e in range(ne):
+        for i in range(nb):
+            Se[i] = S[edofs[i, e]]
+        Kl[:, :] = 0.0
+        for q in range(nq):
+            gx = 0.0
+            gy = 0.0
+            for i in range(nb):
+                gx += dphi[i, 0, e, q] * Se[i]
+                gy += dphi[i, 1, e, q] * Se[i]
+            W2 = 1.0 + gx * gx + gy * gy
+            W = math.sqrt(W2)
+            w1 = dx[e, q] / W
+            w3 = dx[e, q] / (W * W2)
+            mxx = w1 - gx * gx * w3
+            mxy = -gx * gy * w3
+            myy = w1 - gy * gy * w3
+            for j in range(nb):
+                a0 = dphi[j, 0, e, q]
+                a1 = dphi[j, 1, e, q]
+                b0 = mxx * a0 + mxy * a1
+                b1 = mxy * a0 + myy * a1
+                for i in range(j, nb):
+                    Kl[i, j] += dphi[i, 0, e, q] * b0 + dphi[i, 1, e, q] * b1
+        for j in range(nb):
+            for i in range(j, nb):
+                v = Kl[i, j]
+                s = slot[i, j, e]
+                if s >= 0:
+                    data[s] += v
+                if i != j:
+                    s = slot[j, i, e]
+                    if s >= 0:
+                        data[s] += v
+    return data
+
+
+@njit(cache=True)
+def residual_full(dphi, dx, edofs, S, N, linear):
+    """``int grad v . grad S / W`` for every dof ``v`` (``linear``: ``W = 1``), length ``N``."""
+    nb, _, ne, nq = dphi.shape
+    r = np.zeros(N)
+    Se = np.empty(nb)
+    loc = np.empty(nb)
+    for e in range(ne):
+        for i in range(nb):
+            Se[i] = S[edofs[i, e]]
+            loc[i] = 0.0
+        for q in range(nq):
+            gx = 0.0
+            gy = 0.0
+            for i in range(nb):
+                gx += dphi[i, 0, e, q] * Se[i]
+                gy += dphi[i, 1, e, q] * Se[i]
+            f = dx[e, q]
+            if not linear:
+                f = f / math.sqrt(1.0 + gx * gx + gy * gy)
+            gx *= f
+            gy *= f
+            for i in range(nb):
+                loc[i] += dphi[i, 0, e, q] * gx + dphi[i, 1, e, q] * gy
+        for i in range(nb):
+            r[edofs[i, e]] += loc[i]
+    return r
+
+
+@njit(cache=True)
+def residual_abs_full(dphi, dx, edofs, S, N):
+    """The residual's sums taken over absolute values (:meth:`merit_floor`): per dof
+    ``sum |dphi_i| (sum_j |dphi_j| |S_j|) dx`` (componentwise), length ``N``."""
+    nb, _, ne, nq = dphi.shape
+    r = np.zeros(N)
+    Se = np.empty(nb)
+    loc = np.empty(nb)
+    for e in range(ne):
+        for i in range(nb):
+            Se[i] = abs(S[edofs[i, e]])
+            loc[i] = 0.0
+        for q in range(nq):
+            gx = 0.0
+            gy = 0.0
+            for i in range(nb):
+                gx += abs(dphi[i, 0, e, q]) * Se[i]
+                gy += abs(dphi[i, 1, e, q]) * Se[i]
+            gx *= dx[e, q]
+            gy *= dx[e, q]
+            for i in range(nb):
+                loc[i] += abs(dphi[i, 0, e, q]) * gx + abs(dphi[i, 1, e, q]) * gy
+        for i in range(nb):
+            r[edofs[i, e]] += loc[i]
+    return r
