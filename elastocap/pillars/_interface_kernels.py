@@ -120,3 +120,44 @@ def residual_abs_full(dphi, dx, edofs, S, N):
         for i in range(nb):
             r[edofs[i, e]] += loc[i]
     return r
+
+
+@njit(cache=True)
+def iso_geometry(doflocs, gdofs, dN, W):
+    """Gradients ``dphi`` (nb, 2, ne, nq) and weights ``dx`` (ne, nq) of the isoparametric
+    element map on every cell (geometry dofs ``gdofs`` (nb, ne), reference gradients ``dN``
+    (nb, 2, nq), weights ``W`` (nq,)): ``J = dx/dX``, ``grad phi_i = J^-T dN_i``,
+    ``dx = |det J| W`` -- :func:`elastocap.pillars.interface_fe._iso_geometry` cell by cell.
+    Returns ``(dphi, dx, ok)``; ``ok`` is False if a cell has a zero determinant."""
+    nb, ne = gdofs.shape
+    nq = dN.shape[2]
+    dphi = np.empty((nb, 2, ne, nq))
+    dx = np.empty((ne, nq))
+    ok = True
+    for e in range(ne):
+        for q in range(nq):
+            j00 = 0.0
+            j01 = 0.0
+            j10 = 0.0
+            j11 = 0.0
+            for i in range(nb):
+                xa = doflocs[0, gdofs[i, e]]
+                xb = doflocs[1, gdofs[i, e]]
+                j00 += xa * dN[i, 0, q]
+                j01 += xa * dN[i, 1, q]
+                j10 += xb * dN[i, 0, q]
+                j11 += xb * dN[i, 1, q]
+            det = j00 * j11 - j01 * j10
+            if det == 0.0:
+                ok = False
+                det = 1.0
+            i00 = j11 / det
+            i01 = -j01 / det
+            i10 = -j10 / det
+            i11 = j00 / det
+            # grad phi_k (component j) = sum_i inv[i, j] dN[k, i]
+            for k in range(nb):
+                dphi[k, 0, e, q] = i00 * dN[k, 0, q] + i10 * dN[k, 1, q]
+                dphi[k, 1, e, q] = i01 * dN[k, 0, q] + i11 * dN[k, 1, q]
+            dx[e, q] = abs(det) * W[q]
+    return dphi, dx, ok

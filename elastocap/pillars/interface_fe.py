@@ -13,7 +13,8 @@ import skfem
 
 from elastocap.errors import ConvergenceError
 from . import _interface_kernels as _kern
-from .mesh import check_tip_positions, cutoff_radii, locate_points, make_mesh, tip_cutoff
+from .mesh import (check_tip_positions, cutoff_radii, locate_points, make_mesh, nearest_tip,
+                   tip_cutoff)
 
 
 def _dot(a, b):
@@ -227,23 +228,19 @@ class _Discretisation:
 
     def _cell_data_moved(self, old):
         """Cell data of a moved mesh with the topology of ``old.mesh``: the values, dofs
-        and the reference data are ``old``'s; gradients and weights are ``old``'s on the
-        cells that were translated rigidly (or not moved) and recomputed from the
-        isoparametric map (:func:`_iso_geometry`, scikit-fem's formulas) on the others."""
+        and the reference data are ``old``'s; gradients and weights are recomputed on every
+        cell from the isoparametric map (scikit-fem's formulas, :func:`_iso_geometry`, as a
+        compiled loop: one pass, cheaper than finding the rigidly translated cells and
+        copying their old data)."""
         self.N, self.phi, self.edofs, self._ref = old.N, old.phi, old.edofs, old._ref
         self.doflocs = self.mesh.doflocs  # the P2 dofs are the geometry dofs (checked in _cell_data)
         X, W, dN = self._ref
-        gd = self.mesh.dofs.element_dofs
-        disp = self.mesh.doflocs[:, gd] - old.mesh.doflocs[:, gd]  # (2, nb, ne)
-        scale = max(1.0, float(np.abs(self.mesh.doflocs).max()))
-        rigid = np.all(np.abs(disp - disp[:, :1]) <= 1e-13 * scale, axis=(0, 1))
-        cells = np.nonzero(~rigid)[0]
-        self.dphi = old.dphi.copy()
-        self.dx = old.dx.copy()
-        if cells.size:
-            dphi, dx = _iso_geometry(self.mesh.doflocs, gd[:, cells], dN, W)
-            self.dphi[:, :, cells] = dphi
-            self.dx[cells] = dx
+        gd = np.ascontiguousarray(self.mesh.dofs.element_dofs, dtype=np.int64)
+        self.dphi, self.dx, ok = _kern.iso_geometry(np.ascontiguousarray(self.mesh.doflocs, dtype=float),
+                                                    gd, np.ascontiguousarray(dN, dtype=float),
+                                                    np.ascontiguousarray(W, dtype=float))
+        if not ok:
+            raise ConvergenceError("degenerate cell in the moved mesh (zero Jacobian determinant)")
 
     # -- field helpers --------------------------------------------------------------
     def grad(self, S):
@@ -328,13 +325,12 @@ class _Discretisation:
         gradient of that tip's interpolated chi at the quadrature points.  Cached."""
         if getattr(self, "_cut", None) is not None:
             return self._cut
-        from scipy.spatial import cKDTree
         a = self.array
         x = self.doflocs
         c = self.centres
         n = len(c)
         inner, outer = cutoff_radii(a, c)
-        dist, k = cKDTree(c).query(x.T)
+        dist, k = nearest_tip(a, c, x)
         s_ = np.clip((outer[k] - dist) / (outer[k] - inner[k]), 0.0, 1.0)
         chi = s_ * s_ * (3.0 - 2.0 * s_)
         label = np.where(dist < outer[k], k, -1)

@@ -209,7 +209,8 @@ def _newton(disc, S, p, heights, volume, settings, tol):
         return r, g, np.sqrt(_dot(r, r) + g * g)
 
     r, g, m0 = state(S, p)
-    prev_upd = None
+    prev_upd = prev2_upd = None
+    rtol1 = 0.0  # CG tolerance of the last step (0: a direct solve)
     floor = None
     cg_failed = False
     for it in range(1, settings.newton_max_iter + 1):
@@ -234,7 +235,16 @@ def _newton(disc, S, p, heights, volume, settings, tol):
                 and not getattr(disc, "lu_stale", False):
             # inexact Newton: the volume constraint holds exactly after the step for
             # any x2 (b.dS = -g by construction), so x2 only needs a loose solve
-            x1, n1, ok1 = _pcg(K, r, lu, None, settings.cg_tol, settings.cg_max_iter)
+            # forcing term of the inexact Newton step: the step's error is about the CG
+            # tolerance times |dS|; with |dS| predicted from the last two updates
+            # (quadratic convergence) a looser solve still leaves an error of 1 % of
+            # newton_tol; never looser than 1e-3, never tighter than cg_tol.  The stopping
+            # tests below check the attained error (rtol1 * update) again.
+            rtol1 = settings.cg_tol
+            if prev_upd is not None and prev2_upd is not None and prev_upd < prev2_upd:
+                predicted = prev_upd * prev_upd / prev2_upd
+                rtol1 = min(1e-3, max(settings.cg_tol, 0.01 * tol / predicted))
+            x1, n1, ok1 = _pcg(K, r, lu, None, rtol1, settings.cg_max_iter)
             x2, n2, ok2 = _pcg(K, b, lu, x2, max(settings.cg_tol, 1e-4),
                               settings.cg_max_iter)
             solved = ok1 and ok2
@@ -250,6 +260,7 @@ def _newton(disc, S, p, heights, volume, settings, tol):
                 raise ConvergenceError(f"singular interface Jacobian: {exc}") from exc
             disc.lu = lu
             disc.lu_stale = False
+            rtol1 = 0.0
             x1 = lu.solve(r)
             x2 = lu.solve(b)
         # K dS - b dp = -r ; -b.dS = g   (dS on free dofs)
@@ -272,11 +283,12 @@ def _newton(disc, S, p, heights, volume, settings, tol):
         upd = max(step * np.max(np.abs(dS)), step * abs(dp))
         if upd < tol:
             return S, p, it
-        # quadratic convergence: the next update would be ~ upd^2 / prev_upd
+        # quadratic convergence: the next update would be ~ upd^2 / prev_upd (plus the
+        # inexact solve's error ~ rtol1 * upd)
         if step == 1.0 and prev_upd is not None and upd < 0.1 * prev_upd \
-                and upd * upd / prev_upd < 0.1 * tol:
+                and upd * upd / prev_upd < 0.1 * tol and rtol1 * upd < 0.1 * tol:
             return S, p, it
-        prev_upd = upd
+        prev2_upd, prev_upd = prev_upd, upd
     raise ConvergenceError(f"interface Newton did not converge in "
                            f"{settings.newton_max_iter} iterations (merit {m0:.3e})")
 

@@ -64,6 +64,7 @@ __all__ = [
     "tip_rings",
     "locate_points",
     "max_edge_length",
+    "nearest_tip",
 ]
 
 
@@ -632,6 +633,43 @@ def make_annulus_mesh(r_in: float, r_out: float, settings) -> skfem.MeshTri:
     return m
 
 
+def nearest_tip(array, centres: np.ndarray, x: np.ndarray):
+    """``(dist, k)``: for each point of ``x`` (2, m), a tip ``k`` and its distance, such that
+    ``k`` is the nearest tip whenever the point lies in the support of any cutoff
+    (:func:`tip_cutoff`; the supports lie in the Voronoi cells of the tips).
+
+    With every tip within half a spacing of its base (max-norm) and ``array`` a lattice
+    (``nx``, ``ny``) the candidates are the 3x3 lattice cells around the point (a support
+    reaches less than half a spacing beyond its centre, so it cannot reach a point farther
+    than one cell from its base): nine vectorised passes instead of a KD-tree query (0.15 s
+    for 183k points on 14x14).  Otherwise the exact nearest tip from a KD-tree."""
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    nx, ny = getattr(array, "nx", None), getattr(array, "ny", None)
+    if nx is None or ny is None or len(c) != int(nx) * int(ny):
+        d, k = cKDTree(c).query(x.T)
+        return d, k
+    nx, ny = int(nx), int(ny)
+    if np.any(np.abs(c - pillar_bases(array)) >= 0.5):
+        d, k = cKDTree(c).query(x.T)
+        return d, k
+    ix = np.clip(np.floor(x[0]).astype(np.int64), 0, nx - 1)
+    iy = np.clip(np.floor(x[1]).astype(np.int64), 0, ny - 1)
+    best = np.full(x.shape[1], np.inf)
+    kbest = np.zeros(x.shape[1], dtype=np.int64)
+    for dj in (-1, 0, 1):
+        jj = iy + dj
+        okj = (jj >= 0) & (jj < ny)
+        for di in (-1, 0, 1):
+            ii = ix + di
+            ok = okj & (ii >= 0) & (ii < nx)
+            kk = np.where(ok, jj * nx + ii, 0)
+            d2 = (x[0] - c[kk, 0]) ** 2 + (x[1] - c[kk, 1]) ** 2
+            better = ok & (d2 < best)
+            best = np.where(better, d2, best)
+            kbest = np.where(better, kk, kbest)
+    return np.sqrt(best), kbest
+
+
 def tip_cutoff(array: PillarArray, centres: np.ndarray, k: int, x: np.ndarray,
                inner: float | None = None, outer: float | None = None) -> np.ndarray:
     """Smooth cutoff ``chi_k(x)``: 1 within ``inner`` of the tip-``k`` centre, 0 beyond
@@ -678,8 +716,7 @@ def moved_mesh(mesh, array: PillarArray, centres: np.ndarray, k, delta=None) -> 
         # the same arithmetic as tip_cutoff (the result is bit-identical to the sum over i)
         c = np.asarray(centres, dtype=float)
         inner, outer = cutoff_radii(array, c)
-        _, k = cKDTree(c).query(x.T)
-        r = np.linalg.norm(x - c[k].T, axis=0)
+        r, k = nearest_tip(array, c, x)
         s = np.clip((outer[k] - r) / (outer[k] - inner[k]), 0.0, 1.0)
         chi = s * s * (3.0 - 2.0 * s)
         new += D[k].T * chi[None, :]
