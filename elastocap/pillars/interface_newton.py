@@ -17,6 +17,12 @@ from .interface_fe import _Discretisation, _dot
 #: the diagonal pivots of the SPD Jacobian), the ordering computed on ``A + A^T``
 _SYMMETRIC_ORDERINGS = ("MMD_AT_PLUS_A",)
 
+#: after a Newton update larger than this (spacings) the next step factorises the Jacobian
+#: afresh instead of preconditioning CG with the previous factor: measured on the cold 8x8
+#: and 14x14 solves, the step after a 1e-2 update needed 13 + 8 CG iterations (each one
+#: solve with the factor, about a tenth of a factorisation's cost with CHOLMOD)
+_REFACTOR_UPDATE = 1e-2
+
 #: values of ``InterfaceSolverSettings.linear_solver``
 LINEAR_SOLVERS = ("auto", "cholmod", "superlu")
 
@@ -231,8 +237,12 @@ def _newton(disc, S, p, heights, volume, settings, tol):
         K = disc.jacobian(S)
         solved = False
         lu = disc.lu
+        # a Newton update of more than _REFACTOR_UPDATE (the first steps from the
+        # small-slope start) changes the Jacobian so much that the factor of its start
+        # needs more CG iterations than a new factorisation costs
+        big_step = prev_upd is not None and prev_upd > _REFACTOR_UPDATE
         if lu is not None and settings.reuse_factorization and not cg_failed \
-                and not getattr(disc, "lu_stale", False):
+                and not getattr(disc, "lu_stale", False) and not big_step:
             # inexact Newton: the volume constraint holds exactly after the step for
             # any x2 (b.dS = -g by construction), so x2 only needs a loose solve
             # forcing term of the inexact Newton step: the step's error is about the CG

@@ -1,0 +1,134 @@
+"""The fast paths of the pillar interface solve: the compiled cell loops equal the einsum
+formulas they replace, CHOLMOD and SuperLU give the same solution, the SuperLU fallback works
+without cvxopt, a warm re-solve agrees with a cold one on the same mesh to the solver
+tolerance, and the lattice nearest-tip search equals a KD-tree's where it matters."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+import elastocap.pillars.interface_newton as newton
+from elastocap.pillars.interface import (InterfaceSolverSettings, PillarArray, _Discretisation,
+                                         flat_volume, solve_interface)
+from elastocap.pillars.mesh import cutoff_radii, make_mesh, moved_mesh, nearest_tip, pillar_bases
+
+A22 = PillarArray(2, 2)
+VF = flat_volume(A22)
+ELL = A22.pillar_length
+S_TEST = InterfaceSolverSettings(mesh_size=0.25, ring_segments=8, layer_growth=2.0, layer_first=0.6)
+HAVE_CHOLMOD = newton._cvxopt() is not None
+
+
+def _displaced():
+    X = np.zeros((4, 2))
+    X[0] = [0.05 * np.cos(0.5), 0.05 * np.sin(0.5)]
+    X[3] = [-0.02, 0.03]
+    return X
+
+
+def _einsum_reference(d, S, p):
+    """The residual and the Jacobian as einsum chains over the cells (the formulas of the
+    weak form, independent of the compiled loops)."""
+    g = np.einsum("ikeq,ie->keq", d.dphi, S[d.edofs])
+    W2 = 1.0 + np.sum(g * g, axis=0)
+    W = np.sqrt(W2)
+    loc = np.einsum("ikeq,keq->ie", d.dphi, g * (d.dx / W)[None])
+    r = np.zeros(d.N)
+    np.add.at(r, d.edofs, loc)
+    r = (r - p * d.bvec)[d.free]
+    w1, w3 = d.dx / W, d.dx / (W * W2)
+    M = np.array([[w1 - g[0] * g[0] * w3, -g[0] * g[1] * w3],
+                  [-g[0] * g[1] * w3, w1 - g[1] * g[1] * w3]])
+    Kl = np.einsum("iaeq,abeq,jbeq->ije", d.dphi, M, d.dphi)
+    data = np.bincount(d._inv, weights=Kl.ravel()[d._keep], minlength=d._nnz)
+    return r, data
+
+
+def test_compiled_loops_equal_the_einsum_formulas():
+    X = _displaced()
+    d = _Discretisation(A22, X, S_TEST)
+    rng = np.random.default_rng(1)
+    S = ELL + 0.2 * rng.standard_normal(d.N)  # steep, non-symmetric surface
+    r_ref, K_ref = _einsum_reference(d, S, 0.3)
+    r = d.residual(S, 0.3)
+    K = d.jacobian(S)
+    assert np.abs(r - r_ref).max() <= 1e-13 * np.abs(r_ref).max()
+    assert np.abs(K.data - K_ref).max() <= 1e-13 * np.abs(K_ref).max()
+    assert abs(K - K.T).max() <= 1e-14 * np.abs(K.data).max()  # symmetric, both triangles
+    # the round-off floor: sums over absolute values
+    gabs = np.einsum("ikeq,ie->keq", np.abs(d.dphi), np.abs(S[d.edofs]))
+    loc = np.einsum("ikeq,keq->ie", np.abs(d.dphi), gabs * d.dx[None])
+    ra = np.zeros(d.N)
+    np.add.at(ra, d.edofs, loc)
+    ra = (ra + 0.3 * np.abs(d.bvec))[d.free]
+    va = (np.abs(d.bvec) @ np.abs(S) + np.abs(d.hole_area).sum() * ELL
+          + 4 * np.pi * A22.tip_radius ** 2 * ELL)
+    floor = 4.0 * np.finfo(float).eps * np.sqrt(ra @ ra + va * va)
+    assert d.merit_floor(S, 0.3, np.full(4, ELL)) == pytest.approx(floor, rel=1e-12)
+
+
+@pytest.mark.skipif(not HAVE_CHOLMOD, reason="cvxopt (extra 'fast') not installed")
+def test_cholmod_and_superlu_give_the_same_solution():
+    X = _displaced()
+    m = make_mesh(A22, X, S_TEST)
+    ch = solve_interface(A22, X, ELL, 0.95 * VF, replace(S_TEST, linear_solver="cholmod"), mesh=m)
+    lu = solve_interface(A22, X, ELL, 0.95 * VF, replace(S_TEST, linear_solver="superlu"), mesh=m)
+    assert newton.linear_backend(ch.settings) == "cholmod"
+    assert isinstance(ch._disc.lu, newton._Cholesky)
+    assert not isinstance(lu._disc.lu, newton._Cholesky)
+    assert ch.pressure == pytest.approx(lu.pressure, rel=1e-9)
+    np.testing.assert_allclose(ch.forces, lu.forces, atol=1e-9 * np.abs(lu.forces).max())
+    np.testing.assert_allclose(ch.S, lu.S, atol=1e-9)
+
+
+def test_auto_falls_back_to_superlu_without_cvxopt(monkeypatch):
+    monkeypatch.setattr(newton, "_cvxopt", lambda: None)
+    assert newton.linear_backend(S_TEST) == "superlu"
+    X = _displaced()
+    sol = solve_interface(A22, X, ELL, 0.95 * VF, S_TEST)
+    assert not isinstance(sol._disc.lu, newton._Cholesky)
+    assert sol.pressure < 0
+    with pytest.raises(ImportError, match="cvxopt"):
+        newton.linear_backend(replace(S_TEST, linear_solver="cholmod"))
+    with pytest.raises(ValueError, match="linear_solver"):
+        InterfaceSolverSettings(linear_solver="umfpack")
+
+
+def test_warm_resolve_on_a_moved_mesh_agrees_with_a_cold_solve_to_the_tolerance():
+    """A dynamics-like sequence: every tip moved, the volume lowered, warm-started twice
+    (moved mesh, the previous factor preconditioning CG with the forcing term); the last
+    state solved cold on the same mesh agrees to the Newton tolerance."""
+    X = _displaced()
+    s = S_TEST
+    sol = solve_interface(A22, X, ELL, 0.95 * VF, s)
+    rng = np.random.default_rng(0)
+    cur, Xk, mesh, V = sol, X, sol.mesh, 0.95 * VF
+    for _ in range(2):
+        D = rng.uniform(-0.003, 0.003, X.shape)
+        mesh = moved_mesh(mesh, A22, pillar_bases(A22) + Xk, D)
+        Xk, V = Xk + D, V - 2e-4 * VF
+        cur = solve_interface(A22, Xk, ELL, V, s, initial=cur, mesh=mesh)
+    if HAVE_CHOLMOD and newton.linear_backend(s) == "cholmod":
+        # the symbolic analysis of the first solve serves every moved mesh (same pattern)
+        assert cur._disc._chol is sol._disc._chol and sol._disc._chol.F is not None
+    cold = solve_interface(A22, Xk, ELL, V, s, mesh=mesh)
+    assert cur.pressure == pytest.approx(cold.pressure, abs=1e-9)
+    np.testing.assert_allclose(cur.forces, cold.forces, atol=1e-9)
+    np.testing.assert_allclose(cur.S, cold.S, atol=1e-9)
+
+
+def test_lattice_nearest_tip_equals_the_kd_tree_inside_every_support():
+    a = PillarArray(5, 4)
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-0.3, 0.3, (a.n_pillars, 2))
+    c = pillar_bases(a) + X
+    x = rng.uniform(0.0, 1.0, (2, 20000)) * np.array([[a.nx], [a.ny]])
+    d, k = nearest_tip(a, c, x)
+    d0, k0 = cKDTree(c).query(x.T)
+    _, outer = cutoff_radii(a, c)
+    inside = d0 < outer[k0]
+    assert inside.sum() > 5000
+    assert np.array_equal(k[inside], k0[inside]) and np.array_equal(d[inside], d0[inside])
+    assert np.all(d[~inside] >= outer[k[~inside]])  # outside: no support claims the point
