@@ -9,9 +9,10 @@ of solve time; the 14x14 interface at that accuracy (the same per-tip resolution
   layer adaptation, Newton), error of p and of the forces against the ``reference`` preset
   refined 1.5x more (its own error against ``reference`` is printed as the reference's
   uncertainty).
-* ``14x14``: the same state on 196 pillars (tip 0 displaced), ``default`` preset: cold solve,
-  and one dynamics-like step (every tip moved by up to 0.002 D, warm-started: the mesh moves
-  with the tips and the LU is reused).
+* ``--large 8,14``: the same state on n x n arrays (tip 0 displaced), ``default`` preset: cold
+  solve with its error against ``accurate``, and one dynamics-like step (every tip moved by up
+  to 0.002 D, warm-started: the mesh moves with the tips and the factorisation is reused) with
+  its distance to a cold solve on the same mesh (:func:`bench_large`).
 
 Times: best of ``--repeat`` wall and CPU (process_time) times, with the load average; the
 machine is shared, CPU time is the robust number.  ``--readme FILE`` splices the table into
@@ -22,7 +23,7 @@ the block ``bench_interface`` of FILE (README.md, docs/pillars.md).
 * ``--existence vertical|displaced --levels 1,1.5,2``: the existence limit under refinement
   with a Richardson estimate (blocks ``existence_*`` of docs/errata/pillars-interface.md).
 
-Usage: ``python benchmarks/bench_interface.py [--repeat 2] [--n 14] [--readme README.md]``.
+Usage: ``python benchmarks/bench_interface.py [--repeat 2] [--large 8,14] [--readme README.md]``.
 """
 
 from __future__ import annotations
@@ -75,14 +76,29 @@ def bench_2x2(repeat):
 
 
 def bench_large(n, repeat):
+    """The state of :func:`state` on an n x n array, ``default`` preset: a cold solve (mesh,
+    layer adaptation, Newton) with its error against a cold ``accurate`` solve of the same
+    array (1.5x finer; on the 2x2 its own error is 5x below default's), then one
+    dynamics-like step (every tip moved by up to 0.002 D, V lowered by 1e-4 V_flat,
+    warm-started: the mesh moves with the tips, the previous factor preconditions CG) and
+    its distance to a cold solve of the same state on the same (moved) mesh -- the solver
+    tolerance, not a discretisation difference."""
+    from elastocap.pillars.interface_newton import linear_backend
+
     a, X, h, V = state(n)
     s = PRESETS["default"]
+    ref = solve_interface(a, X, h, V, PRESETS["accurate"])
     t, c, sol = _best(lambda: solve_interface(a, X, h, V, s), repeat)
+    ep, eF = errors(sol, ref)
     rng = np.random.default_rng(0)
     X1 = X + rng.uniform(-0.002, 0.002, X.shape)
-    t1, c1, sol1 = _best(lambda: solve_interface(a, X1, h, V, s, initial=sol), repeat)
-    return [(f"{n}x{n} default, cold", sol.dofs, t, c, sol.newton_iterations),
-            (f"{n}x{n} default, step (moved mesh, warm)", sol1.dofs, t1, c1, sol1.newton_iterations)]
+    V1 = V - 1e-4 * flat_volume(a)
+    t1, c1, sol1 = _best(lambda: solve_interface(a, X1, h, V1, s, initial=sol), repeat)
+    cold1 = solve_interface(a, X1, h, V1, s, mesh=sol1.mesh)
+    wp, wF = errors(sol1, cold1)
+    return {"n": n, "pillars": a.n_pillars, "dofs": sol.dofs, "cold": (t, c), "warm": (t1, c1),
+            "err": (ep, eF), "ref_dofs": ref.dofs, "warm_vs_cold": (wp, wF),
+            "its": (sol.newton_iterations, sol1.newton_iterations), "backend": linear_backend(s)}
 
 
 def bench_scaling(sizes, repeat, steps=3):
@@ -111,10 +127,11 @@ def bench_scaling(sizes, repeat, steps=3):
             warm_c.append(time.process_time() - c0)
             its.append(cur.newton_iterations)
         cold = solve_interface(a, Xk, h, Vk, s)
-        dp = abs(cur.pressure / cold.pressure - 1.0)
-        dF = float(np.abs(cur.forces - cold.forces).max() / np.abs(cold.forces).max())
+        dp, dF = errors(cur, cold)
+        same = solve_interface(a, Xk, h, Vk, s, mesh=cur.mesh)
+        sp_, sF = errors(cur, same)
         rows.append((n, a.n_pillars, sol.dofs, t, c, min(warm_t), min(warm_c),
-                     float(np.median(warm_c)), its, dp, dF))
+                     float(np.median(warm_c)), its, dp, dF, sp_, sF))
     return rows
 
 
@@ -123,15 +140,26 @@ def scaling_table(rows, load, cmd):
              f"displaced {DISPLACEMENT} D, V/V_flat = {V_FRAC}): a cold solve (mesh, layer adaptation, "
              "Newton), and warm re-solves as the dynamics makes them (every tip moved by up to "
              "0.002 D, V lowered by 1e-4 V_flat, warm-started from the previous solution: the mesh "
-             "moves with the tips and the previous LU preconditions CG). The last two columns: the "
-             "last warm solution against a cold solve of the same state on a fresh mesh.", "",
+             "moves with the tips and the previous factorisation preconditions CG). The last four "
+             "columns: the last warm solution against a cold solve of the same state on the same "
+             "moved mesh (the solver tolerance) and on a fresh mesh (the discretisation changes "
+             "with the mesh).", "",
              "| array | pillars | dofs | cold wall (s) | cold CPU (s) | warm wall (s, best) | "
-             "warm CPU (s, best) | warm CPU (s, median) | Newton it. (warm) | p: warm vs cold | "
-             "forces: warm vs cold |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for n, N, dofs, t, c, wt, wc, wcm, its, dp, dF in rows:
+             "warm CPU (s, best) | warm CPU (s, median) | Newton it. (warm) | same mesh: p | "
+             "same mesh: forces | fresh mesh: p | fresh mesh: forces |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for n, N, dofs, t, c, wt, wc, wcm, its, dp, dF, sp_, sF in rows:
         lines.append(f"| {n}x{n} | {N} | {dofs} | {t:.2f} | {c:.2f} | {wt:.2f} | {wc:.2f} | "
-                     f"{wcm:.2f} | {', '.join(str(i) for i in its)} | {dp:.1e} | {dF:.1e} |")
+                     f"{wcm:.2f} | {', '.join(str(i) for i in its)} | {sp_:.1e} | {sF:.1e} | "
+                     f"{dp:.1e} | {dF:.1e} |")
+    if len(rows) >= 2:
+        fit = rows[1:] if len(rows) > 2 else rows  # the 2x2 is dominated by fixed costs
+        N = np.log([r[1] for r in fit])
+        kc = np.polyfit(N, np.log([r[4] for r in fit]), 1)[0]
+        kw = np.polyfit(N, np.log([r[7] for r in fit]), 1)[0]
+        skip = len(rows) > 2
+        lines += ["", f"CPU time grows like N^{kc:.2f} (cold) and N^{kw:.2f} (warm, median) in the number "
+                  f"of pillars N (least-squares slope on log-log{', without the 2x2' if skip else ''})."]
     lines += ["", f"Load average (1 min) {load[0]:.1f} on {load[1]} cores during the run "
               "(wall times are inflated by the load; CPU time is the robust number).", "",
               f"Measured by `{cmd}`."]
@@ -141,16 +169,27 @@ def scaling_table(rows, load, cmd):
 def table(ref, rows, large, load):
     lines = [f"2x2, tip 0 displaced {DISPLACEMENT} D at angle {ANGLE} rad, V/V_flat = {V_FRAC}; reference: "
              f"`reference` preset refined 1.5x ({ref.dofs} dofs, p = {ref.pressure:.7f}; its "
-             f"distance to `reference`: see that row). Target: p and forces within {TARGET:g}.", "",
+             f"distance to `reference`: see that row). Target: p and forces within {TARGET:g}. "
+             "Cold solves (mesh, layer adaptation, Newton).", "",
              "| preset | dofs | wall (s) | CPU (s) | p rel. error | force rel. error | Newton it. |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]:.2e} | {r[5]:.2e} | {r[6]} |")
-    lines += ["", "| large array | dofs | wall (s) | CPU (s) | Newton it. |", "|---|---|---|---|---|"]
+    lines += ["", "Larger arrays, `default` preset, the same state (tip 0 displaced): **cold** solve, with its "
+              "error against a cold `accurate` solve of the same array (1.5x finer); **warm**: one "
+              "dynamics-like step (every tip moved by up to 0.002 D, V lowered by 1e-4 V_flat, "
+              "warm-started: moved mesh, the previous factor preconditions CG), with its distance to a "
+              "cold solve of that state on the same moved mesh (the solver tolerance). "
+              f"Linear solver: `{large[0]['backend'] if large else '?'}`.", "",
+              "| array | dofs | cold wall (s) | cold CPU (s) | p error | force error | warm wall (s) | "
+              "warm CPU (s) | warm vs cold: p | warm vs cold: forces | Newton it. cold, warm |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in large:
-        lines.append(f"| {r[0]} | {r[1]} | {r[2]:.3f} | {r[3]:.3f} | {r[4]} |")
+        lines.append(f"| {r['n']}x{r['n']} | {r['dofs']} | {r['cold'][0]:.2f} | {r['cold'][1]:.2f} | "
+                     f"{r['err'][0]:.2e} | {r['err'][1]:.2e} | {r['warm'][0]:.2f} | {r['warm'][1]:.2f} | "
+                     f"{r['warm_vs_cold'][0]:.1e} | {r['warm_vs_cold'][1]:.1e} | {r['its'][0]}, {r['its'][1]} |")
     lines += ["", f"Load average (1 min) {load[0]:.1f} on {load[1]} cores during the run; best of the "
-              "repeats.", ""]
+              "repeats (CPU time counts both threads of CHOLMOD's BLAS).", ""]
     return "\n".join(lines)
 
 
@@ -237,13 +276,17 @@ def main():
                     help="only the existence-limit refinement study of this 2x2 arrangement")
     ap.add_argument("--levels", default="1,1.5", help="refinement factors of --existence")
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--n", type=int, default=14)
+    ap.add_argument("--large", default="8,14", help="sizes n of the n x n arrays of the main table")
     ap.add_argument("--readme", default=None, help="splice the table into this markdown file's "
                     "'bench_interface' generated block")
     ap.add_argument("--scaling", default=None,
                     help="only the cost-vs-pillars study on these array sizes, e.g. 2,4,8,14 "
                     "(block 'bench_interface_scaling')")
     args = ap.parse_args()
+    # one-time costs out of the timings: imports, the compiled cell loops loaded from numba's
+    # cache (compiled on the first run after a change of elastocap/pillars/_interface_kernels.py)
+    a0, X0, h0, V0 = state(2)
+    solve_interface(a0, X0, h0, V0, PRESETS["fast"])
     if args.scaling:
         import sys
         sizes = [int(x) for x in args.scaling.split(",")]
@@ -270,7 +313,7 @@ def main():
             splice(args.readme, f"existence_{args.existence}", text)
         return
     ref, rows = bench_2x2(args.repeat)
-    large = bench_large(args.n, args.repeat)
+    large = [bench_large(int(n), args.repeat) for n in args.large.split(",")]
     load = (os.getloadavg()[0], os.cpu_count())
     text = table(ref, rows, large, load)
     print(text)
@@ -279,7 +322,8 @@ def main():
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
         from _splice import splice
         splice(args.readme, "bench_interface",
-               text + f"\nMeasured by `python benchmarks/bench_interface.py --readme {args.readme}`.")
+               text + f"\nMeasured by `python benchmarks/bench_interface.py --repeat {args.repeat} "
+               f"--large {args.large} --readme {args.readme}`.")
 
 
 if __name__ == "__main__":
