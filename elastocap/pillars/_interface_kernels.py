@@ -8,12 +8,15 @@ and (nb, ne, nq) temporaries and read ``dphi`` several times: on the 14x14 defau
 CHOLMOD solve.  These loops read every array once (per cell: gather, point loop, scatter)
 and are the same arithmetic as the einsum formulas of the module (they agree to rounding;
 ``tests/pillars/test_interface_speed.py``).  Compiled with numba (a dependency of the
-package; ``cache=True``: compiled once per machine).
+package; ``cache=True``: compiled once per machine and source version, a few seconds).
+``ELASTOCAP_NO_JIT=1`` (as for the lamella kernels) uses the numpy implementations at the end
+of this module instead (the einsum formulas; the same numbers to rounding, slower).
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit
@@ -161,3 +164,63 @@ def iso_geometry(doflocs, gdofs, dN, W):
                 dphi[k, 1, e, q] = i01 * dN[k, 0, q] + i11 * dN[k, 1, q]
             dx[e, q] = abs(det) * W[q]
     return dphi, dx, ok
+
+
+# -- numpy reference implementations (the einsum formulas the loops replace) ---------------
+# Used when ELASTOCAP_NO_JIT is set (as for the lamella kernels); the same numbers to rounding.
+
+def jacobian_data_numpy(dphi, dx, edofs, S, slot, nnz):
+    g = np.einsum("ikeq,ie->keq", dphi, S[edofs])
+    W2 = 1.0 + np.sum(g * g, axis=0)
+    W = np.sqrt(W2)
+    w1 = dx / W
+    w3 = dx / (W * W2)
+    mxx = w1 - g[0] * g[0] * w3
+    mxy = -g[0] * g[1] * w3
+    myy = w1 - g[1] * g[1] * w3
+    d0, d1 = dphi[:, 0], dphi[:, 1]
+    K = (np.einsum("ieq,jeq->ije", d0, mxx[None] * d0 + mxy[None] * d1)
+         + np.einsum("ieq,jeq->ije", d1, mxy[None] * d0 + myy[None] * d1))
+    keep = slot >= 0
+    return np.bincount(slot[keep], weights=K[keep], minlength=nnz)
+
+
+def residual_full_numpy(dphi, dx, edofs, S, N, linear):
+    g = np.einsum("ikeq,ie->keq", dphi, S[edofs])
+    W = 1.0 if linear else np.sqrt(1.0 + np.sum(g * g, axis=0))
+    loc = np.einsum("ikeq,keq->ie", dphi, g * (dx / W)[None])
+    return np.bincount(edofs.ravel(), weights=loc.ravel(), minlength=N)
+
+
+def residual_abs_full_numpy(dphi, dx, edofs, S, N):
+    gabs = np.einsum("ikeq,ie->keq", np.abs(dphi), np.abs(S[edofs]))
+    loc = np.einsum("ikeq,keq->ie", np.abs(dphi), gabs * dx[None])
+    return np.bincount(edofs.ravel(), weights=loc.ravel(), minlength=N)
+
+
+def iso_geometry_numpy(doflocs, gdofs, dN, W):
+    xe = doflocs[:, gdofs]  # (2, nb, ne)
+    J = np.einsum("aic,ibq->abcq", xe, dN)
+    det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+    ok = bool(np.all(det != 0.0))
+    det = np.where(det == 0.0, 1.0, det)
+    inv = np.empty_like(J)
+    inv[0, 0], inv[0, 1] = J[1, 1] / det, -J[0, 1] / det
+    inv[1, 0], inv[1, 1] = -J[1, 0] / det, J[0, 0] / det
+    dphi = np.einsum("ijcq,kiq->kjcq", inv, dN)
+    return dphi, np.abs(det) * W[None, :], ok
+
+
+#: the compiled loops, whatever ELASTOCAP_NO_JIT says (tests compare the two)
+COMPILED = {"jacobian_data": jacobian_data, "residual_full": residual_full,
+            "residual_abs_full": residual_abs_full, "iso_geometry": iso_geometry}
+NUMPY = {"jacobian_data": jacobian_data_numpy, "residual_full": residual_full_numpy,
+         "residual_abs_full": residual_abs_full_numpy, "iso_geometry": iso_geometry_numpy}
+
+#: ELASTOCAP_NO_JIT set to anything but ""/"0": the numpy implementations are used
+DISABLED = os.environ.get("ELASTOCAP_NO_JIT", "").strip() not in ("", "0")
+if DISABLED:
+    jacobian_data = jacobian_data_numpy  # noqa: F811
+    residual_full = residual_full_numpy  # noqa: F811
+    residual_abs_full = residual_abs_full_numpy  # noqa: F811
+    iso_geometry = iso_geometry_numpy  # noqa: F811

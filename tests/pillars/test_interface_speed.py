@@ -132,3 +132,29 @@ def test_lattice_nearest_tip_equals_the_kd_tree_inside_every_support():
     assert inside.sum() > 5000
     assert np.array_equal(k[inside], k0[inside]) and np.array_equal(d[inside], d0[inside])
     assert np.all(d[~inside] >= outer[k[~inside]])  # outside: no support claims the point
+
+
+def test_numpy_fallback_equals_the_compiled_loops():
+    """ELASTOCAP_NO_JIT=1 selects the numpy implementations: the same numbers to rounding."""
+    from elastocap.pillars import _interface_kernels as kern
+
+    X = _displaced()
+    d = _Discretisation(A22, X, S_TEST)
+    d.jacobian(np.full(d.N, ELL))  # builds the slot map
+    rng = np.random.default_rng(2)
+    S = ELL + 0.2 * rng.standard_normal(d.N)
+    c, n = kern.COMPILED, kern.NUMPY
+    args = (d.dphi, d.dx, d.edofs, S)
+    for name, extra in (("jacobian_data", (d._slot, d._nnz)), ("residual_full", (d.N, False)),
+                        ("residual_full", (d.N, True)), ("residual_abs_full", (d.N,))):
+        a, b = c[name](*args, *extra), n[name](*args, *extra)
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max(), name
+    X_, W, dN = d._ref
+    gd = np.ascontiguousarray(d.mesh.dofs.element_dofs, dtype=np.int64)
+    (p1, w1, ok1), (p2, w2, ok2) = (f(d.mesh.doflocs, gd, dN, W) for f in
+                                    (c["iso_geometry"], n["iso_geometry"]))
+    assert ok1 and ok2
+    assert np.abs(p1 - p2).max() <= 1e-12 * np.abs(p2).max()
+    assert np.abs(w1 - w2).max() <= 1e-14 * np.abs(w2).max()
+    # and the basis scikit-fem builds on the same mesh
+    np.testing.assert_allclose(p1, d.dphi, rtol=0, atol=1e-12 * np.abs(d.dphi).max())
