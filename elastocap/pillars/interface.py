@@ -133,8 +133,12 @@ class InterfaceSolverSettings:
     tolerance ``cg_tol`` (inexact Newton), refactorising when CG needs more than
     ``cg_max_iter`` iterations, and at the next Newton iteration (or the next warm solve on
     the same topology) when it needed more than ``cg_refactor_iter``: each CG iteration
-    costs one LU solve, and a new factorisation costs 30-50 of them on 8x8-14x14 arrays, so
-    an aged preconditioner is replaced once it costs more than a few solves per Newton step.
+    costs one solve with the factor, and a new factorisation costs about 10 of them with
+    CHOLMOD (30-50 with SuperLU) on 8x8-14x14 arrays, so an aged preconditioner is replaced
+    once it costs more than a few solves per Newton step; after a Newton update above 1e-2
+    (the first steps of a cold solve) the next step factorises afresh.  The CG tolerance of
+    a step is loosened from ``cg_tol`` (up to 1e-3) when the update predicted by quadratic
+    convergence times it stays below 1 % of ``newton_tol`` (inexact Newton).
 
     Continuation: the volume is ramped from the start state (the small-slope linear
     solution at the target volume, or the warm start) to the target in

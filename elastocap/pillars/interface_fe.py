@@ -39,7 +39,9 @@ class _IsoMapping(skfem.MappingIsoparametric):
     cell and diverges, and the attainable accuracy is ``eps |x| / thickness``, above
     1e-12.  Here: the start is the inverse of the straight-sided (affine) cell, no
     clipping, and a last update below 1e-8 is accepted when 1e-12 cannot be reached (the
-    updates stall at ~4e-13 on the finest layers tried)."""
+    updates stall at ~4e-13 on the finest layers tried, ~4e-12 on 14x14): as soon as an
+    update below 1e-8 is no smaller than half the previous one (round-off, not Newton's
+    quadratic convergence), or after ``newton_max_iters``."""
 
     def invF(self, x, tind=None, newton_max_iters=50, newton_tol=1e-12):
         t = self.mesh.t if tind is None else self.mesh.t[:, tind]
@@ -54,8 +56,14 @@ class _IsoMapping(skfem.MappingIsoparametric):
             invDF = self.invDF(X, tind)
             dX = np.einsum("ijkl,jkl->ikl", invDF, x - F)
             X = X + dX
-            err = float(np.max(np.abs(dX))) if dX.size else 0.0
+            prev, err = err, (float(np.max(np.abs(dX))) if dX.size else 0.0)
             if err < newton_tol:
+                return X
+            # converged to round-off: the updates stop shrinking (quadratically) below 1e-8;
+            # measured on the 14x14 default mesh 4.6e-1, 2.5e-4, 4.5e-8, 4.4e-12, then
+            # 3.4e-12 .. 4.0e-12 for the 46 remaining iterations, 90 % of the cost of the
+            # FacetBasis (2 s CPU of a cold 14x14 solve)
+            if err < 1e-8 and err > 0.5 * prev:
                 return X
         if err < 1e-8:
             return X
