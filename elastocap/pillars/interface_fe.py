@@ -12,7 +12,9 @@ import scipy.sparse as sp
 import skfem
 
 from elastocap.errors import ConvergenceError
-from .mesh import check_tip_positions, cutoff_radii, locate_points, make_mesh, tip_cutoff
+from . import _interface_kernels as _kern
+from .mesh import (check_tip_positions, cutoff_radii, locate_points, make_mesh, nearest_tip,
+                   tip_cutoff)
 
 
 def _dot(a, b):
@@ -37,7 +39,9 @@ class _IsoMapping(skfem.MappingIsoparametric):
     cell and diverges, and the attainable accuracy is ``eps |x| / thickness``, above
     1e-12.  Here: the start is the inverse of the straight-sided (affine) cell, no
     clipping, and a last update below 1e-8 is accepted when 1e-12 cannot be reached (the
-    updates stall at ~4e-13 on the finest layers tried)."""
+    updates stall at ~4e-13 on the finest layers tried, ~4e-12 on 14x14): as soon as an
+    update below 1e-8 is no smaller than half the previous one (round-off, not Newton's
+    quadratic convergence), or after ``newton_max_iters``."""
 
     def invF(self, x, tind=None, newton_max_iters=50, newton_tol=1e-12):
         t = self.mesh.t if tind is None else self.mesh.t[:, tind]
@@ -52,8 +56,14 @@ class _IsoMapping(skfem.MappingIsoparametric):
             invDF = self.invDF(X, tind)
             dX = np.einsum("ijkl,jkl->ikl", invDF, x - F)
             X = X + dX
-            err = float(np.max(np.abs(dX))) if dX.size else 0.0
+            prev, err = err, (float(np.max(np.abs(dX))) if dX.size else 0.0)
             if err < newton_tol:
+                return X
+            # converged to round-off: the updates stop shrinking (quadratically) below 1e-8;
+            # measured on the 14x14 default mesh 4.6e-1, 2.5e-4, 4.5e-8, 4.4e-12, then
+            # 3.4e-12 .. 4.0e-12 for the 46 remaining iterations, 90 % of the cost of the
+            # FacetBasis (2 s CPU of a cold 14x14 solve)
+            if err < 1e-8 and err > 0.5 * prev:
                 return X
         if err < 1e-8:
             return X
@@ -175,6 +185,8 @@ class _Discretisation:
         nb = self.edofs.shape[0]
         if reuse is not None:
             self._keep, self._inv, self._nnz = reuse._keep, reuse._inv, reuse._nnz
+            self._slot = getattr(reuse, "_slot", None)
+            self._chol = getattr(reuse, "_chol", None)  # CHOLMOD's symbolic analysis
             self._indices, self._indptr, self.nfree = (reuse._indices, reuse._indptr,
                                                        reuse.nfree)
         else:
@@ -211,8 +223,8 @@ class _Discretisation:
         self.N = b.N
         self.dphi = np.array([bf[0].grad for bf in b.basis])
         self.phi = np.array([np.asarray(bf[0]) for bf in b.basis])  # DiscreteField is the values
-        self.dx = b.dx
-        self.edofs = b.element_dofs
+        self.dx = np.ascontiguousarray(b.dx, dtype=float)
+        self.edofs = np.ascontiguousarray(b.element_dofs, dtype=np.int64)
         self.doflocs = b.doflocs
         self._ref = None
         gd = self.mesh.dofs.element_dofs
@@ -224,23 +236,19 @@ class _Discretisation:
 
     def _cell_data_moved(self, old):
         """Cell data of a moved mesh with the topology of ``old.mesh``: the values, dofs
-        and the reference data are ``old``'s; gradients and weights are ``old``'s on the
-        cells that were translated rigidly (or not moved) and recomputed from the
-        isoparametric map (:func:`_iso_geometry`, scikit-fem's formulas) on the others."""
+        and the reference data are ``old``'s; gradients and weights are recomputed on every
+        cell from the isoparametric map (scikit-fem's formulas, :func:`_iso_geometry`, as a
+        compiled loop: one pass, cheaper than finding the rigidly translated cells and
+        copying their old data)."""
         self.N, self.phi, self.edofs, self._ref = old.N, old.phi, old.edofs, old._ref
         self.doflocs = self.mesh.doflocs  # the P2 dofs are the geometry dofs (checked in _cell_data)
         X, W, dN = self._ref
-        gd = self.mesh.dofs.element_dofs
-        disp = self.mesh.doflocs[:, gd] - old.mesh.doflocs[:, gd]  # (2, nb, ne)
-        scale = max(1.0, float(np.abs(self.mesh.doflocs).max()))
-        rigid = np.all(np.abs(disp - disp[:, :1]) <= 1e-13 * scale, axis=(0, 1))
-        cells = np.nonzero(~rigid)[0]
-        self.dphi = old.dphi.copy()
-        self.dx = old.dx.copy()
-        if cells.size:
-            dphi, dx = _iso_geometry(self.mesh.doflocs, gd[:, cells], dN, W)
-            self.dphi[:, :, cells] = dphi
-            self.dx[cells] = dx
+        gd = np.ascontiguousarray(self.mesh.dofs.element_dofs, dtype=np.int64)
+        self.dphi, self.dx, ok = _kern.iso_geometry(np.ascontiguousarray(self.mesh.doflocs, dtype=float),
+                                                    gd, np.ascontiguousarray(dN, dtype=float),
+                                                    np.ascontiguousarray(W, dtype=float))
+        if not ok:
+            raise ConvergenceError("degenerate cell in the moved mesh (zero Jacobian determinant)")
 
     # -- field helpers --------------------------------------------------------------
     def grad(self, S):
@@ -251,12 +259,13 @@ class _Discretisation:
         return float(_dot(self.bvec, S) + _dot(self.hole_area, heights)
                      - a.n_pillars * np.pi * a.tip_radius ** 2 * a.pillar_length)
 
+    def _kernel_args(self, S):
+        return (self.dphi, self.dx, self.edofs, np.ascontiguousarray(S, dtype=float))
+
     def residual(self, S, p, linear=False):
-        g = self.grad(S)
-        W = 1.0 if linear else np.sqrt(1.0 + np.sum(g * g, axis=0))
-        loc = np.einsum("ikeq,keq->ie", self.dphi, g * (self.dx / W)[None])
-        r = np.zeros(self.N)
-        np.add.at(r, self.edofs, loc)
+        """``int grad v . grad S / W - p int v`` on the free dofs (compiled cell loop,
+        :func:`elastocap.pillars._interface_kernels.residual_full`)."""
+        r = _kern.residual_full(*self._kernel_args(S), self.N, bool(linear))
         r -= p * self.bvec
         return r[self.free]
 
@@ -276,10 +285,7 @@ class _Discretisation:
         the attainable accuracy.
         """
         eps = np.finfo(float).eps
-        gabs = np.einsum("ikeq,ie->keq", np.abs(self.dphi), np.abs(S[self.edofs]))
-        loc = np.einsum("ikeq,keq->ie", np.abs(self.dphi), gabs * self.dx[None])
-        ra = np.zeros(self.N)
-        np.add.at(ra, self.edofs, loc)
+        ra = _kern.residual_abs_full(*self._kernel_args(S), self.N)
         ra += abs(p) * np.abs(self.bvec)
         ra = ra[self.free]
         a = self.array
@@ -290,19 +296,12 @@ class _Discretisation:
     def jacobian(self, S):
         """Reduced Jacobian ``int grad u . M grad v``, ``M = I/W - grad S grad S^T / W^3``
         (the 2x2 tensor at every quadrature point; one pass over the cells)."""
-        g = self.grad(S)
-        W2 = 1.0 + np.sum(g * g, axis=0)
-        W = np.sqrt(W2)
-        w1 = self.dx / W
-        w3 = self.dx / (W * W2)
-        mxx = w1 - g[0] * g[0] * w3
-        mxy = -g[0] * g[1] * w3
-        myy = w1 - g[1] * g[1] * w3
-        d0, d1 = self.dphi[:, 0], self.dphi[:, 1]  # (nb, ne, nq)
-        B0 = mxx[None] * d0 + mxy[None] * d1
-        B1 = mxy[None] * d0 + myy[None] * d1
-        K = np.einsum("ieq,jeq->ije", d0, B0) + np.einsum("ieq,jeq->ije", d1, B1)
-        data = np.bincount(self._inv, weights=K.ravel()[self._keep], minlength=self._nnz)
+        if getattr(self, "_slot", None) is None:
+            nb, ne = self.edofs.shape
+            slot = np.full(nb * nb * ne, -1, dtype=np.int64)
+            slot[self._keep] = self._inv
+            self._slot = slot.reshape(nb, nb, ne)
+        data = _kern.jacobian_data(*self._kernel_args(S), self._slot, self._nnz)
         return sp.csr_matrix((data, self._indices, self._indptr),
                              shape=(self.nfree, self.nfree))
 
@@ -334,13 +333,12 @@ class _Discretisation:
         gradient of that tip's interpolated chi at the quadrature points.  Cached."""
         if getattr(self, "_cut", None) is not None:
             return self._cut
-        from scipy.spatial import cKDTree
         a = self.array
         x = self.doflocs
         c = self.centres
         n = len(c)
         inner, outer = cutoff_radii(a, c)
-        dist, k = cKDTree(c).query(x.T)
+        dist, k = nearest_tip(a, c, x)
         s_ = np.clip((outer[k] - dist) / (outer[k] - inner[k]), 0.0, 1.0)
         chi = s_ * s_ * (3.0 - 2.0 * s_)
         label = np.where(dist < outer[k], k, -1)

@@ -1,0 +1,226 @@
+"""Compiled cell loops of the interface discretisation (:mod:`elastocap.pillars.interface_fe`).
+
+The residual, the Jacobian and the round-off bound of the Newton merit are sums over cells
+and quadrature points of products of the basis gradients ``dphi`` (nb, 2, ne, nq) with the
+surface gradient at that point.  Written as numpy ``einsum`` chains they make (nb, nb, ne)
+and (nb, ne, nq) temporaries and read ``dphi`` several times: on the 14x14 default mesh
+(90k P2 cells, 7 points) the Jacobian took 0.44 s and the residual 0.12 s, more than a
+CHOLMOD solve.  These loops read every array once (per cell: gather, point loop, scatter)
+and are the same arithmetic as the einsum formulas of the module (they agree to rounding;
+``tests/pillars/test_interface_speed.py``).  Compiled with numba (a dependency of the
+package; ``cache=True``: compiled once per machine and source version, a few seconds).
+``ELASTOCAP_NO_JIT=1`` (as for the lamella kernels) uses the numpy implementations at the end
+of this module instead (the einsum formulas; the same numbers to rounding, slower).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def jacobian_data(dphi, dx, edofs, S, slot, nnz):
+    """Values of the Jacobian ``int grad u . M grad v`` with
+    ``M = I/W - grad S grad S^T / W^3`` on the reduced CSR pattern: the local entry
+    ``(i, j)`` of cell ``e`` is added to ``data[slot[i, j, e]]`` (``slot < 0``: a row or
+    column of a tip dof, dropped)."""
+    nb, _, ne, nq = dphi.shape
+    data = np.zeros(nnz)
+    Se = np.empty(nb)
+    Kl = np.empty((nb, nb))
+    for e in range(ne):
+        for i in range(nb):
+            Se[i] = S[edofs[i, e]]
+        Kl[:, :] = 0.0
+        for q in range(nq):
+            gx = 0.0
+            gy = 0.0
+            for i in range(nb):
+                gx += dphi[i, 0, e, q] * Se[i]
+                gy += dphi[i, 1, e, q] * Se[i]
+            W2 = 1.0 + gx * gx + gy * gy
+            W = math.sqrt(W2)
+            w1 = dx[e, q] / W
+            w3 = dx[e, q] / (W * W2)
+            mxx = w1 - gx * gx * w3
+            mxy = -gx * gy * w3
+            myy = w1 - gy * gy * w3
+            for j in range(nb):
+                a0 = dphi[j, 0, e, q]
+                a1 = dphi[j, 1, e, q]
+                b0 = mxx * a0 + mxy * a1
+                b1 = mxy * a0 + myy * a1
+                for i in range(j, nb):
+                    Kl[i, j] += dphi[i, 0, e, q] * b0 + dphi[i, 1, e, q] * b1
+        for j in range(nb):
+            for i in range(j, nb):
+                v = Kl[i, j]
+                s = slot[i, j, e]
+                if s >= 0:
+                    data[s] += v
+                if i != j:
+                    s = slot[j, i, e]
+                    if s >= 0:
+                        data[s] += v
+    return data
+
+
+@njit(cache=True)
+def residual_full(dphi, dx, edofs, S, N, linear):
+    """``int grad v . grad S / W`` for every dof ``v`` (``linear``: ``W = 1``), length ``N``."""
+    nb, _, ne, nq = dphi.shape
+    r = np.zeros(N)
+    Se = np.empty(nb)
+    loc = np.empty(nb)
+    for e in range(ne):
+        for i in range(nb):
+            Se[i] = S[edofs[i, e]]
+            loc[i] = 0.0
+        for q in range(nq):
+            gx = 0.0
+            gy = 0.0
+            for i in range(nb):
+                gx += dphi[i, 0, e, q] * Se[i]
+                gy += dphi[i, 1, e, q] * Se[i]
+            f = dx[e, q]
+            if not linear:
+                f = f / math.sqrt(1.0 + gx * gx + gy * gy)
+            gx *= f
+            gy *= f
+            for i in range(nb):
+                loc[i] += dphi[i, 0, e, q] * gx + dphi[i, 1, e, q] * gy
+        for i in range(nb):
+            r[edofs[i, e]] += loc[i]
+    return r
+
+
+@njit(cache=True)
+def residual_abs_full(dphi, dx, edofs, S, N):
+    """The residual's sums taken over absolute values (:meth:`merit_floor`): per dof
+    ``sum |dphi_i| (sum_j |dphi_j| |S_j|) dx`` (componentwise), length ``N``."""
+    nb, _, ne, nq = dphi.shape
+    r = np.zeros(N)
+    Se = np.empty(nb)
+    loc = np.empty(nb)
+    for e in range(ne):
+        for i in range(nb):
+            Se[i] = abs(S[edofs[i, e]])
+            loc[i] = 0.0
+        for q in range(nq):
+            gx = 0.0
+            gy = 0.0
+            for i in range(nb):
+                gx += abs(dphi[i, 0, e, q]) * Se[i]
+                gy += abs(dphi[i, 1, e, q]) * Se[i]
+            gx *= dx[e, q]
+            gy *= dx[e, q]
+            for i in range(nb):
+                loc[i] += abs(dphi[i, 0, e, q]) * gx + abs(dphi[i, 1, e, q]) * gy
+        for i in range(nb):
+            r[edofs[i, e]] += loc[i]
+    return r
+
+
+@njit(cache=True)
+def iso_geometry(doflocs, gdofs, dN, W):
+    """Gradients ``dphi`` (nb, 2, ne, nq) and weights ``dx`` (ne, nq) of the isoparametric
+    element map on every cell (geometry dofs ``gdofs`` (nb, ne), reference gradients ``dN``
+    (nb, 2, nq), weights ``W`` (nq,)): ``J = dx/dX``, ``grad phi_i = J^-T dN_i``,
+    ``dx = |det J| W`` -- :func:`elastocap.pillars.interface_fe._iso_geometry` cell by cell.
+    Returns ``(dphi, dx, ok)``; ``ok`` is False if a cell has a zero determinant."""
+    nb, ne = gdofs.shape
+    nq = dN.shape[2]
+    dphi = np.empty((nb, 2, ne, nq))
+    dx = np.empty((ne, nq))
+    ok = True
+    for e in range(ne):
+        for q in range(nq):
+            j00 = 0.0
+            j01 = 0.0
+            j10 = 0.0
+            j11 = 0.0
+            for i in range(nb):
+                xa = doflocs[0, gdofs[i, e]]
+                xb = doflocs[1, gdofs[i, e]]
+                j00 += xa * dN[i, 0, q]
+                j01 += xa * dN[i, 1, q]
+                j10 += xb * dN[i, 0, q]
+                j11 += xb * dN[i, 1, q]
+            det = j00 * j11 - j01 * j10
+            if det == 0.0:
+                ok = False
+                det = 1.0
+            i00 = j11 / det
+            i01 = -j01 / det
+            i10 = -j10 / det
+            i11 = j00 / det
+            # grad phi_k (component j) = sum_i inv[i, j] dN[k, i]
+            for k in range(nb):
+                dphi[k, 0, e, q] = i00 * dN[k, 0, q] + i10 * dN[k, 1, q]
+                dphi[k, 1, e, q] = i01 * dN[k, 0, q] + i11 * dN[k, 1, q]
+            dx[e, q] = abs(det) * W[q]
+    return dphi, dx, ok
+
+
+# -- numpy reference implementations (the einsum formulas the loops replace) ---------------
+# Used when ELASTOCAP_NO_JIT is set (as for the lamella kernels); the same numbers to rounding.
+
+def jacobian_data_numpy(dphi, dx, edofs, S, slot, nnz):
+    g = np.einsum("ikeq,ie->keq", dphi, S[edofs])
+    W2 = 1.0 + np.sum(g * g, axis=0)
+    W = np.sqrt(W2)
+    w1 = dx / W
+    w3 = dx / (W * W2)
+    mxx = w1 - g[0] * g[0] * w3
+    mxy = -g[0] * g[1] * w3
+    myy = w1 - g[1] * g[1] * w3
+    d0, d1 = dphi[:, 0], dphi[:, 1]
+    K = (np.einsum("ieq,jeq->ije", d0, mxx[None] * d0 + mxy[None] * d1)
+         + np.einsum("ieq,jeq->ije", d1, mxy[None] * d0 + myy[None] * d1))
+    keep = slot >= 0
+    return np.bincount(slot[keep], weights=K[keep], minlength=nnz)
+
+
+def residual_full_numpy(dphi, dx, edofs, S, N, linear):
+    g = np.einsum("ikeq,ie->keq", dphi, S[edofs])
+    W = 1.0 if linear else np.sqrt(1.0 + np.sum(g * g, axis=0))
+    loc = np.einsum("ikeq,keq->ie", dphi, g * (dx / W)[None])
+    return np.bincount(edofs.ravel(), weights=loc.ravel(), minlength=N)
+
+
+def residual_abs_full_numpy(dphi, dx, edofs, S, N):
+    gabs = np.einsum("ikeq,ie->keq", np.abs(dphi), np.abs(S[edofs]))
+    loc = np.einsum("ikeq,keq->ie", np.abs(dphi), gabs * dx[None])
+    return np.bincount(edofs.ravel(), weights=loc.ravel(), minlength=N)
+
+
+def iso_geometry_numpy(doflocs, gdofs, dN, W):
+    xe = doflocs[:, gdofs]  # (2, nb, ne)
+    J = np.einsum("aic,ibq->abcq", xe, dN)
+    det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+    ok = bool(np.all(det != 0.0))
+    det = np.where(det == 0.0, 1.0, det)
+    inv = np.empty_like(J)
+    inv[0, 0], inv[0, 1] = J[1, 1] / det, -J[0, 1] / det
+    inv[1, 0], inv[1, 1] = -J[1, 0] / det, J[0, 0] / det
+    dphi = np.einsum("ijcq,kiq->kjcq", inv, dN)
+    return dphi, np.abs(det) * W[None, :], ok
+
+
+#: the compiled loops, whatever ELASTOCAP_NO_JIT says (tests compare the two)
+COMPILED = {"jacobian_data": jacobian_data, "residual_full": residual_full,
+            "residual_abs_full": residual_abs_full, "iso_geometry": iso_geometry}
+NUMPY = {"jacobian_data": jacobian_data_numpy, "residual_full": residual_full_numpy,
+         "residual_abs_full": residual_abs_full_numpy, "iso_geometry": iso_geometry_numpy}
+
+#: ELASTOCAP_NO_JIT set to anything but ""/"0": the numpy implementations are used
+DISABLED = os.environ.get("ELASTOCAP_NO_JIT", "").strip() not in ("", "0")
+if DISABLED:
+    jacobian_data = jacobian_data_numpy  # noqa: F811
+    residual_full = residual_full_numpy  # noqa: F811
+    residual_abs_full = residual_abs_full_numpy  # noqa: F811
+    iso_geometry = iso_geometry_numpy  # noqa: F811
