@@ -163,7 +163,13 @@ def test_fast_evaporation_depins_and_names_the_volume():
     vd = r.existence_verdicts[-1]
     assert vd["reason"] == "vertical" and "turns vertical" in r.message and f"{vd['limit']:.4f}" in r.message
     assert vd["limit"] < r.failed_volume < vd["limit"] + 2e-3 or vd["exists"] is False
-    assert 0.93 < vd["limit"] < 0.94  # the vertical 2x2's limit (errata I4: 0.934 converged)
+    # the vertical 2x2's limit on this coarse dynamics mesh is the converged one (errata I4) to the
+    # 1e-3 the reference data claim for an existence limit (issue #18); measured: 5.9e-4 off
+    import yaml
+    from pathlib import Path
+    ref = yaml.safe_load((Path(__file__).resolve().parents[2] / "data" / "reference" / "pillars.yaml")
+                         .read_text())["existence_limit_vertical_lower"]["computed"]
+    assert abs(vd["limit"] - ref) < 1e-3
 
 
 def test_warm_start_failure_is_not_depinning():
