@@ -23,24 +23,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.config import custom, drying_time_rule, num
-from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
-from pipeline.scenes.drying import COMPONENTS as _DRY, _var, accuracy_metrics, check_wet_volume, run_drying_scene
+from pipeline.scenes import drying
+from pipeline.scenes.drying import COMPONENTS as _DRY, DryingExp, _var, accuracy_metrics
 
 COMPONENTS = _DRY + ("contact", "adhesion", "end_menisci")
 
 
 @dataclass(frozen=True)
-class DryingAdhesionExp(ExpBase):
-    n_plates: int = num(100, ">=2", "a periodic array needs at least two plates")
-    V_over_d: float = num(0.92, "(0,1.2]", "liquid between the plates")  #: initial V_n / V_flat
-    defect_cell: int = num(98, ">=0", "a 0-based cell index below exp.n_plates")  #: 0-based cell index
-    defect: float = num(0.02, "[0,1)", "a relative volume deficit; 1 would empty the cell")  #: relative deficit
-    drying_time: str = custom("7 s", drying_time_rule, "tau_e: a positive time, or empty for material.tau_e")
-    t_end: float = num(4000.0, ">0", "a positive time limit (tau_m)")  #: safety bound, tau_m
-    t_after_dry: float = num(5.0, ">=0", "a time after the last cell dried (tau_m) is not negative")
-    display_plates: int = num(32, ">=1", "at least one plate is shown")
+class DryingAdhesionExp(DryingExp):
+    """The ``drying`` scene's keys, with the same rules (the work of adhesion is ``material.adhesion``)."""
 
 
 def bundle_counts(in_contact_final):
@@ -55,20 +47,9 @@ def bundle_counts(in_contact_final):
 
 
 def run(ctx):
-    from pipeline.errors import ConfigError
-
-    e = ctx.exp
-    N = int(e.n_plates)
-    if not 0 <= int(e.defect_cell) < N:
-        raise ConfigError(f"exp.defect_cell: must be a 0-based cell index in [0, {N - 1}], got {e.defect_cell}")
-    check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - max(float(e.defect), 0.0)), e.V_over_d)
-    d = float(ctx.groups["d"])
-    V0 = np.full(N, e.V_over_d * d)
-    V0[int(e.defect_cell)] *= 1.0 - float(e.defect)
-    theta0 = np.full(N, 0.5 * np.pi)
-    extra = {"defect_cell": _var((), np.int32(e.defect_cell), "1", "0-based index of the defect cell"),
-             "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures")}
-    ds = run_drying_scene(ctx, theta0, V0, float(e.V_over_d), extra_vars=extra)
+    """The ``drying`` scene's run, then the bundles by contact at the end."""
+    ds = drying.run(ctx)
+    N = int(ctx.exp.n_plates)
     big, dimers, quads = bundle_counts(ds["in_contact"].values[-1] if "in_contact" in ds else np.zeros(N, bool))
     ds["final_contact_bundle_max"] = _var((), np.int32(big), "1", "largest bundle by contact at the end")
     ds["final_dimers"] = _var((), np.int32(dimers), "1", "bundles of 2 plates by contact at the end")
@@ -76,25 +57,16 @@ def run(ctx):
     return ds
 
 
-def figures(ds, outdir):
-    from pipeline.figures import lamellae
-
-    return lamellae.scene_figures(ds, outdir)
-
-
 def check(ctx) -> None:
-    from pipeline.config import lamella_memory_guard
+    """The ``drying`` scene's checks, and the finite-depth law this scene needs."""
     from pipeline.errors import ConfigError
 
-    e = ctx.exp
-    if not 0 <= int(e.defect_cell) < int(e.n_plates):
-        raise ConfigError(f"exp.defect_cell: must be a 0-based cell index in [0, {int(e.n_plates) - 1}], got {e.defect_cell}")
+    drying.check(ctx)
     if str(ctx.cfg.model.get("evaporation", "paper")) != "diffusive":
         raise ConfigError("model.evaporation: the drying_adhesion scene needs the finite-depth law (diffusive): "
                           "under the paper's law the liquid of the bundles never dries and no contact opens")
-    lamella_memory_guard(ctx, int(e.n_plates), float(e.t_end))
 
 
 SCENE = Scene(name="drying_adhesion", title="elastocap: drying with contact adhesion (towards Fig. 1a's end state)",
               run=run, exp_schema=DryingAdhesionExp, geometry_kind="lamellae", components=COMPONENTS, check=check,
-              figures=figures, accuracy_metrics=accuracy_metrics)
+              figures=drying.figures, accuracy_metrics=accuracy_metrics)
