@@ -48,6 +48,19 @@ from pipeline.errors import ConfigError
 from pipeline.stages import Stage
 
 
+def _per_input(counts, sizes):
+    """Per input (row of ``counts``, bundles of each of ``sizes``): the number of bundles and of
+    plates, the fraction of bundles and of plates in each size, the mean and the largest size."""
+    n_bundles = counts.sum(axis=1)
+    n_plates = (counts * sizes).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = counts / n_bundles[:, None]
+        pfrac = counts * sizes / n_plates[:, None]
+        mean_size = n_plates / n_bundles
+    largest = np.array([sizes[c > 0].max() if np.any(c > 0) else np.nan for c in counts])
+    return n_bundles, n_plates, frac, pfrac, mean_size, largest
+
+
 def _histogram(inp, variable: str, reduce: str, dim: Optional[str], kind: str) -> tuple[np.ndarray, np.ndarray]:
     """(sizes, counts) of one run."""
     ds = inp.dataset
@@ -146,13 +159,7 @@ def compute(inputs, variable: str = "bundle_size_distribution", reduce: str = "n
     counts = np.zeros((len(inputs), len(sizes)))
     for r, (s, c) in enumerate(hists):
         np.add.at(counts[r], np.searchsorted(sizes, s), c)
-    n_bundles = counts.sum(axis=1)
-    n_plates = (counts * sizes).sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = counts / n_bundles[:, None]
-        pfrac = counts * sizes / n_plates[:, None]
-        mean_size = n_plates / n_bundles
-    largest = np.array([sizes[c > 0].max() if np.any(c > 0) else np.nan for c in counts])
+    n_bundles, n_plates, frac, pfrac, mean_size, largest = _per_input(counts, sizes)
     n = len(inputs)
 
     def stats(a):
@@ -278,13 +285,7 @@ def compute_grouped(inputs, variable: str, reduce: str, dim: Optional[str], kind
     if seen.size == 0:
         raise ConfigError(f"{variable}: no bundles in any input")
     sizes, counts = sizes[: seen[-1] + 1], counts[:, : seen[-1] + 1]
-    n_bundles = counts.sum(axis=1)
-    n_plates = (counts * sizes).sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = counts / n_bundles[:, None]
-        pfrac = counts * sizes / n_plates[:, None]
-        mean_size = n_plates / n_bundles
-    largest = np.array([sizes[c > 0].max() if np.any(c > 0) else np.nan for c in counts])
+    n_bundles, n_plates, frac, pfrac, mean_size, largest = _per_input(counts, sizes)
     steady = np.array([float(i.dataset["steady"].values) if "steady" in i.dataset.variables else np.nan
                        for i in inputs])
     P = len(points)
