@@ -22,6 +22,17 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _gradient(dphi, Se, e, q):
+    """grad S at quadrature point ``q`` of cell ``e``, from the cell's values ``Se``."""
+    gx = 0.0
+    gy = 0.0
+    for i in range(Se.size):
+        gx += dphi[i, 0, e, q] * Se[i]
+        gy += dphi[i, 1, e, q] * Se[i]
+    return gx, gy
+
+
 @njit(cache=True)
 def jacobian_data(dphi, dx, edofs, S, slot, nnz):
     """Values of the Jacobian ``int grad u . M grad v`` with
@@ -37,11 +48,7 @@ def jacobian_data(dphi, dx, edofs, S, slot, nnz):
             Se[i] = S[edofs[i, e]]
         Kl[:, :] = 0.0
         for q in range(nq):
-            gx = 0.0
-            gy = 0.0
-            for i in range(nb):
-                gx += dphi[i, 0, e, q] * Se[i]
-                gy += dphi[i, 1, e, q] * Se[i]
+            gx, gy = _gradient(dphi, Se, e, q)
             W2 = 1.0 + gx * gx + gy * gy
             W = math.sqrt(W2)
             w1 = dx[e, q] / W
@@ -81,11 +88,7 @@ def residual_full(dphi, dx, edofs, S, N, linear):
             Se[i] = S[edofs[i, e]]
             loc[i] = 0.0
         for q in range(nq):
-            gx = 0.0
-            gy = 0.0
-            for i in range(nb):
-                gx += dphi[i, 0, e, q] * Se[i]
-                gy += dphi[i, 1, e, q] * Se[i]
+            gx, gy = _gradient(dphi, Se, e, q)
             f = dx[e, q]
             if not linear:
                 f = f / math.sqrt(1.0 + gx * gx + gy * gy)
