@@ -17,8 +17,7 @@ freely once they leave the edges of the channel's ends):
 The column recedes (``f < 1``) where ``p V < e``; it then stands at the cross-section ``v*``
 where ``p(v*) v* = e(v*)``: the Mayer-Stowe/Princen condition, a receding end meniscus of zero
 net surface work, at the *entry pressure* ``p* = e(v*)/v*`` (about ``-cos(alpha)(2 + d)/A``;
-its value for the quadrimer cell is in the generated diagnosis of docs/errata/lamellae.md
-section 12).  Then
+:func:`entry_pressure` computes it for any cell).  Then
 
     E_cell = f e(v*) + d cos(alpha) = V p*(theta) + d cos(alpha),
     M_i = -dE/dtheta_i |_V = -V dp*/dtheta_i = f M_i^(2-D)(theta, v*)   (envelope: e_v = p).
