@@ -188,17 +188,36 @@ def final_errors(tr, ref):
 
 
 LADDER_HEAD = ("| N | stepper | rtol | final tilt error (rad) | dried-cell mismatch | dry-time error (tau_m) | "
-               "cells dried | macro / global steps | CPU (s) | wall (s) | load | stop |")
+               "cells dried | macro / global steps | CPU (s) | wall (s) | load | stop | final bundles: sizes differing |")
 
 
-def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None) -> list[str]:
+def bundle_mismatch(tr, ref, d) -> int:
+    """Bundles of the final histogram (bundles.detect on the last common output time) not matched
+    by the reference's: half the L1 distance of the two bundle-size histograms."""
+    from elastocap.lamellae import bundles
+
+    k = min(tr.t.size, ref.t.size) - 1
+    a = bundles.detect(tr.theta[k], d).bundle_count[0]
+    b = bundles.detect(ref.theta[k], d).bundle_count[0]
+    return int(np.abs(a - b).sum() // 2)
+
+
+def _spacing(N) -> float:
+    from bench_drying import _ctx
+
+    return float(_ctx("drying", [f"exp.n_plates={N}", f"exp.defect_cell={N - 2}"]).groups["d"])
+
+
+def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None) -> list[str]:
     """Rows of the accuracy ladder: each (method, rtol) against a BDF run at ``ref_rtol``
-    (atol = 1e-3 rtol, max_step 0.25), cached as .npz in ``cache``."""
+    (atol = 1e-3 rtol, max_step 0.25), cached as .pkl in ``cache``; ``records`` (a list) receives
+    (N, method, rtol, CPU, dry-time error) per run."""
     import pickle
 
     cache.mkdir(parents=True, exist_ok=True)
     rows = [LADDER_HEAD, "|" + "---|" * (LADDER_HEAD.count("|") - 1)]
     for N in sizes:
+        d = _spacing(N)
         f = cache / f"ref_N{N}_rtol{ref_rtol:.0e}_t{t_end}.pkl"
         if f.exists():
             ref, cpu_r, wall_r, load_r = pickle.loads(f.read_bytes())
@@ -209,19 +228,21 @@ def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None) -> list[str]:
             f.write_bytes(pickle.dumps((ref, cpu_r, wall_r, load_r)))
         rows.append(f"| {N} | reference: BDF, max_step 0.25 | {ref_rtol:.0e} | - | - | - | "
                     f"{int(np.isfinite(ref.dry_time).sum())} | {ref.stats['n_steps']} | {cpu_r:.2f} | {wall_r:.2f} | "
-                    f"{load_r:.1f} | {ref.status} at {ref.t_stop:.4g} |")
+                    f"{load_r:.1f} | {ref.status} at {ref.t_stop:.4g} | - |")
         print(rows[-1], flush=True)
         for method, rtol in entries:
             try:
                 tr, cpu, wall = simulate(N, t_end, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
             except ValueError as err:  # a combination the stepper refuses (multirate above MAX_RTOL)
-                rows.append(f"| {N} | {method} | {rtol:.0e} | refused: {err} | | | | | | | | |")
+                rows.append(f"| {N} | {method} | {rtol:.0e} | refused: {err} | | | | | | | | | |")
                 print(rows[-1], flush=True)
                 continue
             e_th, mism, e_dry, _ = final_errors(tr, ref)
             rows.append(f"| {N} | {method} | {rtol:.0e} | {e_th:.2e} | {mism} | {e_dry:.2e} | "
                         f"{int(np.isfinite(tr.dry_time).sum())} | {tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | "
-                        f"{os.getloadavg()[0]:.1f} | {tr.status} at {tr.t_stop:.4g} |")
+                        f"{os.getloadavg()[0]:.1f} | {tr.status} at {tr.t_stop:.4g} | {bundle_mismatch(tr, ref, d)} |")
+            if records is not None:
+                records.append((N, method, rtol, cpu, e_dry, mism))
             print(rows[-1], flush=True)
     return rows
 
@@ -239,13 +260,7 @@ def main(argv=None) -> int:
                     help="accuracy ladder instead of the diagnosis, e.g. BDF:1e-6 multirate:1e-6")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--cache", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "elastocap_bench_scaling")
-    ap.add_argument("--refine-fraction", type=float, default=None,
-                    help="multirate: the fraction of units allowed to fail the macro step (default 0.05)")
     a = ap.parse_args(argv)
-    if a.refine_fraction is not None:
-        from elastocap.lamellae import multirate
-
-        multirate.MultirateStepper.__init__.__kwdefaults__["refine_fraction"] = a.refine_fraction
     so = {}
     if a.method:
         so["method"] = a.method
@@ -258,14 +273,23 @@ def main(argv=None) -> int:
     simulate(100, 5.0)  # warm-up: imports, kernels, caches
     if a.ladder is not None:
         entries = [(e.split(":")[0], float(e.split(":")[1])) for e in (a.ladder or ["BDF:1e-6", "multirate:1e-6"])]
-        rows = ladder(a.sizes, entries, a.ref_rtol, a.cache, None if a.t_end == 1000.0 else a.t_end)
-        text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
+        recs = []
+        rows = ladder(a.sizes, entries, a.ref_rtol, a.cache, None if a.t_end == 1000.0 else a.t_end, recs)
+        fits = []
+        for method, rtol in entries:
+            r = [x for x in recs if x[1] == method and x[2] == rtol]
+            if len(r) > 1:
+                N = np.log([x[0] for x in r])
+                fits.append(f"{method} at rtol {rtol:.0e} (N = {r[0][0]}-{r[-1][0]}): CPU ~ N^"
+                            f"{np.polyfit(N, np.log([x[3] for x in r]), 1)[0]:.2f}, worst dry-time error "
+                            f"{max(x[4] for x in r):.2e} tau_m, dried-cell mismatches {sum(x[5] for x in r)}")
+        fit = ["Fitted over the rows (log-log least squares): " + "; ".join(fits) + ".", ""] if fits else []
+        text = "\n".join([head, "", *rows, "", *fit, f"Load average at the end: {os.getloadavg()[0]:.2f}."])
         print(text)
         if a.doc:
             from _splice import splice
 
-            splice(a.doc, NAME + " --ladder"
-                   + (f" --refine-fraction {a.refine_fraction:g}" if a.refine_fraction is not None else ""), text)
+            splice(a.doc, NAME + " --ladder" + (" --scaling" if len(a.sizes) > 1 else ""), text)
         return 0
     rows, lines, notes = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)], []
     for N in a.sizes:
@@ -287,8 +311,7 @@ def main(argv=None) -> int:
         from _splice import splice
 
         splice(a.doc, NAME + (f" --method {a.method}" if a.method else "")
-               + (f" --t-end {a.t_end:g}" if a.t_end != 1000.0 else "")
-               + (f" --refine-fraction {a.refine_fraction:g}" if a.refine_fraction is not None else ""), text)
+               + (f" --t-end {a.t_end:g}" if a.t_end != 1000.0 else ""), text)
     return 0
 
 

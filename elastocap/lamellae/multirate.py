@@ -10,27 +10,36 @@ four-stage Rosenbrock W-method ROS34PW2 of Rang & Angermann, BIT 45 (2005) 761: 
 matrix W, so a Jacobian kept over several steps and one that ignores the coupling to the plates
 outside a refined set both keep the order; L-stable; embedded solution of order 2):
 
-1. a macro step H for every component (:func:`ros_step`, the Jacobian of the array as W);
+1. a macro step H for every component (:func:`ros_step`, the Jacobian of the array as W, sparse LU);
 2. the *unit* n (tilt theta_n and volume V_n) is refined when its scaled error
    ``|e| / (atol + rtol max(|y|, |y1|))`` exceeds 1; the refined set is widened by ``buffer``
    units on either side, and re-integrated over the macro step in two half steps, each unit of
-   the set with the same ROS2 step, the plates outside the set given at the stage times by the
-   cubic Hermite interpolant of the enclosing level (values and derivatives at both ends);
-   the units of a half step whose error still exceeds 1 are refined again, recursively
-   (``max_level`` levels, then "step size underflow");
-3. the right-hand side of a refined set is evaluated for its units only (the meniscus of its
-   cells and of the cells left of it, O(set size)), so the cost of a macro step is O(N) plus
-   O(refined units x levels);
-4. the macro step size follows the usual controller ``H (0.9 / E)^(1/3)`` with E the
-   ``(1 - refine_fraction)`` quantile of the unit errors: most of the array is accurate at H,
-   the rest is refined;
-5. the dense output is the coarse Hermite interpolant with the refined pieces laid over it,
+   the set with the same ROS step, the plates outside the set given at the stage times by the
+   slope-limited cubic Hermite interpolant of the enclosing level (values and derivatives at
+   both ends); the units of a half step whose error still exceeds 1 are refined again,
+   recursively (``max_level`` levels, then "step size underflow");
+3. the exchange error: a refined set's edge units (a neighbour outside the set) whose refined
+   values differ from the enclosing level's by more than the tolerance show that the enclosing
+   level's long step carried the set's error to its neighbours; the set is widened there and
+   integrated again (:meth:`MultirateStepper._edges`, at most ``MAX_WIDEN`` times);
+4. a refined set costs O(its size), not O(N): its right-hand side is evaluated for its own
+   cells and their neighbours only (:class:`SubsetRhs`, vectorised), W is its own Jacobian at
+   the start of the set's step, assembled from the exact derivatives of those cells only
+   (:meth:`SubsetRhs.band`), and ``I - gamma h W`` is factorised as a band (LAPACK ``gbtrf``, the
+   units interleaved, :class:`_BandLocal`); the end slope of the coarse interpolant is evaluated
+   on the set's halo only;
+5. the next macro step is chosen by cost (:meth:`MultirateStepper._next_factor`): from the unit
+   errors of this step, for each candidate ratio the refinement each unit would need and the
+   work per unit time it implies (macro step, refined unit-steps, a fixed cost per refined half
+   step, :data:`COST_MACRO`, :data:`COST_UNIT`, :data:`COST_HALF`); without refinement this is
+   the usual controller ``H (0.9 / E)^(1/3)``;
+6. the dense output is the coarse Hermite interpolant with the refined pieces laid over it,
    unit by unit.
 
 A failed right-hand side (no meniscus at a stage state: plates crossing) in the macro step
 shrinks H (the linear solve couples every component); in a refined set it refines the set.
 With contacts, closed cells or receding end menisci the set's right-hand side falls back to
-the full evaluation (correct, O(N)).  The drying event of a cell (its meniscus reaches the substrate) is
+the full evaluation (correct, O(N)) and W to the block of the macro matrix.  The drying event of a cell (its meniscus reaches the substrate) is
 integrated by the refinement (the step that crosses it resolves the jump of the moment under
 error control) and then applied in place (:meth:`MultirateStepper.set_dry`) without a new
 stepper: a one-step method carries no history, and the only right-hand sides that change are
@@ -58,6 +67,16 @@ EXP = 1.0 / (ORDER_EMB + 1)
 #: loosest rtol accepted (stepper.make): at 1e-5 the defect scene (N = 100) dried 35 cells out of
 #: turn against the reference (benchmarks/bench_scaling.py --ladder), at 1e-6 none
 MAX_RTOL = 1e-6
+#: the cost model of the macro step choice (:meth:`MultirateStepper._next_factor`), in units of
+#: one plate's share of a macro step (a macro step of N plates costs COST_MACRO + N): measured
+#: with pyinstrument on the defect scene at N = 200 (docs/lamellae-dynamics.md, multirate section)
+COST_MACRO, COST_UNIT, COST_HALF = 40.0, 0.35, 100.0
+#: candidate ratios of the next macro step to this one
+_RATIOS = np.geomspace(0.2, 2.0, 21)
+#: a refined set's edge unit whose refined value differs from the enclosing level's by more than
+#: this (scaled as the error test) widens the set (exchange error, :meth:`MultirateStepper._edges`)
+EDGE_TOL = 1.0
+MAX_WIDEN = 4  #: widenings of one set at most
 
 
 def ros_step(fun, lu, W, t, y, f0, h):
@@ -97,6 +116,118 @@ def _hermite(t, ta, tb, ya, fa, yb, fb):
             + (s3 - s2) * h * fb)
 
 
+#: half bandwidths of the array's matrices in the interleaved ordering (theta_i -> 2i, V_i -> 2i+1):
+#: dtheta_i depends on theta_i-1, V_i-1, theta_i, V_i, theta_i+1 (offsets -2 ... +2), dV_i on
+#: theta_i, V_i, theta_i+1
+KL = KU = 2
+_OFF = np.arange(-KL, KU + 1)
+
+
+class _Band:
+    """The macro matrix W (sparse, the stacked ordering [theta, V]) as a periodic band in the
+    interleaved ordering: ``B[o + KL, c] = W[(c + o) mod 2n, c]``.  ``ok`` is False when W has
+    entries off the band (contact projections couple the plates of a cluster): the refined sets
+    then use sparse LU on the extracted block (:class:`_SparseLocal`)."""
+
+    def __init__(self, W, n):
+        coo = W.tocoo()
+        r, c, v = coo.row, coo.col, coo.data
+        pr = np.where(r < n, 2 * r, 2 * (r - n) + 1)
+        pc = np.where(c < n, 2 * c, 2 * (c - n) + 1)
+        o = (pr - pc) % (2 * n)
+        o = np.where(o > n, o - 2 * n, o)
+        keep = v != 0
+        self.ok = n >= 3 and bool(np.all(np.abs(o[keep]) <= KL))
+        self.W, self.n = W, n
+        if self.ok:
+            B = np.zeros((KL + KU + 1, 2 * n))
+            np.add.at(B, (o[keep] + KL, pc[keep]), v[keep])
+            self.B = B
+
+    @classmethod
+    def of_columns(cls, n, o, pc, v):
+        """A band from entries ``v`` at offsets ``o`` and interleaved columns ``pc`` (rows of a
+        refined set only: :meth:`SubsetRhs.band`)."""
+        self = cls.__new__(cls)
+        self.ok, self.W, self.n = True, None, n
+        self.B = np.zeros((KL + KU + 1, 2 * n))
+        np.add.at(self.B, (o + KL, pc % (2 * n)), v)
+        return self
+
+    def local(self, S, hg):
+        """The factorised ``I - hg W_S`` of the units S (sorted), W_S the block of W on S."""
+        return _BandLocal(self, S, hg) if self.ok else _SparseLocal(self.W, self.n, S, hg)
+
+
+class _BandLocal:
+    """``I - hg W_S`` on the units S in the interleaved ordering (the set rotated to start after
+    its largest gap, so that a set wrapping round the periodic array is one band), LU-factorised
+    by LAPACK's banded ``gbtrf``: O(|S|) work instead of a sparse extraction and ``splu``.  The
+    couplings between units that are not neighbours in the array (two clusters of the set, and
+    the wrap-around link of a set that is the whole array) are dropped: a W-method keeps its
+    order for any matrix.  ``solve`` and ``@`` take and give vectors in the stacked ordering of
+    the set ([theta_S, V_S])."""
+
+    def __init__(self, band, S, hg):
+        from scipy.linalg import lapack
+
+        n, m = band.n, S.size
+        gaps = (np.roll(S, -1) - S) % n
+        start = (int(np.argmax(gaps)) + 1) % m if m < n else 0
+        pos = np.roll(np.arange(m), -start)
+        seq = S[pos]
+        self.q2s = np.empty(2 * m, np.intp)  # interleaved local index -> stacked local index
+        self.q2s[0::2], self.q2s[1::2] = pos, pos + m
+        gcol = np.empty(2 * m, np.intp)
+        gcol[0::2], gcol[1::2] = 2 * seq, 2 * seq + 1
+        q = np.arange(2 * m)
+        rows = q[None, :] + _OFF[:, None]
+        valid = (rows >= 0) & (rows < 2 * m)
+        valid &= gcol[np.clip(rows, 0, 2 * m - 1)] == (gcol[None, :] + _OFF[:, None]) % (2 * n)
+        L = np.where(valid, band.B[:, gcol], 0.0)
+        self.L, self.size = L, 2 * m
+        ab = np.zeros((2 * KL + KU + 1, 2 * m))
+        ab[KL:, :] = -hg * L  # ab[KL + KU + i - j, j] = A[i, j], i - j = o
+        ab[KL + KU, :] += 1.0
+        self._lapack = lapack
+        self.lu, self.piv, info = lapack.dgbtrf(ab, KL, KU)
+        if info != 0:
+            raise RuntimeError("multirate: singular matrix in a refined set")
+
+    def solve(self, b):
+        x, info = self._lapack.dgbtrs(self.lu, KL, KU, b[self.q2s], self.piv)
+        out = np.empty(self.size)
+        out[self.q2s] = x
+        return out
+
+    def __matmul__(self, x):
+        xi = x[self.q2s]
+        y = np.zeros(self.size)
+        M = self.size
+        for k, o in enumerate(_OFF):  # y[c + o] += W[c + o, c] x[c]
+            lo, hi = max(0, -o), min(M, M - o)
+            y[lo + o:hi + o] += self.L[k, lo:hi] * xi[lo:hi]
+        out = np.empty(M)
+        out[self.q2s] = y
+        return out
+
+
+class _SparseLocal:
+    """The fallback of :class:`_BandLocal` (W off the band): the block of W on S, sparse LU."""
+
+    def __init__(self, W, n, S, hg):
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import splu
+
+        cS = np.concatenate([S, n + S])
+        self.J = W[cS][:, cS].tocsc()
+        self._lu = splu(sp.csc_matrix(sp.identity(2 * S.size, format="csc") - hg * self.J))
+        self.solve = self._lu.solve
+
+    def __matmul__(self, x):
+        return self.J @ x
+
+
 class _Piece:
     """Hermite pieces of one refined unit set: breakpoints ``tt`` (k+1,), values ``Y`` and
     derivatives ``F`` (k+1, 2|S|) on components ``idx``."""
@@ -131,6 +262,7 @@ class SubsetRhs:
         # it) couple cells beyond the set's neighbours or change the cell state: the full evaluation
         self.full_only = rhs.contact is not None or rhs.closed is not None or bool(getattr(rhs.model, "ends", False))
         self.nunits = 0  #: units evaluated in all (a full evaluation counts n)
+        self.nbands = 0  #: subset Jacobians
         self._plans = {}
 
     def _plan(self, S):
@@ -150,6 +282,49 @@ class SubsetRhs:
                 self._plans.clear()
             self._plans[key] = plan
         return plan
+
+    def band(self, t, S, yS, outer):
+        """The rows of the units ``S`` of the array's Jacobian at the state of :meth:`__call__`
+        (the same blocks as :meth:`ArrayModel.jacobian`, with the exact derivatives of the
+        backend's ``cell_state_derivatives`` on the cells of S and of their left neighbours
+        only), as a :class:`_Band`; None where the subset path does not apply (contacts, closed
+        cells, receding ends, a backend without exact derivatives) or the meniscus fails: the
+        caller keeps the macro step's matrix."""
+        from elastocap.errors import ElastocapError
+        from elastocap.lamellae import evaporation as _evap
+
+        rhs, n = self.rhs, self.n
+        model, wet = rhs.model, rhs.wet
+        m = S.size
+        if self.full_only or m == n or n < 3 or not hasattr(model.backend, "cell_state_derivatives"):
+            return None
+        need, halo, hc, pos_S, pos_h, C, pc, pr, iS, iL = self._plan(S)
+        th = np.empty(need.size)
+        V = np.empty(need.size)
+        th[pos_S], V[pos_S] = yS[:m], yS[m:]
+        hv = outer(t, hc)
+        th[pos_h], V[pos_h] = hv[:halo.size], hv[halo.size:]
+        wc = wet[C]
+        Ve = np.where(wc, V[pc], 0.0)
+        try:
+            der = model._menisc("cell_state_derivatives", th[pc], th[pr], Ve)
+        except (ElastocapError, ArithmeticError, ValueError):
+            return None
+        w = wc.astype(float)[:, None]
+        dl, dr, ds = w * np.asarray(der.dM_left), w * np.asarray(der.dM_right), np.asarray(der.darc_length)
+        kb = model.k_b
+        wS = wet[S].astype(float)
+        e_top = -model.eps * wS
+        e_end = e_top * _evap.end_term_derivative(model.evaporation, model.depth)
+        a, b = dl[iS], dr[iL]  # the plate's own cell (it is the left plate) and the cell on its left
+        i2 = 2 * S
+        o = np.concatenate([np.zeros(m, int), np.full(m, -2), np.full(m, 2), np.full(m, -1), np.full(m, 1),
+                            np.full(m, 1), np.full(m, -1), np.zeros(m, int)])
+        pcol = np.concatenate([i2, i2 + 2, i2 - 2, i2 + 1, i2 - 1, i2, i2 + 2, i2 + 1])
+        v = np.concatenate([-1.0 + (a[:, 0] + b[:, 1]) / kb, a[:, 1] / kb, b[:, 0] / kb, a[:, 2] / kb, b[:, 2] / kb,
+                            e_top * ds[iS, 0], e_top * ds[iS, 1], e_top * ds[iS, 2] + e_end])
+        self.nbands += 1
+        return _Band.of_columns(n, o, pcol, v)
 
     def __call__(self, t, S, yS, outer):
         from elastocap.errors import ElastocapError
@@ -205,13 +380,13 @@ class MultirateStepper:
     wet mask, the counters), ``jac`` its Jacobian (sparse)."""
 
     def __init__(self, fun, jac, t0, y0, t_bound, rtol, atol, max_step, first_step=None, *, buffer=2,
-                 refine_fraction=0.05, max_level=40, max_refined_fraction=0.5):
+                 max_level=40, max_refined_fraction=0.5):
         self.rhs, self.jac = fun, jac
         self.n = fun.n
         self.sub = SubsetRhs(fun)
         self.rtol, self.atol, self.max_step = float(rtol), float(atol), float(max_step)
         self.t_bound = float(t_bound)
-        self.buffer, self.q, self.max_level = int(buffer), float(refine_fraction), int(max_level)
+        self.buffer, self.max_level = int(buffer), int(max_level)
         self.max_refined = float(max_refined_fraction)
         self.t = float(t0)
         self.y = np.asarray(y0, float).copy()
@@ -222,10 +397,12 @@ class MultirateStepper:
         self.t_old = self.t
         self.status = "running" if self.t < self.t_bound else "finished"
         self.message = ""
-        self.stats = dict(macro_rejected=0, refined_steps=0, refined_units=0, max_level=0)
+        self.stats = dict(macro_rejected=0, refined_steps=0, refined_units=0, max_level=0, widened=0)
         self._dense = None
-        self._J, self._J_age = None, 0
+        self._J, self._J_age, self._band = None, 0, None
         self.jac_every = 1  #: macro steps between Jacobians (sooner after a rejection or an event)
+        #: each refined set takes W from its own Jacobian at its start (:meth:`SubsetRhs.band`)
+        self.subset_jacobian = True
 
     # -- helpers ---------------------------------------------------------------------------
     @property
@@ -238,11 +415,12 @@ class MultirateStepper:
         m = sc.size // 2
         return np.maximum(sc[:m], sc[m:])
 
-    def _widen(self, units, within=None):
+    def _widen(self, units, within=None, wide=1):
         n = self.n
         if units.size == 0:
             return units
-        w = np.unique((units[:, None] + np.arange(-self.buffer, self.buffer + 1)[None, :]) % n)
+        b = wide * self.buffer
+        w = np.unique((units[:, None] + np.arange(-b, b + 1)[None, :]) % n)
         return w if within is None else np.intersect1d(w, within, assume_unique=True)
 
     def set_dry(self, cells, y):
@@ -255,7 +433,7 @@ class MultirateStepper:
         y = self.y
         outer = lambda t, comps: y[comps]  # noqa: E731
         f = self.sub(self.t, units, np.concatenate([y[units], y[n + units]]), outer)
-        self._J = None  # the cells' rows changed
+        self._J = self._band = None  # the cells' rows changed
         if np.all(np.isfinite(f)):
             self.f[units], self.f[n + units] = f[:units.size], f[units.size:]
         else:
@@ -267,8 +445,8 @@ class MultirateStepper:
         from scipy.sparse.linalg import splu
 
         n, t, y, f = self.n, self.t, self.y, self.f
-        if self._J is None or self._J_age >= self.jac_every:  # a W-method: any matrix keeps order 2
-            self._J, self._J_age = sp.csc_matrix(self.jac(t, y)), 0
+        if self._J is None or self._J_age >= self.jac_every:  # a W-method: any matrix keeps order 3
+            self._J, self._J_age, self._band = sp.csc_matrix(self.jac(t, y)), 0, None
         self._J_age += 1
         J = self._J
         I = sp.identity(2 * n, format="csc")
@@ -288,19 +466,18 @@ class MultirateStepper:
                 self.stats["macro_rejected"] += 1
                 if not fresh:  # first suspect the old matrix
                     J = self._J = sp.csc_matrix(self.jac(t, y))
-                    self._J_age, fresh = 1, True
+                    self._J_age, fresh, self._band = 1, True, None
                 continue
             y1, e = res
             err = self._unit_err(y, y1, e)
-            k = max(1, int(np.ceil(self.q * n)))
-            E = float(np.partition(err, n - k)[n - k]) if k < n else float(np.max(err))
             bad = np.flatnonzero(err > 1.0)
-            if bad.size > self.max_refined * n or not np.isfinite(E):
-                self.h = H * max(0.2, min(0.5, 0.9 * (1.0 / max(E, 1e-300)) ** EXP)) if np.isfinite(E) else 0.25 * H
+            if bad.size > self.max_refined * n or not np.all(np.isfinite(err)):
+                E = float(np.max(err[np.isfinite(err)], initial=0.0)) if bad.size else np.inf
+                self.h = H * max(0.2, min(0.5, 0.9 * (1.0 / E) ** EXP)) if np.isfinite(E) and E > 0 else 0.25 * H
                 self.stats["macro_rejected"] += 1
                 if not fresh:
                     J = self._J = sp.csc_matrix(self.jac(t, y))
-                    self._J_age, fresh = 1, True
+                    self._J_age, fresh, self._band = 1, True, None
                 continue
             break
         else:
@@ -310,57 +487,130 @@ class MultirateStepper:
         pieces = []
         ynew = y1.copy()
         if bad.size:
-            S = self._widen(bad)
-            f1c = np.asarray(self.rhs(t1, y1), float)  # the coarse end slope, for the interface
-            if not np.all(np.isfinite(f1c)):
-                f1c = f.copy()
-
-            def outer(tq, comps, y=y, f=f, y1=y1, f1c=f1c):
-                return _hermite(tq, t, t1, y[comps], f[comps], y1[comps], f1c[comps])
-
-            cS = np.concatenate([S, n + S])
-            J_S = J[cS][:, cS].tocsc()
-            yS, _, pieces = self._refine(S, J_S, t, t1, y[cS], f[cS], outer, 1)
-            if yS is None:
+            if self._band is None:
+                self._band = _Band(J, n)
+            res = self._refine_macro(self._widen(bad), t, t1, y, f, y1)
+            if res is None:
                 self.status, self.message = "failed", "step size underflow in a refined set"
                 return
-            ynew[cS] = yS
+            S, yS, pieces = res
+            ynew[np.concatenate([S, n + S])] = yS
         fnew = np.asarray(self.rhs(t1, ynew), float)  # full: the next step's slope, the end cases
         if not np.all(np.isfinite(fnew)):
             self.status, self.message = "failed", "the right-hand side fails at the end of a step"
             return
         self._dense = (t, t1, y.copy(), f.copy(), ynew.copy(), fnew.copy(), pieces)
         self.t_old, self.t, self.y, self.f = t, t1, ynew, fnew
-        fac = 0.9 * (1.0 / max(E, 1e-10)) ** EXP
-        self.h = H * min(2.0, max(0.2, fac))
+        self.h = H * self._next_factor(err)
         if self.t >= self.t_bound:
             self.status = "finished"
 
-    def _refine(self, S, J_S, ta, tb, ya, fa, outer, level):
-        """(values at tb, slopes at tb, pieces) of units ``S`` over [ta, tb] in two half steps
-        (recursively refined where their error asks); (None, None, None) past ``max_level``."""
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import splu
+    def _next_factor(self, err):
+        """The next macro step over this one, chosen by cost (item 4 of the module docstring):
+        for each candidate ratio r the unit errors are predicted as ``err (r / 0.9)^3``, each
+        unit's refinement depth as the number of halvings that bring it below 1 (widened by the
+        buffer), and the work per unit time as (the macro step + the refined unit-steps + a fixed
+        cost per refined half step) / r; the cheapest r wins.  Without refinement this is the
+        usual controller (the largest r whose errors are all below 1, up to 2)."""
+        n = self.n
+        r = _RATIOS
+        e = err[None, :] * (r[:, None] / 0.9) ** (ORDER_EMB + 1)
+        lev = np.ceil(np.log2(np.maximum(e, 1.0)) / (ORDER_EMB + 1))
+        L = lev.copy()
+        for s in range(1, self.buffer + 1):
+            L = np.maximum(L, np.maximum(np.roll(lev, s, axis=1), np.roll(lev, -s, axis=1)))
+        Lmax = L.max(axis=1)
+        unit_steps = (2.0 ** (L + 1) - 2.0).sum(axis=1)
+        half_steps = 2.0 ** (Lmax + 1) - 2.0
+        cost = (COST_MACRO + n + COST_UNIT * unit_steps + COST_HALF * half_steps) / r
+        allowed = (Lmax <= self.max_level - 2) & ((lev > 0).sum(axis=1) <= 0.5 * self.max_refined * n)
+        allowed[0] = True
+        cost = np.where(allowed, cost, np.inf)
+        return float(r[int(np.argmin(cost))])
 
+    def _coarse_outer(self, S, t, t1, y, f, y1):
+        """The enclosing level of a refined set S over a macro step: the Hermite interpolant of the
+        coarse step, its end slope evaluated on the halo of S only (what the set's right-hand side
+        asks of it), or everywhere when the set falls back to the full evaluation."""
+        n = self.n
+        if self.sub.full_only:
+            f1c = np.asarray(self.rhs(t1, y1), float)
+        else:
+            halo = np.setdiff1d(np.union1d((S - 1) % n, (S + 1) % n), S, assume_unique=True)
+            f1c = f.copy()
+            if halo.size:
+                fh = self.sub(t1, halo, np.concatenate([y1[halo], y1[n + halo]]), lambda tq, c: y1[c])
+                f1c[halo], f1c[n + halo] = fh[:halo.size], fh[halo.size:]
+        if not np.all(np.isfinite(f1c)):
+            f1c = f.copy()
+
+        def outer(tq, comps):
+            return _hermite(tq, t, t1, y[comps], f[comps], y1[comps], f1c[comps])
+
+        return outer
+
+    def _edges(self, S, yS, y_coarse, within=None):
+        """Units at the edges of S (a neighbour outside S, inside ``within``) whose refined values
+        differ from the enclosing level's by more than the tolerance: the enclosing level's values
+        there, and so those it handed to the units beyond, carry the error of its long step on
+        the set (the exchange error); those edges are widened and the set integrated again."""
         n, m = self.n, S.size
+        inS = np.zeros(n, bool)
+        inS[S] = True
+        outside = lambda u: ~inS[u] if within is None else (~inS[u] & within[u])  # noqa: E731
+        edge = outside((S - 1) % n) | outside((S + 1) % n)
+        if not edge.any():
+            return S[:0]
+        i = np.flatnonzero(edge)
+        ci = np.concatenate([i, m + i])
+        a, b = yS[ci], y_coarse[ci]
+        d = np.abs(a - b) / (self.atol + self.rtol * np.maximum(np.abs(a), np.abs(b)))
+        d = np.maximum(d[:i.size], d[i.size:])
+        return S[i[d > EDGE_TOL]]
+
+    def _refine_macro(self, S, t, t1, y, f, y1, halvings=1):
+        """(set, values at t1, pieces) of the refined set grown from S over the macro step (the
+        exchange-error check of :meth:`_edges`), or None past ``max_level``."""
+        n = self.n
+        for _round in range(MAX_WIDEN + 1):
+            cS = np.concatenate([S, n + S])
+            yS, _, pieces = self._refine(S, t, t1, y[cS], f[cS], self._coarse_outer(S, t, t1, y, f, y1), 1,
+                                         halvings)
+            if yS is None:
+                return None
+            grow = self._edges(S, yS, y1[cS])
+            if not grow.size or S.size == n or _round == MAX_WIDEN:
+                break
+            self.stats["widened"] += 1
+            S = np.union1d(S, self._widen(grow, wide=2))
+        return S, yS, pieces
+
+    def _refine(self, S, ta, tb, ya, fa, outer, level, halvings=1):
+        """(values at tb, slopes at tb, pieces) of units ``S`` over [ta, tb] in ``2**halvings``
+        substeps (recursively refined where their error asks); (None, None, None) past
+        ``max_level``."""
+        n, m = self.n, S.size
+        level = level + halvings - 1
         self.stats["max_level"] = max(self.stats["max_level"], level)
         if level > self.max_level:
             return None, None, None
-        h = 0.5 * (tb - ta)
-        cS = np.concatenate([S, n + S])
+        nsub = 2 ** halvings
+        h = (tb - ta) / nsub
+        band = self.sub.band(ta, S, ya, outer) if self.subset_jacobian else None
         try:
-            lu = splu(sp.csc_matrix(sp.identity(2 * m, format="csc") - GAMMA * h * J_S))
+            lu = (band or self._band).local(S, GAMMA * h)
         except RuntimeError:
             lu = None
         tt, Ys, Fs, sub_pieces = [ta], [ya], [fa], []
         yc, fc, tc = ya, fa, ta
-        for _half in range(2):
-            te = tc + h
+        fun = lambda tq, yq: self.sub(tq, S, yq, outer)  # noqa: E731
+        for _k in range(nsub):
+            te = tb if _k == nsub - 1 else ta + (_k + 1) * h
             self.stats["refined_steps"] += 1
             self.stats["refined_units"] += m
             res = None
             if lu is not None:
-                res = ros_step(lambda tq, yq: self.sub(tq, S, yq, outer), lu, J_S, tc, yc, fc, h)
+                res = ros_step(fun, lu, lu, tc, yc, fc, h)
             if res is not None:
                 yb, e = res
                 err = self._unit_err(yc, yb, e)
@@ -371,27 +621,21 @@ class MultirateStepper:
                 yb, fb = yc.copy(), fc.copy()
                 badl = np.arange(m)
             if badl.size:
+                inner = self._inner(S, outer, tc, te, yc, fc, yb, fb)
+                within = np.zeros(n, bool)
+                within[S] = True
                 F = self._widen(S[badl], within=S)
-                lF = np.searchsorted(S, F)
-                cF = np.concatenate([lF, m + lF])
-
-                def inner(tq, comps, yc=yc, fc=fc, yb=yb, fb=fb, tc=tc, te=te):
-                    # components of S from this half step's interpolant, the rest from outside
-                    comps = np.asarray(comps)
-                    u = comps % n
-                    li = np.searchsorted(S, u)
-                    inS = (li < m) & (S[np.minimum(li, m - 1)] == u)
-                    out = np.empty(comps.size)
-                    if not inS.all():  # only what lies outside S is asked of the enclosing level
-                        out[~inS] = outer(tq, comps[~inS])
-                    if inS.any():
-                        loc = li[inS] + np.where(comps[inS] >= n, m, 0)
-                        out[inS] = _hermite(tq, tc, te, yc[loc], fc[loc], yb[loc], fb[loc])
-                    return out
-
-                yF, fF, pF = self._refine(F, J_S[cF][:, cF].tocsc(), tc, te, yc[cF], fc[cF], inner, level + 1)
-                if yF is None:
-                    return None, None, None
+                for _round in range(MAX_WIDEN + 1):
+                    lF = np.searchsorted(S, F)
+                    cF = np.concatenate([lF, m + lF])
+                    yF, fF, pF = self._refine(F, tc, te, yc[cF], fc[cF], inner, level + 1)
+                    if yF is None:
+                        return None, None, None
+                    grow = self._edges(F, yF, yb[cF], within)
+                    if not grow.size or F.size == m or _round == MAX_WIDEN:
+                        break
+                    self.stats["widened"] += 1
+                    F = np.union1d(F, self._widen(grow, within=S, wide=2))
                 yb = yb.copy()
                 yb[cF] = yF
                 fb = self.sub(te, S, yb, outer)
@@ -403,8 +647,28 @@ class MultirateStepper:
             Ys.append(yb)
             Fs.append(fb)
             yc, fc, tc = yb, fb, te
-        pieces = [_Piece(cS, tt, Ys, Fs)] + sub_pieces
+        pieces = [_Piece(np.concatenate([S, n + S]), tt, Ys, Fs)] + sub_pieces
         return yc, fc, pieces
+
+    def _inner(self, S, outer, tc, te, yc, fc, yb, fb):
+        """The enclosing level of a set refined inside S over [tc, te]: the components of S from
+        this half step's interpolant, the rest from S's own enclosing level."""
+        n, m = self.n, S.size
+
+        def inner(tq, comps):
+            comps = np.asarray(comps)
+            u = comps % n
+            li = np.searchsorted(S, u)
+            inS = (li < m) & (S[np.minimum(li, m - 1)] == u)
+            out = np.empty(comps.size)
+            if not inS.all():  # only what lies outside S is asked of the enclosing level
+                out[~inS] = outer(tq, comps[~inS])
+            if inS.any():
+                loc = li[inS] + np.where(comps[inS] >= n, m, 0)
+                out[inS] = _hermite(tq, tc, te, yc[loc], fc[loc], yb[loc], fb[loc])
+            return out
+
+        return inner
 
     def dense_output(self):
         t, t1, y, f, y1, f1, pieces = self._dense

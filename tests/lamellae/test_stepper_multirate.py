@@ -151,3 +151,90 @@ def test_drying_events_are_applied_without_a_restart(multirate6):
 def test_multirate_refuses_a_loose_tolerance():
     with pytest.raises(ValueError, match="method=multirate: rtol must be <= 1e-06"):
         _drying("multirate", 1e-5)
+
+
+# -- the subset evaluation of the refined levels (right-hand side, Jacobian, banded LU) --------
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_N_SUB = 12
+
+
+def _random_array(seed, dry):
+    """A wet evaporating array of _N_SUB plates near vertical (random tilts and volumes), the cells
+    ``dry`` dry, with its right-hand side object."""
+    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 20.0, tol=TOL)
+    m = ld.ArrayModel(n=_N_SUB, d=D, alpha=ALPHA, k_b=KB, eps=er.eps, tol=TOL, derivatives="exact")
+    rng = np.random.default_rng(seed)
+    theta = H + 0.03 * rng.standard_normal(_N_SUB)
+    V = 0.9 * D * (1 + 0.05 * rng.standard_normal(_N_SUB))
+    wet = np.ones(_N_SUB, bool)
+    wet[list(dry)] = False
+    V[~wet] = 0.0
+    return m, ld._Rhs(m, wet), np.concatenate([theta, V])
+
+
+_sets = st.lists(st.integers(0, _N_SUB - 1), min_size=1, max_size=_N_SUB - 1, unique=True).map(
+    lambda s: np.array(sorted(s)))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), S=_sets, dry=st.sets(st.integers(0, _N_SUB - 1), max_size=3))
+def test_subset_rhs_equals_the_full_evaluation(seed, S, dry):
+    """Any set of units (several clusters, wrapping round, next to dry cells): the subset
+    right-hand side equals the full one on its components to round-off."""
+    _, rhs, y = _random_array(seed, dry)
+    n = _N_SUB
+    full = rhs(0.0, y)
+    got = mr.SubsetRhs(rhs)(0.0, S, np.concatenate([y[S], y[n + S]]), lambda t, comps: y[comps])
+    np.testing.assert_allclose(got, np.concatenate([full[S], full[n + S]]), rtol=1e-13, atol=1e-15)
+
+
+def _band_rows_dense(band, S, n):
+    """Rows of S (stacked ordering) of the periodic band, as a dense (2|S|, 2n) matrix."""
+    out = np.zeros((2 * S.size, 2 * n))
+    inter = lambda p: p // 2 + n * (p % 2)  # noqa: E731  interleaved -> stacked
+    rows = {int(2 * u + k): j + k * S.size for j, u in enumerate(S) for k in (0, 1)}
+    for oi, o in enumerate(mr._OFF):
+        for c in range(2 * n):
+            r = (c + o) % (2 * n)
+            if r in rows and band.B[oi, c] != 0:
+                out[rows[r], inter(c)] += band.B[oi, c]
+    return out
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), S=_sets, dry=st.sets(st.integers(0, _N_SUB - 1), max_size=3))
+def test_subset_jacobian_equals_the_full_one(seed, S, dry):
+    """The refined set's Jacobian rows (exact derivatives on its cells only) equal the rows of
+    ArrayModel.jacobian (exact derivatives) to round-off, couplings to the plates outside included."""
+    m, rhs, y = _random_array(seed, dry)
+    n = _N_SUB
+    J = m.jacobian(y[:n], y[n:], rhs.wet).toarray()
+    band = mr.SubsetRhs(rhs).band(0.0, S, np.concatenate([y[S], y[n + S]]), lambda t, comps: y[comps])
+    want = J[np.concatenate([S, n + S])]
+    np.testing.assert_allclose(_band_rows_dense(band, S, n), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    # and the macro Jacobian's band (from the sparse matrix) holds the same rows
+    macro = mr._Band(m.jacobian(y[:n], y[n:], rhs.wet), n)
+    assert macro.ok
+    np.testing.assert_allclose(_band_rows_dense(macro, S, n), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), S=_sets, hg=st.floats(1e-3, 10.0))
+def test_banded_lu_of_a_set_equals_the_dense_block(seed, S, hg):
+    """The banded LU of ``I - hg W_S`` (the set rotated, clusters decoupled) solves and multiplies
+    like the dense block of W on S with the couplings between non-neighbouring units removed."""
+    m, rhs, y = _random_array(seed, ())
+    n = _N_SUB
+    W = m.jacobian(y[:n], y[n:], rhs.wet)
+    cS = np.concatenate([S, n + S])
+    Wd = W.toarray()[np.ix_(cS, cS)]
+    u = np.concatenate([S, S])
+    adjacent = ((u[:, None] - u[None, :]) % n == 0) | ((u[:, None] - u[None, :]) % n == 1) | (
+        (u[None, :] - u[:, None]) % n == 1)
+    Wd = np.where(adjacent, Wd, 0.0)
+    lu = mr._Band(W, n).local(S, hg)
+    x = np.random.default_rng(seed).standard_normal(2 * S.size)
+    np.testing.assert_allclose(lu @ x, Wd @ x, rtol=1e-12, atol=1e-12 * np.abs(Wd).max())
+    np.testing.assert_allclose(lu.solve(x), np.linalg.solve(np.eye(2 * S.size) - hg * Wd, x), rtol=1e-9, atol=1e-12)
