@@ -208,7 +208,7 @@ def _spacing(N) -> float:
     return float(_ctx("drying", [f"exp.n_plates={N}", f"exp.defect_cell={N - 2}"]).groups["d"])
 
 
-def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None) -> list[str]:
+def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None, ref_max_n=None) -> list[str]:
     """Rows of the accuracy ladder: each (method, rtol) against a BDF run at ``ref_rtol``
     (atol = 1e-3 rtol, max_step 0.25), cached as .pkl in ``cache``; ``records`` (a list) receives
     (N, method, rtol, CPU, dry-time error) per run."""
@@ -219,6 +219,18 @@ def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None) -> l
     for N in sizes:
         d = _spacing(N)
         f = cache / f"ref_N{N}_rtol{ref_rtol:.0e}_t{t_end}.pkl"
+        if ref_max_n is not None and N > ref_max_n and not f.exists():  # CPU only, no errors
+            rows.append(f"| {N} | reference: not run (--ref-max-n {ref_max_n}) | | | | | | | | | | | |")
+            print(rows[-1], flush=True)
+            for method, rtol in entries:
+                tr, cpu, wall = simulate(N, t_end, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
+                rows.append(f"| {N} | {method} | {rtol:.0e} | - | - | - | {int(np.isfinite(tr.dry_time).sum())} | "
+                            f"{tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | {os.getloadavg()[0]:.1f} | "
+                            f"{tr.status} at {tr.t_stop:.4g} | - |")
+                if records is not None:
+                    records.append((N, method, rtol, cpu, float("nan"), 0))
+                print(rows[-1], flush=True)
+            continue
         if f.exists():
             ref, cpu_r, wall_r, load_r = pickle.loads(f.read_bytes())
         else:
@@ -259,6 +271,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ladder", nargs="*", default=None, metavar="METHOD:RTOL",
                     help="accuracy ladder instead of the diagnosis, e.g. BDF:1e-6 multirate:1e-6")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
+    ap.add_argument("--ref-max-n", type=int, default=None,
+                    help="--ladder: above this N run no reference (CPU columns only) unless one is cached")
     ap.add_argument("--cache", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "elastocap_bench_scaling")
     a = ap.parse_args(argv)
     so = {}
@@ -274,7 +288,8 @@ def main(argv=None) -> int:
     if a.ladder is not None:
         entries = [(e.split(":")[0], float(e.split(":")[1])) for e in (a.ladder or ["BDF:1e-6", "multirate:1e-6"])]
         recs = []
-        rows = ladder(a.sizes, entries, a.ref_rtol, a.cache, None if a.t_end == 1000.0 else a.t_end, recs)
+        rows = ladder(a.sizes, entries, a.ref_rtol, a.cache, None if a.t_end == 1000.0 else a.t_end, recs,
+                      a.ref_max_n)
         fits = []
         for method, rtol in entries:
             r = [x for x in recs if x[1] == method and x[2] == rtol]
@@ -282,7 +297,7 @@ def main(argv=None) -> int:
                 N = np.log([x[0] for x in r])
                 fits.append(f"{method} at rtol {rtol:.0e} (N = {r[0][0]}-{r[-1][0]}): CPU ~ N^"
                             f"{np.polyfit(N, np.log([x[3] for x in r]), 1)[0]:.2f}, worst dry-time error "
-                            f"{max(x[4] for x in r):.2e} tau_m, dried-cell mismatches {sum(x[5] for x in r)}")
+                            f"{np.nanmax([x[4] for x in r]):.2e} tau_m, dried-cell mismatches {sum(x[5] for x in r)}")
         fit = ["Fitted over the rows (log-log least squares): " + "; ".join(fits) + ".", ""] if fits else []
         text = "\n".join([head, "", *rows, "", *fit, f"Load average at the end: {os.getloadavg()[0]:.2f}."])
         print(text)

@@ -76,7 +76,12 @@ _RATIOS = np.geomspace(0.2, 2.0, 21)
 #: a refined set's edge unit whose refined value differs from the enclosing level's by more than
 #: this (scaled as the error test) widens the set (exchange error, :meth:`MultirateStepper._edges`)
 EDGE_TOL = 1.0
-MAX_WIDEN = 4  #: widenings of one set at most
+MAX_WIDEN = 4  #: widenings of one set refined in a macro step at most
+MAX_WIDEN_INNER = 1  #: ... of a set refined inside a refined set (each widening integrates it again)
+#: a macro step whose refinement has cost more than this many macro steps (by the cost model)
+#: is abandoned and taken again at a quarter of its size: deep refinement that is dearer than
+#: shorter macro steps (a stiff transient over the whole array)
+MAX_REFINE_COST = 12.0
 
 
 def ros_step(fun, lu, W, t, y, f0, h):
@@ -372,6 +377,26 @@ class SubsetRhs:
         return np.concatenate([dth, dV])
 
 
+def _shifted(J, hg):
+    """``I - hg J`` (CSC) on J's own structure when J holds its whole diagonal (the array's
+    pattern does), without scipy.sparse's generic sum; otherwise the sum."""
+    import scipy.sparse as sp
+
+    J = sp.csc_matrix(J)
+    m = J.shape[0]
+    cols = np.repeat(np.arange(m), np.diff(J.indptr))
+    diag = np.flatnonzero(J.indices == cols)
+    if diag.size != m or not J.has_canonical_format:
+        return sp.csc_matrix(sp.identity(m, format="csc") - hg * J)
+    data = -hg * J.data
+    data[diag] += 1.0
+    return sp.csc_matrix((data, J.indices, J.indptr), shape=J.shape)
+
+
+class _OverBudget(Exception):
+    """A macro step's refinement went over :data:`MAX_REFINE_COST`."""
+
+
 class MultirateStepper:
     """The stepper interface of :mod:`elastocap.lamellae.stepper` (``step()``, ``t``, ``y``,
     ``status``, ``step_size``, ``dense_output()``) over the scheme of the module docstring.
@@ -397,7 +422,8 @@ class MultirateStepper:
         self.t_old = self.t
         self.status = "running" if self.t < self.t_bound else "finished"
         self.message = ""
-        self.stats = dict(macro_rejected=0, refined_steps=0, refined_units=0, max_level=0, widened=0)
+        self.stats = dict(macro_rejected=0, refined_steps=0, refined_units=0, max_level=0, widened=0,
+                          over_budget=0)
         self._dense = None
         self._J, self._J_age, self._band = None, 0, None
         self.jac_every = 1  #: macro steps between Jacobians (sooner after a rejection or an event)
@@ -449,7 +475,6 @@ class MultirateStepper:
             self._J, self._J_age, self._band = sp.csc_matrix(self.jac(t, y)), 0, None
         self._J_age += 1
         J = self._J
-        I = sp.identity(2 * n, format="csc")
         fresh = self._J_age == 1
         for _ in range(60):
             H = min(self.h, self.max_step, self.t_bound - t)
@@ -457,7 +482,7 @@ class MultirateStepper:
                 self.status, self.message = "failed", "step size underflow"
                 return
             try:
-                lu = splu(sp.csc_matrix(I - GAMMA * H * J))
+                lu = splu(_shifted(J, GAMMA * H))
                 res = ros_step(self.rhs, lu, J, t, y, f, H)
                 if res is None:
                     raise ArithmeticError
@@ -489,7 +514,14 @@ class MultirateStepper:
         if bad.size:
             if self._band is None:
                 self._band = _Band(J, n)
-            res = self._refine_macro(self._widen(bad), t, t1, y, f, y1)
+            self._spent, self._budget = 0.0, MAX_REFINE_COST * (COST_MACRO + n)
+            try:
+                res = self._refine_macro(self._widen(bad), t, t1, y, f, y1)
+            except _OverBudget:
+                self.stats["over_budget"] += 1
+                self.stats["macro_rejected"] += 1
+                self.h = 0.25 * H
+                return self.step()
             if res is None:
                 self.status, self.message = "failed", "step size underflow in a refined set"
                 return
@@ -514,11 +546,17 @@ class MultirateStepper:
         usual controller (the largest r whose errors are all below 1, up to 2)."""
         n = self.n
         r = _RATIOS
-        e = err[None, :] * (r[:, None] / 0.9) ** (ORDER_EMB + 1)
-        lev = np.ceil(np.log2(np.maximum(e, 1.0)) / (ORDER_EMB + 1))
-        L = lev.copy()
-        for s in range(1, self.buffer + 1):
-            L = np.maximum(L, np.maximum(np.roll(lev, s, axis=1), np.roll(lev, -s, axis=1)))
+        grow = (r[:, None] / 0.9) ** (ORDER_EMB + 1)
+        # only the units that some candidate would refine, and their buffers, cost anything
+        hot = np.flatnonzero(err * grow[-1, 0] > 1.0)
+        if hot.size == 0:
+            return float(r[-1])
+        cand = self._widen(hot)
+        offs = np.arange(-self.buffer, self.buffer + 1)
+        e = err[(cand[:, None] + offs[None, :]) % n][None, :, :] * grow[:, :, None]  # (R, |cand|, 2b+1)
+        lev_all = np.ceil(np.log2(np.maximum(e, 1.0)) / (ORDER_EMB + 1))
+        L = lev_all.max(axis=2)  # a unit is refined as deep as the deepest unit within the buffer
+        lev = lev_all[:, :, self.buffer]
         Lmax = L.max(axis=1)
         unit_steps = (2.0 ** (L + 1) - 2.0).sum(axis=1)
         half_steps = 2.0 ** (Lmax + 1) - 2.0
@@ -608,6 +646,9 @@ class MultirateStepper:
             te = tb if _k == nsub - 1 else ta + (_k + 1) * h
             self.stats["refined_steps"] += 1
             self.stats["refined_units"] += m
+            self._spent += COST_HALF + COST_UNIT * m
+            if self._spent > self._budget:
+                raise _OverBudget
             res = None
             if lu is not None:
                 res = ros_step(fun, lu, lu, tc, yc, fc, h)
@@ -625,14 +666,14 @@ class MultirateStepper:
                 within = np.zeros(n, bool)
                 within[S] = True
                 F = self._widen(S[badl], within=S)
-                for _round in range(MAX_WIDEN + 1):
+                for _round in range(MAX_WIDEN_INNER + 1):
                     lF = np.searchsorted(S, F)
                     cF = np.concatenate([lF, m + lF])
                     yF, fF, pF = self._refine(F, tc, te, yc[cF], fc[cF], inner, level + 1)
                     if yF is None:
                         return None, None, None
                     grow = self._edges(F, yF, yb[cF], within)
-                    if not grow.size or F.size == m or _round == MAX_WIDEN:
+                    if not grow.size or F.size == m or _round == MAX_WIDEN_INNER:
                         break
                     self.stats["widened"] += 1
                     F = np.union1d(F, self._widen(grow, within=S, wide=2))
