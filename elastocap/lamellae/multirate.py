@@ -65,7 +65,8 @@ C = A.sum(axis=1)  #: stage times (fractions of h)
 ORDER_EMB = 2  #: order of the embedded solution: the controller's exponent is 1 / (ORDER_EMB + 1)
 EXP = 1.0 / (ORDER_EMB + 1)
 #: loosest rtol accepted (stepper.make): at 1e-5 the defect scene (N = 100) dried 35 cells out of
-#: turn against the reference (benchmarks/bench_scaling.py --ladder), at 1e-6 none
+#: turn against the reference (session 6's stepper, benchmarks/bench_scaling.py --ladder), at 1e-6
+#: none (session 7's stepper: docs/lamellae-dynamics.md, the multirate table)
 MAX_RTOL = 1e-6
 #: the cost model of the macro step choice (:meth:`MultirateStepper._next_factor`), in units of
 #: one plate's share of a macro step (a macro step of N plates costs COST_MACRO + N): measured
