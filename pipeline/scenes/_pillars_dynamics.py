@@ -186,8 +186,10 @@ def _sample(sol, ppd: int):
     return sample(sol, ppd)
 
 
-def simulate(ctx, progress: bool = True):
-    """Run the dynamics of ``ctx``; returns (result, array, model, setup dict)."""
+def simulate(ctx, progress: bool = True, model_factory=None):
+    """Run the dynamics of ``ctx``; returns (result, array, model, setup dict).
+    ``model_factory``: a :class:`TipDynamics` subclass (same arguments) to run instead
+    (pillars_collapse: the lattice-symmetric mesh moved with the tips)."""
     from elastocap.pillars.dynamics import TipDynamics, VolumePath, initial_tips, integrate
     from elastocap.pillars.elastica import ElasticaTable
     from pipeline.progress import Progress
@@ -209,7 +211,7 @@ def simulate(ctx, progress: bool = True):
     ctx.extra["dynamics_settings"] = settings_record(dyn)
     X0 = initial_tips(array, float(ex.boundary_tilt), float(ex.perturbation), ctx.rng, bool(ex.perturb_boundary))
     table = ElasticaTable(n=int(ctx.solver.get("elastica_table_n", 1024)))
-    model = TipDynamics(array, pg["B"], pg["k_b"], iface, dyn, path, table=table)
+    model = (model_factory or TipDynamics)(array, pg["B"], pg["k_b"], iface, dyn, path, table=table)
     t_snap = sorted(set([float(s) for s in snaps]
                         + list(np.arange(0.0, float(ex.t_max) + 1e-9, float(ex.snapshot_interval)))))
     log.info("%dx%d pillars: %s from V/V_flat = %.4f to %.4f (rate %.4g per tau_m), mesh %.3g D P%d, "

@@ -15,3 +15,4 @@ pillars_stability: [++exp.n_volumes=2, ++exp.compute_existence_limit=false, solv
 pillars_2x2: [solver=fast, ++exp.volume_path=fixed, ++exp.V_end=0.95, ++exp.t_max=2, ++exp.snapshot_interval=1]
 pillars: [solver=fast, ++exp.nx=2, ++exp.ny=2, ++exp.volume_path=fixed, ++exp.V_end=0.95, ++exp.t_max=2]
 pillars_10x16: [solver=fast, ++exp.nx=2, ++exp.ny=3, ++exp.volume_path=fixed, ++exp.V_end=0.95, ++exp.t_max=2]
+pillars_collapse: [solver=fast, "++exp.volumes=[0.964,0.968]", "++exp.amplitudes=[0.001]", ++exp.t_max=3, ++exp.fit_start=0, ++exp.linear=none]
