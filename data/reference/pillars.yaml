@@ -113,11 +113,15 @@ existence_limit_fourfold_cluster_lower:
   tolerance: 1.0e-2
   computed: null
   note: >-
-    Withdrawn value: the volume at which the largest contact-line sine reached the former
-    threshold 0.95 on ungraded meshes (threshold-dependent by construction).  The physical
-    limit (phi = 90 deg) lies lower; recompute with `python -m pipeline run
-    +exp=pillars_interface exp.tip_displacements=fourfold_cluster exp.V_over_Vflat=0.88`
-    (archive: existence_lower_V_over_Vflat and existence_lower_error).
+    Not converged, so no value: located by the physical criterion (phi = 90 deg, the
+    root of the angle gap on a fixed mesh built at the clustered tips, the fallback of
+    existence_limit's phase 2) on the default preset refined by f = 1 ... 4, it moves down
+    under refinement without a steady order; the per-level values, their fit errors, a
+    first-order trend and the margins of the paper's volumes are generated into
+    docs/errata/pillars-interface.md (I4, block existence_fourfold) by `python
+    benchmarks/existence_cluster.py --levels 1,1.5,2,3,4 --doc docs/errata/pillars-interface.md`.
+    The value withdrawn in session 6 (the volume where the largest contact sine reached 0.95
+    on ungraded meshes) was threshold-dependent by construction.
 
 critical_volume_vertical_array:
   value: null

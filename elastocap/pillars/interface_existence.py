@@ -43,6 +43,13 @@ from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
 SWITCH_SINE = 0.95
 #: the states of the fit: angle gap ``g = pi/2 - phi_max`` at most this (rad, 11.5 deg)
 FIT_WINDOW = 0.2
+#: fallback of phase 2 (see :func:`existence_limit`): it restarts from the last phase-1 state
+#: with a contact sine at most this (well outside the fit window) ...
+RESTART_SINE = 0.8
+#: ... on a mesh built at the tips whose layers are designed for the first of these sines that
+#: the solver converges on (clustered tips: the ring layer is squeezed into the gap between
+#: neighbouring tips, and the 0.9999 design's first ring, ~3e-6 D, stalls Newton's line search)
+FALLBACK_DESIGNS = (0.9995, 0.999, 0.998)
 
 
 def angle_gap(sol) -> tuple[float, int]:
@@ -120,6 +127,7 @@ def existence_limit(array, tip_positions, tip_heights,
     ``'pressure'``, ``'area'``, ``'contact_sine'``.
     """
     from .interface import InterfaceSolverSettings, flat_volume, layer_fits, pressure_bound, solve_interface
+    from .mesh import make_mesh
 
     settings = InterfaceSolverSettings() if settings is None else settings
     n = array.n_pillars
@@ -137,30 +145,18 @@ def existence_limit(array, tip_positions, tip_heights,
     def record(v, sol):
         path[float(v)] = (float(sol.pressure), float(sol.area), float(sol.contact_sine))
 
-    def side(sign):
-        # phase 1: adaptive meshes up to SWITCH_SINE
-        sol, v, dv = base, 1.0, step
-        reason = None
-        while dv > volume_tol and sol.contact_sine < SWITCH_SINE:
-            vt = round(v + sign * dv, 12)
-            keep = settings.tip_layer and layer_fits(settings, sol.mesh, sol.tip_contact_sine)
-            try:
-                new = solve_interface(array, X, h, vt * Vf, settings, initial=sol,
-                                      mesh=sol.mesh if keep else None)
-            except (NoPinnedSurfaceError, ConvergenceError) as exc:
-                reason = "newton" if isinstance(exc, ConvergenceError) else \
-                    ("pull" if "whole pull" in str(exc) else "vertical")
-                dv *= 0.5
-                continue
-            sol, v = new, vt
-            record(v, sol)
-            if abs(v - 1.0) > 1.0 or np.min(new.S) <= 0.0:
-                return _unbounded(v, sol)
-        # phase 2: one mesh resolving every state up to max_contact_sine
-        mesh = _fixed_mesh(array, X, settings) if settings.tip_layer else sol.mesh
+    def n_fit(states, design):
+        g_min = float(np.arccos(design))
+        return sum(1 for _, g, _ in states if g_min <= g <= FIT_WINDOW)
+
+    def fixed_phase(sign, mesh, v, sol, design, inits):
+        """Phase 2 on ``mesh`` from ``(v, sol)``, the starts ``inits`` tried in turn: the states
+        ``(v, g, tip)`` up to the angle gap ``0.85 arccos(design)``, the last admissible state
+        and its volume, the last state."""
+        g_stop = 0.85 * float(np.arccos(design))
         cur = None
-        for init in (None, sol):  # cold (small-slope start) first: the surface interpolated
-            try:                  # from the adaptive mesh is a poor start in the thin rings
+        for init in inits:  # cold (small-slope start) first: the surface interpolated
+            try:            # from the adaptive mesh is a poor start in the thin rings
                 cur = solve_interface(array, X, h, v * Vf, fixed, initial=init, mesh=mesh,
                                       check_limits=False)
                 break
@@ -204,14 +200,58 @@ def existence_limit(array, tip_positions, tip_heights,
                 break
             else:
                 break
+        return states, last, last_v, cur
+
+    def side(sign):
+        # phase 1: adaptive meshes up to SWITCH_SINE
+        sol, v, dv = base, 1.0, step
+        reason = None
+        early = (v, sol)
+        while dv > volume_tol and sol.contact_sine < SWITCH_SINE:
+            vt = round(v + sign * dv, 12)
+            keep = settings.tip_layer and layer_fits(settings, sol.mesh, sol.tip_contact_sine)
+            try:
+                new = solve_interface(array, X, h, vt * Vf, settings, initial=sol,
+                                      mesh=sol.mesh if keep else None)
+            except (NoPinnedSurfaceError, ConvergenceError) as exc:
+                reason = "newton" if isinstance(exc, ConvergenceError) else \
+                    ("pull" if "whole pull" in str(exc) else "vertical")
+                dv *= 0.5
+                continue
+            sol, v = new, vt
+            record(v, sol)
+            if sol.contact_sine <= RESTART_SINE:
+                early = (v, sol)
+            if abs(v - 1.0) > 1.0 or np.min(new.S) <= 0.0:
+                return _unbounded(v, sol)
+        # phase 2: one mesh resolving every state up to max_contact_sine
+        mesh = _fixed_mesh(array, X, settings) if settings.tip_layer else sol.mesh
+        design = float(settings.max_contact_sine)
+        if getattr(mesh, "structured", True):
+            states, last, last_v, cur = fixed_phase(sign, mesh, v, sol, design, (None, sol))
+        else:
+            # clustered tips (the symmetric mesh cannot be moved to them): phase 1 never refines
+            # their squeezed layers, and the 0.9999 design stalls Newton; restart from a state
+            # well outside the fit window on meshes built at the tips for the steepest design
+            # of FALLBACK_DESIGNS the solver converges on (the same ladder on every level;
+            # warm start first: a cold, small-slope start may land on a spurious cliff of
+            # the thin layers).  Docs: errata I4, the fourfold cluster.
+            states, last, last_v, cur = [], sol, v, None
+            for d in FALLBACK_DESIGNS:
+                m = make_mesh(array, X, settings, contact_sine=np.full(n, d))
+                st2, l2, lv2, c2 = fixed_phase(sign, m, early[0], early[1], d, (early[1], None))
+                if n_fit(st2, d) >= 3:
+                    states, last, last_v, cur, design = st2, l2, lv2, c2, d
+                    break
         res = {"last_admissible": float(last_v),
                "pressure": float(last.pressure), "contact_sine": float(last.contact_sine),
                "pull_fraction": float(last.pull_fraction),
                "tip": int(states[-1][2]) if states else None,
                "fit": {"volume_fraction": [float(s[0]) for s in states],
                        "angle_gap": [float(s[1]) for s in states],
-                       "dofs": int(cur.dofs) if cur is not None else None}}
-        g_min = float(np.arccos(settings.max_contact_sine))  # steeper than the layer design
+                       "dofs": int(cur.dofs) if cur is not None else None},
+               "design_sine": float(design)}
+        g_min = float(np.arccos(design))  # steeper than the layer design
         fit = np.array([(vv, gg) for vv, gg, _ in states if g_min <= gg <= FIT_WINDOW])
         if len(fit) >= 3:
             deg = 3 if len(fit) >= 5 else 2
@@ -261,7 +301,9 @@ def _fixed_mesh(array, X, settings):
     ratio = areas(m) / areas(m0)
     if np.all(ratio > 0.5) and np.all(ratio < 2.0):
         return m
-    return make_mesh(array, X, settings, contact_sine=design)
+    m = make_mesh(array, X, settings, contact_sine=design)
+    m.structured = False  # not the moved symmetric family: existence_limit takes its fallback
+    return m
 
 
 def _unbounded(v, sol):
