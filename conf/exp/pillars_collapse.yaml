@@ -16,7 +16,7 @@ exp:
   ny: 2
   volumes: [0.962, 0.964, 0.966, 0.968, 0.970]
   amplitudes: [0.001, 0.003]   # D; the same seeded pattern, scaled
-  fit_start: 22.0            # tau_m: the next mode (0.28 per tau_m slower on the 2x2) has decayed
+  fit_start: 22.0            # tau_m: the next mode (slower by the gap of J's top eigenvalues / k_b) has decayed
   x_linear: 0.02             # D
   growth_tol: 1.0e-3         # per-step error tolerance as a fraction of the amplitude
   growth_dt_max: 1.0         # tau_m

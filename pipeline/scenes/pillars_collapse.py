@@ -89,8 +89,8 @@ def symmetric_mesh_dynamics():
     there) moved with the tips by :func:`elastocap.pillars.mesh.moved_mesh`, never rebuilt.
 
     Why: the dynamics' own mesh, built by Triangle at the perturbed tips, carries a spurious
-    force at the vertical state (2.4e-4 sigma D on the ``fast`` mesh of the 2x2: ten times the
-    pull of a 1e-4 D perturbation), so the discrete equilibrium sits at ``X* ~ F_h / lambda``,
+    force ``F_h`` at the vertical state (on the ``fast`` 2x2 larger than the pull of a 1e-3 D
+    perturbation: exp.mesh=dynamics shows it), so the discrete equilibrium sits at ``X* ~ F_h / lambda``,
     which grows without bound at the critical volume and takes the runs out of the linear
     regime.  On the symmetric mesh ``F_h = 0`` at ``X = 0`` and the forces are smooth in ``X``
     (the same discrete problem as the linear analysis, so the comparison isolates the dynamics
