@@ -189,6 +189,8 @@ class InterfaceSolverSettings:
     cg_tol: float = 1e-7
     cg_max_iter: int = 40
     cg_refactor_iter: int = 8
+    chord_max_iter: int = 20
+    chord_rate: float = 0.2
     continuation_steps: int = 1
     max_step_halvings: int = 8
     max_contact_sine: float = 0.9999
@@ -310,6 +312,9 @@ class InterfaceSolution:
     _disc: _Discretisation = field(repr=False, default=None)
     #: largest contact-line |sin phi| on each tip, shape (n,) (None on old pickles)
     tip_contact_sine: np.ndarray | None = None
+    #: chord steps of a warm solve (Newton steps with the kept factor of an earlier
+    #: Jacobian: no assembly, one solve each; not counted in ``newton_iterations``)
+    chord_steps: int = 0
 
     @property
     def basis(self) -> skfem.CellBasis:
@@ -394,7 +399,7 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
             and len(initial.tip_contact_sine) == n:
         design = _layer_design(settings, initial.tip_contact_sine, n)
     passes = int(settings.layer_adapt) if adapt else 0
-    total_it = 0
+    total_it = total_chord = 0
     for pass_ in range(passes + 1):
         if mesh is not None:
             m = mesh
@@ -417,11 +422,12 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
             followed = None
             continue
         total_it += it
+        total_chord += disc.chord_steps
         if pass_ == passes or layer_fits(settings, disc.mesh, _tip_sines(disc, S)):
             break
         design = _tip_sines(disc, S)
-        initial = _solution(disc, S, p, h, X, array, settings, total_it)
-    return _solution(disc, S, p, h, X, array, settings, total_it)
+        initial = _solution(disc, S, p, h, X, array, settings, total_it, total_chord)
+    return _solution(disc, S, p, h, X, array, settings, total_it, total_chord)
 
 
 #: a warm start's mesh is moved with the tips (same topology: dofs and LU reused) while
@@ -494,7 +500,7 @@ def _solve_on(array, X, h, volume, settings, initial, mesh, check_limits):
     return disc, S, p, total_it
 
 
-def _solution(disc, S, p, h, X, array, settings, total_it) -> "InterfaceSolution":
+def _solution(disc, S, p, h, X, array, settings, total_it, chord_steps=0) -> "InterfaceSolution":
     Fc = disc.contour_forces(S)
     Fd = disc.domain_forces(S, p)
     smax, pull = _state_checks(disc, S, p, settings)
@@ -504,7 +510,8 @@ def _solution(disc, S, p, h, X, array, settings, total_it) -> "InterfaceSolution
         forces=Fd if settings.force_method == "domain" else Fc,
         forces_contour=Fc, forces_domain=Fd, newton_iterations=total_it, dofs=disc.N,
         contact_sine=smax, pull_fraction=pull, array=array, tip_positions=X,
-        tip_heights=h, settings=settings, _disc=disc, tip_contact_sine=_tip_sines(disc, S))
+        tip_heights=h, settings=settings, _disc=disc, tip_contact_sine=_tip_sines(disc, S),
+        chord_steps=int(chord_steps))
 
 
 

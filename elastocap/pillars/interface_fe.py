@@ -112,6 +112,7 @@ class _Discretisation:
             self.centres = np.asarray(centres, dtype=float)  # pillar_length
         self.lu = None  # Jacobian factorisation, reused as a preconditioner
         self.lu_stale = False  # replace it at the next Newton iteration (CG needed too many)
+        self.chord_steps = 0  # chord steps (solves with the kept factor, no assembly) done here
         self.mesh = make_mesh(array, tip_positions, settings) if mesh is None else mesh
         order = int(settings.element_order)
         elem = skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2()

@@ -197,6 +197,70 @@ def _pcg(K, rhs, lu, x0, rtol, maxiter):
     return x, maxiter, False
 
 
+def _chord(disc, S, p, heights, volume, settings, tol):
+    """Chord (modified Newton) phase of a warm solve: Newton steps with the kept factor
+    ``disc.lu`` of an earlier Jacobian instead of the current one (no assembly, one solve
+    per step; the bordered system with that factor is solved exactly, so every step keeps
+    the volume).  It converges linearly at the rate ``|I - F^-1 J|`` (a few 1e-2 after small
+    tip moves) to the same solution as Newton, and stops by the same tests: the merit at
+    its round-off floor, or the remaining error (``rate / (1 - rate)`` times the last
+    update, ``rate`` the observed contraction) below ``0.1 tol``.
+
+    Returns ``(S, p, steps, converged)``; the steps are also counted in ``disc.chord_steps``.
+    It gives up (``converged=False``, the last accepted state, the factor marked stale so
+    that Newton refactorises) as soon as a step contracts the merit by less than
+    ``settings.chord_rate``: beyond it a new factorisation (about ten solves' cost) is
+    cheaper than the extra chord steps.  Measured on the 14x14 default mesh (183k dofs,
+    every tip moved by up to 0.002 D per solve): rates 0.01 growing to 0.07 over three
+    solves with one factor, 5-6 steps per solve (one residual and one solve each, 0.14 s
+    CPU) against 3 Newton steps with 21-25 preconditioned CG iterations and 3 Jacobian
+    assemblies (2.3 s CPU)."""
+    lu = disc.lu
+    free = disc.free
+    b = disc.bvec[free]
+    r = disc.residual(S, p)
+    g = disc.volume(S, heights) - volume
+    m0 = np.sqrt(_dot(r, r) + g * g)
+    floor = None  # the merit's round-off floor, refreshed near it (as in _newton)
+    x2 = lu.solve(b)
+    bx2 = _dot(b, x2)
+    prev_upd = None
+    its = 0
+    for it in range(1, int(settings.chord_max_iter) + 1):
+        if not np.isfinite(m0):
+            break
+        if floor is None or m0 <= 10.0 * floor:
+            floor = disc.merit_floor(S, p, heights)
+        if m0 <= floor:
+            disc.chord_steps += its
+            return S, p, its, True
+        x1 = lu.solve(r)
+        dp = (_dot(b, x1) - g) / bx2
+        dS = -x1 + x2 * dp
+        St = S.copy()
+        St[free] += dS
+        pt = p + dp
+        rt = disc.residual(St, pt)
+        gt = disc.volume(St, heights) - volume
+        mt = np.sqrt(_dot(rt, rt) + gt * gt)
+        if not (np.isfinite(mt) and (mt <= settings.chord_rate * m0 or mt <= floor)):
+            if np.isfinite(mt) and mt < m0:  # still a better state: keep it
+                S, p, its = St, pt, it
+            break
+        rate = max(mt / m0, 1e-3)
+        S, p, r, g, m0, its = St, pt, rt, gt, mt, it
+        upd = max(float(np.max(np.abs(dS))), abs(dp))
+        if prev_upd is not None:
+            rate = max(rate, upd / prev_upd)
+        if upd * rate / (1.0 - rate) < 0.1 * tol or mt <= floor:
+            disc.chord_steps += its
+            return S, p, its, True
+        prev_upd = upd
+    disc.lu_stale = True
+    disc.chord_steps += its
+    return S, p, its, False
+
+
 def _newton(disc, S, p, heights, volume, settings, tol):
     """Damped Newton on (S, p) at fixed volume.  Returns (S, p, iterations) or raises
     ConvergenceError.
@@ -208,6 +272,11 @@ def _newton(disc, S, p, heights, volume, settings, tol):
     """
     b = disc.bvec[disc.free]
     x2 = None
+    if (disc.lu is not None and settings.reuse_factorization and int(settings.chord_max_iter) > 0
+            and not getattr(disc, "lu_stale", False)):
+        S, p, _, done = _chord(disc, S, p, heights, volume, settings, tol)
+        if done:
+            return S, p, 0
 
     def state(Sx, px):
         r = disc.residual(Sx, px)

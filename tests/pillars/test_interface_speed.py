@@ -158,3 +158,34 @@ def test_numpy_fallback_equals_the_compiled_loops():
     assert np.abs(w1 - w2).max() <= 1e-14 * np.abs(w2).max()
     # and the basis scikit-fem builds on the same mesh
     np.testing.assert_allclose(p1, d.dphi, rtol=0, atol=1e-12 * np.abs(d.dphi).max())
+
+
+@pytest.mark.parametrize("backend", ["cholmod", "superlu"])
+def test_chord_warm_solve_reuses_the_factor_and_equals_newton(backend):
+    """A warm solve after a small move takes chord steps with the kept factor (no Jacobian,
+    no new factorisation) and ends at the solution Newton finds on the same mesh, to the
+    Newton tolerance; a chord phase that gives up at once (no step contracts enough) hands
+    over to Newton, which refactorises, with the same result."""
+    if backend == "cholmod" and not HAVE_CHOLMOD:
+        pytest.skip("cvxopt (extra 'fast') not installed")
+    s = replace(S_TEST, linear_solver=backend)
+    X0 = _displaced()
+    base = solve_interface(A22, X0, ELL, 0.95 * VF, s)
+    D = np.random.default_rng(4).uniform(-0.002, 0.002, X0.shape)
+    X1, V1 = X0 + D, 0.9495 * VF
+    m1 = moved_mesh(base.mesh, A22, pillar_bases(A22) + X0, D)
+    chord = solve_interface(A22, X1, ELL, V1, s, initial=base, mesh=m1)
+    assert chord.chord_steps >= 2 and chord.newton_iterations == 0
+    assert chord._disc.lu is base._disc.lu
+    if backend == "cholmod":
+        assert chord._disc._chol.generation == base._disc._chol.generation  # no factorisation
+    newton_only = solve_interface(A22, X1, ELL, V1, replace(s, chord_max_iter=0), initial=base,
+                                  mesh=m1)
+    assert newton_only.chord_steps == 0 and newton_only.newton_iterations >= 2
+    handed = solve_interface(A22, X1, ELL, V1, replace(s, chord_rate=1e-12), initial=base, mesh=m1)
+    assert handed.newton_iterations >= 1 and handed._disc.lu is not base._disc.lu
+    cold = solve_interface(A22, X1, ELL, V1, s, mesh=m1)
+    for sol in (chord, newton_only, handed):
+        assert sol.pressure == pytest.approx(cold.pressure, rel=1e-10)
+        np.testing.assert_allclose(sol.forces, cold.forces, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(sol.S, cold.S, rtol=0, atol=1e-10)
