@@ -169,6 +169,100 @@ def iso_geometry(doflocs, gdofs, dN, W):
     return dphi, dx, ok
 
 
+@njit(cache=True)
+def lattice_nearest(x, c, nx, ny):
+    """Nearest of the tips ``c`` (n, 2) among the 3x3 lattice cells around each point of
+    ``x`` (2, m) (tip ``k = j nx + i`` belongs to cell ``(i, j)``): the candidates and the
+    arithmetic of :func:`elastocap.pillars.mesh.nearest_tip`'s numpy passes (the same
+    squared distances, the first of equal ones in the same order).  Returns ``(dist, k)``."""
+    m = x.shape[1]
+    dist = np.empty(m)
+    kbest = np.zeros(m, dtype=np.int64)
+    for a in range(m):
+        px = x[0, a]
+        py = x[1, a]
+        ix = min(max(int(math.floor(px)), 0), nx - 1)
+        iy = min(max(int(math.floor(py)), 0), ny - 1)
+        best = np.inf
+        kb = 0
+        for dj in range(-1, 2):
+            jj = iy + dj
+            if jj < 0 or jj >= ny:
+                continue
+            for di in range(-1, 2):
+                ii = ix + di
+                if ii < 0 or ii >= nx:
+                    continue
+                kk = jj * nx + ii
+                ddx = px - c[kk, 0]
+                ddy = py - c[kk, 1]
+                d2 = ddx * ddx + ddy * ddy
+                if d2 < best:
+                    best = d2
+                    kb = kk
+        dist[a] = math.sqrt(best)
+        kbest[a] = kb
+    return dist, kbest
+
+
+@njit(cache=True)
+def forces_and_area(dphi, phi, dx, edofs, S, p, label, chi, n):
+    """One pass over the cells: the interface area ``int W`` and the domain-integral tip
+    forces ``F_k = - int [(W - p S) grad chi_k - (grad S . grad chi_k) grad S / W]``, with
+    ``chi_k`` the FE interpolant of the cutoff (values ``chi`` at the dofs, ``label`` the
+    tip whose support holds the dof, -1 outside every support).  A cell contributes to tip
+    ``k`` when its dofs of tip ``k`` do not all carry the same ``chi`` (the other dofs count
+    as 0): :meth:`elastocap.pillars.interface_fe._Discretisation.domain_forces_numpy`,
+    cell by cell.  Returns ``(F (n, 2), area)``."""
+    nb, _, ne, nq = dphi.shape
+    F = np.zeros((n, 2))
+    area = 0.0
+    Se = np.empty(nb)
+    ce = np.empty(nb)
+    labs = np.empty(nb, dtype=np.int64)
+    for e in range(ne):
+        nl = 0
+        for i in range(nb):
+            Se[i] = S[edofs[i, e]]
+            lab = label[edofs[i, e]]
+            if lab >= 0:
+                seen = False
+                for t in range(nl):
+                    if labs[t] == lab:
+                        seen = True
+                if not seen:
+                    labs[nl] = lab
+                    nl += 1
+        for q in range(nq):
+            gx, gy = _gradient(dphi, Se, e, q)
+            area += math.sqrt(1.0 + gx * gx + gy * gy) * dx[e, q]
+        for t in range(nl):
+            k = labs[t]
+            const = True
+            for i in range(nb):
+                ce[i] = chi[edofs[i, e]] if label[edofs[i, e]] == k else 0.0
+                if ce[i] != ce[0]:
+                    const = False
+            if const:
+                continue
+            fx = 0.0
+            fy = 0.0
+            for q in range(nq):
+                gx, gy = _gradient(dphi, Se, e, q)
+                cx, cy = _gradient(dphi, ce, e, q)
+                W = math.sqrt(1.0 + gx * gx + gy * gy)
+                sq = 0.0
+                for i in range(nb):
+                    sq += phi[i, e, q] * Se[i]
+                a = W - p * sq
+                gc = (gx * cx + gy * cy) / W
+                fx += (a * cx - gc * gx) * dx[e, q]
+                fy += (a * cy - gc * gy) * dx[e, q]
+            F[k, 0] -= fx
+            F[k, 1] -= fy
+    return F, area
+
+
 # -- numpy reference implementations (the einsum formulas the loops replace) ---------------
 # Used when ELASTOCAP_NO_JIT is set (as for the lamella kernels); the same numbers to rounding.
 
@@ -214,11 +308,32 @@ def iso_geometry_numpy(doflocs, gdofs, dN, W):
     return dphi, np.abs(det) * W[None, :], ok
 
 
+def lattice_nearest_numpy(x, c, nx, ny):
+    ix = np.clip(np.floor(x[0]).astype(np.int64), 0, nx - 1)
+    iy = np.clip(np.floor(x[1]).astype(np.int64), 0, ny - 1)
+    best = np.full(x.shape[1], np.inf)
+    kbest = np.zeros(x.shape[1], dtype=np.int64)
+    for dj in (-1, 0, 1):
+        jj = iy + dj
+        okj = (jj >= 0) & (jj < ny)
+        for di in (-1, 0, 1):
+            ii = ix + di
+            ok = okj & (ii >= 0) & (ii < nx)
+            kk = np.where(ok, jj * nx + ii, 0)
+            d2 = (x[0] - c[kk, 0]) ** 2 + (x[1] - c[kk, 1]) ** 2
+            better = ok & (d2 < best)
+            best = np.where(better, d2, best)
+            kbest = np.where(better, kk, kbest)
+    return np.sqrt(best), kbest
+
+
 #: the compiled loops, whatever ELASTOCAP_NO_JIT says (tests compare the two)
 COMPILED = {"jacobian_data": jacobian_data, "residual_full": residual_full,
-            "residual_abs_full": residual_abs_full, "iso_geometry": iso_geometry}
+            "residual_abs_full": residual_abs_full, "iso_geometry": iso_geometry,
+            "lattice_nearest": lattice_nearest}
 NUMPY = {"jacobian_data": jacobian_data_numpy, "residual_full": residual_full_numpy,
-         "residual_abs_full": residual_abs_full_numpy, "iso_geometry": iso_geometry_numpy}
+         "residual_abs_full": residual_abs_full_numpy, "iso_geometry": iso_geometry_numpy,
+         "lattice_nearest": lattice_nearest_numpy}
 
 #: ELASTOCAP_NO_JIT set to anything but ""/"0": the numpy implementations are used
 DISABLED = os.environ.get("ELASTOCAP_NO_JIT", "").strip() not in ("", "0")
@@ -227,3 +342,5 @@ if DISABLED:
     residual_full = residual_full_numpy  # noqa: F811
     residual_abs_full = residual_abs_full_numpy  # noqa: F811
     iso_geometry = iso_geometry_numpy  # noqa: F811
+    lattice_nearest = lattice_nearest_numpy  # noqa: F811
+    forces_and_area = None  # noqa: F811  (interface_fe uses its numpy formulas)

@@ -502,11 +502,11 @@ def _solve_on(array, X, h, volume, settings, initial, mesh, check_limits):
 
 def _solution(disc, S, p, h, X, array, settings, total_it, chord_steps=0) -> "InterfaceSolution":
     Fc = disc.contour_forces(S)
-    Fd = disc.domain_forces(S, p)
+    Fd, area = disc.forces_and_area(S, p)
     smax, pull = _state_checks(disc, S, p, settings)
     return InterfaceSolution(
         mesh=disc.mesh, S=S, pressure=float(p),
-        area=disc.interface_area(S), volume=disc.volume(S, h),
+        area=area, volume=disc.volume(S, h),
         forces=Fd if settings.force_method == "domain" else Fc,
         forces_contour=Fc, forces_domain=Fd, newton_iterations=total_it, dofs=disc.N,
         contact_sine=smax, pull_fraction=pull, array=array, tip_positions=X,

@@ -113,6 +113,7 @@ class _Discretisation:
         self.lu = None  # Jacobian factorisation, reused as a preconditioner
         self.lu_stale = False  # replace it at the next Newton iteration (CG needed too many)
         self.chord_steps = 0  # chord steps (solves with the kept factor, no assembly) done here
+        self.floor_hint = None  # the last merit round-off floor computed on this topology
         self.mesh = make_mesh(array, tip_positions, settings) if mesh is None else mesh
         order = int(settings.element_order)
         elem = skfem.ElementTriP1() if order == 1 else skfem.ElementTriP2()
@@ -159,8 +160,8 @@ class _Discretisation:
             self.dof_tip[dofs_f.ravel()] = owner.ravel()
             self.dirichlet = np.nonzero(self.dof_tip >= 0)[0]
             self.free = np.nonzero(self.dof_tip < 0)[0]
-        self.bvec = np.zeros(self.N)
-        np.add.at(self.bvec, self.edofs, np.einsum("ieq,eq->ie", self.phi, self.dx))
+        self.bvec = np.bincount(self.edofs.ravel(), weights=np.einsum(
+            "ieq,eq->ie", self.phi, self.dx).ravel(), minlength=self.N)
         self.area = float(self.dx.sum())
         if translated:
             # every cell on a tip circle moved rigidly with its tip (the mesh motion is a
@@ -188,6 +189,9 @@ class _Discretisation:
             self._keep, self._inv, self._nnz = reuse._keep, reuse._inv, reuse._nnz
             self._slot = getattr(reuse, "_slot", None)
             self._chol = getattr(reuse, "_chol", None)  # CHOLMOD's symbolic analysis
+            # the merit's round-off floor at the last state of ``reuse`` (it changes little
+            # with the state and the mesh motion): the chord phase refreshes it only near it
+            self.floor_hint = getattr(reuse, "floor_hint", None)
             self._indices, self._indptr, self.nfree = (reuse._indices, reuse._indptr,
                                                        reuse.nfree)
         else:
@@ -292,7 +296,8 @@ class _Discretisation:
         a = self.array
         va = (_dot(np.abs(self.bvec), np.abs(S)) + _dot(np.abs(self.hole_area), np.abs(heights))
               + a.n_pillars * np.pi * a.tip_radius ** 2 * abs(a.pillar_length))
-        return _ROUNDOFF_FACTOR * eps * float(np.sqrt(_dot(ra, ra) + va * va))
+        self.floor_hint = _ROUNDOFF_FACTOR * eps * float(np.sqrt(_dot(ra, ra) + va * va))
+        return self.floor_hint
 
     def jacobian(self, S):
         """Reduced Jacobian ``int grad u . M grad v``, ``M = I/W - grad S grad S^T / W^3``
@@ -327,23 +332,31 @@ class _Discretisation:
         sn = -np.sum(g * self.fnormals, axis=0) / W  # dS/dnu / W, signed
         return sn
 
-    def _cutoff_data(self):
+    def _cutoff_dofs(self):
         """Smooth cutoffs chi_k (FE-interpolated on the dofs) for the domain-integral
-        forces: per dof the tip whose support contains it (supports are disjoint) and
-        chi there; per cell (up to two) tips whose chi is not constant on it and the
-        gradient of that tip's interpolated chi at the quadrature points.  Cached."""
-        if getattr(self, "_cut", None) is not None:
-            return self._cut
+        forces: per dof the tip whose support contains it (supports are disjoint, -1
+        outside every support) and chi there.  Cached."""
+        if getattr(self, "_cutd", None) is not None:
+            return self._cutd
         a = self.array
-        x = self.doflocs
         c = self.centres
-        n = len(c)
         inner, outer = cutoff_radii(a, c)
-        dist, k = nearest_tip(a, c, x)
+        dist, k = nearest_tip(a, c, self.doflocs)
         s_ = np.clip((outer[k] - dist) / (outer[k] - inner[k]), 0.0, 1.0)
         chi = s_ * s_ * (3.0 - 2.0 * s_)
         label = np.where(dist < outer[k], k, -1)
         chi = np.where(label >= 0, chi, 0.0)
+        self._cutd = (np.ascontiguousarray(label, dtype=np.int64), np.ascontiguousarray(chi))
+        return self._cutd
+
+    def _cutoff_data(self):
+        """The cutoffs of :meth:`_cutoff_dofs` per cell: (up to two) tips whose chi is not
+        constant on it and the gradient of that tip's interpolated chi at the quadrature
+        points (the numpy formulas of :meth:`domain_forces_numpy`).  Cached."""
+        if getattr(self, "_cut", None) is not None:
+            return self._cut
+        n = len(self.centres)
+        label, chi = self._cutoff_dofs()
         lab_e = label[self.edofs]  # (nb, ne)
         chi_e = chi[self.edofs]
         out = []  # (cells, tip, grad chi) blocks
@@ -366,7 +379,26 @@ class _Discretisation:
         """chi_k at the dofs (the mesh motion used by :func:`elastocap.pillars.mesh.moved_mesh`)."""
         return tip_cutoff(self.array, self.centres, k, self.doflocs)
 
+    def forces_and_area(self, S, p):
+        """``(domain_forces(S, p), interface_area(S))`` in one compiled pass over the cells
+        (:func:`elastocap.pillars._interface_kernels.forces_and_area`; the numpy formulas
+        :meth:`domain_forces_numpy` and :meth:`interface_area_numpy` with
+        ``ELASTOCAP_NO_JIT``)."""
+        if _kern.forces_and_area is None:
+            return self.domain_forces_numpy(S, p), self.interface_area_numpy(S)
+        label, chi = self._cutoff_dofs()
+        F, area = _kern.forces_and_area(self.dphi, self.phi, self.dx, self.edofs,
+                                        np.ascontiguousarray(S, dtype=float), float(p),
+                                        label, chi, len(self.centres))
+        return F, float(area)
+
     def domain_forces(self, S, p):
+        return self.forces_and_area(S, p)[0]
+
+    def interface_area(self, S):
+        return self.forces_and_area(S, 0.0)[1]
+
+    def domain_forces_numpy(self, S, p):
         g = self.grad(S)
         W = np.sqrt(1.0 + np.sum(g * g, axis=0))
         Sq = np.einsum("ieq,ie->eq", self.phi, S[self.edofs])
@@ -382,7 +414,7 @@ class _Discretisation:
                 F[:, comp] += np.bincount(tip, weights=val[comp], minlength=n)
         return F
 
-    def interface_area(self, S):
+    def interface_area_numpy(self, S):
         g = self.grad(S)
         return float(np.sum(np.sqrt(1.0 + np.sum(g * g, axis=0)) * self.dx))
 

@@ -221,7 +221,9 @@ def _chord(disc, S, p, heights, volume, settings, tol):
     r = disc.residual(S, p)
     g = disc.volume(S, heights) - volume
     m0 = np.sqrt(_dot(r, r) + g * g)
-    floor = None  # the merit's round-off floor, refreshed near it (as in _newton)
+    # the merit's round-off floor: the last one computed on this topology (it changes
+    # little along the iterates and with the mesh motion), refreshed near it (as in _newton)
+    floor = getattr(disc, "floor_hint", None)
     x2 = lu.solve(b)
     bx2 = _dot(b, x2)
     prev_upd = None

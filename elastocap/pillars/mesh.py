@@ -48,6 +48,7 @@ import triangle as tr
 from scipy.spatial import cKDTree
 
 from elastocap.errors import PhysicalLimitError
+from . import _interface_kernels as _kern
 
 __all__ = [
     "PillarArray",
@@ -641,8 +642,10 @@ def nearest_tip(array, centres: np.ndarray, x: np.ndarray):
     With every tip within half a spacing of its base (max-norm) and ``array`` a lattice
     (``nx``, ``ny``) the candidates are the 3x3 lattice cells around the point (a support
     reaches less than half a spacing beyond its centre, so it cannot reach a point farther
-    than one cell from its base): nine vectorised passes instead of a KD-tree query (0.15 s
-    for 183k points on 14x14).  Otherwise the exact nearest tip from a KD-tree."""
+    than one cell from its base): nine candidates per point (a compiled loop,
+    :func:`elastocap.pillars._interface_kernels.lattice_nearest`: 0.01 s for 183k points on
+    14x14, against 0.15 s for the nine vectorised numpy passes and more for a KD-tree
+    query).  Otherwise the exact nearest tip from a KD-tree."""
     c = np.asarray(centres, dtype=float).reshape(-1, 2)
     nx, ny = getattr(array, "nx", None), getattr(array, "ny", None)
     if nx is None or ny is None or len(c) != int(nx) * int(ny):
@@ -652,22 +655,8 @@ def nearest_tip(array, centres: np.ndarray, x: np.ndarray):
     if np.any(np.abs(c - pillar_bases(array)) >= 0.5):
         d, k = cKDTree(c).query(x.T)
         return d, k
-    ix = np.clip(np.floor(x[0]).astype(np.int64), 0, nx - 1)
-    iy = np.clip(np.floor(x[1]).astype(np.int64), 0, ny - 1)
-    best = np.full(x.shape[1], np.inf)
-    kbest = np.zeros(x.shape[1], dtype=np.int64)
-    for dj in (-1, 0, 1):
-        jj = iy + dj
-        okj = (jj >= 0) & (jj < ny)
-        for di in (-1, 0, 1):
-            ii = ix + di
-            ok = okj & (ii >= 0) & (ii < nx)
-            kk = np.where(ok, jj * nx + ii, 0)
-            d2 = (x[0] - c[kk, 0]) ** 2 + (x[1] - c[kk, 1]) ** 2
-            better = ok & (d2 < best)
-            best = np.where(better, d2, best)
-            kbest = np.where(better, kk, kbest)
-    return np.sqrt(best), kbest
+    return _kern.lattice_nearest(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(c),
+                                 nx, ny)
 
 
 def tip_cutoff(array: PillarArray, centres: np.ndarray, k: int, x: np.ndarray,

@@ -158,6 +158,17 @@ def test_numpy_fallback_equals_the_compiled_loops():
     assert np.abs(w1 - w2).max() <= 1e-14 * np.abs(w2).max()
     # and the basis scikit-fem builds on the same mesh
     np.testing.assert_allclose(p1, d.dphi, rtol=0, atol=1e-12 * np.abs(d.dphi).max())
+    # the forces/area pass on a steep non-symmetric surface, against the numpy formulas
+    F, area = d.forces_and_area(S, 0.3)
+    F0, area0 = d.domain_forces_numpy(S, 0.3), d.interface_area_numpy(S)
+    assert np.abs(F - F0).max() <= 1e-13 * np.abs(F0).max() and np.abs(F0).max() > 1e-3
+    assert area == pytest.approx(area0, rel=1e-13)
+    # the lattice nearest-tip loop against the numpy passes (same candidates and arithmetic)
+    x = np.random.default_rng(5).uniform(-0.2, 2.2, (2, 5000))
+    cen = pillar_bases(A22) + X
+    (d1, k1), (d2, k2) = (f(x, cen, 2, 2) for f in (kern.COMPILED["lattice_nearest"],
+                                                  kern.NUMPY["lattice_nearest"]))
+    assert np.array_equal(k1, k2) and np.array_equal(d1, d2)
 
 
 @pytest.mark.parametrize("backend", ["cholmod", "superlu"])
