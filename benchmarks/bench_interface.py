@@ -75,14 +75,17 @@ def bench_2x2(repeat):
     return ref, rows
 
 
-def bench_large(n, repeat):
+def bench_large(n, repeat, steps=4, jacobian=False):
     """The state of :func:`state` on an n x n array, ``default`` preset: a cold solve (mesh,
     layer adaptation, Newton) with its error against a cold ``accurate`` solve of the same
     array (1.5x finer; on the 2x2 its own error is 5x below default's), then one
     dynamics-like step (every tip moved by up to 0.002 D, V lowered by 1e-4 V_flat,
-    warm-started: the mesh moves with the tips, the previous factor preconditions CG) and
-    its distance to a cold solve of the same state on the same (moved) mesh -- the solver
-    tolerance, not a discretisation difference."""
+    warm-started: the mesh moves with the tips, chord steps with the previous solve's
+    factor) and its distance to a cold solve of the same state on the same (moved) mesh --
+    the solver tolerance, not a discretisation difference; then ``steps`` more such steps
+    (the factor ageing, as along the dynamics; their median CPU time) and, with
+    ``jacobian``, the CPU time of the tip-force Jacobian (:func:`force_jacobian`) at the
+    last state."""
     from elastocap.pillars.interface_newton import linear_backend
 
     a, X, h, V = state(n)
@@ -96,9 +99,24 @@ def bench_large(n, repeat):
     t1, c1, sol1 = _best(lambda: solve_interface(a, X1, h, V1, s, initial=sol), repeat)
     cold1 = solve_interface(a, X1, h, V1, s, mesh=sol1.mesh)
     wp, wF = errors(sol1, cold1)
+    cur, Xk, Vk, seq = sol1, X1, V1, []
+    for _ in range(steps):
+        Xk = Xk + rng.uniform(-0.002, 0.002, X.shape)
+        Vk = Vk - 1e-4 * flat_volume(a)
+        c0 = time.process_time()
+        cur = solve_interface(a, Xk, h, Vk, s, initial=cur)
+        seq.append((time.process_time() - c0, cur.chord_steps, cur.newton_iterations))
+    jac = None
+    if jacobian:
+        from elastocap.pillars.interface import force_jacobian
+
+        c0 = time.process_time()
+        force_jacobian(cur)
+        jac = time.process_time() - c0
     return {"n": n, "pillars": a.n_pillars, "dofs": sol.dofs, "cold": (t, c), "warm": (t1, c1),
             "err": (ep, eF), "ref_dofs": ref.dofs, "warm_vs_cold": (wp, wF),
-            "its": (sol.newton_iterations, sol1.newton_iterations), "backend": linear_backend(s)}
+            "its": (sol.newton_iterations, sol1.newton_iterations, sol1.chord_steps),
+            "backend": linear_backend(s), "seq": seq, "jac": jac}
 
 
 def bench_scaling(sizes, repeat, steps=3):
@@ -106,7 +124,7 @@ def bench_scaling(sizes, repeat, steps=3):
     pillars: the state of :func:`state` on an n x n array (``default`` preset), then
     ``steps`` re-solves, each with every tip moved by up to 0.002 D (seeded) and the volume
     lowered by 1e-4 V_flat, warm-started from the previous solution (the mesh moves with the
-    tips, the LU of the previous solve preconditions CG), as
+    tips, chord steps with the previous solve's factor), as
     :class:`elastocap.pillars.dynamics` calls them.  The last warm state is also solved cold
     (a fresh mesh): the difference is the moved mesh's discretisation change."""
     s = PRESETS["default"]
@@ -125,7 +143,7 @@ def bench_scaling(sizes, repeat, steps=3):
             cur = solve_interface(a, Xk, h, Vk, s, initial=cur)
             warm_t.append(time.perf_counter() - t0)
             warm_c.append(time.process_time() - c0)
-            its.append(cur.newton_iterations)
+            its.append(f"{cur.newton_iterations} ({cur.chord_steps})")
         cold = solve_interface(a, Xk, h, Vk, s)
         dp, dF = errors(cur, cold)
         same = solve_interface(a, Xk, h, Vk, s, mesh=cur.mesh)
@@ -140,12 +158,12 @@ def scaling_table(rows, load, cmd):
              f"displaced {DISPLACEMENT} D, V/V_flat = {V_FRAC}): a cold solve (mesh, layer adaptation, "
              "Newton), and warm re-solves as the dynamics makes them (every tip moved by up to "
              "0.002 D, V lowered by 1e-4 V_flat, warm-started from the previous solution: the mesh "
-             "moves with the tips and the previous factorisation preconditions CG). The last four "
+             "moves with the tips and chord steps reuse the previous factorisation). The last four "
              "columns: the last warm solution against a cold solve of the same state on the same "
              "moved mesh (the solver tolerance) and on a fresh mesh (the discretisation changes "
              "with the mesh).", "",
              "| array | pillars | dofs | cold wall (s) | cold CPU (s) | warm wall (s, best) | "
-             "warm CPU (s, best) | warm CPU (s, median) | Newton it. (warm) | same mesh: p | "
+             "warm CPU (s, best) | warm CPU (s, median) | Newton it. (chord steps), warm | same mesh: p | "
              "same mesh: forces | fresh mesh: p | fresh mesh: forces |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, N, dofs, t, c, wt, wc, wcm, its, dp, dF, sp_, sF in rows:
@@ -178,16 +196,29 @@ def table(ref, rows, large, load):
     lines += ["", "Larger arrays, `default` preset, the same state (tip 0 displaced): **cold** solve, with its "
               "error against a cold `accurate` solve of the same array (1.5x finer); **warm**: one "
               "dynamics-like step (every tip moved by up to 0.002 D, V lowered by 1e-4 V_flat, "
-              "warm-started: moved mesh, the previous factor preconditions CG), with its distance to a "
-              "cold solve of that state on the same moved mesh (the solver tolerance). "
-              f"Linear solver: `{large[0]['backend'] if large else '?'}`.", "",
+              "warm-started: moved mesh, chord steps with the previous solve's factor, Newton with a "
+              "fresh factor if they contract too slowly), with its distance to a cold solve of that "
+              "state on the same moved mesh (the solver tolerance); **sequence**: "
+              f"{len(large[0]['seq']) if large else 0} more such steps (the factor ageing), their median "
+              "CPU time and their chord steps / Newton iterations"
+              + ("; **Jacobian**: the tip-force Jacobian dF/dX, dF/dh at the last state "
+                 "(`force_jacobian`: one factorisation, one solve per tip coordinate)"
+                 if large and large[0]["jac"] is not None else "")
+              + f". Linear solver: `{large[0]['backend'] if large else '?'}`.", "",
               "| array | dofs | cold wall (s) | cold CPU (s) | p error | force error | warm wall (s) | "
-              "warm CPU (s) | warm vs cold: p | warm vs cold: forces | Newton it. cold, warm |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "warm CPU (s) | warm vs cold: p | warm vs cold: forces | Newton it. cold, warm (chord steps) | "
+              "sequence: CPU (s, median) | sequence: chord / Newton |"
+              + (" Jacobian CPU (s) |" if large and large[0]["jac"] is not None else ""),
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+              + ("---|" if large and large[0]["jac"] is not None else "")]
     for r in large:
+        seq = r["seq"]
+        med = float(np.median([q[0] for q in seq])) if seq else float("nan")
         lines.append(f"| {r['n']}x{r['n']} | {r['dofs']} | {r['cold'][0]:.2f} | {r['cold'][1]:.2f} | "
                      f"{r['err'][0]:.2e} | {r['err'][1]:.2e} | {r['warm'][0]:.2f} | {r['warm'][1]:.2f} | "
-                     f"{r['warm_vs_cold'][0]:.1e} | {r['warm_vs_cold'][1]:.1e} | {r['its'][0]}, {r['its'][1]} |")
+                     f"{r['warm_vs_cold'][0]:.1e} | {r['warm_vs_cold'][1]:.1e} | {r['its'][0]}, {r['its'][1]} "
+                     f"({r['its'][2]}) | {med:.2f} | {', '.join(f'{q[1]}/{q[2]}' for q in seq)} |"
+                     + (f" {r['jac']:.1f} |" if r["jac"] is not None else ""))
     lines += ["", f"Load average (1 min) {load[0]:.1f} on {load[1]} cores during the run; best of the "
               "repeats (CPU time counts both threads of CHOLMOD's BLAS).", ""]
     return "\n".join(lines)
@@ -304,6 +335,8 @@ def main():
     ap.add_argument("--levels", default="1,1.5", help="refinement factors of --existence")
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--large", default="8,14", help="sizes n of the n x n arrays of the main table")
+    ap.add_argument("--jacobian", action="store_true",
+                    help="also time the tip-force Jacobian (force_jacobian) on the large arrays")
     ap.add_argument("--readme", default=None, help="splice the table into this markdown file's "
                     "'bench_interface' generated block")
     ap.add_argument("--scaling", default=None,
@@ -340,7 +373,7 @@ def main():
             splice(args.readme, f"existence_{args.existence}", text)
         return
     ref, rows = bench_2x2(args.repeat)
-    large = [bench_large(int(n), args.repeat) for n in args.large.split(",")]
+    large = [bench_large(int(n), args.repeat, jacobian=args.jacobian) for n in args.large.split(",")]
     load = (os.getloadavg()[0], os.cpu_count())
     text = table(ref, rows, large, load)
     print(text)
@@ -350,7 +383,7 @@ def main():
         from _splice import splice
         splice(args.readme, "bench_interface",
                text + f"\nMeasured by `python benchmarks/bench_interface.py --repeat {args.repeat} "
-               f"--large {args.large} --readme {args.readme}`.")
+               f"--large {args.large}{' --jacobian' if args.jacobian else ''} --readme {args.readme}`.")
 
 
 if __name__ == "__main__":

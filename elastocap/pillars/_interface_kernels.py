@@ -102,6 +102,36 @@ def residual_full(dphi, dx, edofs, S, N, linear):
 
 
 @njit(cache=True)
+def jacobian_vector(dphi, dx, edofs, S, w, N):
+    """The residual's derivative at ``S`` in the direction ``w`` (every dof), length ``N``:
+    ``int grad v . M grad w`` with ``M = I/W - grad S grad S^T / W^3`` (the Jacobian of
+    :func:`jacobian_data` times ``w``, on all rows and columns)."""
+    nb, _, ne, nq = dphi.shape
+    r = np.zeros(N)
+    Se = np.empty(nb)
+    we = np.empty(nb)
+    loc = np.empty(nb)
+    for e in range(ne):
+        for i in range(nb):
+            Se[i] = S[edofs[i, e]]
+            we[i] = w[edofs[i, e]]
+            loc[i] = 0.0
+        for q in range(nq):
+            gx, gy = _gradient(dphi, Se, e, q)
+            ux, uy = _gradient(dphi, we, e, q)
+            W2 = 1.0 + gx * gx + gy * gy
+            W = math.sqrt(W2)
+            gu = (gx * ux + gy * uy) / (W * W2)
+            ax = (ux / W - gu * gx) * dx[e, q]
+            ay = (uy / W - gu * gy) * dx[e, q]
+            for i in range(nb):
+                loc[i] += dphi[i, 0, e, q] * ax + dphi[i, 1, e, q] * ay
+        for i in range(nb):
+            r[edofs[i, e]] += loc[i]
+    return r
+
+
+@njit(cache=True)
 def residual_abs_full(dphi, dx, edofs, S, N):
     """The residual's sums taken over absolute values (:meth:`merit_floor`): per dof
     ``sum |dphi_i| (sum_j |dphi_j| |S_j|) dx`` (componentwise), length ``N``."""
@@ -343,4 +373,4 @@ if DISABLED:
     residual_abs_full = residual_abs_full_numpy  # noqa: F811
     iso_geometry = iso_geometry_numpy  # noqa: F811
     lattice_nearest = lattice_nearest_numpy  # noqa: F811
-    forces_and_area = None  # noqa: F811  (interface_fe uses its numpy formulas)
+    # forces_and_area: interface_fe uses its numpy formulas; force_jacobian the compiled loops

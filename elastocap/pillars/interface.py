@@ -96,6 +96,7 @@ __all__ = [
     "existence_limit",
     "pressure_bound",
     "layer_fits",
+    "force_jacobian",
 ]
 
 
@@ -139,6 +140,15 @@ class InterfaceSolverSettings:
     (the first steps of a cold solve) the next step factorises afresh.  The CG tolerance of
     a step is loosened from ``cg_tol`` (up to 1e-3) when the update predicted by quadratic
     convergence times it stays below 1 % of ``newton_tol`` (inexact Newton).
+
+    Chord phase (warm solves): when a factorisation is kept from an earlier solve on the
+    same topology (a moved mesh), up to ``chord_max_iter`` chord steps come first -- the
+    bordered Newton step with that factor in place of the current Jacobian, one residual and
+    one solve each, no assembly (:func:`elastocap.pillars.interface_newton._chord`).  They
+    converge linearly to the same solution and stop by the same tests (round-off floor, or
+    the remaining error ``rate / (1 - rate)`` times the update below ``0.1 newton_tol``); a
+    step that contracts the merit by less than ``chord_rate`` hands over to Newton with a
+    fresh factorisation.  ``chord_max_iter=0`` switches the phase off.
 
     Continuation: the volume is ramped from the start state (the small-slope linear
     solution at the target volume, or the warm start) to the target in
@@ -516,3 +526,4 @@ def _solution(disc, S, p, h, X, array, settings, total_it, chord_steps=0) -> "In
 
 
 from .interface_existence import existence_limit  # noqa: E402  (uses solve_interface)
+from .interface_jacobian import force_jacobian  # noqa: E402

@@ -384,7 +384,7 @@ class _Discretisation:
         (:func:`elastocap.pillars._interface_kernels.forces_and_area`; the numpy formulas
         :meth:`domain_forces_numpy` and :meth:`interface_area_numpy` with
         ``ELASTOCAP_NO_JIT``)."""
-        if _kern.forces_and_area is None:
+        if _kern.DISABLED:
             return self.domain_forces_numpy(S, p), self.interface_area_numpy(S)
         label, chi = self._cutoff_dofs()
         F, area = _kern.forces_and_area(self.dphi, self.phi, self.dx, self.edofs,

@@ -200,3 +200,47 @@ def test_chord_warm_solve_reuses_the_factor_and_equals_newton(backend):
         assert sol.pressure == pytest.approx(cold.pressure, rel=1e-10)
         np.testing.assert_allclose(sol.forces, cold.forces, rtol=0, atol=1e-10)
         np.testing.assert_allclose(sol.S, cold.S, rtol=0, atol=1e-10)
+
+
+def test_force_jacobian_equals_finite_differences_of_the_solver_on_a_displaced_2x2():
+    """dF/dX and dF/dh from one factorisation and one solve per tip coordinate equal central
+    differences of the solver's forces (the mesh moved with the tip, warm-started, the
+    volume held) on a non-symmetric 2x2: tip 0 and tip 3 displaced, tip 1 lowered.  The
+    difference step 1e-5 gives a truncation error ~1e-10 of the forces' scale; the solver's
+    round-off floor adds ~1e-9 (measured 3.5e-9 and 5.7e-9 relative on the default preset)."""
+    from elastocap.pillars.interface_jacobian import force_jacobian
+
+    X = _displaced()
+    h = np.full(4, ELL)
+    h[1] -= 0.01
+    V = 0.95 * VF
+    sol = solve_interface(A22, X, h, V, S_TEST)
+    JX, Jh = force_jacobian(sol)
+    assert JX.shape == (4, 2, 4, 2) and Jh.shape == (4, 2, 4)
+    eps = 1e-5
+    FX, Fh = np.zeros_like(JX), np.zeros_like(Jh)
+    for j in range(4):
+        for b in range(2):
+            D = np.zeros((4, 2))
+            D[j, b] = eps
+            Fs = [solve_interface(A22, X + sg * D, h, V, S_TEST, initial=sol,
+                                  mesh=moved_mesh(sol.mesh, A22, pillar_bases(A22) + X, sg * D)).forces
+                  for sg in (1.0, -1.0)]
+            FX[:, :, j, b] = (Fs[0] - Fs[1]) / (2 * eps)
+        Fs = []
+        for sg in (1.0, -1.0):
+            hh = h.copy()
+            hh[j] += sg * eps
+            Fs.append(solve_interface(A22, X, hh, V, S_TEST, initial=sol, mesh=sol.mesh).forces)
+        Fh[:, :, j] = (Fs[0] - Fs[1]) / (2 * eps)
+    assert np.abs(FX).max() > 0.05 and np.abs(Fh).max() > 0.05
+    assert np.abs(JX - FX).max() <= 2e-8 * np.abs(FX).max()
+    assert np.abs(Jh - Fh).max() <= 2e-8 * np.abs(Fh).max()
+    # the factor at the solution is kept: the next warm solve's chord phase starts from it
+    assert sol._disc.lu is not None and not sol._disc.lu_stale
+    # the SuperLU fallback gives the same Jacobian
+    lu = solve_interface(A22, X, h, V, replace(S_TEST, linear_solver="superlu"), mesh=sol.mesh)
+    JX2, Jh2 = force_jacobian(lu)
+    assert not isinstance(lu._disc.lu, newton._Cholesky)
+    assert np.abs(JX2 - JX).max() <= 1e-9 * np.abs(JX).max()
+    assert np.abs(Jh2 - Jh).max() <= 1e-9 * np.abs(Jh).max()
