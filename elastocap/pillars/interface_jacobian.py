@@ -135,14 +135,23 @@ def force_jacobian(sol, step: float = 1e-5, heights: bool = True, block: int = 3
     s_ = np.clip((outer[kk] - dist) / (outer[kk] - inner[kk]), 0.0, 1.0)
     chim = np.where(dist < outer[kk], s_ * s_ * (3.0 - 2.0 * s_), 0.0)
 
-    def cell_sums(cells, dphi, dx, Sx, label, chi):
-        """(residual on all dofs, per-cell int S, forces) of the cells ``cells``."""
+    def cell_sums(cells, owner, G, dphi, dx, Sx, label, chi):
+        """(residual on all dofs, per-cell int S, forces (len(G), n, 2)) of the cells
+        ``cells``; the forces summed separately over the cells of each tip of ``G``
+        (``owner``), so that a change of a neighbour's force in a cell straddling two
+        supports is told to the tip that moved the cell."""
         ed = np.ascontiguousarray(disc.edofs[:, cells])
         phi = np.ascontiguousarray(disc.phi[:, cells])
         res = _kern.residual_full(dphi, dx, ed, Sx, N, False)
         bloc = np.einsum("ieq,eq->ie", phi, dx)
         res -= p * np.bincount(ed.ravel(), weights=bloc.ravel(), minlength=N)
-        F, _ = _kern.forces_and_area(dphi, phi, dx, ed, Sx, p, label, chi, n)
+        F = np.zeros((len(G), n, 2))
+        for t, k in enumerate(G):
+            m = owner == k
+            if np.any(m):
+                F[t], _ = _kern.forces_and_area(np.ascontiguousarray(dphi[:, :, m]), np.ascontiguousarray(phi[:, m]),
+                                                np.ascontiguousarray(dx[m]), np.ascontiguousarray(ed[:, m]), Sx, p,
+                                                label, chi, n)
         return res, np.einsum("ie,ie->e", bloc, Sx[ed]), F
 
     npar = 3 * n if heights else 2 * n
@@ -150,9 +159,16 @@ def force_jacobian(sol, step: float = 1e-5, heights: bool = True, block: int = 3
     Pp = np.zeros(npar)  # -dg/dq
     Fq = np.zeros((2 * n, npar))
     bt = np.bincount(disc.dof_tip[disc.dirichlet], weights=disc.bvec[disc.dirichlet], minlength=n)
-    for G in _groups(array, n):
+    queue = list(_groups(array, n))
+    while queue:
+        G = queue.pop()
         inG = np.zeros(n, dtype=bool)
         inG[G] = True
+        if len(G) > 1 and _shared_dofs(gd, (chim > 0.0) & inG[kk], kk, N):
+            # tips of one colour close enough (strongly displaced) that a dof lies in cells
+            # moved by two of them: their partials cannot be told apart, take them one by one
+            queue.extend(np.array([k]) for k in G)
+            continue
         for comp in range(3 if heights else 2):
             if comp < 2:  # the cells whose geometry moves with the group's tips
                 act = (chim > 0.0) & inG[kk]
@@ -179,7 +195,7 @@ def force_jacobian(sol, step: float = 1e-5, heights: bool = True, block: int = 3
                     dh = np.zeros(n)
                     dh[G] = sgn * step
                     Sx[disc.dirichlet] += dh[disc.dof_tip[disc.dirichlet]]
-                outs.append(cell_sums(cells, dphi, dx, Sx, label, chi))
+                outs.append(cell_sums(cells, owner, G, dphi, dx, Sx, label, chi))
             (r1, v1, F1), (r2, v2, F2) = outs
             dr = (r1 - r2) / (2.0 * step)
             if comp == 2:
@@ -207,13 +223,10 @@ def force_jacobian(sol, step: float = 1e-5, heights: bool = True, block: int = 3
             else:  # the Dirichlet values and the prism over the hole, per tip
                 Pp[col_of[G]] = -(bt[G] + disc.hole_area[G])
             # the forces at fixed dofs (and fixed cutoff radii): on the group's tips
-            for k in G:
-                Fq[2 * k:2 * k + 2, col_of[k]] += dF[k]
-            # a moved cell may also hold ramp dofs of another tip (cells straddling two
-            # supports): that change belongs to the nearest group tip (the only one in reach)
-            for j in np.nonzero(~inG & np.any(dF != 0.0, axis=1))[0]:
-                k = G[np.argmin(np.linalg.norm(c0[G] - c0[j], axis=1))]
-                Fq[2 * j:2 * j + 2, col_of[k]] += dF[j]
+            # the forces at fixed dofs (and fixed cutoff radii), per moved tip: its own, and
+            # a neighbour's where a moved cell also holds the neighbour's ramp dofs
+            for t, k in enumerate(G):
+                Fq[:, col_of[k]] += dF[t].reshape(2 * n)
     # the cutoff radii follow the rooms, which follow the tips: dF_j/droom_j (all tips at
     # once: tip j's force depends on its own radii only) times droom_j/dc_m
     ramp = np.nonzero(np.any(label0[gd] >= 0, axis=0))[0]
@@ -223,7 +236,8 @@ def force_jacobian(sol, step: float = 1e-5, heights: bool = True, block: int = 3
     Fr = []
     for sgn in (1.0, -1.0):
         label, chi = _cutoff_at(array, c0, x0, room0 + sgn * eps_room)
-        Fr.append(cell_sums(ramp, dphi_r, dx_r, S, label, chi)[2])
+        Fr.append(cell_sums(ramp, np.zeros(ramp.size, dtype=np.int64), np.array([0]), dphi_r, dx_r,
+                            S, label, chi)[2][0])
     dF_droom = (Fr[0] - Fr[1]) / (2.0 * eps_room)  # (n, 2)
     for j in range(n):
         for m in np.nonzero(np.any(droom[j] != 0.0, axis=1))[0]:
@@ -248,3 +262,22 @@ def force_jacobian(sol, step: float = 1e-5, heights: bool = True, block: int = 3
     dF_dX = jac[:, :2 * n].reshape(n, 2, n, 2)
     dF_dh = jac[:, 2 * n:].reshape(n, 2, n) if heights else None
     return dF_dX, dF_dh
+
+
+def _shared_dofs(gd, act, kk, N) -> bool:
+    """Whether some dof lies in cells moved by two different tips (``act``: moving dofs,
+    ``kk``: their tip)."""
+    cells = np.nonzero(np.any(act[gd], axis=0))[0]
+    if cells.size == 0:
+        return False
+    owner_max = np.where(act[gd[:, cells]], kk[gd[:, cells]], -1).max(axis=0)
+    owner_min = np.where(act[gd[:, cells]], kk[gd[:, cells]], np.iinfo(np.int64).max).min(axis=0)
+    if np.any(owner_min != owner_max):  # a cell moved by two tips
+        return True
+    lo = np.full(N, np.iinfo(np.int64).max)
+    hi = np.full(N, -1)
+    for i in range(gd.shape[0]):
+        np.minimum.at(lo, gd[i, cells], owner_max)
+        np.maximum.at(hi, gd[i, cells], owner_max)
+    touched = hi >= 0
+    return bool(np.any(lo[touched] != hi[touched]))

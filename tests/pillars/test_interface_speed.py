@@ -244,3 +244,20 @@ def test_force_jacobian_equals_finite_differences_of_the_solver_on_a_displaced_2
     assert not isinstance(lu._disc.lu, newton._Cholesky)
     assert np.abs(JX2 - JX).max() <= 1e-9 * np.abs(JX).max()
     assert np.abs(Jh2 - Jh).max() <= 1e-9 * np.abs(Jh).max()
+
+
+def test_force_jacobian_by_lattice_colours_equals_tip_by_tip(monkeypatch):
+    """On a 3x3 the partials of the tips of one lattice colour are taken together (their
+    moved cells are disjoint): the same Jacobian as tip by tip, to rounding."""
+    import elastocap.pillars.interface_jacobian as ij
+
+    a = PillarArray(3, 3)
+    X = np.random.default_rng(6).uniform(-0.05, 0.05, (9, 2))
+    sol = solve_interface(a, X, a.pillar_length, 0.96 * flat_volume(a), S_TEST)
+    assert sorted(len(g) for g in ij._groups(a, 9)) == [1, 2, 2, 4]
+    JX, Jh = ij.force_jacobian(sol)
+    monkeypatch.setattr(ij, "_groups", lambda array, n: [np.array([k]) for k in range(n)])
+    JX1, Jh1 = ij.force_jacobian(sol)
+    assert np.abs(JX).max() > 0.05
+    assert np.abs(JX - JX1).max() <= 1e-10 * np.abs(JX).max()
+    assert np.abs(Jh - Jh1).max() <= 1e-10 * np.abs(Jh).max()
