@@ -145,8 +145,8 @@ class InterfaceSolverSettings:
     same topology (a moved mesh), up to ``chord_max_iter`` chord steps come first -- the
     bordered Newton step with that factor in place of the current Jacobian, one residual and
     one solve each, no assembly (:func:`elastocap.pillars.interface_newton._chord`).  They
-    converge linearly to the same solution and stop by the same tests (round-off floor, or
-    the remaining error ``rate / (1 - rate)`` times the update below ``0.1 newton_tol``); a
+    converge linearly to the same solution and stop at the round-off floor, or when the
+    remaining error ``rate / (1 - rate)`` times the update is below ``1e-3 newton_tol``; a
     step that contracts the merit by less than ``chord_rate`` hands over to Newton with a
     fresh factorisation.  ``chord_max_iter=0`` switches the phase off.
 

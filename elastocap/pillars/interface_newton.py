@@ -23,6 +23,13 @@ _SYMMETRIC_ORDERINGS = ("MMD_AT_PLUS_A",)
 #: solve with the factor, about a tenth of a factorisation's cost with CHOLMOD)
 _REFACTOR_UPDATE = 1e-2
 
+#: the chord phase stops when its remaining error (``rate / (1 - rate)`` times the last
+#: update) is below this fraction of ``newton_tol`` (or at the merit's round-off floor):
+#: Newton's last step, quadratically convergent, ends far below ``newton_tol``, and users
+#: rely on it -- with 0.1 the stability scene's finite-difference force Jacobian (step 1e-4)
+#: lost the lattice symmetry at 7e-8 (tests/pillars/test_pillars_stability.py)
+_CHORD_ERROR_FRACTION = 1e-3
+
 #: values of ``InterfaceSolverSettings.linear_solver``
 LINEAR_SOLVERS = ("auto", "cholmod", "superlu")
 
@@ -202,9 +209,9 @@ def _chord(disc, S, p, heights, volume, settings, tol):
     ``disc.lu`` of an earlier Jacobian instead of the current one (no assembly, one solve
     per step; the bordered system with that factor is solved exactly, so every step keeps
     the volume).  It converges linearly at the rate ``|I - F^-1 J|`` (a few 1e-2 after small
-    tip moves) to the same solution as Newton, and stops by the same tests: the merit at
-    its round-off floor, or the remaining error (``rate / (1 - rate)`` times the last
-    update, ``rate`` the observed contraction) below ``0.1 tol``.
+    tip moves) to the same solution as Newton: it stops with the merit at its round-off
+    floor, or the remaining error (``rate / (1 - rate)`` times the last update, ``rate`` the
+    observed contraction) below ``_CHORD_ERROR_FRACTION * tol``.
 
     Returns ``(S, p, steps, converged)``; the steps are also counted in ``disc.chord_steps``.
     It gives up (``converged=False``, the last accepted state, the factor marked stale so
@@ -254,7 +261,7 @@ def _chord(disc, S, p, heights, volume, settings, tol):
         upd = max(float(np.max(np.abs(dS))), abs(dp))
         if prev_upd is not None:
             rate = max(rate, upd / prev_upd)
-        if upd * rate / (1.0 - rate) < 0.1 * tol or mt <= floor:
+        if upd * rate / (1.0 - rate) < _CHORD_ERROR_FRACTION * tol or mt <= floor:
             disc.chord_steps += its
             return S, p, its, True
         prev_upd = upd
