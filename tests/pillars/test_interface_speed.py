@@ -158,3 +158,106 @@ def test_numpy_fallback_equals_the_compiled_loops():
     assert np.abs(w1 - w2).max() <= 1e-14 * np.abs(w2).max()
     # and the basis scikit-fem builds on the same mesh
     np.testing.assert_allclose(p1, d.dphi, rtol=0, atol=1e-12 * np.abs(d.dphi).max())
+    # the forces/area pass on a steep non-symmetric surface, against the numpy formulas
+    F, area = d.forces_and_area(S, 0.3)
+    F0, area0 = d.domain_forces_numpy(S, 0.3), d.interface_area_numpy(S)
+    assert np.abs(F - F0).max() <= 1e-13 * np.abs(F0).max() and np.abs(F0).max() > 1e-3
+    assert area == pytest.approx(area0, rel=1e-13)
+    # the lattice nearest-tip loop against the numpy passes (same candidates and arithmetic)
+    x = np.random.default_rng(5).uniform(-0.2, 2.2, (2, 5000))
+    cen = pillar_bases(A22) + X
+    (d1, k1), (d2, k2) = (f(x, cen, 2, 2) for f in (kern.COMPILED["lattice_nearest"],
+                                                  kern.NUMPY["lattice_nearest"]))
+    assert np.array_equal(k1, k2) and np.array_equal(d1, d2)
+
+
+@pytest.mark.parametrize("backend", ["cholmod", "superlu"])
+def test_chord_warm_solve_reuses_the_factor_and_equals_newton(backend):
+    """A warm solve after a small move takes chord steps with the kept factor (no Jacobian,
+    no new factorisation) and ends at the solution Newton finds on the same mesh, to the
+    Newton tolerance; a chord phase that gives up at once (no step contracts enough) hands
+    over to Newton, which refactorises, with the same result."""
+    if backend == "cholmod" and not HAVE_CHOLMOD:
+        pytest.skip("cvxopt (extra 'fast') not installed")
+    s = replace(S_TEST, linear_solver=backend)
+    X0 = _displaced()
+    base = solve_interface(A22, X0, ELL, 0.95 * VF, s)
+    D = np.random.default_rng(4).uniform(-0.002, 0.002, X0.shape)
+    X1, V1 = X0 + D, 0.9495 * VF
+    m1 = moved_mesh(base.mesh, A22, pillar_bases(A22) + X0, D)
+    chord = solve_interface(A22, X1, ELL, V1, s, initial=base, mesh=m1)
+    assert chord.chord_steps >= 2 and chord.newton_iterations == 0
+    assert chord._disc.lu is base._disc.lu
+    if backend == "cholmod":
+        assert chord._disc._chol.generation == base._disc._chol.generation  # no factorisation
+    newton_only = solve_interface(A22, X1, ELL, V1, replace(s, chord_max_iter=0), initial=base,
+                                  mesh=m1)
+    assert newton_only.chord_steps == 0 and newton_only.newton_iterations >= 2
+    handed = solve_interface(A22, X1, ELL, V1, replace(s, chord_rate=1e-12), initial=base, mesh=m1)
+    assert handed.newton_iterations >= 1 and handed._disc.lu is not base._disc.lu
+    cold = solve_interface(A22, X1, ELL, V1, s, mesh=m1)
+    for sol in (chord, newton_only, handed):
+        assert sol.pressure == pytest.approx(cold.pressure, rel=1e-10)
+        np.testing.assert_allclose(sol.forces, cold.forces, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(sol.S, cold.S, rtol=0, atol=1e-10)
+
+
+def test_force_jacobian_equals_finite_differences_of_the_solver_on_a_displaced_2x2():
+    """dF/dX and dF/dh from one factorisation and one solve per tip coordinate equal central
+    differences of the solver's forces (the mesh moved with the tip, warm-started, the
+    volume held) on a non-symmetric 2x2: tip 0 and tip 3 displaced, tip 1 lowered.  The
+    difference step 1e-5 gives a truncation error ~1e-10 of the forces' scale; the solver's
+    round-off floor adds ~1e-9 (measured 3.5e-9 and 5.7e-9 relative on the default preset)."""
+    from elastocap.pillars.interface_jacobian import force_jacobian
+
+    X = _displaced()
+    h = np.full(4, ELL)
+    h[1] -= 0.01
+    V = 0.95 * VF
+    sol = solve_interface(A22, X, h, V, S_TEST)
+    JX, Jh = force_jacobian(sol)
+    assert JX.shape == (4, 2, 4, 2) and Jh.shape == (4, 2, 4)
+    eps = 1e-5
+    FX, Fh = np.zeros_like(JX), np.zeros_like(Jh)
+    for j in range(4):
+        for b in range(2):
+            D = np.zeros((4, 2))
+            D[j, b] = eps
+            Fs = [solve_interface(A22, X + sg * D, h, V, S_TEST, initial=sol,
+                                  mesh=moved_mesh(sol.mesh, A22, pillar_bases(A22) + X, sg * D)).forces
+                  for sg in (1.0, -1.0)]
+            FX[:, :, j, b] = (Fs[0] - Fs[1]) / (2 * eps)
+        Fs = []
+        for sg in (1.0, -1.0):
+            hh = h.copy()
+            hh[j] += sg * eps
+            Fs.append(solve_interface(A22, X, hh, V, S_TEST, initial=sol, mesh=sol.mesh).forces)
+        Fh[:, :, j] = (Fs[0] - Fs[1]) / (2 * eps)
+    assert np.abs(FX).max() > 0.05 and np.abs(Fh).max() > 0.05
+    assert np.abs(JX - FX).max() <= 2e-8 * np.abs(FX).max()
+    assert np.abs(Jh - Fh).max() <= 2e-8 * np.abs(Fh).max()
+    # the factor at the solution is kept: the next warm solve's chord phase starts from it
+    assert sol._disc.lu is not None and not sol._disc.lu_stale
+    # the SuperLU fallback gives the same Jacobian
+    lu = solve_interface(A22, X, h, V, replace(S_TEST, linear_solver="superlu"), mesh=sol.mesh)
+    JX2, Jh2 = force_jacobian(lu)
+    assert not isinstance(lu._disc.lu, newton._Cholesky)
+    assert np.abs(JX2 - JX).max() <= 1e-9 * np.abs(JX).max()
+    assert np.abs(Jh2 - Jh).max() <= 1e-9 * np.abs(Jh).max()
+
+
+def test_force_jacobian_by_lattice_colours_equals_tip_by_tip(monkeypatch):
+    """On a 3x3 the partials of the tips of one lattice colour are taken together (their
+    moved cells are disjoint): the same Jacobian as tip by tip, to rounding."""
+    import elastocap.pillars.interface_jacobian as ij
+
+    a = PillarArray(3, 3)
+    X = np.random.default_rng(6).uniform(-0.05, 0.05, (9, 2))
+    sol = solve_interface(a, X, a.pillar_length, 0.96 * flat_volume(a), S_TEST)
+    assert sorted(len(g) for g in ij._groups(a, 9)) == [1, 2, 2, 4]
+    JX, Jh = ij.force_jacobian(sol)
+    monkeypatch.setattr(ij, "_groups", lambda array, n: [np.array([k]) for k in range(n)])
+    JX1, Jh1 = ij.force_jacobian(sol)
+    assert np.abs(JX).max() > 0.05
+    assert np.abs(JX - JX1).max() <= 1e-10 * np.abs(JX).max()
+    assert np.abs(Jh - Jh1).max() <= 1e-10 * np.abs(Jh).max()
