@@ -94,6 +94,7 @@ __all__ = [
     "repulsion_forces",
     "room",
     "tip_contact_sines",
+    "height_lift",
     "integrate",
     "fd_jacobian",
     "jacobian_colours",
@@ -170,6 +171,14 @@ class DynamicsSettings:
         ``ros2``: recompute the Jacobian once a tip has moved this far (D) since it was built.
     jacobian_eps : float
         ``ros2``: finite-difference displacement of the Jacobian (D).
+    height_predictor : bool
+        Warm-start every solve from the latest surface lifted smoothly near each tip by that
+        tip's height change (:meth:`TipDynamics.predict`); off: the latest surface as it is
+        (the solver then puts the height change across the first tip-layer cell).
+    transport_hops : int
+        Largest number of solves on moved meshes that carry the warm start along with the tips
+        when the solver would otherwise interpolate it onto a new mesh
+        (:meth:`TipDynamics._transport`); 0: off.
     """
 
     atol: float = 1e-3
@@ -197,6 +206,8 @@ class DynamicsSettings:
     jacobian_max_age: int = 10
     jacobian_move: float = 0.05
     jacobian_eps: float = 1e-4
+    height_predictor: bool = True
+    transport_hops: int = 3
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -324,6 +335,25 @@ def repulsion_forces(array: PillarArray, centres: np.ndarray, g0: float, strengt
                 F[near, axis] += sgn * f
                 kmax = max(kmax, float(np.max(k)))
     return F, kmax
+
+
+def height_lift(array: PillarArray, centres: np.ndarray, dh: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Smooth field equal to ``dh[i]`` on the edge of tip ``i`` and decaying to 0 at the edge of
+    that tip's room (:func:`room`: half the distance to the nearest tip or wall), shape
+    ``(M,)`` at points ``x`` (2, M): ``sum_i dh_i w((r_i - rho)/room_i)`` with the C^1 step
+    ``w(s) = 1 - 3 s^2 + 2 s^3`` on ``[0, 1]`` (0 beyond).  The supports do not overlap (each
+    lies within half the distance to the nearest tip), so the field is ``dh_i`` exactly on tip
+    ``i``'s edge; its slope is at most ``1.5 |dh_i| / room_i``."""
+    c = np.asarray(centres, float)
+    x = np.asarray(x, float)
+    rho = array.tip_radius
+    R = np.maximum(room(array, c), 1e-12)
+    # a point inside tip i's support is nearer to tip i than to any other tip
+    from scipy.spatial import cKDTree
+
+    r, i = cKDTree(c).query(x.T)
+    s = np.clip((r - rho) / R[i], 0.0, 1.0)
+    return np.asarray(dh, float)[i] * (1.0 - 3.0 * s * s + 2.0 * s ** 3)
 
 
 def initial_tips(array: PillarArray, boundary_tilt: float, amplitude: float,
@@ -477,6 +507,10 @@ class TipDynamics:
         self.rescued = {"continuation": 0, "cold": 0}  #: retries that found the surface, by kind
         self.unrescued = 0  #: evaluations that failed after every retry
         self.existence_checks = 0  #: existence_limit calls (each a continuation from V_flat)
+        self.mesh_origin: Optional[np.ndarray] = None  #: tips at which the current mesh was built
+        self.transported = 0  #: evaluations whose warm start was carried with the tips (:meth:`_transport`)
+        self.transport_solves = 0  #: extra solves of those transports
+        self.transport_failures = 0  #: transports abandoned (the ordinary path took over)
         self.existence_seconds = 0.0
 
     def elastic_forces(self, X):
@@ -515,10 +549,14 @@ class TipDynamics:
         layered = bool(getattr(self.interface, "tip_layer", False))
         mesh = None if layered else self._mesh(X)
         t_solve = time.perf_counter()
+        start = self.predict(self.last, h) if self.settings.height_predictor else self.last
         try:
             try:
-                sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
-                                      initial=self.last, mesh=mesh)
+                sol = self._transport(start, X, h, v) if (layered and self.settings.transport_hops > 0) else None
+                if sol is None:
+                    sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
+                                          initial=start, mesh=mesh)
+                self._note_mesh(start, sol)
             except (NoPinnedSurfaceError, ConvergenceError):
                 raise
             except Exception:
@@ -530,7 +568,7 @@ class TipDynamics:
                     mesh = self._mesh(X)
                     try:
                         sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
-                                              initial=self.last, mesh=mesh)
+                                              initial=start, mesh=mesh)
                     except (NoPinnedSurfaceError, ConvergenceError):
                         raise
                     except Exception:
@@ -556,6 +594,107 @@ class TipDynamics:
         Fs = np.asarray(sol.forces, float)
         rate = (Fs - F_b + F_rep) / self.k_b
         return _Eval(t, X.copy(), rate, Fs, np.asarray(F_b, float), F_rep, np.asarray(h, float), v, sol, k_rep)
+
+    def _note_mesh(self, start, sol):
+        """Track the tips at which the current mesh was built (``mesh_origin``): a solution on a
+        mesh of another topology than its warm start's is on a fresh mesh."""
+        if sol is None:
+            return
+        if start is None or self.mesh_origin is None or sol.mesh.t.shape != start.mesh.t.shape \
+                or not np.array_equal(sol.mesh.t, start.mesh.t):
+            self.mesh_origin = np.asarray(sol.tip_positions, float).copy()
+
+    def _transport(self, start, X, h, v) -> Optional[InterfaceSolution]:
+        """Solve at ``(X, h, v)`` with the warm start carried along with the tips on a moved
+        mesh, where the solver itself would build a new mesh and interpolate ``start`` onto it.
+
+        The solver moves its mesh with the tips only while every tip moves less than
+        ``interface.FOLLOW_FRACTION`` of its rigid zone (about 0.01 D); beyond that it builds
+        a new mesh at the new tips and interpolates the old surface there.  Near a tip edge
+        the interpolated values then come from the old, displaced tip layer: the start is
+        near vertical at the contact line (measured: |sin phi| = 1.000 at the start of every
+        failed warm solve of the 2x2 run, 0.89 at most on moved meshes), Newton fails and the
+        solve is retried.  Here instead:
+
+        1. if the mesh's tips have moved (since it was built) more than ``remesh_fraction`` of
+           their room, a fresh mesh is built at the *start's* tips (designed for its contact
+           sines) and the start solved there: same tips, so the interpolation has no kink;
+        2. the surface is then carried to ``(X, h, v)`` in ``ceil(move / (remesh_fraction
+           room))`` solves (at most ``transport_hops``) on the mesh moved with the tips,
+           each warm-started from the previous one (same dofs, height changes lifted by
+           :meth:`predict`);
+        3. if the ring layers still fit the surface's steepness the last solve is the answer,
+           else it is the warm start of one more solve on a mesh the solver builds at ``X``.
+
+        Returns None when the solver's own mesh following applies (or a hop fails: the
+        caller then takes the ordinary path, with its retries)."""
+        from .interface import FOLLOW_FRACTION, layer_fits
+        from .mesh import cutoff_radii
+
+        if start is None or len(start.tip_positions) != len(X) or start.settings != self.interface:
+            return None
+        X0 = np.asarray(start.tip_positions, float)
+        dX = X - X0
+        move = np.linalg.norm(dX, axis=1)
+        c0 = self.bases + X0
+        rho = self.array.tip_radius
+        inner, _ = cutoff_radii(self.array, c0)
+        if np.all(move <= FOLLOW_FRACTION * (inner - rho)):
+            return None  # the solver moves its own mesh
+        st = self.settings
+        lim = st.remesh_fraction * room(self.array, c0)
+        n_sub = int(math.ceil(float(np.max(move / lim))))
+        if n_sub > st.transport_hops:
+            return None
+        ifc = self.interface
+        h0 = np.asarray(start.tip_heights, float)
+        v0 = float(start.volume) / self.Vflat
+        origin = self.mesh_origin if self.mesh_origin is not None else X0
+        prev = start
+        try:
+            if np.any(np.linalg.norm(X - origin, axis=1) > lim):
+                design = np.clip(np.maximum(np.asarray(start.tip_contact_sine, float), ifc.layer_sine),
+                                 0.0, ifc.max_contact_sine)
+                prev = solve_interface(self.array, X0, h0, v0 * self.Vflat, ifc, initial=start, layer_sine=design)
+                self.transport_solves += 1
+                self.mesh_origin = X0.copy()
+            for f in np.arange(1, n_sub + 1) / n_sub:
+                Xs, hs, vs = X0 + f * dX, h0 + f * (h - h0), v0 + f * (v - v0)
+                Xp = np.asarray(prev.tip_positions, float)
+                m = moved_mesh(prev.mesh, self.array, self.bases + Xp, Xs - Xp)
+                prev = solve_interface(self.array, Xs, hs, vs * self.Vflat, ifc, initial=self.predict(prev, hs), mesh=m)
+                self.transport_solves += 1
+        except (NoPinnedSurfaceError, ConvergenceError, PhysicalLimitError):
+            self.transport_failures += 1
+            return None
+        except Exception:  # a moved mesh that no longer maps invertibly
+            self.transport_failures += 1
+            return None
+        self.transported += 1
+        if layer_fits(ifc, prev.mesh, prev.tip_contact_sine):
+            self.transport_solves -= 1  # the last hop is the evaluation's own solve
+            return prev
+        return solve_interface(self.array, X, h, v * self.Vflat, ifc, initial=prev)
+
+    def predict(self, sol: Optional[InterfaceSolution], h: np.ndarray) -> Optional[InterfaceSolution]:
+        """Warm start of a solve at tip heights ``h`` from the solution ``sol``: ``sol`` with
+        its surface lifted near each tip by that tip's height change, smoothly
+        (:func:`height_lift`), so that the start meets the new pinning heights without a step.
+
+        Without it the solver copies ``sol.S`` and overwrites the tip-edge values with the new
+        heights: a height change ``dh`` then sits across the first cell of the graded tip
+        layer, a slope ``dh / (first-layer width)`` that is near vertical once the surface is
+        steep, and Newton from there fails (measured: most warm-solve failures of the 2x2 and
+        3x3 runs reported ``sin(phi) = 1.000`` at the start, issue 13 / docs/pillars-dynamics.md)."""
+        if sol is None or len(sol.tip_heights) != len(h):
+            return sol
+        dh = np.asarray(h, float) - np.asarray(sol.tip_heights, float)
+        if not np.any(dh):
+            return sol
+        x = np.asarray(sol.basis.doflocs, float)
+        centres = self.bases + np.asarray(sol.tip_positions, float)
+        S = np.asarray(sol.S, float) + height_lift(self.array, centres, dh, x)
+        return replace(sol, S=S, tip_heights=np.asarray(h, float).copy())
 
     def _solve_retry(self, X, h, v, initial):
         t0 = time.perf_counter()
@@ -750,7 +889,8 @@ class DynamicsResult:
 
 
 def _interface_stats(model) -> dict:
-    keys = ("solves", "retries", "retry_solves", "unrescued", "existence_checks", "existence_seconds")
+    keys = ("solves", "retries", "retry_solves", "unrescued", "existence_checks", "existence_seconds",
+            "transported", "transport_solves", "transport_failures")
     out = {k: getattr(model, k, 0) for k in keys}
     res = getattr(model, "rescued", {}) or {}
     out["rescued_continuation"] = int(res.get("continuation", 0))

@@ -343,6 +343,12 @@ def run(ctx):
         "existence_checks": var((), np.int64(res.interface_stats.get("existence_checks", 0)), "1",
                                 "existence_limit continuations from V_flat (only when a step of depin_dt failed)"),
         "solve_seconds": var((), float(res.solve_seconds), "s", "wall time in solve_interface"),
+        "interface_transported": var((), np.int64(res.interface_stats.get("transported", 0)), "1",
+                                     "evaluations whose warm start was carried with the tips on a moved mesh"),
+        "interface_transport_solves": var((), np.int64(res.interface_stats.get("transport_solves", 0)), "1",
+                                          "extra interface solves of those transports"),
+        "interface_transport_failures": var((), np.int64(res.interface_stats.get("transport_failures", 0)), "1",
+                                            "transports abandoned (the ordinary warm solve took over)"),
     }
     if shapes:
         dvars["fourfold_members"] = var(("fourfold", "corner4"), np.array([s["members"] for s in shapes], np.int32),
