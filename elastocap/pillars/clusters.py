@@ -15,12 +15,24 @@ the lattice, so the same final state is called the same whatever the amplitude o
 perturbation that led to it, and tips that stop short of contact (Sec. 4 of issue 13) still
 form a cluster.
 
-Fourfold shape: the four tip centres, ordered by angle about their centroid, form a
-quadrilateral with diagonals ``d1 >= d2`` and sides ``s``; with equal sides
-(``(s_max - s_min)/(s_max + s_min) < square_tol``) it is a *square* when ``(d1 - d2)/(d1 +
-d2) < square_tol`` and a *rhombus* otherwise; with unequal sides (e.g. a rectangle of two
-dimers) it is *irregular* (the paper: rhombi are the more likely, being stable
-against shear when friction is neglected).
+Fourfold shape (independent of the size of the perturbation and of how far the cluster has
+contracted): the four tip centres, ordered by angle about their centroid, form a quadrilateral
+with diagonals ``d1 >= d2`` and sides ``s_1..s_4``.  On the lattice the diagonals are
+``sqrt(2)`` and the sides 1; a cluster shortens them.  The shape is judged by the *ratio* of
+the unequal part of that shortening to the shortening itself:
+
+* diagonal ratio ``q_d = (d1 - d2) / (2 sqrt(2) - d1 - d2)`` (0: both diagonals shortened
+  alike; 1: one diagonal kept its lattice length),
+* side ratio ``q_s = (s_max - s_min) / (2 - s_max - s_min)`` (0: equal sides; 1 for two dimers
+  side by side, whose pair sides shortened and whose other sides did not).
+
+With ``q_s < square_tol`` the four sides are equal: a *square* when ``q_d < square_tol``, a
+*rhombus* otherwise; with ``q_s >= square_tol`` the quadrilateral is *irregular* (e.g. a
+rectangle of two dimers).  Both ratios compare two amplitudes of the same collapse, so they do
+not change when the whole cluster contracts further, and the random start contributes only
+``~ perturbation / contraction`` (about 0.01 for the scenes' 0.005 D against a contraction of
+~0.3 D, a tenth of the default ``square_tol`` 0.1).  The paper: rhombi are the more likely,
+being stable against shear when friction is neglected.
 
 Everything is vectorised over pillars; the connected components use scipy.sparse.csgraph.
 """
@@ -36,16 +48,17 @@ from scipy.sparse.csgraph import connected_components
 from .mesh import PillarArray, pillar_bases
 
 __all__ = ["ClusterSettings", "neighbour_pairs", "cluster_ids", "cluster_history", "fourfold_shapes",
-           "join_times", "ring_index"]
+           "join_times", "ring_index", "first_join_times", "front_by_ring", "arrested_clusters"]
 
 
 @dataclass(frozen=True)
 class ClusterSettings:
     """``contraction``: bond when the tip distance < contraction spacings (0 < c < 1);
-    ``square_tol``: diagonal mismatch below which a fourfold cluster is a square."""
+    ``square_tol``: ratio of the unequal to the mean shortening of the diagonals (and of the
+    sides) below which a fourfold cluster's diagonals (sides) count as equal (module docstring)."""
 
     contraction: float = 0.8
-    square_tol: float = 0.05
+    square_tol: float = 0.1
 
     def __post_init__(self):
         if not 0.0 < self.contraction < 1.0:
@@ -132,9 +145,12 @@ def cluster_history(array: PillarArray, X_t: np.ndarray, settings: ClusterSettin
 
 def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
                     settings: ClusterSettings = ClusterSettings()) -> list[dict]:
-    """Shape of every fourfold cluster: ``{'id', 'members', 'diagonals', 'mismatch',
-    'shape'}`` with ``shape`` 'square' or 'rhombus' (module docstring)."""
+    """Shape of every fourfold cluster: ``{'id', 'members', 'diagonals', 'mismatch' (q_d),
+    'side_mismatch' (q_s), 'ring', 'shape'}`` with ``shape`` 'square', 'rhombus' or
+    'irregular' (module docstring) and ``ring`` the smallest ring index of its members
+    (0: a member next to a wall)."""
     c = pillar_bases(array) + np.asarray(X, float).reshape(-1, 2)
+    ring = ring_index(array)
     out = []
     for cid in np.unique(ids[ids >= 0]):
         mem = np.nonzero(ids == cid)[0]
@@ -144,17 +160,16 @@ def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
         m = p.mean(axis=0)
         order = np.argsort(np.arctan2(p[:, 1] - m[1], p[:, 0] - m[0]))
         q = p[order]
-        d1 = float(np.linalg.norm(q[0] - q[2]))
-        d2 = float(np.linalg.norm(q[1] - q[3]))
-        mis = abs(d1 - d2) / (d1 + d2)
+        d1, d2 = sorted((float(np.linalg.norm(q[0] - q[2])), float(np.linalg.norm(q[1] - q[3]))), reverse=True)
         sides = np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)
-        side_mis = float((sides.max() - sides.min()) / (sides.max() + sides.min()))
-        if side_mis >= settings.square_tol:
+        q_d = (d1 - d2) / max(2.0 * np.sqrt(2.0) - d1 - d2, 1e-12)
+        q_s = float((sides.max() - sides.min()) / max(2.0 - sides.max() - sides.min(), 1e-12))
+        if q_s >= settings.square_tol:
             shape = "irregular"  # e.g. a rectangle: two dimers side by side (equal diagonals)
         else:
-            shape = "square" if mis < settings.square_tol else "rhombus"
-        out.append({"id": int(cid), "members": mem.tolist(), "diagonals": (max(d1, d2), min(d1, d2)),
-                    "mismatch": mis, "side_mismatch": side_mis, "shape": shape})
+            shape = "square" if q_d < settings.square_tol else "rhombus"
+        out.append({"id": int(cid), "members": mem.tolist(), "diagonals": (d1, d2),
+                    "mismatch": float(q_d), "side_mismatch": q_s, "ring": int(ring[mem].min()), "shape": shape})
     return out
 
 
@@ -177,4 +192,61 @@ def join_times(t: np.ndarray, ids: np.ndarray) -> np.ndarray:
             continue
         outside = np.nonzero(~inside[:, k])[0]
         out[k] = t[outside[-1] + 1] if outside.size else t[0]
+    return out
+
+
+def first_join_times(t: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Time at which each pillar first belongs to a cluster (NaN: never), shape (N,)."""
+    t = np.asarray(t, float)
+    inside = np.asarray(ids) >= 0
+    any_in = inside.any(axis=0)
+    k = np.argmax(inside, axis=0)
+    return np.where(any_in, t[k], np.nan)
+
+
+def front_by_ring(array: PillarArray, t: np.ndarray, ids: np.ndarray) -> dict:
+    """Where coalescence starts and how it moves: per ring (0: next to a wall) the number of
+    pillars, how many ever join a cluster, the earliest and the median first-join time.
+
+    ``boundary_first`` is True when the earliest first-join time increases (weakly) from
+    ring 0 inwards over the rings where some pillar joined and ring 0 joined strictly
+    before the innermost such ring; None with fewer than two rings that joined."""
+    ring = ring_index(array)
+    tf = first_join_times(t, ids)
+    rings = np.arange(int(ring.max()) + 1)
+    n = np.array([int(np.sum(ring == r)) for r in rings])
+    joined = np.array([int(np.sum(np.isfinite(tf[ring == r]))) for r in rings])
+    earliest = np.array([np.nanmin(tf[ring == r]) if j else np.nan for r, j in zip(rings, joined)])
+    median = np.array([np.nanmedian(tf[ring == r]) if j else np.nan for r, j in zip(rings, joined)])
+    ok = np.isfinite(earliest)
+    if ok.sum() < 2:
+        first = None
+    else:
+        e = earliest[ok]
+        first = bool(np.all(np.diff(e) >= 0.0) and e[0] < e[-1])
+    return {"ring": rings, "pillars": n, "joined": joined, "earliest": earliest, "median": median,
+            "first_join_time": tf, "boundary_first": first}
+
+
+def arrested_clusters(array: PillarArray, X: np.ndarray, ids: np.ndarray) -> list[dict]:
+    """Every cluster of a (final) state: ``{'id', 'size', 'ring' (smallest member ring),
+    'gap_min', 'gap_mean'}``, the edge-to-edge tip gaps (D) between members that are lattice
+    neighbours (side or diagonal), i.e. how far short of contact the cluster stopped."""
+    c = pillar_bases(array) + np.asarray(X, float).reshape(-1, 2)
+    ids = np.asarray(ids)
+    ring = ring_index(array)
+    i, j, _ = neighbour_pairs(array)
+    same = (ids[i] == ids[j]) & (ids[i] >= 0)
+    g = np.linalg.norm(c[i] - c[j], axis=1) - 2.0 * array.tip_radius
+    # each pillar's gap to its nearest fellow member (inf: none among its lattice neighbours)
+    near = np.full(array.n_pillars, np.inf)
+    np.minimum.at(near, i[same], g[same])
+    np.minimum.at(near, j[same], g[same])
+    out = []
+    for cid in np.unique(ids[ids >= 0]):
+        mem = np.nonzero(ids == cid)[0]
+        gm = near[mem][np.isfinite(near[mem])]
+        out.append({"id": int(cid), "size": int(mem.size), "ring": int(ring[mem].min()),
+                    "gap_min": float(gm.min()) if gm.size else float("nan"),
+                    "gap_mean": float(gm.mean()) if gm.size else float("nan")})
     return out

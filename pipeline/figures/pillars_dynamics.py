@@ -237,7 +237,8 @@ def _step_stats(ds, prov) -> dict:
     ex = prov.extra if prov is not None else {}
     cpu = ex.get("dynamics_cpu_s")
     if "interface_solves" in ds:
-        solves = int(ds["interface_solves"]) + int(ds["interface_retry_solves"])
+        solves = int(ds["interface_solves"]) + int(ds["interface_retry_solves"]) + (
+            int(ds["interface_transport_solves"]) if "interface_transport_solves" in ds else 0)
         spp = f"{solves / max(steps, 1):.2f} ({int(ds['interface_retries'])} retries, {int(ds['interface_retry_solves'])} solves)"
     else:
         solves = int(ds["evaluations"])
@@ -350,6 +351,72 @@ def doc_rows(paths) -> str:
     return "\n".join(lines + ["", summary, ""] + notes)
 
 
+def _array_of(ds):
+    from elastocap.pillars.mesh import PillarArray
+
+    return PillarArray(int(ds.attrs["nx"]), int(ds.attrs["ny"]), float(ds["rho"]), float(ds["ell"]))
+
+
+def analysis_rows(paths, square_tol=None) -> str:
+    """Cluster analysis of pillar-dynamics archives, recomputed from the archived tips and
+    cluster ids with the current rules of :mod:`elastocap.pillars.clusters`: every fourfold
+    cluster at the end (members' ring, diagonals, diagonal and side ratios, shape), the arrested
+    clusters (size, smallest ring, tip gaps), and the front (per ring the earliest and median
+    time at which its pillars first join a cluster; boundary first or not)."""
+    from elastocap.pillars.clusters import ClusterSettings, arrested_clusters, fourfold_shapes, front_by_ring
+    from pipeline.archive import open_archive
+
+    cs = ClusterSettings() if square_tol is None else ClusterSettings(square_tol=float(square_tol))
+    four = ["| run | pillars | stop | members | smallest ring (0: wall) | d1, d2 (D) | diagonal ratio q_d | "
+            "side ratio q_s | shape |", "|---|---|---|---|---|---|---|---|---|"]
+    arrested = ["| run | pillars | stop | t_end (tau_m) | cluster size | clusters | of them away from the walls "
+                "(ring >= 1) | tip gap to nearest member (D): min / mean | lone pillars |",
+                "|---|---|---|---|---|---|---|---|---|"]
+    fronts = ["| run | pillars | ring (0: wall) | pillars in ring | ever in a cluster | earliest first join (tau_m) | "
+              "median first join (tau_m) | boundary first |", "|---|---|---|---|---|---|---|---|"]
+    tot = {"square": 0, "rhombus": 0, "irregular": 0, "interior": 0}
+    for run_k, p in enumerate(paths, 1):
+        ds, prov = open_archive(p)
+        arr = _array_of(ds)
+        shape = f"{arr.nx}x{arr.ny}"
+        stop = str(ds.attrs.get("stop_reason"))
+        t = np.asarray(ds["tau"].values)
+        X = np.asarray(ds["X"].values)
+        ids = np.asarray(ds["cluster_id"].values)
+        for f in fourfold_shapes(arr, X[-1], ids[-1], cs):
+            tot[f["shape"]] += 1
+            tot["interior"] += int(f["ring"] >= 1)
+            four.append(f"| {run_k} | {shape} | {stop} | {', '.join(str(m) for m in f['members'])} | {f['ring']} | "
+                        f"{f['diagonals'][0]:.3f}, {f['diagonals'][1]:.3f} | {f['mismatch']:.3f} | "
+                        f"{f['side_mismatch']:.3f} | {f['shape']} |")
+        cl = arrested_clusters(arr, X[-1], ids[-1])
+        lone = int(np.sum(ids[-1] < 0))
+        for size in sorted(set(c["size"] for c in cl)):
+            sel = [c for c in cl if c["size"] == size]
+            gmin = np.nanmin([c["gap_min"] for c in sel])
+            gmean = np.nanmean([c["gap_mean"] for c in sel])
+            arrested.append(f"| {run_k} | {shape} | {stop} | {t[-1]:.1f} | {size} | {len(sel)} | "
+                            f"{sum(c['ring'] >= 1 for c in sel)} | {gmin:.4f} / {gmean:.4f} | {lone} |")
+        if not cl:
+            arrested.append(f"| {run_k} | {shape} | {stop} | {t[-1]:.1f} | - | 0 | 0 | n/a | {lone} |")
+        fr = front_by_ring(arr, t, ids)
+        bf = {True: "yes", False: "no", None: "undecided (fewer than two rings joined)"}[fr["boundary_first"]]
+        for r in fr["ring"]:
+            e, m = fr["earliest"][r], fr["median"][r]
+            fronts.append(f"| {run_k} | {shape} | {r} | {fr['pillars'][r]} | {fr['joined'][r]} | "
+                          f"{'-' if not np.isfinite(e) else f'{e:.1f}'} | {'-' if not np.isfinite(m) else f'{m:.1f}'} | "
+                          f"{bf if r == 0 else ''} |")
+    runs = [f"{k}: `{p}`" for k, p in enumerate(paths, 1)]
+    total = (f"Fourfold clusters at the end over these {len(paths)} runs: {tot['rhombus']} rhombi, {tot['square']} "
+             f"squares, {tot['irregular']} irregular; {tot['interior']} of them with no member next to a wall "
+             f"(square_tol {cs.square_tol:g}).")
+    return "\n".join(["Runs: " + "; ".join(runs) + ".", "", "Fourfold clusters at the end:", ""]
+                     + (four if len(four) > 2 else ["(none)"]) + ["", total, "",
+                     "Arrested clusters (final state) and how far short of contact their tips stopped:", ""]
+                     + arrested + ["", "Where coalescence starts (first time each pillar belongs to a cluster, by ring):", ""]
+                     + fronts)
+
+
 def main(argv=None) -> int:
     import argparse
 
@@ -361,6 +428,8 @@ def main(argv=None) -> int:
                     "same archives into this block")
     ap.add_argument("--figures", default=None, help="render the first archive's figures into this directory "
                     "(frames.png, clusters.png, front.png, final.png, movie.gif; small, for the docs)")
+    ap.add_argument("--analysis-block", default=None, help="also splice the cluster analysis (analysis_rows: "
+                    "fourfold shapes, arrested clusters, front by ring) of the same archives into this block")
     a = ap.parse_args(argv)
     if a.figures:
         from pipeline.archive import open_archive
@@ -384,6 +453,10 @@ def main(argv=None) -> int:
             cost = cost_rows(a.archives)
             print(cost)
             splice(a.doc, a.cost_block, cost)
+        if a.analysis_block:
+            ana = analysis_rows(a.archives)
+            print(ana)
+            splice(a.doc, a.analysis_block, ana)
     return 0
 
 

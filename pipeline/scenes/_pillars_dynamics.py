@@ -89,7 +89,8 @@ class PillarsDynamicsExp(ExpBase):
     #: bond: neighbouring tips closer than this, units of D
     cluster_contraction: float = num(0.8, "(0,1)", "a bond distance shorter than the lattice spacing D")
     #: fourfold cluster is a square when its diagonals differ less
-    square_tol: float = num(0.05, "(0,1)", "a relative tolerance on the diagonals")
+    #: (elastocap.pillars.clusters: ratio of the unequal to the mean shortening of diagonals / sides)
+    square_tol: float = num(0.1, "(0,1)", "a tolerance on the ratio of the unequal to the mean shortening of the diagonals")
 
 
 def _validate(ex):
@@ -235,8 +236,8 @@ def simulate(ctx, progress: bool = True):
 def run(ctx):
     import xarray as xr
 
-    from elastocap.pillars.clusters import (ClusterSettings, cluster_history, fourfold_shapes, join_times,
-                                            ring_index)
+    from elastocap.pillars.clusters import (ClusterSettings, cluster_history, fourfold_shapes, front_by_ring,
+                                            join_times, ring_index)
     from elastocap.pillars.interface import flat_volume
     from elastocap.pillars.mesh import pillar_bases
 
@@ -250,6 +251,7 @@ def run(ctx):
     hist = cluster_history(array, res.X, cs)
     shapes = fourfold_shapes(array, res.X[-1], hist["ids"][-1], cs)
     tj = join_times(res.t, hist["ids"])
+    fr = front_by_ring(array, res.t, hist["ids"])
     ring = ring_index(array)
     ppd = int(ex.grid_points_per_spacing)
     frames = [_sample(sol, ppd) for _, sol in res.snapshots]
@@ -298,6 +300,12 @@ def run(ctx):
         "ring": var(("pillar",), ring.astype(np.int32), "1", "rows between the pillar and the nearest wall"),
         "ring_join_time": var(("ring_index",), ring_join, "1",
                               "mean join_time / tau_m of the pillars of each ring (0: boundary row)"),
+        "first_join_time": var(("pillar",), fr["first_join_time"], "1",
+                               "time / tau_m at which the pillar first belongs to a cluster (NaN: never)"),
+        "ring_first_join_earliest": var(("ring_index",), fr["earliest"], "1",
+                                        "earliest first_join_time / tau_m of each ring (0: boundary row)"),
+        "ring_first_join_median": var(("ring_index",), fr["median"], "1",
+                                      "median first_join_time / tau_m of the pillars of each ring that joined"),
         "S": var(("snapshot", "y", "x"), S, "1", "liquid surface height S / D on the grid (NaN inside the tips)"),
         "snapshot_tau": var(("snapshot",), snap_t, "1", "time / tau_m of each S snapshot"),
         "snapshot_step": var(("snapshot",), snap_idx.astype(np.int32), "1", "index on the tau axis of each snapshot"),
@@ -354,9 +362,15 @@ def run(ctx):
         dvars["fourfold_members"] = var(("fourfold", "corner4"), np.array([s["members"] for s in shapes], np.int32),
                                         "1", "pillars of each fourfold cluster at the end")
         dvars["fourfold_mismatch"] = var(("fourfold",), np.array([s["mismatch"] for s in shapes]), "1",
-                                         "diagonal mismatch (d1 - d2)/(d1 + d2) of each fourfold cluster")
+                                         "diagonal ratio (d1 - d2)/(2 sqrt 2 - d1 - d2) of each fourfold cluster")
         dvars["fourfold_is_square"] = var(("fourfold",), np.array([s["shape"] == "square" for s in shapes], np.int8),
-                                          "1", "1: square, 0: rhombus")
+                                          "1", "1: square, 0: rhombus or irregular (fourfold_shape)")
+        dvars["fourfold_side_mismatch"] = var(("fourfold",), np.array([s["side_mismatch"] for s in shapes]), "1",
+                                              "side ratio (s_max - s_min)/(2 - s_max - s_min) of each fourfold cluster")
+        dvars["fourfold_ring"] = var(("fourfold",), np.array([s["ring"] for s in shapes], np.int32), "1",
+                                     "smallest ring index of the members (0: next to a wall)")
+        dvars["fourfold_shape"] = var(("fourfold",), np.array([s["shape"] for s in shapes], dtype=object), "1",
+                                      "square, rhombus or irregular (elastocap.pillars.clusters)")
     coords = {
         "tau": var(("tau",), res.t, "1", "time t / tau_m"),
         "time_s": var(("tau",), res.t * tau_m, "s", "time t"),
