@@ -113,6 +113,70 @@ def run_evaporation(n: int, preset: str, method: str, atol: float | None = None,
             "limits": {k: int(np.sum(r.dt_limit[1:] == k)) for k in np.unique(r.dt_limit[1:])}}
 
 
+def warm_start_run(n: int, mode: str, preset: str = "fast", profile: bool = False) -> dict:
+    """An n x n along the scenes' evaporation path (as :func:`run_evaporation`, bs3) with the
+    warm start of this tree (``mode='new'``: height lift and transport on a moved mesh) or
+    without it (``'old'``: the latest surface as it is, interpolated by the solver onto a new
+    mesh when the tips moved): CPU time, steps, solves, retries, trajectory; with ``profile``
+    the share of CPU in the interface solves, the elastica and the rest (cProfile)."""
+    import cProfile
+    import pstats
+
+    from elastocap.pillars.dynamics import DynamicsSettings, TipDynamics, VolumePath, initial_tips, integrate
+    from elastocap.pillars.elastica import ElasticaTable
+    from elastocap.pillars.interface import PillarArray
+
+    a = PillarArray(n, n)
+    X0 = initial_tips(a, 0.01, 0.005, np.random.default_rng(0), perturb_boundary=n <= 2)
+    kw = {} if mode == "new" else {"height_predictor": False, "transport_hops": 0}
+    st = DynamicsSettings(atol=PRESET_KNOBS[preset][1], steady_speed=1e-3, t_max=200.0, **kw)
+    m = TipDynamics(a, B, K_B, _iface(preset), st, VolumePath(*SCENE_PATH), table=ElasticaTable(n=500))
+    pr = cProfile.Profile() if profile else None
+    c0, w0 = time.process_time(), time.perf_counter()
+    if pr:
+        pr.enable()
+    r = integrate(m, X0)
+    if pr:
+        pr.disable()
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    share = {}
+    if pr:
+        stats = pstats.Stats(pr).stats
+        def cum(name):
+            return sum(v[3] for k, v in stats.items() if k[2] == name and "pillars" in k[0])
+        tot = cum("integrate")
+        share = {"solve": cum("solve_interface") / tot, "elastica": cum("elastic_forces") / tot}
+    ist = r.interface_stats
+    return {"n": n, "mode": mode, "cpu": cpu, "wall": wall, "steps": len(r.t) - 1, "rejected": r.rejected,
+            "solves": ist.get("solves", 0) + ist.get("retry_solves", 0) + ist.get("transport_solves", 0),
+            "retries": ist.get("retries", 0), "transported": ist.get("transported", 0), "t": r.t, "X": r.X,
+            "stop": r.stop_reason, "newton": r.newton_iterations, "share": share}
+
+
+def warm_start_table(sizes, preset="fast") -> list[str]:
+    """Before/after of the warm start on the scenes' evaporation path (same tree, same seed)."""
+    out = ["| pillars | warm start | stop | t_end (tau_m) | accepted steps | rejected | interface solves | retried warm "
+           "solves | transported | Newton iterations | CPU (s) | CPU per accepted step (s) | CPU per solve (s) | share of CPU in "
+           "solve_interface / elastica | largest tip difference to the old warm start along the run / at the end (D) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for n in sizes:
+        rows = [warm_start_run(n, m, preset, profile=True) for m in ("old", "new")]
+        old = rows[0]
+        for r in rows:
+            tt = np.linspace(0.0, min(old["t"][-1], r["t"][-1]), 400)
+            Xo = np.stack([np.interp(tt, old["t"], old["X"][:, k, c]) for k in range(n * n) for c in (0, 1)])
+            Xr = np.stack([np.interp(tt, r["t"], r["X"][:, k, c]) for k in range(n * n) for c in (0, 1)])
+            diff = f"{np.max(np.abs(Xr - Xo)):.1e} / {np.max(np.abs(r['X'][-1] - old['X'][-1])):.1e}"
+            sh = r["share"]
+            out.append(f"| {n}x{n} | {r['mode']} | {r['stop']} | {r['t'][-1]:.1f} | {r['steps']} | {r['rejected']} | "
+                       f"{r['solves']} | {r['retries']} | {r['transported']} | {r['newton']} | {r['cpu']:.1f} | "
+                       f"{r['cpu'] / max(r['steps'], 1):.2f} | {r['cpu'] / max(r['solves'], 1):.3f} | "
+                       f"{100 * sh.get('solve', float('nan')):.0f} % / {100 * sh.get('elastica', float('nan')):.0f} % | "
+                       f"{'-' if r is old else diff} |")
+            print(out[-1], flush=True)
+    return out
+
+
 def method_table(n: int, preset: str, methods=("bs3", "ros2"), ref_atol: float = 1e-5,
                  dt_max: float = 10.0, volume: float | None = None) -> list[str]:
     """Each method at the preset's atol and the tight reference (the first method at
@@ -296,6 +360,9 @@ def main(argv=None) -> int:
     ap.add_argument("--methods-preset", default="fast")
     ap.add_argument("--methods-volume", type=float, default=None,
                     help="fixed V/V_flat of the method comparison (default: the scenes' evaporation path)")
+    ap.add_argument("--warm-start", type=int, nargs="*", default=None,
+                    help="array sizes n: the warm start of this tree against the old one on an n x n along the "
+                    "scenes' evaporation path (block 'bench_pillars_warm_start')")
     ap.add_argument("--archives", nargs="+", default=None,
                     help="+exp=pillars archives (fast first, the tightest last) to compare")
     ap.add_argument("--doc", default=None, help="splice the tables into this markdown file's "
@@ -354,6 +421,13 @@ def main(argv=None) -> int:
                          f"{r['t']:.1f} | {r['stop']} | {np.max(np.abs(r['X'] - ref['X'])):.2e} | "
                          f"{'yes' if np.array_equal(r['ids'], ref['ids']) else 'no'} |")
             print(lines[-1], flush=True)
+    warm_lines = []
+    if a.warm_start:
+        warm_lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; CPU time is "
+                      "the robust number). Scenes' evaporation path (V/V_flat 0.97 -> 0.90 at 0.001875 per tau_m, "
+                      "then held; 2x2 all tips perturbed), `fast` preset, bs3, seed 0; old: the latest surface as "
+                      "warm start, new: lifted by the tip-height changes and carried with the tips on a moved mesh:",
+                      ""] + warm_start_table(a.warm_start)
     method_lines = []
     if a.methods:
         method_lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores)."] + \
@@ -392,6 +466,9 @@ def main(argv=None) -> int:
     if method_lines:
         method_lines += ["", f"(`{cmd}`)"]
         print("\n".join(method_lines))
+    if warm_lines:
+        warm_lines += ["", f"(`{cmd}`)"]
+        print("\n".join(warm_lines))
     text = "\n".join(lines)
     print(text)
     if sweep_lines:
@@ -405,6 +482,8 @@ def main(argv=None) -> int:
             splice(a.doc, "bench_pillars_methods", "\n".join(method_lines))
         if sweep_lines:
             splice(a.doc, "bench_pillars_collapse", "\n".join(sweep_lines))
+        if warm_lines:
+            splice(a.doc, "bench_pillars_warm_start", "\n".join(warm_lines))
     if a.readme and not (a.skip_cost and a.skip_2x2 and not a.archives):
         from _splice import splice
 
