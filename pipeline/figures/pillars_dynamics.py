@@ -291,8 +291,11 @@ def cost_rows(paths, targets=((14, 14), (10, 16)), steps_target=None) -> str:
             c_step = c_solve * solves_per_step
             run = c_step * steps_big
             out.append(f"- {nx}x{ny} (N = {N}): extrapolated {c_solve:.1f} s CPU per solve, {c_step:.1f} s per step; "
-                       f"with {steps_big} accepted steps (the most any run above took) {run / 60:.0f} min CPU on one core; "
-                       f"the 10-minute target needs {run / 600:.1f}x less, the 2-minute target {run / 120:.1f}x less.")
+                       f"with {steps_big} accepted steps (the most any run above took) {run / 60:.0f} min CPU on one core (an "
+                       f"extrapolation; measured runs of that size, if any, are the rows above); "
+                       + "; ".join(f"the {lab} target " + (f"needs {run / lim:.1f}x less" if run > lim else
+                                                             f"holds with {lim / run:.1f}x to spare")
+                                   for lab, lim in (("10-minute", 600.0), ("2-minute", 120.0))) + ".")
     return "\n".join(out)
 
 
