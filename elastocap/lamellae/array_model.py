@@ -38,17 +38,44 @@ def tip_gaps(theta, d) -> np.ndarray:
     The smaller of the distances from each plate's tip to the other plate (a unit segment from
     its hinge); plates that cross each other have gap 0.  Vectorised over the last axis
     (plates of a periodic array).
+
+    Speed (called after every step): the sines and cosines of plates n and n+1 are views of
+    one evaluation (the same values), the clip is a maximum and a minimum, and the crossing
+    test divides only where the determinant is not zero; the arithmetic of every entry is
+    unchanged (``tests/lamellae/test_array_model_speed.py`` compares with the plain form).
     """
+    th1 = np.asarray(theta, float)
+    ext = np.concatenate((th1, th1[..., :1]), axis=-1)  # plates 0..N-1, then plate 0 again
+    c, s = np.cos(ext), np.sin(ext)
+    c1, s1, c2, s2 = c[..., :-1], s[..., :-1], c[..., 1:], s[..., 1:]
+    mn, mx = np.minimum, np.maximum
+
+    def to_segment(px, py, ax, ux, uy):  # distance from P to the segment (ax, 0) + s (ux, uy), s in [0, 1]
+        sp = mn(mx((px - ax) * ux + py * uy, 0.0), 1.0)
+        return np.hypot(px - ax - sp * ux, py - sp * uy)
+
+    gap = mn(to_segment(c1, s1, d, c2, s2), to_segment(d + c2, s2, 0.0, c1, s1))
+    det = c1 * s2 - s1 * c2  # crossing strictly inside both segments (Cramer, cf. segments_cross)
+    nz = det != 0
+    if not nz.all():
+        det = np.where(nz, det, 1.0)  # (where det = 0 the plates are parallel: no crossing)
+    a, b = d * s2 / det, d * s1 / det
+    cross = nz & (a > 0) & (a < 1) & (b > 0) & (b < 1)
+    return np.where(cross, 0.0, gap)
+
+
+def _tip_gaps_plain(theta, d) -> np.ndarray:
+    """:func:`tip_gaps` written plainly (the reference of its speed test)."""
     th1 = np.asarray(theta, float)
     th2 = np.roll(th1, -1, axis=-1)
     c1, s1, c2, s2 = np.cos(th1), np.sin(th1), np.cos(th2), np.sin(th2)
 
-    def to_segment(px, py, ax, ux, uy):  # distance from P to the segment (ax, 0) + s (ux, uy), s in [0, 1]
+    def to_segment(px, py, ax, ux, uy):
         sp = np.clip((px - ax) * ux + py * uy, 0.0, 1.0)
         return np.hypot(px - ax - sp * ux, py - sp * uy)
 
     gap = np.minimum(to_segment(c1, s1, d, c2, s2), to_segment(d + c2, s2, 0.0, c1, s1))
-    det = c1 * s2 - s1 * c2  # crossing strictly inside both segments (Cramer, cf. segments_cross)
+    det = c1 * s2 - s1 * c2
     with np.errstate(divide="ignore", invalid="ignore"):
         a, b = d * s2 / det, d * s1 / det
     cross = (det != 0) & (a > 0) & (a < 1) & (b > 0) & (b < 1)

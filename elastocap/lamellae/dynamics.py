@@ -668,11 +668,21 @@ def _slid(cset, y, foot):
     return (foot > 1.0) & (other <= 1.0)
 
 
+def _max_detect_gap(s: IntegratorSettings, g_rel=None) -> float:
+    """An upper bound of every detection gap :func:`_contact_event` may use (the contact
+    distance, CLOSE_GAP, half the largest gap of a released cell): no free cell closes in a
+    step that ends with every tip gap at or above it."""
+    bound = max(float(s.contact_gap), CLOSE_GAP)
+    return bound if g_rel is None or not np.size(g_rel) else max(bound, 0.5 * float(np.max(g_rel)))
+
+
 def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed, g_rel=None):
     """Earliest time in (t_a, t_b] at which a free cell's tip gap drops below the detection gap
     or an active contact opens (its force below -pull_off, or the touching tip slid past the
     other's tip); None if neither happens in the step.  Bisection on the dense output."""
     n = model.n
+    if not len(cset) and float(np.min(g_b)) >= _max_detect_gap(s, g_rel):
+        return None  # Speed: no contact to open, every gap above every detection gap (the common step)
     free = ~cset.mask()
     det = np.broadcast_to(_detect_gap(s, armed), (n,))
     if s.contact_mechanics and rhs.last_case is not None and np.isfinite(model.depth):  # close at CLOSE_GAP

@@ -47,3 +47,36 @@ def test_model_jacobian_unchanged_on_a_drying_state():
     np.testing.assert_array_equal(J.indptr, J_ref.indptr)
     np.testing.assert_array_equal(J.indices, J_ref.indices)
     assert J.data.tobytes() == J_ref.data.tobytes()
+
+
+@pytest.mark.parametrize("spread", [1e-3, 0.05, 0.5, 2.0])
+def test_tip_gaps_is_the_plain_form_bit_for_bit(spread):
+    """tip_gaps (one trigonometric evaluation, views for plate n+1, max/min for the clip, a
+    guarded division) equals the plain form on near-vertical, tilted, crossing and parallel
+    plates, 1-d and 2-d."""
+    from elastocap.lamellae.array_model import _tip_gaps_plain, tip_gaps
+
+    rng = np.random.default_rng(int(spread * 1000))
+    for k in range(60):
+        n = int(rng.integers(2, 120))
+        shape = (n,) if k % 3 else (int(rng.integers(1, 4)), n)
+        th = 0.5 * np.pi + spread * rng.standard_normal(shape)
+        if k % 7 == 0:
+            th[..., :2] = th[..., :1]  # parallel neighbours: det = 0
+        d = float(rng.choice([0.05, 0.1, 0.33, 0.8]))
+        got, ref = tip_gaps(th, d), _tip_gaps_plain(th, d)
+        assert got.shape == ref.shape and got.tobytes() == ref.tobytes()
+
+
+def test_contact_event_shortcut_bound():
+    """The early exit of _contact_event: the bound is at least every detection gap it uses (so a
+    step with every gap above it has no event), and a gap just below it falls through."""
+    from elastocap.lamellae import dynamics as ld
+
+    s = ld.IntegratorSettings()
+    g_rel = np.array([0.0, 0.0, 0.01, 0.0])
+    bound = ld._max_detect_gap(s, g_rel)
+    assert bound >= max(s.contact_gap, ld.CLOSE_GAP, 0.5 * g_rel.max())
+    armed = np.array([True, False, False, True])
+    assert np.all(ld._detect_gap(s, armed) <= bound)
+    assert ld._max_detect_gap(s, None) == max(s.contact_gap, ld.CLOSE_GAP)
