@@ -126,3 +126,25 @@ def test_figures_are_drawn_here_when_the_helper_dies(tmp_path, monkeypatch):
         finally:
             parallel.stop()
         assert paths[0].name == f"static-{os.getpid() if dead else child}.png" and len(paths) == 4
+
+
+def test_the_helper_ends_with_its_parent(tmp_path):
+    """A run's process killed outright (SIGKILL: no clean-up) leaves no helper behind: the
+    child's watch on its parent ends it."""
+    import subprocess
+    import sys
+    import time
+
+    code = ("import os, sys; from pipeline.figures import parallel; h = parallel.Helper(preload=()); "
+            "h.submit('os', 'getpid'); print(h.result(), flush=True); os.kill(os.getpid(), 9)")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    child = int(res.stdout.split()[0])
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"the helper {child} outlived its parent")
