@@ -39,11 +39,7 @@ def test_jobs_run_in_a_child_in_order_and_failures_are_reported():
 
 def test_a_dead_helper_is_a_failure_not_a_hang():
     h = parallel.Helper(preload=())
-    os.kill(h.pid, 9)
-    try:
-        os.waitpid(h.pid, 0)
-    except ChildProcessError:  # the pool reaped it first (it watches its worker)
-        pass
+    os.kill(h.pid, 9)  # (not reaped here: the pool reaps its worker; a second waitpid would confuse it)
     with pytest.raises(parallel.HelperFailed):
         h.submit("os", "getpid")  # EPIPE, or else end of file on the answer
         h.result()
