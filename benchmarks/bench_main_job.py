@@ -116,18 +116,20 @@ def phase_table(phases: list[dict]) -> str:
 
 def against(other: Path, repeats: int, helper: bool = True) -> list[str]:
     """Alternate fresh runs of this tree and of ``other``; their median and minimum wall and CPU times."""
-    res = {ROOT: ([], []), other: ([], [])}
+    res = {ROOT: ([], [], []), other: ([], [], [])}
     with tempfile.TemporaryDirectory() as tmp:
         for root in (ROOT, other):  # one untimed warm-up each (.pyc files, page cache)
             one_run(Path(tmp) / f"w-{root.name}", tmp, root, helper)
         for i in range(repeats):
             for root in ((ROOT, other) if i % 2 == 0 else (other, ROOT)):
-                w, c, _ = one_run(Path(tmp) / f"{root.name}-{i}", tmp, root, helper)
+                w, c, ph = one_run(Path(tmp) / f"{root.name}-{i}", tmp, root, helper)
                 res[root][0].append(w)
                 res[root][1].append(c)
+                res[root][2].append(ph)
                 print(f"  {root}: {w:.2f} s wall, {c:.2f} s cpu (load {os.getloadavg()[0]:.2f})", flush=True)
     return [f"{root}: wall median {np.median(w):.2f} s (min {min(w):.2f}), cpu median {np.median(c):.2f} s "
-            f"(min {min(c):.2f}) over {len(w)} runs" for root, (w, c) in res.items()]
+            f"(min {min(c):.2f}) over {len(w)} runs; phases (medians): {phase_table(ph)}"
+            for root, (w, c, ph) in res.items()]
 
 
 def figure_times(archive: Path) -> dict:
