@@ -134,11 +134,13 @@ def test_the_helper_ends_with_its_parent(tmp_path):
     import sys
     import time
 
+    out = tmp_path / "child.pid"
     code = ("import os, sys; from pipeline.figures import parallel; h = parallel.Helper(preload=()); "
-            "h.submit('os', 'getpid'); print(h.result(), flush=True); os.kill(os.getpid(), 9)")
+            f"h.submit('os', 'getpid'); open({str(out)!r}, 'w').write(str(h.result())); os.kill(os.getpid(), 9)")
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
-    child = int(res.stdout.split()[0])
+    subprocess.run([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+                   timeout=120)  # (no pipes: a child left behind would hold them open)
+    child = int(out.read_text())
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
         try:
@@ -146,4 +148,5 @@ def test_the_helper_ends_with_its_parent(tmp_path):
         except ProcessLookupError:
             return
         time.sleep(0.05)
+    os.kill(child, 9)
     pytest.fail(f"the helper {child} outlived its parent")
