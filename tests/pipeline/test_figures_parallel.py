@@ -39,8 +39,7 @@ def test_jobs_run_in_a_child_in_order_and_failures_are_reported():
 
 def test_a_dead_helper_is_a_failure_not_a_hang():
     h = parallel.Helper(preload=())
-    os.kill(h.pid, 9)
-    os.waitpid(h.pid, 0)
+    os.kill(h.pid, 9)  # (not reaped here: the pool reaps its worker; a second waitpid would confuse it)
     with pytest.raises(parallel.HelperFailed):
         h.submit("os", "getpid")  # EPIPE, or else end of file on the answer
         h.result()
@@ -126,3 +125,28 @@ def test_figures_are_drawn_here_when_the_helper_dies(tmp_path, monkeypatch):
         finally:
             parallel.stop()
         assert paths[0].name == f"static-{os.getpid() if dead else child}.png" and len(paths) == 4
+
+
+def test_the_helper_ends_with_its_parent(tmp_path):
+    """A run's process killed outright (SIGKILL: no clean-up) leaves no helper behind: the
+    child's watch on its parent ends it."""
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "child.pid"
+    code = ("import os, sys; from pipeline.figures import parallel; h = parallel.Helper(preload=()); "
+            f"h.submit('os', 'getpid'); open({str(out)!r}, 'w').write(str(h.result())); os.kill(os.getpid(), 9)")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
+    subprocess.run([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+                   timeout=120)  # (no pipes: a child left behind would hold them open)
+    child = int(out.read_text())
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    os.kill(child, 9)
+    pytest.fail(f"the helper {child} outlived its parent")
