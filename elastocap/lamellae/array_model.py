@@ -207,8 +207,8 @@ class ArrayModel:
         f = {}
         for name, val in (("case", CLOSED_CASE), ("M_left", ML), ("M_right", MR), ("energy", E),
                           ("arc_length", 0.0), ("curvature", -p), ("radius", np.inf), ("half_angle", 0.0),
-                          ("L_wet_left", np.where(side[c] == 0, 1.0, s)),
-                          ("L_wet_right", np.where(side[c] == 0, s, 1.0))):
+                          ("L_wet_left", np.where(side[c] % 2 == 0, 1.0, s)),
+                          ("L_wet_right", np.where(side[c] % 2 == 0, s, 1.0))):
             a = np.array(getattr(st, name), copy=True)
             a[c] = val
             f[name] = a

@@ -94,18 +94,22 @@ class ContactSet:
     """
 
     def __init__(self, n: int, d: float, g0: float, cells=None, side=None, tau_c: float = TAU_C, closed=None,
-                 shift=None):
+                 shift=None, foot=None):
         self.n, self.d, self.g0, self.tau_c = int(n), float(d), float(g0), float(tau_c)
         cells = np.zeros(0, np.intp) if cells is None else np.asarray(cells, np.intp)
         side = np.zeros(cells.size, np.int8) if side is None else np.asarray(side, np.int8)
         closed = np.zeros(cells.size, bool) if closed is None else np.asarray(closed, bool)
         shift = np.zeros(cells.size) if shift is None else np.asarray(shift, float)
+        foot = np.zeros(cells.size, bool) if foot is None else np.asarray(foot, bool)
         order = np.argsort(cells)
         #: closed: the contact seals liquid below it (a pinned meniscus closed between the tips;
         #: :func:`closed_cell`), else the cell's meniscus stays below the contact or it is dry
         self.cells, self.side, self.closed = cells[order], side[order], closed[order]
         #: per contact, the volume shift of a closed cell (:class:`Closed`)
         self.shift = shift[order]
+        #: per contact, a closed cell sealed over a meniscus slid down the face the tip rests on
+        #: (:data:`FOOT`): that face is wet up to the foot only
+        self.foot = foot[order] & self.closed
 
     # -- bookkeeping ---------------------------------------------------------------------
     def __len__(self):
@@ -118,37 +122,40 @@ class ContactSet:
 
     def copy(self) -> "ContactSet":
         return ContactSet(self.n, self.d, self.g0, self.cells.copy(), self.side.copy(), self.tau_c,
-                          self.closed.copy(), self.shift.copy())
+                          self.closed.copy(), self.shift.copy(), self.foot.copy())
 
-    def add(self, cells, theta, closed=None, shift=None) -> "ContactSet":
+    def add(self, cells, theta, closed=None, shift=None, foot=None) -> "ContactSet":
         """New contacts at ``cells`` (their side from the tilts); ``closed``: per new cell, the
-        contact closes the cell over its liquid, with the volume ``shift`` (:class:`Closed`)."""
+        contact closes the cell over its liquid, with the volume ``shift`` (:class:`Closed`);
+        ``foot``: the closed cell is wet up to the foot only (:data:`FOOT`)."""
         cells = np.asarray(cells, np.intp)
         side = contact_side(theta[cells], theta[(cells + 1) % self.n], self.d)
         closed = np.zeros(cells.size, bool) if closed is None else np.broadcast_to(np.asarray(closed, bool),
                                                                                     cells.shape)
         shift = np.zeros(cells.size) if shift is None else np.broadcast_to(np.asarray(shift, float), cells.shape)
+        foot = np.zeros(cells.size, bool) if foot is None else np.broadcast_to(np.asarray(foot, bool), cells.shape)
         keep = ~np.isin(cells, self.cells)
         return ContactSet(self.n, self.d, self.g0, np.concatenate([self.cells, cells[keep]]),
                           np.concatenate([self.side, side[keep]]), self.tau_c,
-                          np.concatenate([self.closed, closed[keep]]), np.concatenate([self.shift, shift[keep]]))
+                          np.concatenate([self.closed, closed[keep]]), np.concatenate([self.shift, shift[keep]]),
+                          np.concatenate([self.foot, foot[keep]]))
 
     def remove(self, cells) -> "ContactSet":
         keep = ~np.isin(self.cells, np.asarray(cells, np.intp))
         return ContactSet(self.n, self.d, self.g0, self.cells[keep], self.side[keep], self.tau_c, self.closed[keep],
-                          self.shift[keep])
+                          self.shift[keep], self.foot[keep])
 
     def switch_side(self, cells, theta) -> "ContactSet":
         """The same contacts (closed or not, same shift) at ``cells``, with the side the tilts give now."""
         cells = np.sort(np.asarray(cells, np.intp))
         sel = np.isin(self.cells, cells)
-        return self.remove(cells).add(self.cells[sel], theta, self.closed[sel], self.shift[sel])
+        return self.remove(cells).add(self.cells[sel], theta, self.closed[sel], self.shift[sel], self.foot[sel])
 
     def closed_sides(self) -> "Closed":
         """The closed cells of the array (:class:`Closed`)."""
         side = np.full(self.n, -1, np.int8)
         shift = np.zeros(self.n)
-        side[self.cells[self.closed]] = self.side[self.closed]
+        side[self.cells[self.closed]] = self.side[self.closed] + FOOT * self.foot[self.closed]
         shift[self.cells[self.closed]] = self.shift[self.closed]
         return Closed(side, shift)
 
@@ -230,7 +237,8 @@ class ContactSet:
 
 class Closed(NamedTuple):
     """Closed cells of an array (or of a (T, N) grid): ``side`` the contact side of a closed
-    cell, -1 for every other cell; ``shift`` the volume added to a closed cell's liquid in
+    cell (0 or 1, plus :data:`FOOT` for a cell sealed over a meniscus slid down the face the
+    tip rests on), -1 for every other cell; ``shift`` the volume added to a closed cell's liquid in
     :func:`closed_cell` (the sag of its end menisci at the closing, so that its pressure is
     continuous there; section 12 of docs/errata/lamellae.md)."""
 
@@ -299,6 +307,11 @@ def pull_off_force(work_of_adhesion, E_star, radius):
 #: code of the meniscus backends (0-9), not terminal: the cell dries when its volume reaches 0
 CLOSED_CASE = 10
 CLOSED_CASE_NAME = "closed"
+#: added to a closed cell's contact side (:class:`Closed`) when the cell was sealed over a meniscus
+#: pinned on the touching tip and slid down the face that tip rests on (a wedge of liquid between
+#: the tip and that face, its contact line just above the foot): that face is wet up to the foot
+#: only (docs/errata/lamellae.md section 12, "The closing of a slid meniscus")
+FOOT = 2
 
 
 def closed_geometry(theta_l, theta_r, d, side):
@@ -318,7 +331,7 @@ def closed_geometry(theta_l, theta_r, d, side):
     tl, tr = theta_l, theta_r
     cl, sl, cr, sr = np.cos(tl), np.sin(tl), np.cos(tr), np.sin(tr)
     cd, sd = np.cos(tl - tr), np.sin(tl - tr)
-    a = np.asarray(side) == 0
+    a = (np.asarray(side) % FOOT) == 0
     sA = cd - d * cr
     sB = cd + d * cl
     A0 = 0.5 * (d * sA * sr + (d + sA * cr) * sl - cl * sA * sr)
@@ -334,6 +347,10 @@ def closed_geometry(theta_l, theta_r, d, side):
 def _closed_parts(theta_l, theta_r, V, d, alpha, depth, side, entry=False):
     """Energy, -pressure and the geometry of closed cells (complex-safe in theta and V).
 
+    ``side``: the contact side, plus :data:`FOOT` for a cell closed over a slid meniscus (the face
+    the tip rests on is wet up to the foot ``s``: ``2 cos(alpha)`` below becomes
+    ``cos(alpha)(1 + s)``).
+
     ``entry``: the column recedes from the cell's open ends at the entry pressure (module
     :mod:`elastocap.lamellae.ends`): with ``e(v) = -cos(alpha)(2 + d) + g + k (A - v)^2 / 2``
     (the substrate included) and ``p = -k (A - v)``, ``p v = e`` is the quadratic
@@ -343,17 +360,21 @@ def _closed_parts(theta_l, theta_r, V, d, alpha, depth, side, entry=False):
     depth).  Without it the end menisci stay pinned: ``Phi = k delta^2 / 2`` for every deficit."""
     A, s, g = closed_geometry(theta_l, theta_r, d, side)
     ca = np.cos(alpha)
+    # wetted length of the face the touching tip rests on: 1 for a cell closed over a pinned
+    # meniscus (the corner liquid above the contact stays), the foot for one closed over a slid
+    # meniscus (the wedge between the tip and the face has vanished at the contact)
+    Lw = np.where(np.asarray(side) >= FOOT, s, 1.0 + 0.0 * s)
     T = A * d * d / 24.0  # Saint-Venant constant of the thin cross-section (width ~ d (1 - y/h))
     delta = A - V  # volume deficit per unit depth
     k = depth / (2.0 * T)  # stiffness of the two pinned end menisci, -dp/ddelta
-    C = ca * (2.0 + d) - g
+    C = ca * (1.0 + Lw + d) - g
     disc = A * A - 2.0 * C / k
     disc = np.where(np.real(disc) > 0, disc, 0.0 * disc)  # (no root: A < C d^2/(6 w), the column leaves)
     p_star = -2.0 * C / (A + np.sqrt(disc))  # entry pressure (< 0) of the receding ends
     d_star = -p_star / k  # deficit at which the end menisci reach it
     pinned = np.real(delta) <= np.real(d_star)
     phi = 0.5 * k * delta ** 2
-    E = -2.0 * ca + g + phi  # both wetted lengths stay 1 (see closed_cell)
+    E = -ca * (1.0 + Lw) + g + phi  # the wetted lengths (see closed_cell)
     dphi = k * delta  # = -pressure
     if entry:
         E = np.where(pinned, E, V * p_star + d * ca)
@@ -374,7 +395,10 @@ def closed_cell(theta_l, theta_r, V, d, alpha, depth, side, entry=False):
     the cell closed over (1 and 1: the liquid above the contact point, in the corner between the
     touching tip and the face it rests on, is taken to stay; without it the wetting of that face
     drives the foot to the other tip, a corner-on-corner contact the one-sided constraint does not
-    describe).  The moments ``M = -dE/dtheta`` at fixed V are
+    describe).  A cell closed over a meniscus slid down that face (``side >= FOOT``) has no such
+    corner liquid: ``E = -cos(alpha)(1 + s) + g + Phi(A - V)``, the limit of the slid 2-D
+    meniscus's energy ``arc - cos(alpha)(1 + L_w)`` as its wedge closes (``arc -> 0``,
+    ``L_w -> s``).  The moments ``M = -dE/dtheta`` at fixed V are
 
         M = -dg/dtheta + p dA/dtheta - dPhi/dtheta|_(A - V)
 
@@ -403,7 +427,7 @@ def closed_face(theta_l, theta_r, V, d, alpha, depth, side):
     return np.minimum(np.maximum(np.asarray(V, float), A - d_star), A)
 
 
-def closing_shift(theta_l, theta_r, V, pressure, d, alpha, depth, side, entry=False):
+def closing_shift(theta_l, theta_r, V, pressure, d, alpha, depth, side, entry=False, fraction=None):
     """Volume shift of cells that close at liquid pressure ``pressure`` (units sigma/L; the
     pinned meniscus's ``-curvature`` at the closing): the end menisci of the cell (which the
     2-D meniscus does not see) sag at that pressure, so the closed cell starts at it: the
@@ -415,7 +439,8 @@ def closing_shift(theta_l, theta_r, V, pressure, d, alpha, depth, side, entry=Fa
     (:mod:`elastocap.lamellae.ends`, fraction ``f = V / v(pressure)`` of the depth) closes with
     the same fraction: ``V + shift = f (A - d_star)`` (the closed cell's own entry deficit: its
     entry pressure differs from the open cell's by the compliance of its pinned end menisci,
-    a few per cent)."""
+    a few per cent).  ``fraction``: that ``f`` where the caller knows it (a slid meniscus, whose
+    column the pinned arc does not describe: :func:`elastocap.lamellae.ends.column_fraction`)."""
     tl, tr, V = np.asarray(theta_l, float), np.asarray(theta_r, float), np.asarray(V, float)
     _, _, A, _, _, _, k, d_star = _closed_parts(tl, tr, V, d, alpha, depth, np.asarray(side), entry)
     pressure = np.asarray(pressure, float)
@@ -428,6 +453,8 @@ def closing_shift(theta_l, theta_r, V, pressure, d, alpha, depth, side, entry=Fa
         with np.errstate(invalid="ignore", divide="ignore"):
             v_open = pinned_arc(tl, tr, np.where(sag, pressure, -1.0), d, alpha)[0]
         f = np.where(sag & np.isfinite(v_open), np.minimum(1.0, V / np.where(sag, v_open, 1.0)), 1.0)
+        if fraction is not None:
+            f = np.where(np.isfinite(fraction), np.minimum(1.0, fraction), f)
         # a receded column closes at the closed cell's entry state with the same fraction f
         delta = np.where(f < 1.0, d_star, np.minimum(delta, d_star))
     return f * (A - delta) - V

@@ -372,7 +372,9 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
         if "contact_cells" in st:
             cset = ContactSet(n, model.d, s.contact_gap, np.asarray(st["contact_cells"], np.intp),
                               np.asarray(st["contact_side"], np.int8),
-                              closed=np.asarray(st["contact_closed"], bool) if "contact_closed" in st else None)
+                              closed=np.asarray(st["contact_closed"], bool) if "contact_closed" in st else None,
+                              shift=np.asarray(st["contact_shift"], float) if "contact_shift" in st else None,
+                              foot=np.asarray(st["contact_foot"], bool) if "contact_foot" in st else None)
         out_c = _contact_sets_from_masks(np.asarray(st["out_contact"], bool), cset) if "out_contact" in st \
             else [cset] * len(out_t)
         stats.update({k: int(v) for k, v in zip(meta.get("stats_keys", []), np.asarray(st["stats"]))})
@@ -451,11 +453,12 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                                 stats["n_side_switches"] = stats.get("n_side_switches", 0) + int(slid.size)
                         g_ev = tip_gaps(y[:n], model.d)
                         new_c = np.flatnonzero(~cset.mask() & (g_ev < _detect_gap(s, armed)))
-                        new_c = _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel)
+                        new_c = _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel, y[:n])
                         if new_c.size:
                             # a meniscus pinned between the touching tips closes the cell over its
                             # liquid (contact.closed_cell); a slid one stays below the contact
-                            closes = wet[new_c] & np.isin(c_ev[new_c], _pinned_cases(model))
+                            closes = wet[new_c] & (np.isin(c_ev[new_c], _pinned_cases(model))
+                                                   | _wedge(model, c_ev, y[:n])[new_c])
                             if closes.any() and not np.isfinite(model.depth):
                                 raise ConvergenceError(
                                     f"tips touch at t = {t_ev:.6g} tau_m in cell(s) {new_c[closes][:8].tolist()} with "
@@ -554,6 +557,7 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                          "touchdown_volume": td_volume, "out_t": np.array(out_t), "out_y": np.array(out_y),
                          "stats": np.array([float(stats[k]) for k in keys]),
                          "contact_cells": cset.cells, "contact_side": cset.side, "contact_closed": cset.closed,
+                         "contact_shift": cset.shift, "contact_foot": cset.foot,
                          "out_contact": np.array([c.mask() for c in out_c])}
                 checkpoint.save(state, {"stats_keys": keys, "t": float(t)})
     except _Stop:
@@ -596,17 +600,19 @@ MAX_CLOSINGS = 200
 CLOSE_GAP = 1e-3
 
 
-def _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel=None):
+def _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel=None, theta=None):
     """The cells that close at a contact event: those at the contact distance, and every armed
     free cell with a pinned meniscus and a gap below CLOSE_GAP.  Why: a pinned meniscus pulls
     nearly touching tips together with a moment ~ 1/gap (its stiffness ~ 1/gap^2), so such a cell
     goes from CLOSE_GAP to the contact distance within a time ~ gap^2 that the stepper cannot
     resolve (steps below the time resolution; in a periodic array many cells do so within
     round-off of one another).  Over that last 1e-3 L the 2-D meniscus holds ~gap^2 of liquid,
-    less than the sag of the end menisci that take over in the closed cell (section 12)."""
+    less than the sag of the end menisci that take over in the closed cell (section 12).  The same
+    for a wedge (:func:`_wedge`), whose liquid the contact seals in the same way."""
     if not np.isfinite(model.depth):  # no closed cells without the depth (their end menisci)
         return new_c
-    free = ~cset.mask() & wet & np.isin(c_ev, _sagging_cases(model))
+    free = ~cset.mask() & wet & (np.isin(c_ev, _sagging_cases(model))
+                                 | (False if theta is None else _wedge(model, c_ev, theta)))
     near = np.flatnonzero(free & ((armed & (g_ev < max(CLOSE_GAP, float(s.contact_gap))))
                                   | _returning(s, armed, g_rel, g_ev)))
     return np.union1d(new_c, near)
@@ -617,15 +623,26 @@ def _close_contacts(model, cset, new_c, closes, y, wet, closed_now):
     starting at the pressure of the pinned meniscus they replace (contact.closing_shift)."""
     from elastocap.lamellae.contact import closing_shift, contact_side
 
+    from elastocap.lamellae.contact import FOOT
+
     n = model.n
     shift = np.zeros(new_c.size)
+    foot = np.zeros(new_c.size, bool)
     if closes.any():
         c = new_c[closes]
         st = model.cells(y[:n], y[n:], wet, closed_now)
         side = contact_side(y[c], y[(c + 1) % n], model.d)
+        wedge = _wedge(model, np.asarray(st.case), y[:n])[c]  # sealed over a slid meniscus: wet to the foot
+        frac = np.full(c.size, np.nan)
+        if model.ends and wedge.any():
+            from elastocap.lamellae.ends import column_fraction
+
+            w_ = c[wedge]
+            frac[wedge] = column_fraction(model, y[w_], y[(w_ + 1) % n], y[n + w_])
         shift[closes] = closing_shift(y[c], y[(c + 1) % n], y[n + c], -np.asarray(st.curvature)[c], model.d,
-                                      model.alpha, model.depth, side, model.ends)
-    return cset.add(new_c, y[:n], closed=closes, shift=shift)
+                                      model.alpha, model.depth, side + FOOT * wedge, model.ends, frac)
+        foot[closes] = wedge
+    return cset.add(new_c, y[:n], closed=closes, shift=shift, foot=foot)
 
 
 def _arm_gap(model, s) -> float:
@@ -643,6 +660,22 @@ def _returning(s, armed, g_rel, g):
     return ~armed & (g_rel > 2.0 * float(s.contact_gap)) & (g < 0.5 * g_rel)
 
 
+def _wedge(model, case, theta) -> np.ndarray:
+    """Per cell: the meniscus is pinned on one tip and slid down the other plate, and that tip is
+    the one that nears the other plate (its foot the lower, contact.contact_side): the liquid runs
+    up a wedge between the tip and that face, to a contact line a gap/tan(alpha) above the foot,
+    and the contact seals it (the arc ~ gap/sin(alpha) and the wedge's liquid ~ gap^2 vanish
+    there, as a pinned sag does; docs/errata/lamellae.md section 12)."""
+    from elastocap.lamellae.contact import contact_side
+
+    names = {str(nm): c for c, nm in model.backend.CASES.items()}
+    case = np.asarray(case)
+    side = contact_side(theta, np.roll(theta, -1), model.d)
+    on_b = np.isin(case, [names[k] for k in ("slid_right", "line_slid_right") if k in names])  # slid on plate n+1
+    on_a = np.isin(case, [names[k] for k in ("slid_left", "line_slid_left") if k in names])  # slid on plate n
+    return (on_b & (side == 0)) | (on_a & (side == 1))
+
+
 def _sagging_cases(model) -> np.ndarray:
     """The pinned, sagging meniscus case (its suction pulls the tips together)."""
     return np.array([c for c, nm in model.backend.CASES.items() if str(nm) == "pinned_concave_up"], int)
@@ -656,6 +689,14 @@ def _detect_gap(s: IntegratorSettings, armed=None):
     return g if armed is None else np.where(armed, g, 0.5 * float(s.contact_gap))
 
 
+#: a touching tip's foot must pass the other plate's tip by this much (units L) before the contact
+#: switches side (:func:`_slid`): two tips that meet nearly corner on corner (the centre cell of
+#: a symmetric bundle) otherwise switch at every step as round-off moves the feet about 1; the
+#: rounded edges of the tips (radius h/2 = 0.125 L in the default geometry) make the contact point
+#: of two corners uncertain by far more than this
+SLIDE_TOL = 1e-3
+
+
 def _slid(cset, y, foot):
     """Per active contact: the touching tip slid past the other's tip (its foot beyond 1) onto
     a face on which the other tip now rests (that tip's foot within the face).  Two tips that
@@ -665,7 +706,7 @@ def _slid(cset, y, foot):
     n = cset.n
     _, sA, _, sB = face_gaps(y[cset.cells], y[(cset.cells + 1) % n], cset.d)
     other = np.where(cset.side == 0, sB, sA)
-    return (foot > 1.0) & (other <= 1.0)
+    return (foot > 1.0 + SLIDE_TOL) & (other <= 1.0)
 
 
 def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed, g_rel=None):
@@ -676,7 +717,8 @@ def _contact_event(model, rhs, cset, sol, t_a, t_b, g_b, s, armed, g_rel=None):
     free = ~cset.mask()
     det = np.broadcast_to(_detect_gap(s, armed), (n,))
     if s.contact_mechanics and rhs.last_case is not None and np.isfinite(model.depth):  # close at CLOSE_GAP
-        sag = rhs.wet & np.isin(rhs.last_case, _sagging_cases(model))
+        sag = rhs.wet & (np.isin(rhs.last_case, _sagging_cases(model))
+                         | _wedge(model, rhs.last_case, np.asarray(sol(t_b), float)[:n]))
         det = np.where(armed & sag, max(CLOSE_GAP, float(s.contact_gap)), det)
         if g_rel is not None:  # released cells coming back (_returning)
             det = np.where(~armed & sag & (g_rel > 2.0 * float(s.contact_gap)), np.maximum(det, 0.5 * g_rel), det)

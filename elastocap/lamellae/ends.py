@@ -182,6 +182,19 @@ def receded_any(model, theta_l, theta_r, V):
     return (*out, st, pin)
 
 
+def column_fraction(model, theta_l, theta_r, V):
+    """Per cell, the fraction ``f`` of the depth its column fills (1 where it does not recede):
+    from the backend's 2-D state, :func:`receding` and :func:`receded_any`."""
+    tl, tr, V = (np.asarray(x, float) for x in (theta_l, theta_r, V))
+    st = model._menisc("cell_state", tl, tr, V)
+    f = np.ones(V.shape)
+    r = np.flatnonzero(receding(st.case, V, -np.asarray(st.curvature), st.energy, model.d, model.alpha,
+                                model.is_terminal(st.case)))
+    if r.size:
+        f[r] = receded_any(model, tl[r], tr[r], V[r])[4]
+    return f
+
+
 def _merge(st, s_, idx):
     import dataclasses
 
