@@ -668,12 +668,27 @@ def _wedge(model, case, theta) -> np.ndarray:
     there, as a pinned sag does; docs/errata/lamellae.md section 12)."""
     from elastocap.lamellae.contact import contact_side
 
-    names = {str(nm): c for c, nm in model.backend.CASES.items()}
+    on_a_codes, on_b_codes = _slid_one_codes(model.backend)
     case = np.asarray(case)
-    side = contact_side(theta, np.roll(theta, -1), model.d)
-    on_b = np.isin(case, [names[k] for k in ("slid_right", "line_slid_right") if k in names])  # slid on plate n+1
-    on_a = np.isin(case, [names[k] for k in ("slid_left", "line_slid_left") if k in names])  # slid on plate n
-    return (on_b & (side == 0)) | (on_a & (side == 1))
+    on_b = np.zeros(case.shape, bool)  # slid on plate n+1, pinned on n
+    on_a = np.zeros(case.shape, bool)  # slid on plate n, pinned on n+1
+    for k in on_b_codes:  # (two codes each: cheaper than np.isin, which sorts)
+        on_b |= case == k
+    for k in on_a_codes:
+        on_a |= case == k
+    out = on_a | on_b
+    c = np.flatnonzero(out)
+    if c.size:  # the side only where it matters (every step calls this)
+        side = contact_side(theta[c], theta[(c + 1) % theta.size], model.d)
+        out[c] = (on_b[c] & (side == 0)) | (on_a[c] & (side == 1))
+    return out
+
+
+def _slid_one_codes(backend):
+    """(codes slid on plate n only, codes slid on plate n+1 only) of a meniscus backend."""
+    names = {str(nm): c for c, nm in backend.CASES.items()}
+    return ([names[k] for k in ("slid_left", "line_slid_left") if k in names],
+            [names[k] for k in ("slid_right", "line_slid_right") if k in names])
 
 
 def _sagging_cases(model) -> np.ndarray:
