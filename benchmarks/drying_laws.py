@@ -207,14 +207,44 @@ def adhesion_table():
     cs = ContactSet(4, d, 0.0, np.array([0]), side)
     lam, _, _, _ = cs.multipliers(th, -(th - 0.5 * np.pi), stabilised=False)
     F_dimer = float(k_b * lam[0])
+    T_out, T_mid, th_q = dry_quadrimer(d, k_b)
     lines = [f"k_b = {k_b:.4g}, d = {d:.4g}; pull-off per unit depth (3/4)(4 pi E* w^2 R)^(1/3), R = h/2 = "
              f"{rows[0][3] * 1e6:.3g} um, E* = E/(2(1 - nu^2)) = {rows[0][2] / 1e6:.3g} MPa. Contact force of a dry "
-             f"symmetric dimer (tilts -+ asin(d/2)): {F_dimer:.4g} sigma (< 0: tension, the hinges pull it apart).", "",
-             "| work of adhesion w (J/m^2) | pull-off F_po / sigma | dry dimer held (F_po > tension) |",
-             "|---|---|---|"]
+             f"symmetric dimer (tilts -+ asin(d/2)): {F_dimer:.4g} sigma (< 0: tension, the hinges pull it apart). "
+             f"A dry quadrimer held by its three contacts (constrained equilibrium of the hinges, tilts "
+             f"{', '.join(f'{x:+.3f}' for x in th_q - 0.5 * np.pi)} rad): outer contacts {T_out:.4g} sigma, centre "
+             f"contact {T_mid:.4g} sigma. So with no liquid left, a quadrimer stays whole only where F_po exceeds "
+             f"the largest of these tensions ({-min(T_out, T_mid):.4g} sigma), and the dimers it leaves stay closed "
+             f"where F_po > {-F_dimer:.4g} sigma (a dimer relaxes to the symmetric one).", "",
+             "| work of adhesion w (J/m^2) | pull-off F_po / sigma | dry dimer held (F_po > its tension) "
+             "| dry quadrimer held (F_po > its largest tension) | predicted end state (dry, from rest) |",
+             "|---|---|---|---|---|"]
     for w, F, _, _ in rows:
-        lines.append(f"| {w:g} | {F:.4g} | {'yes' if F > -F_dimer else 'no'} |")
+        dim, quad = F > -F_dimer, F > -min(T_out, T_mid)
+        end = "quadrimers persist" if quad else "dimers persist" if dim else "all separate"
+        lines.append(f"| {w:g} | {F:.4g} | {'yes' if dim else 'no'} | {'yes' if quad else 'no'} | {end} |")
     return "\n".join(lines)
+
+
+def dry_quadrimer(d, k_b, t_end=20.0, dt=5e-3):
+    """(outer contact force, centre contact force, tilts) of a dry quadrimer held by its three
+    contacts: the hinge rates projected on the contacts (contact.ContactSet, Baumgarte) from
+    the wet quadrimer's tilts of the drying run (about -+0.377, -+0.127 rad) to rest; forces per
+    unit depth / sigma (< 0: tension), from the unstabilised multipliers at rest."""
+    import numpy as np
+
+    from elastocap.lamellae.contact import ContactSet, contact_side
+
+    phi = np.array([-0.377, -0.127, 0.127, 0.377, 0.0, 0.0])  # two free vertical plates close the ring
+    th = 0.5 * np.pi + phi
+    cells = np.array([0, 1, 2])
+    cs = ContactSet(6, d, 0.0, cells, contact_side(th[cells], th[cells + 1], d))
+    for _ in range(int(round(t_end / dt))):
+        rate, _ = cs.project_rates(th, -(th - 0.5 * np.pi))
+        th = th + dt * rate
+    lam, _, _, _ = cs.multipliers(th, -(th - 0.5 * np.pi), stabilised=False)
+    F = k_b * lam
+    return float(min(F[0], F[2])), float(F[1]), th[:4]
 
 
 def main(argv=None) -> int:
