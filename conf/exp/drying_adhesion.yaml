@@ -1,7 +1,7 @@
 # @package _global_
 # Scene `drying_adhesion` (Fig. 1a, Movie 1): the `drying` scene under the finite-depth law with a
-# work of adhesion between contacting tips (material.adhesion, set here). Its goal is Fig. 1a's end
-# state (the quadrimers separate, the dimers persist); NOT reproduced yet: docs/adhesion.md.
+# work of adhesion between contacting tips (material.adhesion, set here). Its default (3 mJ/m^2)
+# gives Fig. 1a's end state (the quadrimers separate, the dimers persist): docs/adhesion.md.
 defaults:
   - /exp_schema/drying_adhesion@exp
 model:

@@ -7,9 +7,10 @@ elastocap/lamellae/ends.py) and with a work of adhesion between contacting tips
 (``material.adhesion``, which this scene's yaml sets to 3 mJ/m^2; the pull-off force per unit
 depth ``(3/4)(4 pi E* w^2 R)^(1/3)``, R = h/2, :func:`elastocap.lamellae.contact.pull_off_force`).
 The paper, Fig. 1a: the quadrimers separate as the liquid evaporates and the dimers persist,
-held by adhesion.  That end state is NOT reproduced yet: under the finite-depth law the run
-fails when the quadrimers' outer cells close (docs/adhesion.md, docs/errata/lamellae.md
-section 12); the window of adhesion values and how it compares with PDMS: docs/adhesion.md.
+held by adhesion.  The default (3 mJ/m^2) reproduces that end state at 20 plates: every
+quadrimer splits at its centre into two dimers, which stay closed once dry (the phase diagram
+of docs/adhesion.md, generated from runs to the end of drying; the window it lies in and how it
+compares with PDMS are also there).
 
 The archive records ``adhesion``, ``pull_off_force`` and, per frame, the contact set and the
 bundles by contact (``contact_bundle_size``); the summary ``final_contact_bundle_max`` (largest
