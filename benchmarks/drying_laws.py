@@ -208,6 +208,9 @@ def adhesion_table():
     lam, _, _, _ = cs.multipliers(th, -(th - 0.5 * np.pi), stabilised=False)
     F_dimer = float(k_b * lam[0])
     T_out, T_mid, th_q = dry_quadrimer(d, k_b)
+
+    def w_of(F):  # the work of adhesion whose pull-off force is F (F_po ~ w^(2/3), the formula above)
+        return rows[0][0] * (F / rows[0][1]) ** 1.5
     lines = [f"k_b = {k_b:.4g}, d = {d:.4g}; pull-off per unit depth (3/4)(4 pi E* w^2 R)^(1/3), R = h/2 = "
              f"{rows[0][3] * 1e6:.3g} um, E* = E/(2(1 - nu^2)) = {rows[0][2] / 1e6:.3g} MPa. Contact force of a dry "
              f"symmetric dimer (tilts -+ asin(d/2)): {F_dimer:.4g} sigma (< 0: tension, the hinges pull it apart). "
@@ -215,7 +218,8 @@ def adhesion_table():
              f"{', '.join(f'{x:+.3f}' for x in th_q - 0.5 * np.pi)} rad): outer contacts {T_out:.4g} sigma, centre "
              f"contact {T_mid:.4g} sigma. So with no liquid left, a quadrimer stays whole only where F_po exceeds "
              f"the largest of these tensions ({-min(T_out, T_mid):.4g} sigma), and the dimers it leaves stay closed "
-             f"where F_po > {-F_dimer:.4g} sigma (a dimer relaxes to the symmetric one).", "",
+             f"where F_po > {-F_dimer:.4g} sigma (a dimer relaxes to the symmetric one). Since F_po ~ w^(2/3), "
+             f"that window is {w_of(-F_dimer) * 1e3:.3g} mJ/m^2 < w < {w_of(-min(T_out, T_mid)) * 1e3:.3g} mJ/m^2.", "",
              "| work of adhesion w (J/m^2) | pull-off F_po / sigma | dry dimer held (F_po > its tension) "
              "| dry quadrimer held (F_po > its largest tension) | predicted end state (dry, from rest) |",
              "|---|---|---|---|---|"]
