@@ -42,12 +42,12 @@ def run_once(overrides):
     ctx = _ctx("drying", overrides)
     e = ctx.exp
     theta0, V0 = drying.initial_state(ctx)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     er, _ = drying.evaporation(ctx, e.V_over_d * float(ctx.groups["d"]))
     model = drying.build_model(ctx, er.eps)
     tr = integrate(model, theta0, V0, float(e.t_end), drying.settings(ctx), stop_when_dry=float(e.t_after_dry),
                    segment_check=drying.trapped_check(model, er.tau_e_over_tau_m))
-    return tr, time.perf_counter() - t0, model
+    return tr, time.perf_counter() - t0, model, time.process_time() - c0
 
 
 def main(argv=None) -> int:
@@ -58,21 +58,21 @@ def main(argv=None) -> int:
     run_once([])  # warm-up (kernels loaded, caches)
     rows = []
     for label, ov in CASES:
-        best, tr, model = float("inf"), None, None
+        best, best_cpu, tr, model = float("inf"), float("inf"), None, None
         loads = []
         for _ in range(a.repeats):
-            tr, wall, model = run_once(ov)
-            best = min(best, wall)
+            tr, wall, model, cpu = run_once(ov)
+            best, best_cpu = min(best, wall), min(best_cpu, cpu)
             loads.append(os.getloadavg()[0])
         st = tr.stats
         rows.append((label, best, st["n_steps"], st["nfev"], st["njev"], tr.status, tr.t_stop,
-                     int(tr.wet[-1].sum()), st.get("n_contact_events", 0), model.pull_off, max(loads)))
-    base = rows[1][1]
-    lines = ["| run | simulation wall (s), min of %d | vs default | steps | f-evals | jacobians | stop | "
+                     int(tr.wet[-1].sum()), st.get("n_contact_events", 0), model.pull_off, max(loads), best_cpu))
+    base, base_cpu = rows[1][1], rows[1][11]
+    lines = ["| run | simulation wall (s), min of %d | vs default | CPU (s), min | vs default | steps | f-evals | jacobians | stop | "
              "t_stop (tau_m) | cells wet | contacts | pull-off F/sigma | load avg |" % a.repeats,
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r[0]} | {r[1]:.2f} | {r[1] / base - 1:+.0%} | {r[2]} | {r[3]} | {r[4]} | {r[5]} | "
+        lines.append(f"| {r[0]} | {r[1]:.2f} | {r[1] / base - 1:+.0%} | {r[11]:.2f} | {r[11] / base_cpu - 1:+.0%} | {r[2]} | {r[3]} | {r[4]} | {r[5]} | "
                      f"{r[6]:.4g} | {r[7]} | {r[8]} | {r[9]:.3g} | {r[10]:.1f} |")
     text = "\n".join(lines)
     print(text)

@@ -456,7 +456,8 @@ def integrate(model: ArrayModel, theta0, V0, t_end: float, settings: IntegratorS
                         new_c = _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel, y[:n])
                         if new_c.size:
                             # a meniscus pinned between the touching tips closes the cell over its
-                            # liquid (contact.closed_cell); a slid one stays below the contact
+                            # liquid (contact.closed_cell), and so does a wedge (_wedge); any other
+                            # slid one stays below the contact
                             closes = wet[new_c] & (np.isin(c_ev[new_c], _pinned_cases(model))
                                                    | _wedge(model, c_ev, y[:n])[new_c])
                             if closes.any() and not np.isfinite(model.depth):
@@ -621,9 +622,7 @@ def _captured(model, new_c, cset, g_ev, c_ev, wet, armed, s, g_rel=None, theta=N
 def _close_contacts(model, cset, new_c, closes, y, wet, closed_now):
     """``cset`` with contacts at ``new_c``; those with ``closes`` close their cell over its liquid,
     starting at the pressure of the pinned meniscus they replace (contact.closing_shift)."""
-    from elastocap.lamellae.contact import closing_shift, contact_side
-
-    from elastocap.lamellae.contact import FOOT
+    from elastocap.lamellae.contact import FOOT, closing_shift, contact_side
 
     n = model.n
     shift = np.zeros(new_c.size)
