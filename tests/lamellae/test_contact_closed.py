@@ -89,7 +89,9 @@ def test_a_closed_cell_needs_a_finite_depth():
         C.closed_cell(np.array([1.4]), np.array([1.7]), np.array([0.1]), D, ALPHA, np.inf, np.array([0]))
 
 
-def test_constrained_rates_with_closed_cells_descend_the_energy_at_fixed_volume():
+@pytest.mark.parametrize("foot", [False, True])
+def test_constrained_rates_with_closed_cells_descend_the_energy_at_fixed_volume(foot):
+    # foot: the cells closed over a slid meniscus (docs/errata/lamellae.md section 12)
     # 4 plates as two touching dimers (cells 0 and 2 closed), cells 1 and 3 open; eps = 0
     tA, tB = _touching_pair(0.13, 0.01, 0)
     theta = np.array([tA, tB, tA, tB])
@@ -97,8 +99,9 @@ def test_constrained_rates_with_closed_cells_descend_the_energy_at_fixed_volume(
     c2 = C.face_gaps(theta[0], theta[1], D)[0]  # both contacts exactly at the contact distance
     V = np.array([C.closed_geometry(theta[0], theta[1], D, 0)[0] - 3e-3, 0.2,
                   C.closed_geometry(theta[2], theta[3], D, 0)[0] - 1e-3, 0.2])
-    cs = C.ContactSet(4, D, c2, [0, 2], [0, 0], closed=[True, True], shift=[0.0, 0.0])
+    cs = C.ContactSet(4, D, c2, [0, 2], [0, 0], closed=[True, True], shift=[0.0, 0.0], foot=[foot, foot])
     closed = cs.closed_sides()
+    assert np.all((closed.side[[0, 2]] >= C.FOOT) == foot)
     wet = np.ones(4, bool)
     u, _, stt = m.rates(theta, V, wet, cs.mask(), closed)
     assert np.all(np.asarray(stt.case)[[0, 2]] == C.CLOSED_CASE)
