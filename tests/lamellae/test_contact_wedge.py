@@ -112,3 +112,14 @@ def test_contact_set_carries_the_foot_flag_into_the_closed_side_codes():
     assert cl.side[0] == C.FOOT + cs.side[0] and cl.side[1] == cs.side[1] and cl.side[2] == -1
     assert cs.remove([1]).foot.tolist() == [True, False]
     assert cs.switch_side([0], theta).foot[cs.switch_side([0], theta).cells == 0].tolist() == [True]
+
+
+def test_a_contact_switches_side_only_once_the_foot_is_past_the_other_tip_by_the_tolerance():
+    from elastocap.lamellae.dynamics import SLIDE_TOL, _slid
+
+    phi = np.arcsin(D / 2) + 0.01  # a symmetric pair a little past tip-to-tip: both feet below 1
+    y = np.array([0.5 * np.pi - phi, 0.5 * np.pi + phi, 0.5 * np.pi, 0.5 * np.pi])
+    cs = C.ContactSet(4, D, 1e-6, [0], [0])
+    assert C.face_gaps(y[0], y[1], D)[3] <= 1.0
+    assert not _slid(cs, y, np.array([1.0 + 0.5 * SLIDE_TOL]))[0]  # round-off about the corner: no switch
+    assert _slid(cs, y, np.array([1.0 + 2.0 * SLIDE_TOL]))[0]
