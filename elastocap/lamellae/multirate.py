@@ -289,6 +289,22 @@ class SubsetRhs:
             self._plans[key] = plan
         return plan
 
+    def _gather(self, t, S, yS, outer):
+        """The plan of :meth:`_plan` for ``S`` and the angles and (wet) volumes of every plate
+        it needs: ``yS`` on S itself, the coarse interpolant ``outer`` on its halo.  Returns
+        ``(C, pc, pr, iS, iL, th, Ve)``: the cells, their left/right plates' positions in ``th``,
+        the positions of S's own and left cells in C, the angles, and the cell volumes (0 where
+        dry)."""
+        need, halo, hc, pos_S, pos_h, C, pc, pr, iS, iL = self._plan(S)
+        m = S.size
+        th = np.empty(need.size)
+        V = np.empty(need.size)
+        th[pos_S], V[pos_S] = yS[:m], yS[m:]
+        hv = outer(t, hc)
+        th[pos_h], V[pos_h] = hv[:halo.size], hv[halo.size:]
+        Ve = np.where(self.rhs.wet[C], V[pc], 0.0)
+        return C, pc, pr, iS, iL, th, Ve
+
     def band(self, t, S, yS, outer):
         """The rows of the units ``S`` of the array's Jacobian at the state of :meth:`__call__`
         (the same blocks as :meth:`ArrayModel.jacobian`, with the exact derivatives of the
@@ -304,14 +320,8 @@ class SubsetRhs:
         m = S.size
         if self.full_only or m == n or n < 3 or not hasattr(model.backend, "cell_state_derivatives"):
             return None
-        need, halo, hc, pos_S, pos_h, C, pc, pr, iS, iL = self._plan(S)
-        th = np.empty(need.size)
-        V = np.empty(need.size)
-        th[pos_S], V[pos_S] = yS[:m], yS[m:]
-        hv = outer(t, hc)
-        th[pos_h], V[pos_h] = hv[:halo.size], hv[halo.size:]
+        C, pc, pr, iS, iL, th, Ve = self._gather(t, S, yS, outer)
         wc = wet[C]
-        Ve = np.where(wc, V[pc], 0.0)
         try:
             der = model._menisc("cell_state_derivatives", th[pc], th[pr], Ve)
         except (ElastocapError, ArithmeticError, ValueError):
@@ -347,13 +357,7 @@ class SubsetRhs:
             return np.concatenate([f[S], f[n + S]])
         model, wet = rhs.model, rhs.wet
         self.nunits += m
-        need, halo, hc, pos_S, pos_h, C, pc, pr, iS, iL = self._plan(S)
-        th = np.empty(need.size)
-        V = np.empty(need.size)
-        th[pos_S], V[pos_S] = yS[:m], yS[m:]
-        hv = outer(t, hc)
-        th[pos_h], V[pos_h] = hv[:halo.size], hv[halo.size:]
-        Ve = np.where(wet[C], V[pc], 0.0)
+        C, pc, pr, iS, iL, th, Ve = self._gather(t, S, yS, outer)
         try:
             st = model._menisc("cell_state", th[pc], th[pr], Ve)
         except (ElastocapError, ArithmeticError, ValueError) as err:
