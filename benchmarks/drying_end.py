@@ -48,26 +48,29 @@ def summary(ds) -> dict:
                 largest=int(largest.max()), largest_end=int(largest[-1]), phi_end=float(phi[-1]),
                 vertical=bool(phi[-1] < VERTICAL_TOL and not wet[-1].any()), reverse=reverse,
                 last_seen=last_seen, depth=float(ds["evaporation_depth"].values) if "evaporation_depth" in ds
-                else float("inf"), contacts=int(ds.attrs.get("n_contact_events", 0)))
+                else float("inf"), contacts=int(ds.attrs.get("n_contact_events", 0)),
+                adhesion_mJ=float(ds["adhesion"].values) * 1e3 if "adhesion" in ds else 0.0,
+                sizes_end=np.bincount(size[-1][size[-1] > 1]) if size is not None else np.zeros(0, int))
 
 
 def table(archives) -> str:
     import xarray as xr
 
-    rows = ["| archive | law (W/L) | stop | t_stop (tau_m / s) | cells wet at the end | last cell dry (tau_m / s) "
+    rows = ["| archive | law (W/L) | adhesion (mJ/m^2) | stop | t_stop (tau_m / s) | cells wet at the end | last cell dry (tau_m / s) "
             "| largest bundle (at the end) | last time each size was seen (tau_m) | bundles separate in reverse order "
-            "| ends vertical and dry | max abs(phi) at the end (rad) | contacts |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "| ends vertical and dry | max abs(phi) at the end (rad) | bundles at the end (size: count) | contacts |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for p in archives:
         with xr.open_dataset(p) as ds:
             r = summary(ds)
         law = r["law"] + (f" ({r['depth']:.3g})" if np.isfinite(r["depth"]) else "")
         seen = ", ".join(f"{s}: {v:.4g}" for s, v in sorted(r["last_seen"].items())) or "-"
         last = "-" if not np.isfinite(r["last_dry"]) else f"{r['last_dry']:.4g} / {r['last_dry_s']:.3g}"
-        rows.append(f"| `{p.split('/')[-2]}/{p.split('/')[-1]}` | {law} | {r['stop']} | {r['t_stop']:.4g} / "
+        ends = ", ".join(f"{k}: {c // k}" for k, c in enumerate(r["sizes_end"]) if c) or "none"
+        rows.append(f"| `{p.split('/')[-2]}/{p.split('/')[-1]}` | {law} | {r['adhesion_mJ']:.3g} | {r['stop']} | {r['t_stop']:.4g} / "
                     f"{r['t_stop_s']:.3g} | {r['wet_end']} of {r['n']} | {last} | {r['largest']} ({r['largest_end']}) "
                     f"| {seen} | {'yes' if r['reverse'] else 'no'} | {'yes' if r['vertical'] else 'no'} "
-                    f"| {r['phi_end']:.3g} | {r['contacts']} |")
+                    f"| {r['phi_end']:.3g} | {ends} | {r['contacts']} |")
     return ("The paper: bundles separate in the reverse order of their formation and the array ends vertical, "
             "the whole process in about 7 s (Appendix F, Movies 3-4).\n\n" + "\n".join(rows))
 

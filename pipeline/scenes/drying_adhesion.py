@@ -7,10 +7,11 @@ elastocap/lamellae/ends.py) and with a work of adhesion between contacting tips
 (``material.adhesion``, which this scene's yaml sets to 3 mJ/m^2; the pull-off force per unit
 depth ``(3/4)(4 pi E* w^2 R)^(1/3)``, R = h/2, :func:`elastocap.lamellae.contact.pull_off_force`).
 The paper, Fig. 1a: the quadrimers separate as the liquid evaporates and the dimers persist,
-held by adhesion.  The default (3 mJ/m^2) reproduces that end state at 20 plates: every
-quadrimer splits at its centre into two dimers, which stay closed once dry (the phase diagram
-of docs/adhesion.md, generated from runs to the end of drying; the window it lies in and how it
-compares with PDMS are also there).
+held by adhesion.  The default (3 mJ/m^2) reproduces that end state, at 20 plates (the phase
+diagram of docs/adhesion.md, generated from runs to the end of drying; the window it lies in and
+how it compares with PDMS are also there) and at the scene's 100 plates (the "How drying ends"
+table of docs/lamellae-dynamics.md): every quadrimer splits at its centre into two dimers, which
+stay closed once dry.
 
 The archive records ``adhesion``, ``pull_off_force`` and, per frame, the contact set and the
 bundles by contact (``contact_bundle_size``); the summary ``final_contact_bundle_max`` (largest
