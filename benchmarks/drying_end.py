@@ -21,6 +21,21 @@ import numpy as np
 VERTICAL_TOL = 1e-3
 
 
+def separation_order(t, size) -> tuple[dict, bool]:
+    """The order in which bundles separate: ``{size: the last time a bundle of that size was
+    seen}`` for every size >= 2 of the bundle sizes ``size`` (frames x plates) at times ``t``,
+    and whether they separate in the reverse order of formation (larger bundles last seen no
+    later than smaller ones; needs two sizes or more)."""
+    last_seen = {}
+    for s in range(2, int(np.max(size)) + 1):
+        hit = np.flatnonzero((size == s).any(axis=1))
+        if hit.size:
+            last_seen[s] = float(t[hit[-1]])
+    order = sorted(last_seen)
+    reverse = bool(len(order) >= 2 and all(last_seen[a] >= last_seen[b] for a, b in zip(order[:-1], order[1:])))
+    return last_seen, reverse
+
+
 def summary(ds) -> dict:
     th = ds["theta"].values
     wet = ds["wet"].values.astype(bool)
@@ -30,16 +45,7 @@ def summary(ds) -> dict:
     phi = np.abs(th - 0.5 * np.pi).max(axis=1)
     size = ds["bundle_size"].values if "bundle_size" in ds else None
     largest = size.max(axis=1) if size is not None else np.full(t.size, -1)
-    k_big = int(np.argmax(largest)) if size is not None else 0
-    # order of separation: the time each bundle size was last seen
-    last_seen = {}
-    if size is not None:
-        for s in range(2, int(largest.max()) + 1):
-            hit = np.flatnonzero((size == s).any(axis=1))
-            if hit.size:
-                last_seen[s] = float(t[hit[-1]])
-    reverse = bool(len(last_seen) >= 2 and all(last_seen[a] >= last_seen[b] for a, b in
-                                                zip(sorted(last_seen)[:-1], sorted(last_seen)[1:])))
+    last_seen, reverse = separation_order(t, size) if size is not None else ({}, False)
     return dict(law=str(ds.attrs.get("evaporation_law", "paper")), scene=str(ds.attrs.get("scene", "")),
                 stop=str(ds.attrs.get("stop_reason", "")), t_stop=float(ds["t_stop"].values),
                 t_stop_s=float(ds["t_stop"].values) * tau_m, n=int(th.shape[1]), wet_end=int(wet[-1].sum()),

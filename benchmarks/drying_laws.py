@@ -90,14 +90,10 @@ def outcome(r):
     # bundle size per frame by the gap rule: runs of linked cells (periodic)
     from elastocap.lamellae.contact import contact_bundles
 
+    from drying_end import separation_order
+
     size = contact_bundles(near)
-    last_seen = {}
-    for s in range(2, int(size.max()) + 1):
-        hit = np.flatnonzero((size == s).any(axis=1))
-        if hit.size:
-            last_seen[s] = float(t[hit[-1]])
-    reverse = bool(len(last_seen) >= 2 and all(last_seen[a] >= last_seen[b] for a, b in
-                                                zip(sorted(last_seen)[:-1], sorted(last_seen)[1:])))
+    last_seen, reverse = separation_order(t, size)
     phi_end = float(np.max(np.abs(tr.theta[-1] - 0.5 * np.pi)))
     wet_end = int(tr.wet[-1].sum())
     first_contact = float(t[np.flatnonzero(tr.in_contact.any(axis=1))[0]]) if tr.in_contact is not None and \
