@@ -224,25 +224,34 @@ def table(ref, rows, large, load):
     return "\n".join(lines)
 
 
-def existence_study(levels, arrangement):
-    """The existence limits of a 2x2 block (vertical, or tip 0 displaced as above) on the
-    default preset refined by each factor in ``levels``: the physical limit (the root of the
-    angle gap pi/2 - phi_max on one fixed mesh per level, :func:`existence_limit`), its fit
-    error, the last admissible volume, the fixed mesh's dofs and the CPU time; then the limit
-    at zero mesh size (:func:`richardson`)."""
+def existence_levels(a, X, h, levels, describe=None):
+    """:func:`existence_limit` of the tips ``X`` (heights ``h``) of ``a`` on the default preset
+    refined by each factor in ``levels``: rows ``(f, lower, upper, CPU s)``, each level printed
+    as it is done (``describe(r)``: extra text for the line)."""
     from elastocap.pillars.interface import existence_limit
 
-    a, X, h, _ = state(2)
-    if arrangement == "vertical":
-        X = np.zeros_like(X)
     rows = []
     for f in levels:
         s = PRESETS["default"] if f == 1 else PRESETS["default"].refined(f)
         c0 = time.process_time()
         r = existence_limit(a, X, h, s)
         rows.append((f, r["lower"], r["upper"], time.process_time() - c0))
+        extra = f" {describe(r)}" if describe else ""
         print(f"f = {f:g}: lower {r['lower']['volume_fraction']:.7f} upper "
-              f"{r['upper']['volume_fraction']:.7f} ({rows[-1][3]:.0f} s CPU)", flush=True)
+              f"{r['upper']['volume_fraction']:.7f}{extra} ({rows[-1][3]:.0f} s CPU)", flush=True)
+    return rows
+
+
+def existence_study(levels, arrangement):
+    """The existence limits of a 2x2 block (vertical, or tip 0 displaced as above) on the
+    default preset refined by each factor in ``levels``: the physical limit (the root of the
+    angle gap pi/2 - phi_max on one fixed mesh per level, :func:`existence_limit`), its fit
+    error, the last admissible volume, the fixed mesh's dofs and the CPU time; then the limit
+    at zero mesh size (:func:`richardson`)."""
+    a, X, h, _ = state(2)
+    if arrangement == "vertical":
+        X = np.zeros_like(X)
+    rows = existence_levels(a, X, h, levels)
     lines = [f"Existence range of the pinned surface, 2x2 block, {arrangement} tips "
              f"({'tip 0 displaced %g D at angle %g rad' % (DISPLACEMENT, ANGLE) if arrangement != 'vertical' else 'all at their bases'}), "
              "`default` preset refined by f (bulk size / f, ring segments x f, ring growth 1 + (q-1)/f, first ring / f). "

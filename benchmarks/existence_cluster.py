@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 
 import numpy as np
 
@@ -40,19 +39,12 @@ def cluster_state():
 def study(levels):
     import logging
 
-    from elastocap.pillars.interface import PRESETS, existence_limit
+    from bench_interface import existence_levels
 
     logging.getLogger("skfem").setLevel(logging.WARNING)
     a, X, h = cluster_state()
-    rows = []
-    for f in levels:
-        s = PRESETS["default"] if f == 1 else PRESETS["default"].refined(f)
-        c0 = time.process_time()
-        r = existence_limit(a, X, h, s)
-        rows.append((f, r["lower"], r["upper"], time.process_time() - c0))
-        print(f"f = {f:g}: lower {r['lower']['volume_fraction']:.6f} ({r['lower']['reason']}, "
-              f"design {r['lower'].get('design_sine')}) upper {r['upper']['volume_fraction']:.6f} "
-              f"({r['upper']['reason']}) {rows[-1][3]:.0f} s CPU", flush=True)
+    rows = existence_levels(a, X, h, levels, describe=lambda r: (
+        f"(lower: {r['lower']['reason']}, design {r['lower'].get('design_sine')}; upper: {r['upper']['reason']})"))
     return rows, (a, X, h)
 
 
