@@ -21,16 +21,20 @@ through the points nearest the sign change, its error estimated by the quadratic
 
 ``window_error``: the difference between the slopes fitted over the first and second halves of
 the window, a measure of what the other modes (and the nonlinearity) still contribute.
-Pure functions, no I/O.
+Pure functions and one dynamics class (the symmetric mesh of the linear analysis), no I/O.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
-__all__ = ["growth_rate", "zero_crossing", "velocity_norm"]
+from .dynamics import TipDynamics
+from .mesh import make_mesh, moved_mesh
+
+__all__ = ["growth_rate", "zero_crossing", "velocity_norm", "SymmetricMeshDynamics"]
 
 
 def velocity_norm(F_sigma, F_b, F_rep, k_b: float) -> np.ndarray:
@@ -118,3 +122,30 @@ def zero_crossing(volumes, rates, points: int = 2) -> dict:
     out.update(volume_fraction=float(root), error=float(err), slope=float(c1[0]),
                bracket=(float(v[i]), float(v[i + 1])))
     return out
+
+
+class SymmetricMeshDynamics(TipDynamics):
+    """:class:`.dynamics.TipDynamics` on the lattice-symmetric mesh of
+    :mod:`elastocap.pillars.stability` (built once at the vertical state, graded tip layers as
+    there) moved with the tips by :func:`elastocap.pillars.mesh.moved_mesh`, never rebuilt.
+
+    Why: the dynamics' own mesh, built by Triangle at the perturbed tips, carries a spurious
+    force ``F_h`` at the vertical state (on the ``fast`` 2x2 larger than the pull of a 1e-3 D
+    perturbation: exp.mesh=dynamics shows it), so the discrete equilibrium sits at ``X* ~ F_h / lambda``,
+    which grows without bound at the critical volume and takes the runs out of the linear
+    regime.  On the symmetric mesh ``F_h = 0`` at ``X = 0`` and the forces are smooth in ``X``
+    (the same discrete problem as the linear analysis, so the comparison isolates the dynamics
+    and the rule; the mesh error is the difference between solver presets)."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.sym_mesh = make_mesh(self.array, np.zeros((self.array.n_pillars, 2)), self.interface,
+                                  symmetric=True)
+        # the mesh is supplied at every solve (TipDynamics only supplies it to unlayered settings;
+        # the layer design is a meshing choice only, the surface solve does not read it)
+        self.interface = replace(self.interface, tip_layer=False)
+
+    def _mesh(self, X):
+        if not np.any(X):
+            return self.sym_mesh
+        return moved_mesh(self.sym_mesh, self.array, self.bases, X)

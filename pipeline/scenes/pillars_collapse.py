@@ -83,42 +83,10 @@ def check(ctx) -> None:
                           f"(solver.pillar_dyn_atol's range), got {ex.growth_tol}")
 
 
-def symmetric_mesh_dynamics():
-    """:class:`elastocap.pillars.dynamics.TipDynamics` on the lattice-symmetric mesh of
-    :mod:`elastocap.pillars.stability` (built once at the vertical state, graded tip layers as
-    there) moved with the tips by :func:`elastocap.pillars.mesh.moved_mesh`, never rebuilt.
-
-    Why: the dynamics' own mesh, built by Triangle at the perturbed tips, carries a spurious
-    force ``F_h`` at the vertical state (on the ``fast`` 2x2 larger than the pull of a 1e-3 D
-    perturbation: exp.mesh=dynamics shows it), so the discrete equilibrium sits at ``X* ~ F_h / lambda``,
-    which grows without bound at the critical volume and takes the runs out of the linear
-    regime.  On the symmetric mesh ``F_h = 0`` at ``X = 0`` and the forces are smooth in ``X``
-    (the same discrete problem as the linear analysis, so the comparison isolates the dynamics
-    and the rule; the mesh error is the difference between solver presets)."""
-    from elastocap.pillars.dynamics import TipDynamics
-    from elastocap.pillars.mesh import make_mesh, moved_mesh
-
-    class SymmetricMeshDynamics(TipDynamics):
-        def __init__(self, *args, **kw):
-            super().__init__(*args, **kw)
-            self.sym_mesh = make_mesh(self.array, np.zeros((self.array.n_pillars, 2)), self.interface,
-                                      symmetric=True)
-            # the mesh is supplied at every solve (TipDynamics only supplies it to unlayered settings;
-            # the layer design is a meshing choice only, the surface solve does not read it)
-            self.interface = replace(self.interface, tip_layer=False)
-
-        def _mesh(self, X):
-            if not np.any(X):
-                return self.sym_mesh
-            return moved_mesh(self.sym_mesh, self.array, self.bases, X)
-
-    return SymmetricMeshDynamics
-
-
 def _run_one(ctx, v: float, a: float, seed: int):
     from omegaconf import OmegaConf
 
-    from elastocap.pillars.collapse import growth_rate, velocity_norm
+    from elastocap.pillars.collapse import SymmetricMeshDynamics, growth_rate, velocity_norm
     from pipeline.scenes._pillars_dynamics import simulate
 
     ex = OmegaConf.create(OmegaConf.to_container(ctx.exp, resolve=True))
@@ -128,7 +96,7 @@ def _run_one(ctx, v: float, a: float, seed: int):
     sv.pillar_dyn_dt_max = float(ctx.exp.growth_dt_max)
     sub = replace(ctx, exp=ex, solver=sv, rng=np.random.default_rng(seed), extra={})
     cpu = time.process_time()
-    factory = symmetric_mesh_dynamics() if ctx.exp.mesh == "symmetric" else None
+    factory = SymmetricMeshDynamics if ctx.exp.mesh == "symmetric" else None
     res, array, model, setup = simulate(sub, progress=False, model_factory=factory)
     cpu = time.process_time() - cpu
     speed = velocity_norm(res.F_sigma, res.F_b, res.F_rep, setup["pg"]["k_b"])

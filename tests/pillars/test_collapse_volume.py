@@ -76,13 +76,13 @@ def test_2x2_fast_growth_rate_changes_sign_at_the_linear_critical_volume():
     from elastocap.pillars.dynamics import DynamicsSettings, VolumePath, initial_tips, integrate
     from elastocap.pillars.interface import PRESETS, PillarArray, flat_volume
     from elastocap.pillars.stability import stability_spectrum
-    from pipeline.scenes.pillars_collapse import symmetric_mesh_dynamics
+    from elastocap.pillars.collapse import SymmetricMeshDynamics
 
     B, ell = 0.08925, 2.25
     k_b = 3.0 * B / ell
     a = PillarArray(2, 2)
     iface = replace(PRESETS["fast"], mesh_size=0.3)
-    model_cls = symmetric_mesh_dynamics()
+    model_cls = SymmetricMeshDynamics
     rates = []
     for v in (0.962, 0.970):
         dyn = DynamicsSettings(atol=1e-6, dt_max=1.0, t_max=30.0, steady_speed=1e-12)
