@@ -249,8 +249,6 @@ def collapse_sweep(sizes, volumes, preset):
 
 
 def compare_archives(paths):
-    import xarray as xr
-
     from pipeline.archive import open_archive
 
     out = []

@@ -139,7 +139,6 @@ def existence_limit(array, tip_positions, tip_heights,
     base = solve_interface(array, X, h, Vf, settings, check_limits=False)
     out = {"pressure_bound": pressure_bound(array), "flat_volume": Vf}
     path = {1.0: (float(base.pressure), float(base.area), float(base.contact_sine))}
-    g_stop = 0.85 * float(np.arccos(settings.max_contact_sine))
     fixed = replace(settings, max_step_halvings=min(int(settings.max_step_halvings), 2))
 
     def record(v, sol):

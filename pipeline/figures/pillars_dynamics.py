@@ -276,7 +276,6 @@ def cost_rows(paths, targets=((14, 14), (10, 16)), steps_target=None) -> str:
                      f"{1e3 * r['cpu'] / r['solves'] / r['n']:.1f} | {r['wall']:.0f} | "
                      + (f"{r['load'][0]:.1f} |" if r["load"] else "n/a |"))
     ns = np.array([r["n"] for r in rows], float)
-    per_step = np.array([r["cpu"] / r["steps"] for r in rows])
     per_solve = np.array([r["cpu"] / r["solves"] for r in rows])
     out = lines + [""]
     if np.unique(ns).size >= 2:

@@ -262,13 +262,11 @@ def run(ctx):
     snap_t = np.array([t for t, _ in res.snapshots])
     snap_idx = np.array([int(np.argmin(np.abs(res.t - t))) for t in snap_t])
     bases = pillar_bases(array)
-    T = res.t.size
     n_sq = sum(s["shape"] == "square" for s in shapes)
     n_rh = sum(s["shape"] == "rhombus" for s in shapes)
     rings = np.arange(int(ring.max()) + 1)
     ring_join = np.array([np.nanmean(tj[ring == r]) if np.any(np.isfinite(tj[ring == r])) else np.nan
                           for r in rings])
-    comp = {"units": "1"}
     dvars = {
         "X": var(("tau", "pillar", "component"), res.X, "1", "tip displacement X / D from the base"),
         "tip_height": var(("tau", "pillar"), res.h, "1", "tip elevation h / D (elastica)"),
