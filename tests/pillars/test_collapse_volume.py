@@ -25,10 +25,14 @@ def _synthetic(s1, s2=-0.5, c2=3.0, T=40.0, n=81, a=1e-3):
 @settings(max_examples=40, deadline=None)
 @given(s1=st.floats(-0.3, 0.3).filter(lambda s: abs(s) > 1e-3), scale=st.floats(1e-3, 1e2))
 def test_growth_rate_recovers_the_leading_rate_whatever_the_amplitude(s1, scale):
-    t, sp, X = _synthetic(s1, s2=s1 - 0.6)
-    r = growth_rate(t, sp, X, t_start=20.0, x_linear=1e9)
-    # the second mode is e^{-0.6*20} ~ 6e-6 of the first at t_start: its bias is below 1e-9
-    assert r["rate"] == pytest.approx(s1, abs=1e-8)
+    s2, c2, t0 = s1 - 0.6, 3.0, 20.0
+    t, sp, X = _synthetic(s1, s2=s2, c2=c2)
+    r = growth_rate(t, sp, X, t_start=t0, x_linear=1e9)
+    # ln||u|| = s1 t + ln|a s1| + ln(1 + w(t)) / 2 with w(t) = (c2 s2 / s1)^2 e^{2 (s2 - s1) t}: the
+    # decayed mode bends the line by at most (s1 - s2) w(t0) (a least-squares slope is an average
+    # of the local slopes); the bound grows as s1 -> 0 through the weight (c2 s2 / s1)^2
+    bias = (s1 - s2) * (c2 * s2 / s1) ** 2 * math.exp(2.0 * (s2 - s1) * t0)
+    assert r["rate"] == pytest.approx(s1, abs=bias + 1e-10)
     r2 = growth_rate(t, scale * sp, scale * X, t_start=20.0, x_linear=1e9)
     assert r2["rate"] == pytest.approx(r["rate"], abs=1e-10)  # amplitude enters only as ln(scale)
 
