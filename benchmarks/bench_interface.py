@@ -278,6 +278,105 @@ def existence_study(levels, arrangement):
     return "\n".join(lines) + "\n"
 
 
+#: tips in near-contact (issue 13, the 6x6 run's failure): the four tips of a 2x2 drawn towards
+#: the block centre, 8-15 % of a diameter apart, not symmetric; heights near the elastica's
+CLUSTER_X = np.array([[0.4175, 0.4105], [-0.4125, 0.4175], [0.4095, -0.4150], [-0.4175, -0.4120]])
+CLUSTER_H = np.array([2.1547, 2.1550, 2.1545, 2.1549])
+CLUSTER_VOLUMES = (0.93, 0.89, 0.87, 0.86)
+
+
+def dynamics_mesh_settings():
+    """The fast preset's dynamics mesh: ``PRESETS['fast']`` with the bulk size of
+    ``solver.pillar_dyn_mesh_size`` in conf/solver/fast.yaml (0.3 D)."""
+    from dataclasses import replace
+
+    return replace(PRESETS["fast"], mesh_size=0.3)
+
+
+def branch_end(a, X, h, s, start=0.9, dv=0.005, tol=1e-4):
+    """Where the solver's own branch ends: continuation in V/V_flat downwards from ``start``,
+    each state warm-started from the previous one on the mesh the solver builds (layers adapted
+    to the state, as the dynamics solves), the step halved on failure down to ``tol``.  Returns
+    the last volume solved and its largest contact sine."""
+    from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
+
+    Vf = flat_volume(a)
+    sol = None
+    for v in (1.0, 0.95, start):
+        sol = solve_interface(a, X, h, v * Vf, s, initial=sol)
+    v = start
+    while dv > tol:
+        try:
+            sol, v = solve_interface(a, X, h, (v - dv) * Vf, s, initial=sol), v - dv
+        except (NoPinnedSurfaceError, ConvergenceError):
+            dv *= 0.5
+    return v, float(sol.contact_sine)
+
+
+def bench_clustered(repeat, ref_factor=2.5):
+    """The tips of :data:`CLUSTER_X` on the dynamics mesh, on ``default`` and on ``default``
+    refined by ``ref_factor`` (the reference): p, forces and the largest contact sine along the
+    branch (:data:`CLUSTER_VOLUMES`, warm-started in turn), the dofs, the CPU time of one warm
+    solve as the dynamics makes it (every tip moved by up to 2e-4 D, V lowered by 1e-4 V_flat),
+    where the solver's branch ends (:func:`branch_end`) and the existence limit on the same
+    settings and on the reference's family refined 2x (:func:`existence_limit`)."""
+    from elastocap.pillars.interface import existence_limit
+
+    a = PillarArray(2, 2)
+    X, h, Vf = CLUSTER_X, CLUSTER_H, flat_volume(a)
+
+    def chain(s):
+        sol, out = None, []
+        for v in (1.0,) + CLUSTER_VOLUMES:
+            sol = solve_interface(a, X, h, v * Vf, s, initial=sol, check_limits=False)
+            out.append(sol)
+        return out[1:]
+
+    ref = chain(PRESETS["default"].refined(ref_factor))
+    rows = []
+    rng = np.random.default_rng(0)
+    for name, s in (("dynamics (fast, 0.3 D)", dynamics_mesh_settings()), ("default", PRESETS["default"])):
+        sols = chain(s)
+        errs = [(abs(q.pressure / r.pressure - 1.0), float(np.abs(q.forces - r.forces).max() / np.abs(r.forces).max()),
+                 q.contact_sine - r.contact_sine) for q, r in zip(sols, ref)]
+        X1 = X + rng.uniform(-2e-4, 2e-4, X.shape)  # within the mesh-following move (FOLLOW_FRACTION)
+        v1 = (CLUSTER_VOLUMES[-1] - 1e-4) * Vf
+        _, c, warm = _best(lambda: solve_interface(a, X1, h, v1, s, initial=sols[-1]), repeat)
+        end = branch_end(a, X, h, s)
+        lim = existence_limit(a, X, h, s, sides=("lower",))["lower"]
+        rows.append((name, [q.dofs for q in sols], errs, c, warm.dofs, end, lim))
+    lim_ref = existence_limit(a, X, h, PRESETS["default"].refined(2.0), sides=("lower",))["lower"]
+    return ref, rows, lim_ref
+
+
+def clustered_table(ref, rows, lim_ref, cmd) -> str:
+    vols = ", ".join(f"{v:g}" for v in CLUSTER_VOLUMES)
+    lines = ["Tips in near-contact: a 2x2 whose four tips are drawn towards the block centre, "
+             f"{', '.join('(%+.4f, %+.4f)' % tuple(x) for x in CLUSTER_X)} D (8-15 % of a diameter apart, "
+             f"not symmetric). Errors against `default` refined 2.5x ({ref[-1].dofs} dofs at the last volume) "
+             f"along the branch V/V_flat = {vols} (warm-started in turn); the ring layer of each tip is graded "
+             "by the room along each ray and tips in near-contact get the segments their gap needs "
+             "(`elastocap.pillars.mesh.layer_caps`, `tip_ring_segments`). Warm solve: every tip moved by up to "
+             "2e-4 D (the mesh moves with the tips) and V lowered by 1e-4 V_flat from the last state, as the dynamics steps. Branch end: the "
+             "last V/V_flat the solver reaches (steps halved down to 1e-4); existence limit: the root of the "
+             "angle gap on the same settings (errata I4).", "",
+             "| mesh | dofs | p rel. error | force rel. error | sin phi_max - reference | warm solve CPU (s) | "
+             "branch end (sin phi_max there) | existence limit (same settings) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, dofs, errs, c, wdofs, end, lim in rows:
+        lines.append(f"| {name} | {', '.join(str(d) for d in dofs)} | {', '.join(f'{e[0]:.1e}' for e in errs)} | "
+                     f"{', '.join(f'{e[1]:.1e}' for e in errs)} | {', '.join(f'{e[2]:+.4f}' for e in errs)} | "
+                     f"{c:.3f} ({wdofs} dofs) | {end[0]:.5f} ({end[1]:.5f}) | {lim['volume_fraction']:.5f} "
+                     f"+- {lim['extrapolation_error']:.1e} |")
+    lines += ["", f"Existence limit at these tips on `default` refined 2x: {lim_ref['volume_fraction']:.5f} +- "
+              f"{lim_ref['extrapolation_error']:.1e} (fit error). The branch end lies above its own mesh's limit "
+              "by the reach of the solver (it stops at sin phi = "
+              "`max_contact_sine` or where Newton fails near the fold); the dynamics' existence check accepts "
+              "that within `depin_margin`.", "",
+              f"Load average (1 min) {os.getloadavg()[0]:.1f}. Measured by `{cmd}`."]
+    return "\n".join(lines) + "\n"
+
+
 def _order(h, v):
     """Observed order from three levels (mesh sizes ``h``, values ``v``, monotone), or None."""
     from scipy.optimize import brentq
@@ -351,6 +450,8 @@ def main():
     ap.add_argument("--scaling", default=None,
                     help="only the cost-vs-pillars study on these array sizes, e.g. 2,4,8,14 "
                     "(block 'bench_interface_scaling')")
+    ap.add_argument("--clustered", action="store_true",
+                    help="only the tips-in-near-contact study (block 'bench_interface_clustered')")
     args = ap.parse_args()
     # one-time costs out of the timings: imports, the compiled cell loops loaded from numba's
     # cache (compiled on the first run after a change of elastocap/pillars/_interface_kernels.py)
@@ -368,6 +469,17 @@ def main():
             sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
             from _splice import splice
             splice(args.readme, "bench_interface_scaling", text)
+        return
+    if args.clustered:
+        import sys
+        cmd = f"python benchmarks/bench_interface.py --clustered --repeat {args.repeat}" + (
+            f" --readme {args.readme}" if args.readme else "")
+        text = clustered_table(*bench_clustered(args.repeat), cmd)
+        print(text)
+        if args.readme:
+            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+            from _splice import splice
+            splice(args.readme, "bench_interface_clustered", text)
         return
     if args.existence:
         text = existence_study([float(x) for x in args.levels.split(",")], args.existence)

@@ -28,8 +28,14 @@ Graded tip layers (the default, ``settings.tip_layer``): the surface turns steep
 tip edges in a layer of width ``rho (1 - sin^2 phi) / 2`` (:func:`layer_width`), so every
 tip gets a structured stack of rings (:func:`tip_rings`, :func:`ring_radii`): the first
 a fraction ``layer_first`` of that width thick, each next one ``layer_growth`` times
-thicker until the cells are isotropic, ``ring_segments`` segments per ring, capped at a
-third of the tip's free room.  Triangle meshes the rest, its boundary being the
+thicker until the cells are isotropic, ``ring_segments`` segments per ring.  The layer is
+graded by the local room: along each ray it reaches at most a third of that ray's room (the
+distance to the tip's Voronoi boundary or a wall, :func:`ray_room`, :func:`layer_caps`), so a
+narrow gap to a neighbour squeezes the layer on that side only, and the rings keep the
+steep-layer design on the open sides where the surface turns steep (before, one uniform cap,
+a third of the narrowest room, left tips a tenth of a diameter apart with no layer at all).
+Tips in near-contact get more segments (:func:`tip_ring_segments`: the bulge of a curved
+edge stays a tenth of the gap).  Triangle meshes the rest, its boundary being the
 outermost rings and the walls.  For P2 every edge between two ring vertices of a tip gets
 its midpoint at the polar mean of its ends (:func:`_curve_rings`): the element maps follow
 the polar map, so the thin curved cells stay valid however thin.  The mesh carries
@@ -63,6 +69,10 @@ __all__ = [
     "tip_room",
     "layer_width",
     "tip_rings",
+    "ray_room",
+    "layer_caps",
+    "tip_ring_segments",
+    "ring_offsets",
     "locate_points",
     "max_edge_length",
     "nearest_tip",
@@ -302,23 +312,155 @@ def ring_segments(settings) -> int:
     return 8 * int(np.ceil(int(settings.ring_segments) / 8))
 
 
-def tip_rings(array: PillarArray, centres: np.ndarray, settings, contact_sine=None):
-    """Radii of the graded ring layer of every tip, a list of arrays (see :func:`ring_radii`).
+def ray_room(array, centres: np.ndarray, n_theta: int) -> np.ndarray:
+    """Free room of every tip along each of its ring rays, shape ``(n, n_theta)``.
+
+    Ray ``i`` of tip ``k`` leaves the tip edge at ``c_k + rho u_i``, ``u_i = (cos, sin)(2 pi
+    i / n_theta)``; its room is the distance from the tip edge to the first of the
+    bisectors with the other tips (the boundary of the tip's Voronoi cell: along ``c_k + t
+    u`` the bisector with tip ``m`` lies at ``t = |d|^2 / (2 u.d)``, ``d = c_m - c_k``, where
+    ``u.d > 0``) and the walls (``array`` may lack ``nx``/``ny``: no walls).  The minimum
+    over the rays is :func:`tip_room` minus ``rho`` up to the angular sampling."""
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    n = len(c)
+    th = 2.0 * np.pi * np.arange(n_theta) / n_theta
+    u = np.stack([np.cos(th), np.sin(th)], axis=-1)                    # (nt, 2)
+    t = np.full((n, n_theta), np.inf)
+    if n > 1:
+        k = min(n, 25)  # a tip farther than the 24 nearest cannot bound a ray first on a lattice
+        _, nb = cKDTree(c).query(c, k=k)
+        d = c[nb[:, 1:]] - c[:, None, :]                               # (n, k-1, 2)
+        ud = np.einsum("nmj,ij->nmi", d, u)                            # (n, k-1, nt)
+        dd = np.einsum("nmj,nmj->nm", d, d)[:, :, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tb = np.where(ud > 1e-14 * np.sqrt(dd), dd / (2.0 * ud), np.inf)
+        t = np.minimum(t, tb.min(axis=1))
+    nx = getattr(array, "nx", None)
+    ny = getattr(array, "ny", None)
+    if nx is not None and ny is not None:
+        with np.errstate(divide="ignore"):
+            for lo, hi, j in ((0.0, float(nx), 0), (0.0, float(ny), 1)):
+                uj = u[:, j][None, :]
+                cj = c[:, j][:, None]
+                tw = np.where(uj > 1e-14, (hi - cj) / uj, np.where(uj < -1e-14, (lo - cj) / uj, np.inf))
+                t = np.minimum(t, tw)
+    return t - array.tip_radius
+
+
+#: growth bound of the ring layer's reach along the tip circle (:func:`layer_caps`): the
+#: reaches of two rays ``pi/8`` apart differ by at most this factor, so the cells between
+#: neighbouring rays stay close to isotropic in the angle where the reach changes
+RAY_GROWTH = 1.5
+
+
+def layer_caps(array, centres: np.ndarray, n_theta: int) -> np.ndarray:
+    """Reach of the ring layer of every tip along each ray, shape ``(n, n_theta)``: a third
+    of the ray's room (:func:`ray_room`; layers of two tips never meet, and Triangle keeps a
+    third of a gap), at most a third of the lattice room ``1/2 - rho`` (the reach of a
+    vertical tip: a tip in an open direction gets no longer layer than on the lattice), and
+    growing by at most :data:`RAY_GROWTH` per ``pi/8`` of angle along the circle (``cap_i =
+    min_j cap_j RAY_GROWTH^{8 |theta_i - theta_j| / pi}``, circular angle distance)."""
+    rho = array.tip_radius
+    room = np.minimum(ray_room(array, centres, n_theta), 0.5 - rho) / 3.0
+    i = np.arange(n_theta)
+    d = np.abs(i[:, None] - i[None, :])
+    d = np.minimum(d, n_theta - d)
+    return (room[:, None, :] * RAY_GROWTH ** (16.0 * d / n_theta)[None, :, :]).min(axis=2)
+
+
+#: largest sagitta of a tip polygon's edge (``rho (1 - cos(pi / n_theta))``, how far the curved
+#: P2 edge bulges beyond its chord) as a fraction of the tip's gap to its nearest neighbour (or
+#: mirror image in a wall), :func:`tip_ring_segments`.  Measured on a fourfold cluster 0.015 D
+#: apart (tests/pillars/test_mesh_clustered.py): 8 segments (sagitta 38 % of the gap) give a
+#: domain-integral force off by 80-90 %, 16 (9.6 %) by 1-2 %
+SAGITTA_FRACTION = 0.1
+
+
+def tip_ring_segments(array, centres: np.ndarray, settings) -> np.ndarray:
+    """Segments on each tip circle of a non-symmetric graded mesh, shape ``(n,)``: the
+    preset's :func:`ring_segments`, raised (in multiples of 8, to at most 8 times that) until the
+    sagitta ``rho (1 - cos(pi / n))`` of an edge is at most :data:`SAGITTA_FRACTION` of the
+    tip's gap ``2 (room - rho)`` (:func:`tip_room`): tips in near-contact get the angular
+    resolution their narrow gap needs, the others keep the preset's."""
+    base = ring_segments(settings)
+    rho = array.tip_radius
+    gap = 2.0 * (tip_room(array, centres) - rho)
+    # 1 - cos(pi/n) <= f gap / rho  <=>  n >= pi / arccos(1 - f gap / rho)
+    need = np.pi / np.arccos(np.clip(1.0 - SAGITTA_FRACTION * gap / rho, -1.0, 1.0 - 1e-15))
+    n = np.maximum(base, 8 * np.ceil(need / 8.0))
+    return np.minimum(n, 8 * base).astype(int)
+
+
+def tip_rings(array: PillarArray, centres: np.ndarray, settings, contact_sine=None, n_theta=None):
+    """Radii of the graded ring layer of every tip, a list of arrays (see :func:`ring_radii`),
+    along its most open rays.
 
     The first ring's thickness is ``settings.layer_first`` times the steep-layer width
     :func:`layer_width` at the design contact sine ``contact_sine`` (a number or one per
     tip; ``None``: ``settings.layer_sine``), capped at ``settings.layer_max_sine`` so that
-    the width stays positive.  A layer stays within a third of the free room of its tip
-    (:func:`tip_room`), so layers of close tips never meet."""
+    the width stays positive.  The stack may reach the tip's largest ray reach
+    (:func:`layer_caps`); along each ray it is fitted into that ray's own reach by
+    :func:`ring_offsets` (the layer is graded by the local room), so layers of close tips
+    never meet and a narrow gap on one side does not thin the layer on the open sides.
+    ``n_theta``: segments per tip (default :func:`ring_segments` on every tip)."""
     n = len(centres)
     s = settings.layer_sine if contact_sine is None else contact_sine
     s = np.minimum(np.broadcast_to(np.abs(np.asarray(s, dtype=float)), (n,)),
                    float(settings.max_contact_sine))
     width = layer_width(array.tip_radius, s)
-    room = tip_room(array, centres) - array.tip_radius
-    nt = ring_segments(settings)
-    return [ring_radii(array.tip_radius, nt, width[k], settings.layer_first,
-                       settings.layer_growth, room[k] / 3.0) for k in range(n)]
+    nts = np.broadcast_to(ring_segments(settings) if n_theta is None else n_theta, (n,))
+    reach = np.zeros(n)
+    for nt in np.unique(nts):
+        sel = nts == nt
+        reach[sel] = layer_caps(array, centres, int(nt))[sel].max(axis=1)
+    return [ring_radii(array.tip_radius, int(nts[k]), width[k], settings.layer_first,
+                       settings.layer_growth, reach[k]) for k in range(n)]
+
+
+def ring_offsets(radii: np.ndarray, cap: np.ndarray) -> np.ndarray:
+    """The ring stack ``radii`` (``rho = r_0 < ... < r_J``, geometric thicknesses ``t0 q^j``)
+    fitted into the room ``cap`` of each ray: radii of shape ``(J + 1, len(cap))``.
+
+    A ray with ``cap >= r_J - rho`` keeps the stack.  Otherwise the first ring keeps its
+    thickness ``t0`` and the growth factor of that ray is lowered to the ``q`` at which the
+    ``J`` rings end at ``rho + cap`` (``t0 (q^J - 1)/(q - 1) = cap``, monotone in ``q``:
+    bisection); when even ``J`` rings of ``t0`` do not fit (``J t0 > cap``) the ray gets ``J``
+    equal rings of ``cap / J``.  Every ray keeps ``J`` rings (the layer stays structured)
+    and its radii increase."""
+    r = np.asarray(radii, dtype=float)
+    cap = np.asarray(cap, dtype=float)
+    J = len(r) - 1
+    out = np.repeat(r[:, None], len(cap), axis=1)
+    if J == 0:
+        return out
+    rho = r[0]
+    T = np.minimum(cap, r[-1] - rho)
+    short = T < r[-1] - rho
+    if not np.any(short):
+        return out
+    t0 = r[1] - r[0]
+    q_hi = (r[2] - r[1]) / t0 if J >= 2 else 1.0
+    Ts = T[short]
+    j = np.arange(J + 1)[:, None]
+    geo = Ts > J * t0 * (1.0 + 1e-12)
+    off = j * (Ts / J)[None, :]  # equal rings
+    if np.any(geo) and q_hi > 1.0:
+        lo = np.ones(int(geo.sum()))
+        hi = np.full_like(lo, q_hi)
+        Tg = Ts[geo]
+        for _ in range(60):  # sum_{j<J} q^j = T/t0, increasing in q
+            mid = 0.5 * (lo + hi)
+            f = (mid[None, :] ** np.arange(J)[:, None]).sum(axis=0) * t0
+            big = f > Tg
+            hi = np.where(big, mid, hi)
+            lo = np.where(big, lo, mid)
+        q = 0.5 * (lo + hi)
+        steps = t0 * q[None, :] ** np.arange(J)[:, None]
+        og = np.vstack([np.zeros((1, len(q))), np.cumsum(steps, axis=0)])
+        og *= (Tg / og[-1])[None, :]  # end exactly at the cap
+        off[:, geo] = og
+    out[:, short] = rho + off
+    return out
 
 
 def _ring_cells(radii: np.ndarray, th: np.ndarray, closed: bool):
@@ -338,29 +480,41 @@ def _ring_cells(radii: np.ndarray, th: np.ndarray, closed: bool):
     return np.vstack([t1, t2])
 
 
-def _layered(array: PillarArray, centres: np.ndarray, settings, rings):
-    """Ring layers around the tips, Triangle outside the outermost rings."""
-    nt = ring_segments(settings)
+def _layered(array: PillarArray, centres: np.ndarray, settings, rings, nts):
+    """Ring layers around the tips, Triangle outside the outermost rings.
+
+    Tip ``k`` has ``nts[k]`` rays; ray ``i`` carries the radii ``ring_offsets(rings[k],
+    layer_caps)[:, i]`` (the layer graded by the local room).  Returns ``(P, T, polar,
+    local)``: ``polar = (owner, radius, angle, n_theta)`` of every vertex (owner -1 off the
+    ring layers) for :func:`_curve_rings`, and ``local`` the per-tip radii ``(J + 1, nts[k])``."""
     h = float(settings.mesh_size)
-    th = 2.0 * np.pi * np.arange(nt) / nt
-    unit = np.column_stack([np.cos(th), np.sin(th)])
     nx, ny = float(array.nx), float(array.ny)
-    R = np.array([r[-1] for r in rings])
+    n = len(centres)
+    caps = [None] * n
+    for nt in np.unique(nts):
+        c_nt = layer_caps(array, centres, int(nt))
+        for k in np.nonzero(nts == nt)[0]:
+            caps[k] = c_nt[k]
+    local = [ring_offsets(rings[k], caps[k]) for k in range(n)]
+    units = [np.column_stack([np.cos(2.0 * np.pi * np.arange(nt) / nt),
+                              np.sin(2.0 * np.pi * np.arange(nt) / nt)]) for nt in nts]
+    R = np.array([loc_r[-1].max() for loc_r in local])
+    NT = np.asarray(nts, dtype=float)
     tree = cKDTree(centres)
 
     def size(x):
         d, k = tree.query(x.T)
-        h0 = 2.0 * np.pi * R[k] / nt
-        return np.clip(h0 + _GRADING * (d - R[k]), h0, max(h, h0))
+        h0 = 2.0 * np.pi * R[k] / NT[k]
+        return np.clip(h0 + _GRADING * (d - R[k]), h0, np.maximum(h, h0))
     corners = [(0.0, 0.0), (nx, 0.0), (nx, ny), (0.0, ny)]
     wall = np.vstack([_graded_line(corners[i], corners[(i + 1) % 4], size) for i in range(4)])
     nw = len(wall)
     pts, segs = [wall], [np.column_stack([np.arange(nw), (np.arange(nw) + 1) % nw])]
-    loc = np.arange(nt)
+    start = nw + np.concatenate([[0], np.cumsum(nts)[:-1]]).astype(int)  # outer ring of tip k
     for k, c in enumerate(centres):
-        off = nw + k * nt
-        pts.append(c + R[k] * unit)
-        segs.append(np.column_stack([off + loc, off + (loc + 1) % nt]))
+        loc = np.arange(nts[k])
+        pts.append(c + local[k][-1][:, None] * units[k])
+        segs.append(np.column_stack([start[k] + loc, start[k] + (loc + 1) % nts[k]]))
     pts = np.vstack(pts)
     max_area = np.sqrt(3.0) / 4.0 * h * h
     out = tr.triangulate({"vertices": pts, "segments": np.vstack(segs), "holes": centres},
@@ -372,18 +526,29 @@ def _layered(array: PillarArray, centres: np.ndarray, settings, rings):
         raise RuntimeError("Triangle renumbered the input vertices")
     T = [out["triangles"]]
     n0 = len(P[0])
+    own, rad, ang, nth = [np.full(n0, -1)], [np.zeros(n0)], [np.zeros(n0)], [np.zeros(n0, dtype=int)]
+    for k in range(n):  # the outer ring's vertices are Triangle's input vertices
+        idx = start[k] + np.arange(nts[k])
+        own[0][idx], rad[0][idx], nth[0][idx] = k, local[k][-1], nts[k]
+        ang[0][idx] = np.arctan2(units[k][:, 1], units[k][:, 0])
     for k, c in enumerate(centres):
-        r = rings[k]
-        J = len(r) - 1
+        r = local[k]
+        J, nt = len(r) - 1, int(nts[k])
         if J == 0:
             continue
-        local = (c[None, None, :] + r[:-1, None, None] * unit[None, :, :]).reshape(-1, 2)
+        th = 2.0 * np.pi * np.arange(nt) / nt
+        pk = (c[None, None, :] + r[:-1, :, None] * units[k][None, :, :]).reshape(-1, 2)
         # global index of ring vertex (j, i): new points for j < J, Triangle's for j = J
-        gidx = np.concatenate([n0 + np.arange(J * nt), nw + k * nt + loc])
-        T.append(gidx[_ring_cells(r, th, True)])
-        P.append(local)
-        n0 += len(local)
-    return np.vstack(P), np.vstack(T)
+        gidx = np.concatenate([n0 + np.arange(J * nt), start[k] + np.arange(nt)])
+        T.append(gidx[_ring_cells(rings[k], th, True)])
+        P.append(pk)
+        own.append(np.full(len(pk), k))
+        rad.append(r[:-1].ravel())
+        ang.append(np.tile(np.arctan2(units[k][:, 1], units[k][:, 0]), J))
+        nth.append(np.full(len(pk), nt))
+        n0 += len(pk)
+    polar = tuple(np.concatenate(q) for q in (own, rad, ang, nth))
+    return np.vstack(P), np.vstack(T), polar, local
 
 
 def _symmetric_layered_cell(array: PillarArray, settings, radii):
@@ -420,13 +585,15 @@ def _symmetric_layered_cell(array: PillarArray, settings, radii):
     return _merge(p, t)
 
 
-def _curve_rings(m: skfem.MeshTri1, array, centres: np.ndarray, rings, nt: int):
+def _curve_rings(m: skfem.MeshTri1, array, centres: np.ndarray, rings, nt: int, polar=None):
     """Isoparametric P2 mesh whose cells in the ring layers follow the polar map exactly
     at their edge midpoints: an edge joining two ring vertices of tip ``k`` (radii and
     angles ``(r1, t1)``, ``(r2, t2)``) gets its midpoint at radius ``(r1 + r2)/2`` and
     angle ``(t1 + t2)/2``.  On the tip circle this is the midpoint of the arc; inside
     the layer it keeps the element maps of the thin curved cells valid (a straight chord
-    of a ring is farther from its arc than a first ring is thick)."""
+    of a ring is farther from its arc than a first ring is thick).  ``polar``: ``(owner,
+    radius, angle)`` of every vertex when the builder knows them (radii that vary from ray
+    to ray), else found from ``rings``."""
     m2 = skfem.MeshTri2.from_mesh(m)
     doflocs = m2.doflocs.copy()
     nv = m.p.shape[1]
@@ -434,7 +601,10 @@ def _curve_rings(m: skfem.MeshTri1, array, centres: np.ndarray, rings, nt: int):
     owner = np.full(nv, -1)
     rad = np.zeros(nv)
     ang = np.zeros(nv)
-    if len(centres):
+    nth = np.full(nv, nt)
+    if polar is not None:
+        owner, rad, ang, nth = (np.asarray(q).copy() for q in polar)
+    elif len(centres):
         d, k = cKDTree(centres).query(x.T)
         for kk in range(len(centres)):
             sel = np.nonzero(k == kk)[0]
@@ -450,10 +620,14 @@ def _curve_rings(m: skfem.MeshTri1, array, centres: np.ndarray, rings, nt: int):
             ang[sel[ok]] = a[ok]
     f = m.facets
     both = (owner[f[0]] >= 0) & (owner[f[0]] == owner[f[1]])
+    da = np.remainder(ang[f[1]] - ang[f[0]] + np.pi, 2 * np.pi) - np.pi
+    # only edges of the structured layer (along a ray or between neighbouring rays): an edge
+    # Triangle drew between two outer-ring vertices farther apart stays straight
+    both &= np.abs(da) <= (2.0 * np.pi / np.maximum(nth[f[0]], 1)) * (1.0 + 1e-9)
     e = np.nonzero(both)[0]
+    da = da[e]
     k = owner[f[0, e]]
     rm = 0.5 * (rad[f[0, e]] + rad[f[1, e]])
-    da = np.remainder(ang[f[1, e]] - ang[f[0, e]] + np.pi, 2 * np.pi) - np.pi
     am = ang[f[0, e]] + 0.5 * da
     doflocs[:, nv + e] = centres[k].T + rm * np.vstack([np.cos(am), np.sin(am)])
     return _carry_cache(m, skfem.MeshTri2(doflocs, m2.t, _boundaries=dict(m.boundaries)))
@@ -528,8 +702,9 @@ def make_mesh(array: PillarArray, tip_positions, settings,
 
 
 def _make_layered_mesh(array, tip_positions, centres, settings, symmetric, contact_sine):
-    rings = tip_rings(array, centres, settings, contact_sine)
     nt = ring_segments(settings)
+    nts = np.full(len(centres), nt) if symmetric else tip_ring_segments(array, centres, settings)
+    rings = tip_rings(array, centres, settings, contact_sine, n_theta=nts)
     if symmetric:
         if np.any(np.asarray(tip_positions, dtype=float) != 0.0):
             raise ValueError("symmetric meshes need all tips at their bases")
@@ -539,8 +714,9 @@ def _make_layered_mesh(array, tip_positions, centres, settings, symmetric, conta
         P = (cp[None, :, :] + bases[:, None, :]).reshape(-1, 2)
         T = (ct[None, :, :] + len(cp) * np.arange(len(bases))[:, None, None]).reshape(-1, 3)
         P, T = _merge(P, T)
+        polar, local = None, [np.repeat(r[:, None], nt, axis=1) for r in rings]
     else:
-        P, T = _layered(array, centres, settings, rings)
+        P, T, polar, local = _layered(array, centres, settings, rings, nts)
     T = _orient(P, T)
     m = skfem.MeshTri1(np.ascontiguousarray(P.T), np.ascontiguousarray(T.T))
     m = _tag(m, array, centres)
@@ -548,8 +724,10 @@ def _make_layered_mesh(array, tip_positions, centres, settings, symmetric, conta
         settings.layer_sine if contact_sine is None else contact_sine, dtype=float)),
         (len(centres),)), 0.0, float(settings.max_contact_sine))
     if int(settings.element_order) == 2:
-        m = _curve_rings(m, array, centres, rings, nt)
-    m.tip_rings = rings  # the radii of every tip's ring layer
+        m = _curve_rings(m, array, centres, rings, nt, polar)
+    m.tip_rings = rings  # the radii of every tip's ring layer along its most open rays
+    m.ring_radii = local  # per tip, the radii (J + 1, nt_k) on each ray (graded by the ray's room)
+    m.ring_segments = np.asarray(nts)  # segments per tip circle
     m.layer_sine = design  # the contact sine per tip the layers were designed for
     return m
 
@@ -710,7 +888,7 @@ def moved_mesh(mesh, array: PillarArray, centres: np.ndarray, k, delta=None) -> 
         chi = s * s * (3.0 - 2.0 * s)
         new += D[k].T * chi[None, :]
     out = _carry_cache(mesh, type(mesh)(new, mesh.t, _boundaries=mesh.boundaries))
-    for name in ("tip_rings", "layer_sine"):  # the layer design moves with the tips
+    for name in ("tip_rings", "ring_radii", "ring_segments", "layer_sine"):  # the layer design moves with the tips
         if hasattr(mesh, name):
             setattr(out, name, getattr(mesh, name))
     return out

@@ -26,20 +26,21 @@ def _block():
 
 def test_generated_fourfold_levels_are_one_family_located_by_the_physical_criterion():
     """The generated study: at least three levels, all on the same design of the fallback
-    ladder; the limit moves monotonically (down) under refinement, each level's fit error is
-    below the change to the next level (the mesh, not the fit, sets the uncertainty), and the
-    cluster holds a pinned surface far below the vertical array's limit.  A bold converged
-    value, if the block claims one, must lie within its error of the finest level and within
-    the 1e-3 claimed for existence limits."""
+    ladder, and the cluster holds a pinned surface far below the vertical array's limit.  With
+    the tip layers graded by the local room (elastocap.pillars.mesh.layer_caps) the levels
+    agree: every level within 2e-4 of the finest and the levels f >= 1.5 within 1e-4 of it
+    (measured 1.0e-4 and 5e-5; with the former uniform layer capped by the narrow gap the
+    limit drifted by 3e-3 from f = 1 to f = 4 and had not settled).  A bold value, if the
+    block claims one, must lie within its error of the finest level and within the 1e-3
+    claimed for existence limits."""
     rows, ext = _block()
     assert len(rows) >= 3 and rows[0][0] == 1.0
     f, design, lo, lo_err, hi = np.array(rows).T
     from elastocap.pillars.interface_existence import FALLBACK_DESIGNS
 
     assert design[0] in FALLBACK_DESIGNS and np.all(design == design[0])
-    d = np.diff(lo)
-    assert np.all(d < 0)
-    assert np.all(lo_err[:-1] < np.abs(d))
+    assert np.all(np.abs(lo - lo[-1]) <= 2e-4)
+    assert np.all(np.abs(lo[1:] - lo[-1]) <= 1e-4)
     assert lo[-1] < 0.93  # vertical array: 0.9343 (errata I4)
     if "lower" in ext:
         value, err = ext["lower"]

@@ -181,8 +181,41 @@ def test_layers_of_close_tips_stay_apart():
     from elastocap.pillars.mesh import tip_room
     room = tip_room(ARRAY, pillar_bases(ARRAY) + X)
     np.testing.assert_allclose(room, 1.1 * rho)
-    for k, r in enumerate(m.tip_rings):
-        assert len(r) >= 2 and r[-1] - rho <= (room[k] - rho) / 3 + 1e-12
+    from elastocap.pillars.mesh import RAY_GROWTH, ray_room
+    for k, (r, loc) in enumerate(zip(m.tip_rings, m.ring_radii)):
+        nt = int(m.ring_segments[k])
+        ray = ray_room(ARRAY, pillar_bases(ARRAY) + X, nt)[k]
+        assert abs(ray.min() - (room[k] - rho)) < 1e-12  # the gap ray
+        assert len(r) >= 2 and loc.shape == (len(r), nt) and len(m.boundaries[f"tip{k}"]) == nt
+        assert np.all(np.diff(loc, axis=0) > 0)  # radii increase along every ray
+        # graded by the local room: within a third of each ray's room (layers never meet) ...
+        assert np.all(loc[-1] - rho <= ray / 3 + 1e-12)
+        # ... the reach changing by at most RAY_GROWTH per pi/8 from ray to ray ...
+        q = (loc[-1] - rho) / np.roll(loc[-1] - rho, 1)
+        assert np.all(np.abs(np.log(q)) <= np.log(RAY_GROWTH) * 16 / nt + 1e-12)
+        # ... and the open rays are not capped by the narrow gap (the former uniform cap)
+        assert loc[-1].max() - rho > 1.5 * (room[k] - rho) / 3
+        # the first ring is the steep-layer design's wherever J of them fit
+        fits = loc[-1] - rho >= (len(r) - 1) * (r[1] - r[0])
+        assert fits.sum() >= nt // 4
+        np.testing.assert_allclose(loc[1, fits] - rho, r[1] - rho, rtol=1e-9)
+
+
+def test_ring_offsets_fit_the_ray_room():
+    from elastocap.pillars.mesh import ring_offsets, ring_radii
+    r = ring_radii(0.075, 16, 1e-3, 0.4, 1.6, 0.05)
+    J = len(r) - 1
+    cap = np.array([1.0, r[-1] - 0.075, 0.5 * (r[-1] - 0.075), 0.5 * J * (r[1] - r[0]), 1e-5])
+    loc = ring_offsets(r, cap)
+    np.testing.assert_allclose(loc[:, 0], r, rtol=0, atol=1e-15)  # room to spare: unchanged
+    np.testing.assert_allclose(loc[:, 1], r, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(loc[-1, 2:] - 0.075, cap[2:], rtol=1e-12)  # ends at the cap
+    np.testing.assert_allclose(loc[1, 2] - loc[0, 2], r[1] - r[0], rtol=1e-9)  # first ring kept
+    t = np.diff(loc[:, 2])
+    q = t[1:] / t[:-1]
+    np.testing.assert_allclose(q, q[0], rtol=1e-9)  # geometric, with a lower ratio
+    assert 1.0 < q[0] < (r[2] - r[1]) / (r[1] - r[0])
+    np.testing.assert_allclose(np.diff(loc[:, 3:], axis=0), np.broadcast_to(cap[3:] / J, (J, 2)), rtol=1e-9)
 
 
 def test_cutoff_radii_are_shared_by_the_mesh_motion_and_the_forces():
