@@ -370,9 +370,10 @@ def layer_caps(array, centres: np.ndarray, n_theta: int) -> np.ndarray:
 
 #: largest sagitta of a tip polygon's edge (``rho (1 - cos(pi / n_theta))``, how far the curved
 #: P2 edge bulges beyond its chord) as a fraction of the tip's gap to its nearest neighbour (or
-#: mirror image in a wall), :func:`tip_ring_segments`.  Measured on a fourfold cluster 0.015 D
-#: apart (tests/pillars/test_mesh_clustered.py): 8 segments (sagitta 38 % of the gap) give a
-#: domain-integral force off by 80-90 %, 16 (9.6 %) by 1-2 %
+#: mirror image in a wall), :func:`tip_ring_segments`.  Measured on the clustered 2x2 of
+#: benchmarks/bench_interface.py (tips 8-15 % of a diameter apart, fast preset, bulk 0.3 D, at
+#: V/V_flat 0.87-0.86, against default refined 2.5x): 8 segments (sagitta up to 38 % of a gap)
+#: give domain-integral forces off by 74-88 % and p by 6-7e-3; 16 (9.6 %) by 1 % and 1e-3
 SAGITTA_FRACTION = 0.1
 
 
