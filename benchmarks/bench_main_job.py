@@ -67,9 +67,9 @@ def phases_of(run_log: Path) -> dict:
     except (OSError, StopIteration):
         return {}
     out = {m.group(1): (float(m.group(2)), float(m.group(3))) for m in _PHASE.finditer(line)}
-    h = re.search(r"figure helper cpu ([0-9.]+) s", line)
+    h = re.search(r"(?:figure )?helper cpu ([0-9.]+) s", line)  # ("figure helper" in older trees)
     if h:
-        out["figure helper"] = (float("nan"), float(h.group(1)))
+        out["helper"] = (float("nan"), float(h.group(1)))
     return out
 
 

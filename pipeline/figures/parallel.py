@@ -41,9 +41,13 @@ import sys
 import threading
 from typing import Any, Optional
 
-#: what the child imports while the parent simulates (what the lamella figures need)
-PRELOAD = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.collections",
-           "matplotlib.colors", "matplotlib.ticker", "pipeline.figures.lamellae")
+#: what the child imports for the archive job (pipeline.archive_spec.write_in_helper), first
+ARCHIVE_PRELOAD = ("xarray", "netCDF4", "pipeline.archive", "pipeline.archive_spec", "pipeline.stages.bundles",
+                   "pipeline.integrity", "pipeline.diskspace")
+#: what the child imports while the parent simulates (the archive job, then what the lamella
+#: figures need)
+PRELOAD = ARCHIVE_PRELOAD + ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.collections",
+                             "matplotlib.colors", "matplotlib.ticker", "pipeline.figures.lamellae")
 
 _current: Optional["Helper"] = None
 
@@ -181,6 +185,34 @@ def start(preload=PRELOAD) -> Optional[Helper]:
     except OSError:  # no fork possible (resource limits): draw everything here
         _current = None
     return _current
+
+
+def early_scene(argv) -> Optional[str]:
+    """The scene of a ``run`` command line that starts the helper at once (:func:`start_early`):
+    a plain run (no Hydra flag: no ``-m``, ``--cfg``, ``--help``) of one of
+    :data:`pipeline.figures.lamellae.HELPED_SCENES` chosen by ``+exp=NAME``; else None."""
+    if any(str(a).startswith("-") for a in argv):
+        return None
+    names = [str(a).split("=", 1)[1] for a in argv if str(a).lstrip("+").startswith("exp=")]
+    if len(names) != 1:
+        return None
+    from pipeline.figures.lamellae import HELPED_SCENES
+
+    return names[0] if names[0] in HELPED_SCENES else None
+
+
+def start_early(argv) -> Optional[Helper]:
+    """Start the helper before the run's process imports Hydra, pint, scipy (Speed, issue 17):
+    for the command line ``argv`` of ``python -m pipeline run`` when :func:`early_scene` names
+    a scene; the child then imports xarray, netCDF4 (and matplotlib unless ``figures=false``
+    is on the command line) on the second core while this process composes the configuration
+    and simulates.  The runner uses it (:func:`current`) to write the archive
+    (:mod:`pipeline.archive_spec`) and draw the PNGs; the caller stops it when the command
+    ends, whatever the outcome (``stop(kill=True)``)."""
+    if _current is not None or early_scene(argv) is None:
+        return _current
+    off = any(str(a).lower() in ("figures=false", "figures=0", "figures=no", "figures=off") for a in argv)
+    return start(ARCHIVE_PRELOAD if off else PRELOAD)
 
 
 def current() -> Optional[Helper]:

@@ -80,7 +80,7 @@ def test_drying_figures_are_the_same_bytes_with_and_without_the_helper(cli, tmp_
     line = next(ln for ln in (tmp_path / "run" / "run.log").read_text().splitlines() if "timings:" in ln)
     for phase in ("start-up", "imports", "simulation", "archive", "total"):
         assert f" {phase} " in line, line
-    assert "figures" not in line and "figure helper" not in line
+    assert "figures" not in line  # (the helper wrote the archive: its CPU time is in the line)
     src = res.stdout.strip().splitlines()[-1]
     ds, _ = open_archive(src)
     here = lamellae.static_figures(ds, tmp_path)
