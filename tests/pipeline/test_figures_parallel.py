@@ -150,3 +150,83 @@ def test_the_helper_ends_with_its_parent(tmp_path):
         time.sleep(0.05)
     os.kill(child, 9)
     pytest.fail(f"the helper {child} outlived its parent")
+
+
+def test_the_run_command_line_that_starts_the_helper_at_once():
+    """parallel.early_scene: a plain run of a helped scene (by +exp=NAME), nothing else."""
+    assert parallel.early_scene(["+exp=drying", "exp.n_plates=6"]) == "drying"
+    assert parallel.early_scene(["exp=controlled"]) == "controlled"
+    assert parallel.early_scene(["+exp=pillars_2x2"]) is None  # its figures do not use the helper
+    assert parallel.early_scene(["-m", "+exp=drying", "exp.n_plates=6,8"]) is None  # a sweep
+    assert parallel.early_scene(["+exp=drying", "--cfg", "job"]) is None
+    assert parallel.early_scene(["exp.n_plates=6"]) is None
+
+
+_SMALL = ("+exp=drying", "exp.n_plates=6", "exp.defect_cell=2", "exp.drying_time=0.1 s", "exp.t_end=3",
+          "exp.display_plates=6")
+
+
+def test_the_helper_writes_the_archive_and_the_run_never_imports_xarray(tmp_path):
+    """With the helper (forked at the start) the run's process imports neither xarray nor
+    matplotlib; the archive's variables and every figure are those of a run without it
+    (ELASTOCAP_FIGURE_HELPER=0: built, written and drawn in the run's process)."""
+    import subprocess
+    import sys
+
+    import xarray as xr
+
+    root = Path(__file__).resolve().parents[2]
+    code = ("import sys; from pipeline.__main__ import main; rc = main(sys.argv[1:]); "
+            "print('IMPORTED', 'xarray' in sys.modules, 'matplotlib' in sys.modules); sys.exit(rc)")
+    runs = {}
+    for helper in ("1", "0"):
+        d = tmp_path / f"helper{helper}"
+        env = dict(os.environ, PYTHONPATH=str(root), ELASTOCAP_FIGURE_HELPER=helper)
+        res = subprocess.run([sys.executable, "-c", code, "run", *_SMALL, f"hydra.run.dir={d}"], cwd=tmp_path,
+                             capture_output=True, text=True, env=env, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        imported = next(ln for ln in res.stdout.splitlines() if ln.startswith("IMPORTED"))
+        runs[helper] = d
+        if helper == "1" and parallel._cpus() >= 2:
+            assert imported == "IMPORTED False False", imported
+            log = (d / "run.log").read_text()
+            assert "archive size:" in log and "helper cpu" in log  # the helper's log line is in run.log
+    a = xr.open_dataset(runs["1"] / "drying.nc").load()
+    b = xr.open_dataset(runs["0"] / "drying.nc").load()
+    assert sorted(a.variables) == sorted(b.variables)
+    for name in a.variables:
+        assert a[name].identical(b[name]), name
+    assert a.attrs["content_hash"] == b.attrs["content_hash"]
+    figs = sorted(p.name for p in runs["0"].iterdir() if p.suffix in (".png", ".gif", ".mp4"))
+    assert len(figs) == 5 and figs == sorted(p.name for p in runs["1"].iterdir() if p.suffix in (".png", ".gif", ".mp4"))
+    for f in figs:
+        assert (runs["1"] / f).read_bytes() == (runs["0"] / f).read_bytes(), f
+
+
+def test_a_failed_archive_job_is_written_here(tmp_path, caplog):
+    """The helper dies before it writes: the runner builds and writes the archive itself, the
+    same file contents as a direct write_archive of the built dataset."""
+    import numpy as np
+
+    from pipeline.archive import Provenance, open_archive, write_archive
+    from pipeline.archive_spec import DatasetSpec
+    from pipeline.runner import _write
+    from pipeline.variable import spec
+
+    ds = DatasetSpec({"x": spec(("t",), np.arange(4.0), "1", "x")}, {"t": spec(("t",), np.arange(4.0), "1", "t")},
+                     {"stop_reason": "done"}, bundles=False)
+
+    def prov():
+        return Provenance.new(scene="toy", config={}, overrides=[], seed=0, solver_settings={}, components=[])
+
+    h = parallel.Helper(preload=())
+    os.kill(h.pid, 9)
+    try:
+        assert _write(ds, tmp_path / "a.nc", prov(), "toy", h, keep=True) is None
+    finally:
+        h.close()
+    assert "writing it here" in caplog.text
+    write_archive(ds.build(), tmp_path / "b.nc", prov(), title="toy")
+    (a, pa), (b, pb) = open_archive(tmp_path / "a.nc"), open_archive(tmp_path / "b.nc")
+    assert a.identical(b.assign_attrs(a.attrs)) and pa.content_hash == pb.content_hash
+    assert a.attrs["stop_reason"] == "done"
