@@ -15,12 +15,14 @@ read the CPU times (user + system of the run and its figure helper), which the l
 less.
 
 Where the time goes: every run logs one ``timings:`` line (:class:`pipeline.runner._Phases`:
-start-up = interpreter, imports and configuration; imports = the archive's xarray and the
-figure helper's fork; simulation, including its own imports (scipy.integrate); archive;
-figures), wall and CPU seconds of each; the benchmark prints their medians.  The figure
-helper (:mod:`pipeline.figures.parallel`) imports matplotlib during the simulation and draws
-the four PNGs while the run's process draws the movie, so on two free cores part of the
-figures' CPU time is not wall time; ``--no-helper`` measures the runs without it.
+start-up = interpreter, imports and configuration; imports = what the runner starts before
+the simulation; simulation, including its own imports (scipy.integrate); archive; figures),
+wall and CPU seconds of each, and the helper's CPU seconds; the benchmark prints their
+medians.  The helper (:mod:`pipeline.figures.parallel`), forked at the start of ``run``,
+imports xarray, netCDF4 and matplotlib during the start-up and the simulation, writes the
+archive (:mod:`pipeline.archive_spec`) and draws the four PNGs while the run's process draws
+the movie, so on two free cores part of the CPU time is not wall time; ``--no-helper``
+measures the runs without it (everything in the run's process).
 
 ``--against TREE`` alternates the runs of this tree with those of another checkout (the
 same command with ``PYTHONPATH=TREE``), so that a drifting load affects both alike.

@@ -117,8 +117,11 @@ class _Phases:
 
     ``start-up`` is everything before the run's own work (interpreter, imports, composing
     and checking the configuration), measured from the process's start where the platform
-    tells it (Linux ``/proc``), else from the first mark; ``cpu`` is this process's CPU time
-    (user + system), plus the figure helper's where it has one.
+    tells it (Linux ``/proc``), else from the first mark; ``imports`` what the runner imports
+    and starts before the simulation (the figure helper, when ``run`` did not start it at
+    once); ``archive`` the archive's writing (by the figure helper, from the plain arrays the
+    scene handed over, where it has one: then this process waits); ``cpu`` is this process's
+    CPU time (user + system); ``helper cpu`` the figure helper's, where it had one.
     """
 
     def __init__(self):

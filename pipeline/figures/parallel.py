@@ -6,9 +6,15 @@ movie.  Done one after the other they add to the wall time; on a machine with tw
 they need not.
 
 How: :func:`start` makes a :class:`concurrent.futures.ProcessPoolExecutor` of one worker
-forked (``mp_context`` "fork") from the run's process *before* the simulation, so that the
-child inherits everything imported so far (xarray included).  Its initializer imports
-:data:`PRELOAD` (matplotlib, the figure modules) while the parent simulates.  A job is a
+forked (``mp_context`` "fork") from the run's process.  ``python -m pipeline run`` of a
+lamella scene starts it at once (:func:`start_early`, before Hydra, pint and scipy are
+imported); its initializer imports :data:`PRELOAD` (xarray, netCDF4, the archive modules,
+then matplotlib and the figure modules) on the second core while the parent composes its
+configuration and simulates.  The helper then also writes the run's archive from the plain
+arrays the scene hands over (:mod:`pipeline.archive_spec`), so the run's process never
+imports xarray or matplotlib: it draws the movie (Pillow) while the helper draws the PNGs
+from the archive it wrote and read back.  (A run started otherwise, e.g. by
+:func:`pipeline.runner.execute` in a test, starts the helper before its simulation.)  A job is a
 module-level function named by module and name, with picklable arguments (the dataset read
 from the archive and an output directory, say); the worker runs it and returns its result or
 the error's one-line description.  :meth:`Helper.result` returns the result, or raises
