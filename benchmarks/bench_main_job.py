@@ -18,8 +18,8 @@ Where the time goes: every run logs one ``timings:`` line (:class:`pipeline.runn
 start-up = interpreter, imports and configuration; imports = what the runner starts before
 the simulation; simulation, including its own imports (scipy.integrate); archive; figures),
 wall and CPU seconds of each, and the helper's CPU seconds; the benchmark prints their
-medians.  The helper (:mod:`pipeline.figures.parallel`), forked at the start of ``run``,
-imports xarray, netCDF4 and matplotlib during the start-up and the simulation, writes the
+medians.  The helper (:mod:`pipeline.figures.parallel`), forked before the simulation,
+imports xarray, netCDF4 and matplotlib while the run simulates, writes the
 archive (:mod:`pipeline.archive_spec`) and draws the four PNGs while the run's process draws
 the movie, so on two free cores part of the CPU time is not wall time; ``--no-helper``
 measures the runs without it (everything in the run's process).

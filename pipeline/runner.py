@@ -118,8 +118,7 @@ class _Phases:
     ``start-up`` is everything before the run's own work (interpreter, imports, composing
     and checking the configuration), measured from the process's start where the platform
     tells it (Linux ``/proc``), else from the first mark; ``imports`` what the runner imports
-    and starts before the simulation (the figure helper, when ``run`` did not start it at
-    once); ``archive`` the archive's writing (by the figure helper, from the plain arrays the
+    and starts before the simulation (the figure helper's fork); ``archive`` the archive's writing (by the figure helper, from the plain arrays the
     scene handed over, where it has one: then this process waits); ``cpu`` is this process's
     CPU time (user + system); ``helper cpu`` the figure helper's, where it had one.
     """
@@ -158,18 +157,15 @@ def _process_age() -> float:
 
 def _figure_helper(scene, ctx):
     """Speed: the figure helper (:mod:`pipeline.figures.parallel`) for scenes whose figures
-    use it: the one ``python -m pipeline run`` started at once (:func:`parallel.start_early`;
-    it also writes the archive when figures are off), else one started now when figures
-    are on; None otherwise (an early helper of another scene is stopped)."""
-    from pipeline.figures import lamellae, parallel
-
-    if scene.name not in lamellae.HELPED_SCENES:
-        parallel.stop(kill=True)
-        return None
-    if parallel.current() is not None:
-        return parallel.current()
+    use it, when figures are on; None otherwise."""
     if not (ctx.cfg.get("figures", True) and scene.figures is not None):
         return None
+    from pipeline.figures import lamellae
+
+    if scene.name not in lamellae.HELPED_SCENES:
+        return None
+    from pipeline.figures import parallel
+
     return parallel.start()
 
 
@@ -220,8 +216,9 @@ def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Pa
     from pipeline.archive import Provenance
     from pipeline.diskspace import DiskFull
 
-    # before the simulation (while it runs, the helper imports xarray and matplotlib on the
-    # other core); the scene then hands over plain arrays (the helper writes the archive)
+    # after the configuration's checks, before the simulation (while it runs, the helper
+    # imports xarray and matplotlib on the other core); the scene then hands over plain
+    # arrays (the helper writes the archive: this process never imports xarray)
     helper = _figure_helper(scene, ctx)
     ctx.dataset_spec = helper is not None
     figures_on = bool(ctx.cfg.get("figures", True) and scene.figures is not None)

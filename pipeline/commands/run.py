@@ -191,21 +191,9 @@ def run_help(overrides: list[str]) -> str:
 
 
 def main(argv: list[str]) -> int:
-    from pipeline.figures import parallel
-
-    try:
-        return _main(argv)
-    finally:
-        parallel.stop(kill=True)  # the helper start_early() started, if the run did not stop it
-
-
-def _main(argv: list[str]) -> int:
     from pipeline.nodask import keep_dask_out
 
     keep_dask_out()  # Speed: a single run has no dask arrays (pipeline/nodask.py)
-    from pipeline.figures import parallel
-
-    parallel.start_early(argv)  # Speed: the figure helper imports on the second core from now on
     import hydra
 
     from pipeline.compose import CONF_DIR

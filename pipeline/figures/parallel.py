@@ -6,15 +6,13 @@ movie.  Done one after the other they add to the wall time; on a machine with tw
 they need not.
 
 How: :func:`start` makes a :class:`concurrent.futures.ProcessPoolExecutor` of one worker
-forked (``mp_context`` "fork") from the run's process.  ``python -m pipeline run`` of a
-lamella scene starts it at once (:func:`start_early`, before Hydra, pint and scipy are
-imported); its initializer imports :data:`PRELOAD` (xarray, netCDF4, the archive modules,
-then matplotlib and the figure modules) on the second core while the parent composes its
-configuration and simulates.  The helper then also writes the run's archive from the plain
-arrays the scene hands over (:mod:`pipeline.archive_spec`), so the run's process never
-imports xarray or matplotlib: it draws the movie (Pillow) while the helper draws the PNGs
-from the archive it wrote and read back.  (A run started otherwise, e.g. by
-:func:`pipeline.runner.execute` in a test, starts the helper before its simulation.)  A job is a
+forked (``mp_context`` "fork") from the run's process *before* the simulation (after the
+configuration was checked: bad input never starts it); its initializer imports
+:data:`PRELOAD` (xarray, netCDF4, the archive modules, then matplotlib and the figure
+modules) on the second core while the parent simulates.  The helper then also writes the
+run's archive from the plain arrays the scene hands over (:mod:`pipeline.archive_spec`), so
+the run's process never imports xarray or matplotlib: it draws the movie (Pillow) while
+the helper draws the PNGs from the archive it wrote and read back.  A job is a
 module-level function named by module and name, with picklable arguments (the dataset read
 from the archive and an output directory, say); the worker runs it and returns its result or
 the error's one-line description.  :meth:`Helper.result` returns the result, or raises
@@ -191,34 +189,6 @@ def start(preload=PRELOAD) -> Optional[Helper]:
     except OSError:  # no fork possible (resource limits): draw everything here
         _current = None
     return _current
-
-
-def early_scene(argv) -> Optional[str]:
-    """The scene of a ``run`` command line that starts the helper at once (:func:`start_early`):
-    a plain run (no Hydra flag: no ``-m``, ``--cfg``, ``--help``) of one of
-    :data:`pipeline.figures.lamellae.HELPED_SCENES` chosen by ``+exp=NAME``; else None."""
-    if any(str(a).startswith("-") for a in argv):
-        return None
-    names = [str(a).split("=", 1)[1] for a in argv if str(a).lstrip("+").startswith("exp=")]
-    if len(names) != 1:
-        return None
-    from pipeline.figures.lamellae import HELPED_SCENES
-
-    return names[0] if names[0] in HELPED_SCENES else None
-
-
-def start_early(argv) -> Optional[Helper]:
-    """Start the helper before the run's process imports Hydra, pint, scipy (Speed, issue 17):
-    for the command line ``argv`` of ``python -m pipeline run`` when :func:`early_scene` names
-    a scene; the child then imports xarray, netCDF4 (and matplotlib unless ``figures=false``
-    is on the command line) on the second core while this process composes the configuration
-    and simulates.  The runner uses it (:func:`current`) to write the archive
-    (:mod:`pipeline.archive_spec`) and draw the PNGs; the caller stops it when the command
-    ends, whatever the outcome (``stop(kill=True)``)."""
-    if _current is not None or early_scene(argv) is None:
-        return _current
-    off = any(str(a).lower() in ("figures=false", "figures=0", "figures=no", "figures=off") for a in argv)
-    return start(ARCHIVE_PRELOAD if off else PRELOAD)
 
 
 def current() -> Optional[Helper]:

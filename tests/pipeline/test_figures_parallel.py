@@ -80,7 +80,7 @@ def test_drying_figures_are_the_same_bytes_with_and_without_the_helper(cli, tmp_
     line = next(ln for ln in (tmp_path / "run" / "run.log").read_text().splitlines() if "timings:" in ln)
     for phase in ("start-up", "imports", "simulation", "archive", "total"):
         assert f" {phase} " in line, line
-    assert "figures" not in line  # (the helper wrote the archive: its CPU time is in the line)
+    assert "figures" not in line and "helper" not in line  # (figures off: no helper)
     src = res.stdout.strip().splitlines()[-1]
     ds, _ = open_archive(src)
     here = lamellae.static_figures(ds, tmp_path)
@@ -152,22 +152,12 @@ def test_the_helper_ends_with_its_parent(tmp_path):
     pytest.fail(f"the helper {child} outlived its parent")
 
 
-def test_the_run_command_line_that_starts_the_helper_at_once():
-    """parallel.early_scene: a plain run of a helped scene (by +exp=NAME), nothing else."""
-    assert parallel.early_scene(["+exp=drying", "exp.n_plates=6"]) == "drying"
-    assert parallel.early_scene(["exp=controlled"]) == "controlled"
-    assert parallel.early_scene(["+exp=pillars_2x2"]) is None  # its figures do not use the helper
-    assert parallel.early_scene(["-m", "+exp=drying", "exp.n_plates=6,8"]) is None  # a sweep
-    assert parallel.early_scene(["+exp=drying", "--cfg", "job"]) is None
-    assert parallel.early_scene(["exp.n_plates=6"]) is None
-
-
 _SMALL = ("+exp=drying", "exp.n_plates=6", "exp.defect_cell=2", "exp.drying_time=0.1 s", "exp.t_end=3",
           "exp.display_plates=6")
 
 
 def test_the_helper_writes_the_archive_and_the_run_never_imports_xarray(tmp_path):
-    """With the helper (forked at the start) the run's process imports neither xarray nor
+    """With the helper (forked before the simulation) the run's process imports neither xarray nor
     matplotlib; the archive's variables and every figure are those of a run without it
     (ELASTOCAP_FIGURE_HELPER=0: built, written and drawn in the run's process)."""
     import subprocess
