@@ -125,6 +125,20 @@ def test_figures_are_drawn_here_when_the_helper_dies(tmp_path, monkeypatch):
         finally:
             parallel.stop()
         assert paths[0].name == f"static-{os.getpid() if dead else child}.png" and len(paths) == 4
+    # the fields of an archive the helper wrote and holds: a dead helper's PNGs are drawn here,
+    # from the archive read again
+    import pipeline.archive
+    from pipeline.archive_spec import ArchivedFields
+
+    monkeypatch.setattr(pipeline.archive, "open_archive", lambda path: (ds, None))
+    fields = ArchivedFields({}, {}, {"scene": "drying"}, str(tmp_path / "drying.nc"))
+    monkeypatch.setattr(parallel, "_current", parallel.Helper(preload=()))
+    os.kill(parallel._current.pid, 9)
+    try:
+        paths = lamellae.scene_figures(fields, tmp_path / "held")
+    finally:
+        parallel.stop()
+    assert paths[0].name == f"static-{os.getpid()}.png" and len(paths) == 4
 
 
 def test_the_helper_ends_with_its_parent(tmp_path):
