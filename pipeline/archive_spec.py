@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -135,6 +136,38 @@ def held(path: str):
     if _HELD.get("path") != str(path):
         raise KeyError(f"no archive {path} held in this process")
     return _HELD["ds"]
+
+
+def warm_up() -> None:
+    """Speed: pay the first-use costs of building, writing and reading an archive (xarray's and
+    pandas' lazy imports and first indexes, HDF5's first file, the bundle analysis) in the
+    helper while the run simulates, on a 3-plate dataset in a temporary directory, not after
+    the simulation.  Nothing is logged and nothing is kept; a failure is ignored (the real job
+    reports its own)."""
+    import tempfile
+
+    from pipeline.archive import Provenance
+    from pipeline.variable import spec
+
+    t = np.linspace(0.0, 1.0, 5)
+    theta = 0.5 * np.pi + np.outer(t, [0.0, 0.1, -0.1])
+    dummy = DatasetSpec({"theta": spec(("t", "plate"), theta, "rad", "tilt"),
+                         "wet": spec(("t", "cell"), np.ones((5, 3), np.int8), "1", "wet"),
+                         "d": spec((), np.float64(0.5), "1", "spacing")},
+                        {"t": spec(("t",), t, "1", "time"), "plate": spec(("plate",), np.arange(3, dtype=np.int32), "1", "p"),
+                         "cell": spec(("cell",), np.arange(3, dtype=np.int32), "1", "c")}, {"stop_reason": "warm-up"})
+    prov = Provenance(scene="warm-up", config={"archive": {}}, overrides=[], command="", seed=0, solver_settings={},
+                      components=[], start_time="")
+    logger = logging.getLogger("pipeline")
+    disabled, logger.disabled = logger.disabled, True
+    try:
+        with tempfile.TemporaryDirectory(prefix="elastocap-warm-up-") as tmp:
+            write_in_helper(dummy, str(Path(tmp) / "warm-up.nc"), prov, "warm-up", keep=True)
+    except Exception:  # noqa: BLE001 - only a warm-up
+        pass
+    finally:
+        logger.disabled = disabled
+        _HELD.clear()
 
 
 def relog(lines) -> None:

@@ -45,9 +45,10 @@ import sys
 import threading
 from typing import Any, Optional
 
-#: what the child imports for the archive job (pipeline.archive_spec.write_in_helper), first
+#: what the child imports for the archive job (pipeline.archive_spec.write_in_helper), first,
+#: and its warm-up (``module:function`` entries are called)
 ARCHIVE_PRELOAD = ("xarray", "netCDF4", "pipeline.archive", "pipeline.archive_spec", "pipeline.stages.bundles",
-                   "pipeline.integrity", "pipeline.diskspace")
+                   "pipeline.integrity", "pipeline.diskspace", "pipeline.archive_spec:warm_up")
 #: what the child imports while the parent simulates (the archive job, then what the lamella
 #: figures need)
 PRELOAD = ARCHIVE_PRELOAD + ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.collections",
@@ -89,9 +90,12 @@ def _init(preload) -> None:
             os._exit(1)
 
         threading.Thread(target=watch, daemon=True, name="elastocap-helper-watch").start()
-    for name in preload:
+    for name in preload:  # "module" is imported, "module:function" called
         try:
-            importlib.import_module(name)
+            mod, _, func = name.partition(":")
+            m = importlib.import_module(mod)
+            if func:
+                getattr(m, func)()
         except Exception:  # noqa: BLE001 - a failed preload shows up (and is reported) in the job
             pass
 
