@@ -33,12 +33,14 @@ import numpy as np
 @dataclass
 class DatasetSpec:
     """A dataset as plain data: ``xarray.Dataset(data, coords=coords)``, the bundle analysis
-    merged in if ``bundles``, then ``attrs`` set one by one."""
+    merged in if ``bundles``, then ``attrs`` set one by one, then the variables of ``after``
+    assigned one by one (``ds[name] = value``: what a scene adds to the dataset it built)."""
 
     data: dict
     coords: dict
     attrs: dict = field(default_factory=dict)
     bundles: bool = True
+    after: dict = field(default_factory=dict)
 
     def build(self):
         """The ``xarray.Dataset``."""
@@ -52,6 +54,8 @@ class DatasetSpec:
             ds = xr.merge([ds, an], compat="override")
         for k, v in self.attrs.items():
             ds.attrs[k] = v
+        for k, v in self.after.items():
+            ds[k] = v
         return ds
 
 
