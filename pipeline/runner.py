@@ -118,9 +118,10 @@ class _Phases:
     ``start-up`` is everything before the run's own work (interpreter, imports, composing
     and checking the configuration), measured from the process's start where the platform
     tells it (Linux ``/proc``), else from the first mark; ``imports`` what the runner imports
-    and starts before the simulation (the figure helper's fork); ``archive`` the archive's writing (by the figure helper, from the plain arrays the
-    scene handed over, where it has one: then this process waits); ``cpu`` is this process's
-    CPU time (user + system); ``helper cpu`` the figure helper's, where it had one.
+    and starts before the simulation (the figure helper's fork); ``archive`` the archive's
+    writing (by the figure helper, from the plain arrays the scene handed over, where it has
+    one: then this process waits); ``cpu`` is this process's CPU time (user + system);
+    ``helper cpu`` the figure helper's, where it had one.
     """
 
     def __init__(self):
@@ -219,6 +220,7 @@ def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Pa
     # after the configuration's checks, before the simulation (while it runs, the helper
     # imports xarray and matplotlib on the other core); the scene then hands over plain
     # arrays (the helper writes the archive: this process never imports xarray)
+    started = time.time()
     helper = _figure_helper(scene, ctx)
     ctx.dataset_spec = helper is not None
     figures_on = bool(ctx.cfg.get("figures", True) and scene.figures is not None)
@@ -278,7 +280,7 @@ def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Pa
         from pipeline.figures import parallel
 
         parallel.stop(kill=True)
-        if path.exists():
+        if path.exists() and path.stat().st_mtime >= started:  # this run's, not an older one's
             raise RunInterrupted(f"the archive {path} is complete and was kept; the figures were not "
                                  "rendered (run again with the same overrides to render them)") from None
         raise RunInterrupted(_kept_after_interrupt(ctx, path)) from None
