@@ -190,6 +190,18 @@ class ArrayModel:
         n = self.n
         return self._menisc("cell_state", theta[cells], theta[(cells + 1) % n], V[cells])
 
+    def cell_pairs(self, theta_left, theta_right, Ve, derivatives=False):
+        """CellState of arbitrary cells given each cell's left and right plate angles and its
+        effective volume (0: dry), or with ``derivatives`` the backend's CellDerivatives (exact
+        partial derivatives of M_left, M_right and the arc length with respect to
+        (theta_left, theta_right, V)); touchdown reported as a case, not raised.  The subset
+        entry point of local and multirate steppers (:mod:`elastocap.lamellae.multirate`):
+        no periodic wrap, no closed cells, no receding ends (the caller decides when these
+        apply)."""
+        if derivatives and not hasattr(self.backend, "cell_state_derivatives"):
+            raise ValueError("cell_pairs(derivatives=True): the backend has no cell_state_derivatives")
+        return self._menisc("cell_state_derivatives" if derivatives else "cell_state", theta_left, theta_right, Ve)
+
     def _cells2d(self, theta, V, wet=None, closed=None):
         """CellState of every cell without the receding ends."""
         theta = np.asarray(theta, float)

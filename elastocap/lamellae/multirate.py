@@ -323,7 +323,7 @@ class SubsetRhs:
         C, pc, pr, iS, iL, th, Ve = self._gather(t, S, yS, outer)
         wc = wet[C]
         try:
-            der = model._menisc("cell_state_derivatives", th[pc], th[pr], Ve)
+            der = model.cell_pairs(th[pc], th[pr], Ve, derivatives=True)
         except (ElastocapError, ArithmeticError, ValueError):
             return None
         w = wc.astype(float)[:, None]
@@ -359,7 +359,7 @@ class SubsetRhs:
         self.nunits += m
         C, pc, pr, iS, iL, th, Ve = self._gather(t, S, yS, outer)
         try:
-            st = model._menisc("cell_state", th[pc], th[pr], Ve)
+            st = model.cell_pairs(th[pc], th[pr], Ve)
         except (ElastocapError, ArithmeticError, ValueError) as err:
             rhs.failed += 1
             rhs.last_error = err

@@ -238,3 +238,29 @@ def test_banded_lu_of_a_set_equals_the_dense_block(seed, S, hg):
     x = np.random.default_rng(seed).standard_normal(2 * S.size)
     np.testing.assert_allclose(lu @ x, Wd @ x, rtol=1e-12, atol=1e-12 * np.abs(Wd).max())
     np.testing.assert_allclose(lu.solve(x), np.linalg.solve(np.eye(2 * S.size) - hg * Wd, x), rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), S=_sets, dry=st.sets(st.integers(0, _N_SUB - 1), max_size=3))
+def test_cell_pairs_is_the_subset_of_the_full_cells(seed, S, dry):
+    """ArrayModel.cell_pairs (the public subset entry point the multirate stepper uses) on any set
+    of cells equals those cells of ArrayModel.cells, and its derivatives those of the backend on
+    the whole array, bit for bit (the same kernel on the same numbers)."""
+    m, rhs, y = _random_array(seed, dry)
+    n = _N_SUB
+    th, Ve = y[:n], np.where(rhs.wet, y[n:], 0.0)
+    full = m.cells(th, y[n:], rhs.wet)
+    sub = m.cell_pairs(th[S], th[(S + 1) % n], Ve[S])
+    for f in ("M_left", "M_right", "arc_length", "case"):
+        np.testing.assert_array_equal(np.asarray(getattr(sub, f)), np.asarray(getattr(full, f))[S])
+    der = m.cell_pairs(th[S], th[(S + 1) % n], Ve[S], derivatives=True)
+    ref = m.backend.cell_state_derivatives(th, np.roll(th, -1), Ve, m.d, m.alpha, m.tol, on_touchdown="zero")
+    for f in ("dM_left", "dM_right", "darc_length"):
+        np.testing.assert_array_equal(np.asarray(getattr(der, f)), np.asarray(getattr(ref, f))[S])
+
+
+def test_multirate_uses_no_private_model_method():
+    """The stepper reaches the model through its public subset entry point, not ``_menisc``."""
+    import inspect
+
+    assert "._menisc" not in inspect.getsource(mr)
