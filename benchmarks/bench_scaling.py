@@ -85,7 +85,14 @@ class _Counting:
     def step(self):
         t_a = self._s.t
         self._times.clear()
+        st0 = dict(getattr(self._s, "stats", None) or {})
+        c = time.process_time()
         self._s.step()
+        st1 = getattr(self._s, "stats", None)
+        if st1 is not None:  # per step: start, size, CPU, refined unit-steps, refined half steps, rejections
+            self.rec.setdefault("per_step", []).append(
+                (t_a, self._s.t - t_a, time.process_time() - c, st1["refined_units"] - st0["refined_units"],
+                 st1["refined_steps"] - st0["refined_steps"], st1["macro_rejected"] - st0["macro_rejected"]))
         self.rec["steps"] += 1
         self.rec["attempts"] += max(1, len({t for t in self._times if t != t_a}))
         self.rec["nlu"] = int(getattr(self._s, "nlu", 0))
@@ -151,7 +158,50 @@ def run(N, t_end, settings_over=None, overrides=()):
                refined_steps=sum(r.get("refined_steps", 0) for r in log),
                max_level=max([r.get("max_level", 0) for r in log] or [0]),
                rejected_macro=sum(r.get("macro_rejected", 0) for r in log))
+    per = [x for r in log for x in r.get("per_step", ())]
+    row["per_step"] = np.array(per).reshape(-1, 6)
     return row, tr
+
+
+#: the time windows of the phase table (tau_m): the coarsening transient, the quiet wet array,
+#: the drying cascade (the first drying is at about 218 tau_m), what remains
+PHASES = ((0.0, 50.0), (50.0, 200.0), (200.0, 300.0), (300.0, np.inf))
+PHASE_HEAD = ("| N | phase (tau_m) | macro steps | mean macro step (tau_m) | CPU (s) | CPU per macro step (ms) | "
+              "refined unit-steps per macro step | refined half steps per macro step | macro rejections |")
+
+
+def phases(sizes, t_end, rtol=1e-6) -> list[str]:
+    """Rows of the multirate cost by phase: per N and time window, the macro steps, their mean
+    size, the CPU spent in them and the refined work (the stepper's own counters)."""
+    rows = [PHASE_HEAD, "|" + "---|" * (PHASE_HEAD.count("|") - 1)]
+    fits = []
+    for N in sizes:
+        try:
+            r, tr = run(N, t_end, dict(method="multirate", rtol=rtol, atol=1e-3 * rtol))
+        except Exception as err:  # noqa: BLE001  (a failed run is a row, not the end of the table)
+            rows.append(f"| {N} | failed: {str(err)[:120]} | | | | | | | |")
+            continue
+        L = r["per_step"]
+        for lo, hi in PHASES:
+            m = (L[:, 0] >= lo) & (L[:, 0] < hi)
+            k = int(m.sum())
+            if not k:
+                continue
+            rows.append(f"| {N} | {lo:g}-{hi:g} | {k} | {L[m, 1].mean():.3g} | {L[m, 2].sum():.2f} | "
+                        f"{1e3 * L[m, 2].sum() / k:.1f} | {L[m, 3].sum() / k:.0f} | {L[m, 4].sum() / k:.1f} | "
+                        f"{int(L[m, 5].sum())} |")
+        rows.append(f"| {N} | all (stop: {r['stop']}; CPU {r['cpu']:.2f} s, load {r['load']:.1f}) | {len(L)} | "
+                    f"{L[:, 1].mean():.3g} | {L[:, 2].sum():.2f} | {1e3 * L[:, 2].sum() / max(len(L), 1):.1f} | "
+                    f"{L[:, 3].sum() / max(len(L), 1):.0f} | {L[:, 4].sum() / max(len(L), 1):.1f} | "
+                    f"{int(L[:, 5].sum())} |")
+        fits.append((N, len(L), L[:, 2].sum()))
+        print("\n".join(rows[-len(PHASES) - 1:]), flush=True)
+    if len(fits) > 1:
+        x = np.log([f[0] for f in fits])
+        rows += ["", f"Fitted over the rows (log-log least squares): macro steps ~ N^"
+                 f"{np.polyfit(x, np.log([f[1] for f in fits]), 1)[0]:.2f}, CPU ~ N^"
+                 f"{np.polyfit(x, np.log([f[2] for f in fits]), 1)[0]:.2f}."]
+    return rows
 
 
 HEAD = ("| N | CPU (s) | wall (s) | load | steps | rejected | right-hand sides | Jacobians | LU | "
@@ -187,8 +237,73 @@ def final_errors(tr, ref):
     return e_th, int(np.sum(np.isfinite(tr.dry_time) != np.isfinite(ref.dry_time))), e_dry, float(tr.t[k])
 
 
-LADDER_HEAD = ("| N | stepper | rtol | final tilt error (rad) | dried-cell mismatch | dry-time error (tau_m) | "
-               "cells dried | macro / global steps | CPU (s) | wall (s) | load | stop | final bundles: sizes differing |")
+def cached(N, method, rtol, cache: Path, t_end=None, max_step=None):
+    """(trajectory, CPU s, wall s, load) of one drying run with N plates (``method`` at ``rtol``,
+    atol = 1e-3 rtol, ``max_step`` if given), cached as .pkl in ``cache`` (the reference runs of
+    :func:`ladder` share the file names)."""
+    import pickle
+
+    cache.mkdir(parents=True, exist_ok=True)
+    if method == "BDF" and max_step == 0.25:
+        f = cache / f"ref_N{N}_rtol{rtol:.0e}_t{t_end}.pkl"
+    else:
+        f = cache / f"run_N{N}_{method}_rtol{rtol:.0e}_ms{max_step}_t{t_end}.pkl"
+    if f.exists():
+        return pickle.loads(f.read_bytes())
+    over = dict(method=method, rtol=rtol, atol=1e-3 * rtol)
+    if max_step is not None:
+        over["max_step"] = max_step
+    tr, cpu, wall = simulate(N, t_end, over)
+    out = (tr, cpu, wall, os.getloadavg()[0])
+    f.write_bytes(pickle.dumps(out))
+    return out
+
+
+#: the converging accuracy metric (session 8): the drying times of the cells within FRONT_J
+#: cells of the defect (the defect and the first 6 dried cells on each front); farther out the
+#: pattern is set by the bundling instability of the uniform array, which amplifies integration
+#: errors at about 0.4 / tau_m, so it does not converge under tolerance refinement for N >= 200
+#: (``--metric-study``)
+FRONT_J = 24
+
+
+def _dist(N, defect):
+    """Distance (cells, periodic) of every cell from the defect cell."""
+    c = np.arange(N)
+    return np.minimum((c - defect) % N, (defect - c) % N)
+
+
+def front_error(tr, ref, defect, J=FRONT_J) -> float:
+    """max |dry time - reference| over the cells within J cells of the defect (J = 0: the time of
+    the first drying, the defect's own); a cell dried in one run only counts as infinite."""
+    a, b = tr.dry_time, ref.dry_time
+    fa, fb = np.isfinite(a), np.isfinite(b)
+    err = np.where(fa & fb, np.abs(np.where(fa, a, 0.0) - np.where(fb, b, 0.0)), np.where(fa == fb, 0.0, np.inf))
+    return float(err[_dist(a.size, defect) <= J].max())
+
+
+METRIC_HEAD = ("| N | BDF rtol | first drying (defect) | cells within 8 | within 24 (the metric) | within 48 | "
+               "within 96 | final tilt (rad) | dried-cell mismatch | CPU (s) | load |")
+
+
+def metric_study(sizes, rtols, ref_rtol, cache: Path) -> list[str]:
+    """Rows of the convergence study of the accuracy metric: BDF at each rtol against BDF at
+    ``ref_rtol`` (max_step 0.25), errors of the drying times within 0, 8, 24, 48, 96 cells of the
+    defect, the final tilts and the dried cells."""
+    rows = [METRIC_HEAD, "|" + "---|" * (METRIC_HEAD.count("|") - 1)]
+    for N in sizes:
+        ref = cached(N, "BDF", ref_rtol, cache, max_step=0.25)[0]
+        for rtol in rtols:
+            tr, cpu, _, load = cached(N, "BDF", rtol, cache)
+            e_th, mism, _, _ = final_errors(tr, ref)
+            cols = [f"{front_error(tr, ref, N - 2, J):.1e}" if J < N // 2 else "-" for J in (0, 8, 24, 48, 96)]
+            rows.append(f"| {N} | {rtol:.0e} | " + " | ".join(cols) + f" | {e_th:.2e} | {mism} | {cpu:.2f} | {load:.1f} |")
+            print(rows[-1], flush=True)
+    return rows
+
+
+LADDER_HEAD = ("| N | stepper | rtol | first-drying error (tau_m) | front error: dry times within 24 cells (tau_m) | "
+               "cells dried | macro / global steps | CPU (s) | wall (s) | load | stop |")
 
 
 def bundle_mismatch(tr, ref, d) -> int:
@@ -202,59 +317,51 @@ def bundle_mismatch(tr, ref, d) -> int:
     return int(np.abs(a - b).sum() // 2)
 
 
-def _spacing(N) -> float:
-    from bench_drying import _ctx
-
-    return float(_ctx("drying", [f"exp.n_plates={N}", f"exp.defect_cell={N - 2}"]).groups["d"])
-
-
 def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None, ref_max_n=None) -> list[str]:
     """Rows of the accuracy ladder: each (method, rtol) against a BDF run at ``ref_rtol``
-    (atol = 1e-3 rtol, max_step 0.25), cached as .pkl in ``cache``; ``records`` (a list) receives
-    (N, method, rtol, CPU, dry-time error) per run."""
-    import pickle
-
-    cache.mkdir(parents=True, exist_ok=True)
+    (atol = 1e-3 rtol, max_step 0.25), errors by the converging metric (:func:`front_error`: the
+    first drying, the drying times within FRONT_J cells of the defect); BDF runs and references
+    cached as .pkl in ``cache`` (multirate runs are not: its code is what changes); ``records``
+    (a list) receives (N, method, rtol, CPU, front error) per run."""
     rows = [LADDER_HEAD, "|" + "---|" * (LADDER_HEAD.count("|") - 1)]
+    last_stop = t_end
     for N in sizes:
-        d = _spacing(N)
-        f = cache / f"ref_N{N}_rtol{ref_rtol:.0e}_t{t_end}.pkl"
-        if ref_max_n is not None and N > ref_max_n and not f.exists():  # CPU only, no errors
-            rows.append(f"| {N} | reference: not run (--ref-max-n {ref_max_n}) | | | | | | | | | | | |")
-            print(rows[-1], flush=True)
-            for method, rtol in entries:
-                tr, cpu, wall = simulate(N, t_end, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
-                rows.append(f"| {N} | {method} | {rtol:.0e} | - | - | - | {int(np.isfinite(tr.dry_time).sum())} | "
-                            f"{tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | {os.getloadavg()[0]:.1f} | "
-                            f"{tr.status} at {tr.t_stop:.4g} | - |")
-                if records is not None:
-                    records.append((N, method, rtol, cpu, float("nan"), 0))
-                print(rows[-1], flush=True)
-            continue
-        if f.exists():
-            ref, cpu_r, wall_r, load_r = pickle.loads(f.read_bytes())
+        ref = None
+        if ref_max_n is None or N <= ref_max_n or (cache / f"ref_N{N}_rtol{ref_rtol:.0e}_t{t_end}.pkl").exists():
+            ref, cpu_r, wall_r, load_r = cached(N, "BDF", ref_rtol, cache, t_end, max_step=0.25)
+            rows.append(f"| {N} | reference: BDF, max_step 0.25 | {ref_rtol:.0e} | - | - | "
+                        f"{int(np.isfinite(ref.dry_time).sum())} | {ref.stats['n_steps']} | {cpu_r:.2f} | {wall_r:.2f} | "
+                        f"{load_r:.1f} | {ref.status} at {ref.t_stop:.4g} |")
         else:
-            ref, cpu_r, wall_r = simulate(N, t_end, dict(method="BDF", rtol=ref_rtol, atol=1e-3 * ref_rtol,
-                                                         max_step=0.25))
-            load_r = os.getloadavg()[0]
-            f.write_bytes(pickle.dumps((ref, cpu_r, wall_r, load_r)))
-        rows.append(f"| {N} | reference: BDF, max_step 0.25 | {ref_rtol:.0e} | - | - | - | "
-                    f"{int(np.isfinite(ref.dry_time).sum())} | {ref.stats['n_steps']} | {cpu_r:.2f} | {wall_r:.2f} | "
-                    f"{load_r:.1f} | {ref.status} at {ref.t_stop:.4g} | - |")
+            rows.append(f"| {N} | reference: not run (--ref-max-n {ref_max_n}) | | | | | | | | | |")
         print(rows[-1], flush=True)
+        # every run to the reference's stop (the same horizon: past it a run whose pattern differs
+        # in the part that does not converge may go on to a later stop and cost more for that alone)
+        # (without a reference: the last reference's stop)
+        horizon = float(ref.t_stop) if ref is not None else last_stop
+        last_stop = horizon
         for method, rtol in entries:
             try:
-                tr, cpu, wall = simulate(N, t_end, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
+                if method == "BDF":
+                    tr, cpu, wall, load = cached(N, method, rtol, cache, horizon)
+                else:
+                    tr, cpu, wall = simulate(N, horizon, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
+                    load = os.getloadavg()[0]
             except ValueError as err:  # a combination the stepper refuses (multirate above MAX_RTOL)
-                rows.append(f"| {N} | {method} | {rtol:.0e} | refused: {err} | | | | | | | | | |")
+                rows.append(f"| {N} | {method} | {rtol:.0e} | refused: {err} | | | | | | | |")
                 print(rows[-1], flush=True)
                 continue
-            e_th, mism, e_dry, _ = final_errors(tr, ref)
-            rows.append(f"| {N} | {method} | {rtol:.0e} | {e_th:.2e} | {mism} | {e_dry:.2e} | "
-                        f"{int(np.isfinite(tr.dry_time).sum())} | {tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | "
-                        f"{os.getloadavg()[0]:.1f} | {tr.status} at {tr.t_stop:.4g} | {bundle_mismatch(tr, ref, d)} |")
+            except Exception as err:  # noqa: BLE001  (a failed run is a row: the stepper's verdict)
+                rows.append(f"| {N} | {method} | {rtol:.0e} | failed: {str(err)[:100]} | | | | | | | |")
+                print(rows[-1], flush=True)
+                continue
+            e0 = front_error(tr, ref, N - 2, 0) if ref is not None else float("nan")
+            ef = front_error(tr, ref, N - 2) if ref is not None else float("nan")
+            c = (lambda x: "-" if not np.isfinite(x) and ref is None else f"{x:.2e}")  # noqa: E731
+            rows.append(f"| {N} | {method} | {rtol:.0e} | {c(e0)} | {c(ef)} | {int(np.isfinite(tr.dry_time).sum())} | "
+                        f"{tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | {load:.1f} | {tr.status} at {tr.t_stop:.4g} |")
             if records is not None:
-                records.append((N, method, rtol, cpu, e_dry, mism))
+                records.append((N, method, rtol, cpu, ef))
             print(rows[-1], flush=True)
     return rows
 
@@ -270,6 +377,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rtol", type=float, default=None, help="solver.rtol (atol = 1e-3 rtol)")
     ap.add_argument("--ladder", nargs="*", default=None, metavar="METHOD:RTOL",
                     help="accuracy ladder instead of the diagnosis, e.g. BDF:1e-6 multirate:1e-6")
+    ap.add_argument("--metric-study", nargs="*", type=float, default=None, metavar="RTOL",
+                    help="convergence of the accuracy metric: BDF at these rtols (default 1e-6 1e-7 1e-8) "
+                         "against --ref-rtol, at --sizes")
+    ap.add_argument("--phases", action="store_true", help="multirate's cost by phase of the run (at --sizes, to --t-end)")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--ref-max-n", type=int, default=None,
                     help="--ladder: above this N run no reference (CPU columns only) unless one is cached")
@@ -285,6 +396,24 @@ def main(argv=None) -> int:
     head = (f"Machine: {platform.platform()}, {os.cpu_count()} cpus, Python {platform.python_version()}; "
             f"load average at the start: {os.getloadavg()[0]:.2f}.")
     simulate(100, 5.0)  # warm-up: imports, kernels, caches
+    if a.phases:
+        rows = phases(a.sizes, a.t_end)
+        text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
+        print(text)
+        if a.doc:
+            from _splice import splice
+
+            splice(a.doc, NAME + " --phases", text)
+        return 0
+    if a.metric_study is not None:
+        rows = metric_study(a.sizes, a.metric_study or [1e-6, 1e-7, 1e-8], a.ref_rtol, a.cache)
+        text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
+        print(text)
+        if a.doc:
+            from _splice import splice
+
+            splice(a.doc, NAME + " --metric-study", text)
+        return 0
     if a.ladder is not None:
         entries = [(e.split(":")[0], float(e.split(":")[1])) for e in (a.ladder or ["BDF:1e-6", "multirate:1e-6"])]
         recs = []
@@ -296,8 +425,8 @@ def main(argv=None) -> int:
             if len(r) > 1:
                 N = np.log([x[0] for x in r])
                 fits.append(f"{method} at rtol {rtol:.0e} (N = {r[0][0]}-{r[-1][0]}): CPU ~ N^"
-                            f"{np.polyfit(N, np.log([x[3] for x in r]), 1)[0]:.2f}, worst dry-time error "
-                            f"{np.nanmax([x[4] for x in r]):.2e} tau_m, dried-cell mismatches {sum(x[5] for x in r)}")
+                            f"{np.polyfit(N, np.log([x[3] for x in r]), 1)[0]:.2f}, worst "
+                            f"{np.nanmax([x[4] for x in r]):.2e} tau_m (front error)")
         fit = ["Fitted over the rows (log-log least squares): " + "; ".join(fits) + ".", ""] if fits else []
         text = "\n".join([head, "", *rows, "", *fit, f"Load average at the end: {os.getloadavg()[0]:.2f}."])
         print(text)

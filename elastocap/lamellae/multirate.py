@@ -38,8 +38,9 @@ outside a refined set both keep the order; L-stable; embedded solution of order 
 
 A failed right-hand side (no meniscus at a stage state: plates crossing) in the macro step
 shrinks H (the linear solve couples every component); in a refined set it refines the set.
-With contacts, closed cells or receding end menisci the set's right-hand side falls back to
-the full evaluation (correct, O(N)) and W to the block of the macro matrix.  The drying event of a cell (its meniscus reaches the substrate) is
+A set whose plates touch a contact (or a closed cell), or any set with receding end menisci,
+falls back to the full evaluation (correct, O(N)) and W to the block of the macro matrix; the
+sets away from every contact keep the subset path.  The drying event of a cell (its meniscus reaches the substrate) is
 integrated by the refinement (the step that crosses it resolves the jump of the moment under
 error control) and then applied in place (:meth:`MultirateStepper.set_dry`) without a new
 stepper: a one-step method carries no history, and the only right-hand sides that change are
@@ -264,9 +265,14 @@ class SubsetRhs:
     def __init__(self, rhs):
         self.rhs = rhs
         self.n = rhs.n
-        # contacts, closed cells and receding end menisci (ArrayModel.ends, where the model has
-        # it) couple cells beyond the set's neighbours or change the cell state: the full evaluation
-        self.full_only = rhs.contact is not None or rhs.closed is not None or bool(getattr(rhs.model, "ends", False))
+        # receding end menisci (ArrayModel.ends, where the model has it) change every cell's state:
+        # the full evaluation everywhere
+        self.full_only = bool(getattr(rhs.model, "ends", False))
+        #: cells in contact (closed cells are contacts): the projection of the contact forces
+        #: couples the plates of a cluster and a closed cell has its own state, so a set that
+        #: touches one (one of its plates' cells) takes the full evaluation; a set away from every
+        #: contact keeps the subset path (its plates' rates are those of the unconstrained model)
+        self.blocked = None if rhs.contact is None else np.asarray(rhs.contact.mask(), bool)
         self.nunits = 0  #: units evaluated in all (a full evaluation counts n)
         self.nbands = 0  #: subset Jacobians
         self._plans = {}
@@ -288,6 +294,16 @@ class SubsetRhs:
                 self._plans.clear()
             self._plans[key] = plan
         return plan
+
+    def full(self, S) -> bool:
+        """Whether the units S need the full evaluation (receding ends, or a contact among the
+        cells of S's plates)."""
+        if self.full_only or S.size == self.n:
+            return True
+        if self.blocked is None:
+            return False
+        C = self._plan(S)[5]
+        return bool(self.blocked[C].any())
 
     def _gather(self, t, S, yS, outer):
         """The plan of :meth:`_plan` for ``S`` and the angles and (wet) volumes of every plate
@@ -318,7 +334,7 @@ class SubsetRhs:
         rhs, n = self.rhs, self.n
         model, wet = rhs.model, rhs.wet
         m = S.size
-        if self.full_only or m == n or n < 3 or not hasattr(model.backend, "cell_state_derivatives"):
+        if n < 3 or self.full(S) or not hasattr(model.backend, "cell_state_derivatives"):
             return None
         C, pc, pr, iS, iL, th, Ve = self._gather(t, S, yS, outer)
         wc = wet[C]
@@ -347,7 +363,7 @@ class SubsetRhs:
 
         rhs, n = self.rhs, self.n
         m = S.size
-        if self.full_only or m == n:
+        if self.full(S):
             y = np.empty(2 * n)
             rest = np.setdiff1d(np.arange(n), S)
             y[rest], y[n + rest] = outer(t, rest), outer(t, n + rest)
@@ -576,10 +592,10 @@ class MultirateStepper:
         coarse step, its end slope evaluated on the halo of S only (what the set's right-hand side
         asks of it), or everywhere when the set falls back to the full evaluation."""
         n = self.n
-        if self.sub.full_only:
+        halo = np.setdiff1d(np.union1d((S - 1) % n, (S + 1) % n), S, assume_unique=True)
+        if halo.size and self.sub.full(halo):
             f1c = np.asarray(self.rhs(t1, y1), float)
         else:
-            halo = np.setdiff1d(np.union1d((S - 1) % n, (S + 1) % n), S, assume_unique=True)
             f1c = f.copy()
             if halo.size:
                 fh = self.sub(t1, halo, np.concatenate([y1[halo], y1[n + halo]]), lambda tq, c: y1[c])
@@ -611,21 +627,71 @@ class MultirateStepper:
         d = np.maximum(d[:i.size], d[i.size:])
         return S[i[d > EDGE_TOL]]
 
+    def _clusters(self, S):
+        """Labels of the clusters of the sorted units S: runs of array neighbours (periodic).  Two
+        clusters are independent refined problems: the units between them come from the enclosing
+        level, and the banded W drops the couplings of units that are not neighbours."""
+        n, m = self.n, S.size
+        if m == 0:
+            return np.zeros(0, np.intp)
+        lab = np.concatenate([[0], np.cumsum(np.diff(S) > 1)])
+        if m > 1 and lab[-1] > 0 and S[0] + n - S[-1] == 1:  # the last cluster wraps round onto the first
+            lab[lab == lab[-1]] = 0
+        return lab
+
+    def _regrow(self, S, yS, fS, pieces, grow, within, refine):
+        """S widened at its edge units ``grow`` (exchange error), integrated again on the clusters
+        of the widened set that changed only (the others keep their values: they are independent,
+        :meth:`_clusters`): ``(S', y', f', pieces', R, y_R)`` with R the re-integrated units, or
+        None past ``max_level``.  ``refine(R)`` gives ``(y, f, pieces)`` of units R; the new
+        pieces are laid after the old ones (the dense output lets later pieces win)."""
+        add = self._widen(grow, within=within, wide=2)
+        Sn = np.union1d(S, add)
+        lab = self._clusters(Sn)
+        redo = np.isin(lab, np.unique(lab[np.isin(Sn, add)]))
+        R = Sn[redo]
+        yR, fR, pR = refine(R)
+        if yR is None:
+            return None
+        mn, mr, m = Sn.size, R.size, S.size
+        keep = np.flatnonzero(~redo)
+        lk = np.searchsorted(S, Sn[keep])  # kept clusters are clusters of S
+        out = []
+        for old, new in ((yS, yR), (fS, fR)):
+            if old is None:
+                out.append(None)
+                continue
+            v = np.empty(2 * mn)
+            ir = np.flatnonzero(redo)
+            v[ir], v[mn + ir] = new[:mr], new[mr:]
+            v[keep], v[mn + keep] = old[lk], old[m + lk]
+            out.append(v)
+        return Sn, out[0], out[1], list(pieces) + list(pR), R, yR
+
     def _refine_macro(self, S, t, t1, y, f, y1, halvings=1):
         """(set, values at t1, pieces) of the refined set grown from S over the macro step (the
-        exchange-error check of :meth:`_edges`), or None past ``max_level``."""
+        exchange-error check of :meth:`_edges`, the grown clusters integrated again), or None past
+        ``max_level``."""
         n = self.n
-        for _round in range(MAX_WIDEN + 1):
-            cS = np.concatenate([S, n + S])
-            yS, _, pieces = self._refine(S, t, t1, y[cS], f[cS], self._coarse_outer(S, t, t1, y, f, y1), 1,
-                                         halvings)
-            if yS is None:
-                return None
-            grow = self._edges(S, yS, y1[cS])
-            if not grow.size or S.size == n or _round == MAX_WIDEN:
+        comps = lambda U: np.concatenate([U, n + U])  # noqa: E731
+
+        def refine(U):
+            return self._refine(U, t, t1, y[comps(U)], f[comps(U)], self._coarse_outer(U, t, t1, y, f, y1), 1,
+                                halvings)
+
+        yS, _, pieces = refine(S)
+        if yS is None:
+            return None
+        R, yR = S, yS
+        for _round in range(MAX_WIDEN):
+            grow = self._edges(R, yR, y1[comps(R)])
+            if not grow.size or S.size == n:
                 break
             self.stats["widened"] += 1
-            S = np.union1d(S, self._widen(grow, wide=2))
+            res = self._regrow(S, yS, None, pieces, grow, None, refine)
+            if res is None:
+                return None
+            S, yS, _, pieces, R, yR = res
         return S, yS, pieces
 
     def _refine(self, S, ta, tb, ya, fa, outer, level, halvings=1):
@@ -671,17 +737,25 @@ class MultirateStepper:
                 within = np.zeros(n, bool)
                 within[S] = True
                 F = self._widen(S[badl], within=S)
-                for _round in range(MAX_WIDEN_INNER + 1):
-                    lF = np.searchsorted(S, F)
-                    cF = np.concatenate([lF, m + lF])
-                    yF, fF, pF = self._refine(F, tc, te, yc[cF], fc[cF], inner, level + 1)
-                    if yF is None:
-                        return None, None, None
-                    grow = self._edges(F, yF, yb[cF], within)
-                    if not grow.size or F.size == m or _round == MAX_WIDEN_INNER:
+                loc = lambda U: np.concatenate([np.searchsorted(S, U), m + np.searchsorted(S, U)])  # noqa: E731
+
+                def refine(U, tc=tc, te=te, yc=yc, fc=fc, inner=inner):
+                    return self._refine(U, tc, te, yc[loc(U)], fc[loc(U)], inner, level + 1)
+
+                yF, fF, pF = refine(F)
+                if yF is None:
+                    return None, None, None
+                R, yR = F, yF
+                for _round in range(MAX_WIDEN_INNER):
+                    grow = self._edges(R, yR, yb[loc(R)], within)
+                    if not grow.size or F.size == m:
                         break
                     self.stats["widened"] += 1
-                    F = np.union1d(F, self._widen(grow, within=S, wide=2))
+                    res = self._regrow(F, yF, fF, pF, grow, S, refine)
+                    if res is None:
+                        return None, None, None
+                    F, yF, fF, pF, R, yR = res
+                cF = loc(F)
                 yb = yb.copy()
                 yb[cF] = yF
                 fb = self.sub(te, S, yb, outer)

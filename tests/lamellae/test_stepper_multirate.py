@@ -264,3 +264,24 @@ def test_multirate_uses_no_private_model_method():
     import inspect
 
     assert "._menisc" not in inspect.getsource(mr)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), S=_sets, c=st.integers(0, _N_SUB - 1))
+def test_subset_rhs_with_a_contact_equals_the_full_evaluation(seed, S, c):
+    """With a contact in the array, any set, touching it (the full fallback) or away from it (the
+    subset path), gives the full right-hand side on its components; only the sets touching it
+    take the fallback.  (A closed cell is a contact: the same mask decides; its state needs
+    touching tips, which a random array does not have.)"""
+    from elastocap.lamellae.contact import ContactSet
+
+    m, _, y = _random_array(seed, ())
+    n = _N_SUB
+    cs = ContactSet(n, D, 1e-3).add(np.array([c]), y[:n])
+    rhs = ld._Rhs(m, np.ones(n, bool), cs)
+    full = rhs(0.0, y)
+    sub = mr.SubsetRhs(rhs)
+    got = sub(0.0, S, np.concatenate([y[S], y[n + S]]), lambda t, comps: y[comps])
+    np.testing.assert_allclose(got, np.concatenate([full[S], full[n + S]]), rtol=1e-12, atol=1e-14)
+    touches = bool(np.isin(c, np.union1d(S, (S - 1) % n)))
+    assert sub.full(S) == touches
