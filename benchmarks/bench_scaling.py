@@ -105,7 +105,7 @@ class _Counting:
         return self._s.dense_output()
 
 
-def simulate(N, t_end=None, settings_over=None, overrides=()):
+def simulate(N, t_end=None, settings_over=None, overrides=(), perturb=None):
     """(trajectory, CPU s, wall s) of the drying scene with N plates from its own initial state to
     ``t_end`` or its own stop (the integration alone: composition and set-up not timed)."""
     import dataclasses
@@ -117,6 +117,9 @@ def simulate(N, t_end=None, settings_over=None, overrides=()):
     ctx = _ctx("drying", [f"exp.n_plates={N}", f"exp.defect_cell={N - 2}", "solver.output_dt=1.0", *overrides])
     e = ctx.exp
     theta0, V0 = drying.initial_state(ctx)[:2]
+    if perturb is not None:  # (plate, amplitude): one plate's initial tilt moved (the metric's robustness)
+        theta0 = theta0.copy()
+        theta0[perturb[0] % N] += perturb[1]
     er, _ = drying.evaporation(ctx, e.V_over_d * float(ctx.groups["d"]))
     model = drying.build_model(ctx, er.eps)
     s = drying.settings(ctx)
@@ -282,8 +285,21 @@ def front_error(tr, ref, defect, J=FRONT_J) -> float:
     return float(err[_dist(a.size, defect) <= J].max())
 
 
+def asymmetry(tr, defect, t=5.0, K=60) -> float:
+    """max over k < K of |theta_{d-k} + theta_{d+1+k} - pi| at the output time t: the scene is
+    mirror-symmetric about the defect cell d (between plates d and d+1), and the pairing of the
+    fronts amplifies an antisymmetric error (session 8: BDF keeps the symmetry to round-off)."""
+    N = tr.theta.shape[1]
+    j = min(int(np.searchsorted(tr.t, t)), tr.t.size - 1)
+    k = np.arange(min(K, N // 2))
+    return float(np.max(np.abs(tr.theta[j][(defect - k) % N] + tr.theta[j][(defect + 1 + k) % N] - np.pi)))
+
+
+#: initial tilt perturbations of one plate next to the defect (rad) in the metric study
+PERTURB = (1e-10, 1e-8)
+
 METRIC_HEAD = ("| N | BDF rtol | first drying (defect) | cells within 8 | within 24 (the metric) | within 48 | "
-               "within 96 | final tilt (rad) | dried-cell mismatch | CPU (s) | load |")
+               "within 96 | final tilt (rad) | dried-cell mismatch | mirror asymmetry at t = 5 (rad) | CPU (s) | load |")
 
 
 def metric_study(sizes, rtols, ref_rtol, cache: Path) -> list[str]:
@@ -293,17 +309,29 @@ def metric_study(sizes, rtols, ref_rtol, cache: Path) -> list[str]:
     rows = [METRIC_HEAD, "|" + "---|" * (METRIC_HEAD.count("|") - 1)]
     for N in sizes:
         ref = cached(N, "BDF", ref_rtol, cache, max_step=0.25)[0]
+        rows.append(f"| {N} | {ref_rtol:.0e} (reference, max_step 0.25) | - | - | - | - | - | - | - | "
+                    f"{asymmetry(ref, N - 2):.1e} | - | - |")
         for rtol in rtols:
             tr, cpu, _, load = cached(N, "BDF", rtol, cache)
             e_th, mism, _, _ = final_errors(tr, ref)
             cols = [f"{front_error(tr, ref, N - 2, J):.1e}" if J < N // 2 else "-" for J in (0, 8, 24, 48, 96)]
-            rows.append(f"| {N} | {rtol:.0e} | " + " | ".join(cols) + f" | {e_th:.2e} | {mism} | {cpu:.2f} | {load:.1f} |")
+            rows.append(f"| {N} | {rtol:.0e} | " + " | ".join(cols) + f" | {e_th:.2e} | {mism} | {asymmetry(tr, N - 2):.1e} | "
+                        f"{cpu:.2f} | {load:.1f} |")
+            print(rows[-1], flush=True)
+        for amp in PERTURB:  # robustness: an antisymmetric (one-sided) perturbation of the initial state
+            c0 = time.process_time()
+            tr = simulate(N, None, dict(method="BDF", rtol=1e-7, atol=1e-10), perturb=(N - 2 - 3, amp))[0]
+            cpu = time.process_time() - c0
+            e_th, mism, _, _ = final_errors(tr, ref)
+            cols = [f"{front_error(tr, ref, N - 2, J):.1e}" if J < N // 2 else "-" for J in (0, 8, 24, 48, 96)]
+            rows.append(f"| {N} | 1e-07, plate d-3 tilted by {amp:.0e} rad at t = 0 | " + " | ".join(cols)
+                        + f" | {e_th:.2e} | {mism} | {asymmetry(tr, N - 2):.1e} | {cpu:.2f} | {os.getloadavg()[0]:.1f} |")
             print(rows[-1], flush=True)
     return rows
 
 
 LADDER_HEAD = ("| N | stepper | rtol | first-drying error (tau_m) | front error: dry times within 24 cells (tau_m) | "
-               "cells dried | macro / global steps | CPU (s) | wall (s) | load | stop |")
+               "mirror asymmetry at t = 5 (rad) | cells dried | macro / global steps | CPU (s) | wall (s) | load | stop |")
 
 
 def bundle_mismatch(tr, ref, d) -> int:
@@ -329,11 +357,11 @@ def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None, ref_
         ref = None
         if ref_max_n is None or N <= ref_max_n or (cache / f"ref_N{N}_rtol{ref_rtol:.0e}_t{t_end}.pkl").exists():
             ref, cpu_r, wall_r, load_r = cached(N, "BDF", ref_rtol, cache, t_end, max_step=0.25)
-            rows.append(f"| {N} | reference: BDF, max_step 0.25 | {ref_rtol:.0e} | - | - | "
+            rows.append(f"| {N} | reference: BDF, max_step 0.25 | {ref_rtol:.0e} | - | - | {asymmetry(ref, N - 2):.1e} | "
                         f"{int(np.isfinite(ref.dry_time).sum())} | {ref.stats['n_steps']} | {cpu_r:.2f} | {wall_r:.2f} | "
                         f"{load_r:.1f} | {ref.status} at {ref.t_stop:.4g} |")
         else:
-            rows.append(f"| {N} | reference: not run (--ref-max-n {ref_max_n}) | | | | | | | | | |")
+            rows.append(f"| {N} | reference: not run (--ref-max-n {ref_max_n}) | | | | | | | | | | |")
         print(rows[-1], flush=True)
         # every run to the reference's stop (the same horizon: past it a run whose pattern differs
         # in the part that does not converge may go on to a later stop and cost more for that alone)
@@ -348,17 +376,18 @@ def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None, ref_
                     tr, cpu, wall = simulate(N, horizon, dict(method=method, rtol=rtol, atol=1e-3 * rtol))
                     load = os.getloadavg()[0]
             except ValueError as err:  # a combination the stepper refuses (multirate above MAX_RTOL)
-                rows.append(f"| {N} | {method} | {rtol:.0e} | refused: {err} | | | | | | | |")
+                rows.append(f"| {N} | {method} | {rtol:.0e} | refused: {err} | | | | | | | | |")
                 print(rows[-1], flush=True)
                 continue
             except Exception as err:  # noqa: BLE001  (a failed run is a row: the stepper's verdict)
-                rows.append(f"| {N} | {method} | {rtol:.0e} | failed: {str(err)[:100]} | | | | | | | |")
+                rows.append(f"| {N} | {method} | {rtol:.0e} | failed: {str(err)[:100]} | | | | | | | | |")
                 print(rows[-1], flush=True)
                 continue
             e0 = front_error(tr, ref, N - 2, 0) if ref is not None else float("nan")
             ef = front_error(tr, ref, N - 2) if ref is not None else float("nan")
             c = (lambda x: "-" if not np.isfinite(x) and ref is None else f"{x:.2e}")  # noqa: E731
-            rows.append(f"| {N} | {method} | {rtol:.0e} | {c(e0)} | {c(ef)} | {int(np.isfinite(tr.dry_time).sum())} | "
+            rows.append(f"| {N} | {method} | {rtol:.0e} | {c(e0)} | {c(ef)} | {asymmetry(tr, N - 2):.1e} | "
+                        f"{int(np.isfinite(tr.dry_time).sum())} | "
                         f"{tr.stats['n_steps']} | {cpu:.2f} | {wall:.2f} | {load:.1f} | {tr.status} at {tr.t_stop:.4g} |")
             if records is not None:
                 records.append((N, method, rtol, cpu, ef))

@@ -67,7 +67,11 @@ ORDER_EMB = 2  #: order of the embedded solution: the controller's exponent is 1
 EXP = 1.0 / (ORDER_EMB + 1)
 #: loosest rtol accepted (stepper.make): at 1e-5 the defect scene (N = 100) dried 35 cells out of
 #: turn against the reference (session 6's stepper, benchmarks/bench_scaling.py --ladder), at 1e-6
-#: none (session 7's stepper: docs/lamellae-dynamics.md, the multirate table)
+#: none (session 7's stepper: docs/lamellae-dynamics.md, the multirate table).  Session 8's
+#: converging metric (the front error) shows 1e-6 is not enough from N = 200 on: the error at the
+#: defect's moving front is far above the tolerance and the fronts pair differently near the
+#: defect (at 1e-7 it recovers at N = 200, not at N = 400: the ladder in docs/lamellae-dynamics.md).
+#: Kept at 1e-6: tightening it would not make the option accurate on that scene, only slower.
 MAX_RTOL = 1e-6
 #: the cost model of the macro step choice (:meth:`MultirateStepper._next_factor`), in units of
 #: one plate's share of a macro step (a macro step of N plates costs COST_MACRO + N): measured
