@@ -409,6 +409,8 @@ def main(argv=None) -> int:
     ap.add_argument("--metric-study", nargs="*", type=float, default=None, metavar="RTOL",
                     help="convergence of the accuracy metric: BDF at these rtols (default 1e-6 1e-7 1e-8) "
                          "against --ref-rtol, at --sizes")
+    ap.add_argument("--edge-tol", type=float, default=None,
+                    help="multirate.EDGE_TOL for this run (the exchange-error test of the refined sets)")
     ap.add_argument("--phases", action="store_true", help="multirate's cost by phase of the run (at --sizes, to --t-end)")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--ref-max-n", type=int, default=None,
@@ -425,6 +427,10 @@ def main(argv=None) -> int:
     head = (f"Machine: {platform.platform()}, {os.cpu_count()} cpus, Python {platform.python_version()}; "
             f"load average at the start: {os.getloadavg()[0]:.2f}.")
     simulate(100, 5.0)  # warm-up: imports, kernels, caches
+    if a.edge_tol is not None:
+        from elastocap.lamellae import multirate
+
+        multirate.EDGE_TOL = float(a.edge_tol)
     if a.phases:
         rows = phases(a.sizes, a.t_end)
         text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
@@ -462,7 +468,8 @@ def main(argv=None) -> int:
         if a.doc:
             from _splice import splice
 
-            splice(a.doc, NAME + " --ladder" + (" --scaling" if len(a.sizes) > 1 else ""), text)
+            splice(a.doc, NAME + " --ladder" + (" --scaling" if len(a.sizes) > 1 else "")
+                   + (f" --edge-tol {a.edge_tol:g}" if a.edge_tol is not None else ""), text)
         return 0
     rows, lines, notes = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)], []
     for N in a.sizes:
