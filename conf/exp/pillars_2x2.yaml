@@ -25,6 +25,7 @@ exp:
   steady_speed: 1.0e-3       # D per tau_m (two-step average)
   repulsion_range: 0.1       # tip diameters (paper: 10 %)
   repulsion_strength: 0.05   # sigma D at half the range
+  contact: repulsion          # repulsion (paper's force) | constraint (its hard-contact limit: gaps held at the range)
   min_gap_fraction: 0.2
   snapshot_interval: 2.0     # tau_m
   snapshot_times: []

@@ -145,7 +145,8 @@ class SymmetricMeshDynamics(TipDynamics):
         # the layer design is a meshing choice only, the surface solve does not read it)
         self.interface = replace(self.interface, tip_layer=False)
 
-    def _mesh(self, X):
+    def build_mesh(self, X):
+        """The symmetric mesh moved to the tips ``X`` (the public hook of :class:`TipDynamics`)."""
         if not np.any(X):
             return self.sym_mesh
         return moved_mesh(self.sym_mesh, self.array, self.bases, X)

@@ -99,6 +99,8 @@ __all__ = [
     "fd_jacobian",
     "jacobian_colours",
     "METHODS",
+    "CONTACTS",
+    "project_contacts",
 ]
 
 # Bogacki-Shampine 3(2) tableau (FSAL)
@@ -108,6 +110,8 @@ _BS_B2 = np.array([7.0 / 24.0, 0.25, 1.0 / 3.0, 0.125])
 #: ROS2 (Verwer, Spee, Blom, Hundsdorfer 1999): gamma = 1 + 1/sqrt(2)
 _ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 METHODS = ("bs3", "ros2")
+#: how tips in near-contact are kept apart (DynamicsSettings.contact)
+CONTACTS = ("repulsion", "constraint")
 
 
 @dataclass(frozen=True)
@@ -175,6 +179,14 @@ class DynamicsSettings:
         Warm-start every solve from the latest surface lifted smoothly near each tip by that
         tip's height change (:meth:`TipDynamics.predict`); off: the latest surface as it is
         (the solver then puts the height change across the first tip-layer cell).
+    contact : str
+        ``"repulsion"``: the paper's short-range repulsion force below the range (stiff: the
+        explicit step follows it, trial stages that cross the floor are rejected).
+        ``"constraint"``: its hard-contact limit -- no repulsion force; every gap is kept at or
+        above the range ``g0`` by projecting each stage's velocities
+        (:func:`project_contacts`), so tips at ``g0`` moving inwards are held on the constraint
+        and the step no longer follows the repulsion's stiffness (``bs3`` only).  The archived
+        ``F_rep`` is then the contact reaction ``k_b (v - v_free)``.
     transport_hops : int
         Largest number of solves on moved meshes that carry the warm start along with the tips
         when the solver would otherwise interpolate it onto a new mesh
@@ -208,8 +220,13 @@ class DynamicsSettings:
     jacobian_eps: float = 1e-4
     height_predictor: bool = True
     transport_hops: int = 3
+    contact: str = "repulsion"
 
     def __post_init__(self):
+        if self.contact not in CONTACTS:
+            raise ValueError(f"contact must be one of {', '.join(CONTACTS)}")
+        if self.contact == "constraint" and self.method != "bs3":
+            raise ValueError("contact='constraint' is implemented for method='bs3' only")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}")
         if not (self.jacobian_max_age >= 1 and self.jacobian_move > 0 and self.jacobian_eps > 0):
@@ -337,6 +354,113 @@ def repulsion_forces(array: PillarArray, centres: np.ndarray, g0: float, strengt
     return F, kmax
 
 
+def _contact_rows(array: PillarArray, centres: np.ndarray, g_c: float, pairs: np.ndarray, walls: np.ndarray):
+    """Rows of the contact constraints ``A v >= -(g - g_c)^+ / dt`` (see :func:`project_contacts`).
+
+    ``pairs`` (m, 2) tip indices: row ``n_ij . (v_i - v_j)`` (the rate of their gap, ``n_ij``
+    the unit vector from ``j`` to ``i``); ``walls`` (k, 2) rows (tip, wall) with wall 0..3 =
+    x = 0, x = nx, y = 0, y = ny: row ``+-2 v_i . e`` (the gap to the mirror image closes at twice
+    the normal speed).  Returns (A (m + k, 2N), gap excess ``g - g_c`` (m + k,))."""
+    c = np.asarray(centres, float)
+    n = len(c)
+    rho = array.tip_radius
+    m, k = len(pairs), len(walls)
+    A = np.zeros((m + k, 2 * n))
+    exc = np.zeros(m + k)
+    if m:
+        i, j = pairs[:, 0], pairs[:, 1]
+        dv = c[i] - c[j]
+        d = np.linalg.norm(dv, axis=1)
+        u = dv / d[:, None]
+        r = np.arange(m)
+        A[r, 2 * i], A[r, 2 * i + 1] = u[:, 0], u[:, 1]
+        A[r, 2 * j], A[r, 2 * j + 1] = -u[:, 0], -u[:, 1]
+        exc[:m] = d - 2 * rho - g_c
+    if k:
+        i, w = walls[:, 0], walls[:, 1]
+        axis = np.where(w < 2, 0, 1)
+        sgn = np.where(w % 2 == 0, 1.0, -1.0)
+        pos = np.where(w % 2 == 0, 0.0, np.where(axis == 0, float(array.nx), float(array.ny)))
+        A[m + np.arange(k), 2 * i + axis] = 2.0 * sgn
+        exc[m:] = 2.0 * (sgn * (c[i, axis] - pos) - rho) - g_c
+    return A, exc
+
+
+def _wall_gaps(array: PillarArray, c: np.ndarray) -> np.ndarray:
+    """Gap of every tip to its mirror image across each wall, (N, 4): x = 0, x = nx, y = 0, y = ny."""
+    rho = array.tip_radius
+    return 2.0 * (np.column_stack([c[:, 0], array.nx - c[:, 0], c[:, 1], array.ny - c[:, 1]]) - rho)
+
+
+def project_contacts(array: PillarArray, centres: np.ndarray, v_free: np.ndarray, dt: float, g_c: float
+                     ) -> tuple[np.ndarray, int]:
+    r"""Tip velocities of a step of length ``dt`` from ``centres`` that keep every gap at or above
+    ``g_c`` (tip-tip and tip-mirror image across each wall): the Euclidean projection of the
+    free velocities ``v_free`` (N, 2) on
+
+    .. math::  \{v :\; n_{ij}\cdot(v_i - v_j) \ge -(g_{ij} - g_c)^+/\Delta t \ \forall i<j,
+               \;\; \pm 2\,v_i\cdot e \ge -(g_{iw} - g_c)^+/\Delta t\ \forall i, w\}.
+
+    Why this set: a straight move ``c_i -> c_i + dt v_i`` changes the centre distance to
+    ``|d + dt w| >= n.(d + dt w) = |d| + dt n.w`` (``d = c_i - c_j``, ``n = d/|d|``, ``w = v_i -
+    v_j``), so ``n.w >= -(g - g_c)/dt`` guarantees a gap ``>= g_c`` at the end of the move, whatever
+    ``dt``; a combination ``sum_s b_s v_s`` of velocities each in the set, ``b_s >= 0``,
+    ``sum b_s <= 1`` (every stage and the solution of Bogacki-Shampine), stays in it (the set is
+    convex and contains 0).  Tips at contact (``g = g_c``) moving towards each other are held on
+    the constraint and slide along it; tips apart are slowed just enough to arrive at ``g_c`` at
+    the end of the step.  With equal drag on every tip, the projection is the overdamped motion
+    under the contact reactions ``k_b (v - v_free) = A^T lambda``, ``lambda >= 0``, complementary
+    to the constraints (the hard-contact limit of the repulsion, as the lamellae's contact set).
+
+    Computed as a least-distance program (Lawson & Hanson 1974, Ch. 23: ``min |x|`` s.t.
+    ``G x >= h`` by one NNLS) on the candidate constraints only: pairs / walls whose gap excess
+    is below ``2 dt max|v|`` (a projection on a convex set containing 0 shortens the velocity
+    vector, so no other constraint can be reached); the set is grown until no candidate is
+    violated.  Returns (v (N, 2), number of active constraints)."""
+    import scipy.optimize
+    from scipy.spatial import cKDTree
+
+    c = np.asarray(centres, float)
+    vf = np.asarray(v_free, float).reshape(-1, 2)
+    n = len(c)
+    rho = array.tip_radius
+    dt = float(dt)
+    vmax = float(np.linalg.norm(vf))  # |v| <= |v_free| for every projection below
+    reach = 2.0 * dt * vmax
+    if n > 1:
+        pairs = np.asarray(sorted(cKDTree(c).query_pairs(2 * rho + g_c + reach)), int).reshape(-1, 2)
+    else:
+        pairs = np.zeros((0, 2), int)
+    wg = _wall_gaps(array, c) - g_c
+    walls = np.argwhere(wg < reach).astype(int).reshape(-1, 2)
+    if not len(pairs) and not len(walls):
+        return vf.copy(), 0
+    A, exc = _contact_rows(array, c, g_c, pairs, walls)
+    b = -np.maximum(exc, 0.0) / dt
+    x = vf.reshape(-1)
+    viol = A @ x < b
+    if not np.any(viol):
+        return vf.copy(), 0
+    act = viol.copy()
+    for _ in range(len(b) + 1):
+        G, h = A[act], b[act] - A[act] @ x
+        # LDP: min |y| s.t. G y >= h  <=>  NNLS  min |E u - f|, E = [G^T; h^T], f = e_{n+1}
+        E = np.vstack([G.T, h[None, :]])
+        f = np.zeros(E.shape[0])
+        f[-1] = 1.0
+        u, _ = scipy.optimize.nnls(E, f, maxiter=50 * E.shape[1] + 100)
+        r = E @ u - f
+        if not r[-1] < -1e-14:
+            raise ValueError("project_contacts: infeasible contact constraints")  # 0 is feasible: cannot happen
+        y = -r[:-1] / r[-1]
+        v = x + y
+        more = (A @ v < b - 1e-12 * (1.0 + np.abs(b))) & ~act
+        if not np.any(more):
+            return v.reshape(-1, 2), int(np.count_nonzero(u > 0))
+        act |= more
+    raise ValueError("project_contacts: active set did not settle")
+
+
 def height_lift(array: PillarArray, centres: np.ndarray, dh: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Smooth field equal to ``dh[i]`` on the edge of tip ``i`` and decaying to 0 at the edge of
     that tip's room (:func:`room`: half the distance to the nearest tip or wall), shape
@@ -447,6 +571,9 @@ class _Eval:
     v: float
     sol: InterfaceSolution
     k_rep: float
+    #: contact="constraint", accepted states: the free rate (F_sigma - F_b)/k_b; ``rate`` is
+    #: then the held (projected) velocity and ``F_rep`` the contact reaction
+    free: Optional[np.ndarray] = None
 
 
 class TipDynamics:
@@ -520,7 +647,17 @@ class TipDynamics:
 
         return elastic_forces_and_heights(self.array, X, self.B, table=self.table)
 
-    def _mesh(self, X: np.ndarray):
+    def build_mesh(self, X: np.ndarray):
+        """The mesh of a solve at tip displacements ``X`` (N, 2) when the interface settings have
+        no graded tip layers (with layers the solver moves or remeshes its own mesh).
+
+        Public hook: a subclass overrides it to impose another discretisation, e.g.
+        :class:`elastocap.pillars.collapse.SymmetricMeshDynamics` (the lattice-symmetric mesh
+        moved with the tips).  Contract: return a mesh of :func:`elastocap.pillars.mesh.make_mesh`'s
+        kind whose tip boundaries sit at ``bases + X``; it may be cached (this default keeps the
+        reference mesh while every tip stays within ``remesh_fraction`` of its room, moves it
+        with :func:`.mesh.moved_mesh`, and rebuilds it beyond that).  ``__call__`` calls it again
+        after clearing ``ref_mesh`` when a moved mesh fails to map."""
         c = self.bases + X
         if self.ref_mesh is not None:
             move = np.linalg.norm(X - self.ref_X, axis=1)
@@ -547,7 +684,7 @@ class TipDynamics:
         # follows the surface's steepness (solve_interface with mesh=None and a previous
         # solution); a mesh given from outside keeps its layer, which a steepening surface outgrows.
         layered = bool(getattr(self.interface, "tip_layer", False))
-        mesh = None if layered else self._mesh(X)
+        mesh = None if layered else self.build_mesh(X)
         t_solve = time.perf_counter()
         start = self.predict(self.last, h) if self.settings.height_predictor else self.last
         try:
@@ -565,7 +702,7 @@ class TipDynamics:
                 self.mesh_failures += 1
                 if mesh is not self.ref_mesh or self.ref_X is None or np.any(self.ref_X != X):
                     self.ref_mesh = None
-                    mesh = self._mesh(X)
+                    mesh = self.build_mesh(X)
                     try:
                         sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
                                               initial=start, mesh=mesh)
@@ -590,7 +727,10 @@ class TipDynamics:
         self.last = sol
         self.evaluations += 1
         self.newton_iterations += sol.newton_iterations
-        F_rep, k_rep = repulsion_forces(self.array, c, self.g0, self.settings.repulsion_strength)
+        if self.settings.contact == "constraint":
+            F_rep, k_rep = np.zeros_like(c), 0.0  # the hard contact acts in the integrator
+        else:
+            F_rep, k_rep = repulsion_forces(self.array, c, self.g0, self.settings.repulsion_strength)
         Fs = np.asarray(sol.forces, float)
         rate = (Fs - F_b + F_rep) / self.k_b
         return _Eval(t, X.copy(), rate, Fs, np.asarray(F_b, float), F_rep, np.asarray(h, float), v, sol, k_rep)
@@ -886,6 +1026,10 @@ class DynamicsResult:
     wall: float = 0.0  #: wall time of the integration (s)
     solve_seconds: float = 0.0  #: of which in solve_interface (s)
     method: str = "bs3"
+    #: rejected attempts by cause: ``error`` (error control), ``too_close`` (a stage below the
+    #: repulsion floor or a gap the mesh cannot represent), ``no_surface`` (no interface solution)
+    rejections: dict = field(default_factory=dict)
+    contacts_max: int = 0  #: contact="constraint": most contact constraints active in one projection
 
 
 def _interface_stats(model) -> dict:
@@ -953,12 +1097,36 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             failed_tips=np.asarray(failed_tips, int), failed_volume=float(failed_volume),
             tip_sines_at_end=sines, jacobians=jacobians, jacobian_failures=jacobian_failures, method=st.method,
             interface_stats=_interface_stats(model), existence_verdicts=list(verdicts),
-            wall=time.perf_counter() - wall0, solve_seconds=float(getattr(model, "solve_seconds", 0.0)))
+            wall=time.perf_counter() - wall0, solve_seconds=float(getattr(model, "solve_seconds", 0.0)),
+            rejections=dict(rejections), contacts_max=int(contacts_active[0]))
 
     cur = None
     rejected = 0
+    rejections = {"error": 0, "too_close": 0, "no_surface": 0}  # rejected attempts by cause
     verdicts = []
     wall0 = time.perf_counter()
+    hard = getattr(st, "contact", "repulsion") == "constraint"
+    bases = pillar_bases(model.array) if hard else None
+    g_c = st.repulsion_range * 2.0 * model.array.tip_radius
+    contacts_active = [0]
+
+    def free_rate(ev):
+        return ev.free if ev.free is not None else ev.rate
+
+    def held(rate, X_at, dt_):
+        """The stage velocity of a step of ``dt_`` from ``X_at`` (contact constraints)."""
+        if not hard:
+            return rate
+        v, na = project_contacts(model.array, bases + X_at, rate, dt_, g_c)
+        contacts_active[0] = max(contacts_active[0], na)
+        return v
+
+    def settle(ev, dt_):
+        """An accepted state with its held velocity and the contact reaction (constraint mode)."""
+        if not hard:
+            return ev
+        v = held(ev.rate, ev.X, dt_)
+        return replace(ev, rate=v, F_rep=model.k_b * (v - ev.rate), free=ev.rate)
     try:
         cur = model(0.0, X)
     except _Depinned as dp:
@@ -968,6 +1136,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         raise PhysicalLimitError("initial tips closer than the repulsion floor") from None
     limit = "initial"
     model.anchor = cur.sol
+    cur = settle(cur, st.dt_initial)
     record(cur, 0.0)
     t = 0.0
     dt = st.dt_initial
@@ -1050,19 +1219,22 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                 Xn = X + dt * (1.5 * k1 + 0.5 * k2)
                 evn = model(t + dt, Xn)
             else:
-                k = [cur.rate]
+                # contact="constraint": every stage velocity is projected on the contact set of
+                # the step from X (project_contacts), so every stage and the solution keep the gaps
+                k = [held(free_rate(cur), X, dt)]
                 evs = [cur]
                 for s in (1, 2):
                     a = (0.5, 0.75)[s - 1]
                     Xs = X + dt * (a * k[-1])
                     ev = model(t + _BS_C[s] * dt, Xs)
-                    k.append(ev.rate)
+                    k.append(held(ev.rate, X, dt))
                     evs.append(ev)
                 Xn = X + dt * (_BS_B3[0] * k[0] + _BS_B3[1] * k[1] + _BS_B3[2] * k[2])
                 evn = model(t + dt, Xn)
-                k.append(evn.rate)
+                k.append(held(evn.rate, X, dt))
         except _TooClose:
             rejected += 1
+            rejections["too_close"] += 1
             dt *= 0.5
             limit = "too_close"
             if dt < st.dt_min:
@@ -1072,6 +1244,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             continue
         except _Depinned as dp:
             rejected += 1
+            rejections["no_surface"] += 1
             if dt <= st.depin_dt:
                 # a step of depin_dt still finds no surface after every retry: ask whether one
                 # exists there (once per accepted state: the check is a continuation from V_flat)
@@ -1119,7 +1292,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         if err <= 1.0:
             t = t + dt
             X = Xn
-            cur = evn
+            cur = settle(evn, dt)
             model.anchor = cur.sol
             record(cur, dt)
             fac = st.grow_max if err == 0 else min(st.grow_max, max(st.shrink_min, st.safety * err ** (-1 / order)))
@@ -1130,6 +1303,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                 dt, limit = st.stability_factor / lam, "stability"
         else:
             rejected += 1
+            rejections["error"] += 1
             jac_stale = jac_age > 0  # a rejected step on an aged Jacobian: rebuild it first
             dt = dt * max(st.shrink_min, st.safety * err ** (-1 / order))
             limit = "rejected"

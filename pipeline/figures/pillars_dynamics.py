@@ -298,6 +298,20 @@ def cost_rows(paths, targets=((14, 14), (10, 16)), steps_target=None) -> str:
     return "\n".join(out)
 
 
+def _contact_mode(prov) -> str:
+    """How near-contact was treated (exp.contact; archives before it: the repulsion)."""
+    ex = prov.extra if prov is not None else {}
+    return str((ex.get("dynamics_settings") or {}).get("contact", "repulsion"))
+
+
+def _rejections(ds) -> str:
+    """Rejected attempts by cause (archives before the split: the total only)."""
+    keys = ("rejected_error", "rejected_too_close", "rejected_no_surface")
+    if all(k in ds for k in keys):
+        return " / ".join(str(int(ds[k])) for k in keys)
+    return f"{int(ds['rejected_steps'])} (not split)" if "rejected_steps" in ds else "n/a"
+
+
 def doc_rows(paths) -> str:
     """Markdown table of the pillar-dynamics archives ``paths`` (one row each), and the front."""
     from pipeline.archive import open_archive
@@ -305,7 +319,8 @@ def doc_rows(paths) -> str:
     head = ("| scene | pillars | volume path | V/V_flat at the end | stop | t_end (tau_m) | fourfold | rhombi | "
             "squares (irregular) | cluster sizes at the end (size: count) | tip gap in clusters (D): min / mean | "
             "first cluster forms at V/V_flat | ring join times (tau_m, boundary first) | stepping | evaluations | "
-            "accepted steps | interface solves per step (retries) | wall (s) | CPU (s) | load average (start, end) |")
+            "accepted steps | rejected: error / too close / no surface | interface solves per step (retries) | wall (s) | "
+            "CPU (s) | load average (start, end) |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     notes = []
     tot = {"fourfold": 0, "rhombus": 0, "square": 0, "irregular": 0}
@@ -326,6 +341,7 @@ def doc_rows(paths) -> str:
         l0, l1 = ex.get("load_average_start"), ex.get("load_average_end")
         ltxt = f"{l0[0]:.1f}, {l1[0]:.1f}" if l0 and l1 else "not recorded"
         method = str(ds["time_stepping"].values) if "time_stepping" in ds else "bs3"
+        method += ", " + _contact_mode(prov)
         st = _step_stats(ds, prov)
         # shapes recomputed from the final state with the current classifier
         from elastocap.pillars.clusters import fourfold_shapes
@@ -342,7 +358,8 @@ def doc_rows(paths) -> str:
             f"| {prov.scene if prov else ''} | {int(ds.attrs.get('nx'))}x{int(ds.attrs.get('ny'))} | "
             f"{ds.attrs.get('volume_path')} | {float(ds['V_over_Vflat'].values[-1]):.4f} | {ds.attrs.get('stop_reason')} | "
             f"{float(ds['tau'].values[-1]):.1f} | {len(shapes)} | {n_rh} | {n_sq} ({n_ir} irregular) | "
-            f"{cs} | {gtxt} | {vfirst} | {rjt} | {method} | {int(ds['evaluations'])} | {st['steps']} | {st['spp']} | "
+            f"{cs} | {gtxt} | {vfirst} | {rjt} | {method} | {int(ds['evaluations'])} | {st['steps']} | "
+            f"{_rejections(ds)} | {st['spp']} | "
             f"{float(wall):.0f} | {st['cpu_txt']} | {ltxt} |")
         notes.append(_history_note(ds))
         notes.append(f"- `{prov.scene if prov else p}`: {ds.attrs.get('stop_message')} "

@@ -78,6 +78,10 @@ class PillarsDynamicsExp(ExpBase):
     repulsion_range: float = num(0.1, "(0,1)", "a short-range repulsion: a positive fraction of a tip diameter")
     #: repulsion force at half the range, units of sigma D
     repulsion_strength: float = num(0.05, ">0", "a repulsion pushes the tips apart (positive, units of sigma D)")
+    #: how tips in near-contact are kept apart: the paper's repulsion force, or its hard-contact
+    #: limit (gaps held at the range by projected velocities; elastocap.pillars.dynamics.project_contacts)
+    contact: str = choice("repulsion", ("repulsion", "constraint"),
+                          "tips repel by the paper's short-range force or are held at the range as a hard contact")
     #: steps bringing a gap below this fraction of the range are rejected
     min_gap_fraction: float = num(0.2, "(0,1)", "a fraction of the repulsion range")
     #: S is archived on a grid every this many tau_m (and at the end)
@@ -117,6 +121,8 @@ def _validate(ex):
         raise ConfigError(f"exp.repulsion_range: need 0 < range < 1 (tip diameters), got {ex.repulsion_range}")
     if not ex.repulsion_strength > 0:
         raise ConfigError(f"exp.repulsion_strength: need a positive force (sigma D), got {ex.repulsion_strength}")
+    if str(ex.get("contact", "repulsion")) not in ("repulsion", "constraint"):
+        raise ConfigError(f"exp.contact: expected repulsion or constraint, got {ex.get('contact')!r}")
     if not 0.0 < ex.min_gap_fraction < 1.0:
         raise ConfigError(f"exp.min_gap_fraction: need 0 < fraction < 1, got {ex.min_gap_fraction}")
     if not ex.snapshot_interval > 0:
@@ -177,7 +183,7 @@ def dynamics_settings(ctx):
     return DynamicsSettings(method=method, atol=atol, dt_max=dt_max, dt_initial=min(0.05, dt_max), t_max=float(ex.t_max),
                             steady_speed=float(ex.steady_speed), repulsion_range=float(ex.repulsion_range),
                             repulsion_strength=float(ex.repulsion_strength),
-                            min_gap_fraction=float(ex.min_gap_fraction),
+                            min_gap_fraction=float(ex.min_gap_fraction), contact=str(ex.get("contact", "repulsion")),
                             wall_limit=math.inf if ex.wall_time_limit is None else float(ex.wall_time_limit))
 
 
@@ -332,6 +338,10 @@ def run(ctx):
         "atol": var((), setup["dyn"].atol, "1", "error tolerance per step on the tip positions / D"),
         "evaluations": var((), np.int64(res.evaluations), "1", "interface solves (force evaluations)"),
         "rejected_steps": var((), np.int64(res.rejected), "1", "rejected time steps"),
+        **{f"rejected_{k}": var((), np.int64(v), "1", f"rejected attempts caused by {k.replace('_', ' ')}")
+           for k, v in (res.rejections or {}).items()},
+        "contacts_max": var((), np.int64(res.contacts_max), "1",
+                            "most tip contacts held at once (exp.contact=constraint)"),
         "jacobians": var((), np.int64(res.jacobians), "1",
                          "finite-difference Jacobians built (ros2; their solves are counted in evaluations)"),
         "time_stepping": var((), np.array(res.method, dtype=object), "1", "time-stepping method (bs3 or ros2)"),

@@ -1,0 +1,126 @@
+"""Hard contact of the tips (DynamicsSettings.contact = "constraint"): the projected velocities
+of :func:`elastocap.pillars.dynamics.project_contacts` and the integrator that uses them.
+No interface solves: stand-in right-hand sides."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings as hsettings, strategies as st
+
+from elastocap.pillars.dynamics import (DynamicsSettings, VolumePath, _Eval, gaps, integrate,
+                                        project_contacts)
+from elastocap.pillars.mesh import PillarArray, pillar_bases
+
+K_B = 3 * 0.08925 / 2.25
+
+
+def _cluster(a, s, noise, rng):
+    """Tips of a 2x2 displaced ``s`` D towards the centre, plus noise."""
+    b = pillar_bases(a)
+    d = np.array([a.nx / 2.0, a.ny / 2.0]) - b
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return b + s * d + rng.normal(0.0, noise, b.shape), d
+
+
+@hsettings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), dt=st.floats(1e-3, 5.0), s=st.floats(0.35, 0.43),
+       push=st.floats(0.0, 5.0))
+def test_projected_step_keeps_every_gap_and_is_a_projection(seed, dt, s, push):
+    """Whatever the step: the straight move c + dt v keeps every tip-tip and tip-wall-image gap at
+    or above g_c; v is the projection (idempotent, KKT: v - v_free = A^T lambda, lambda >= 0, so
+    it never speeds a tip up: |v| <= |v_free|); a free velocity that violates nothing is kept."""
+    a = PillarArray(2, 2)
+    rng = np.random.default_rng(seed)
+    g_c = 0.1 * 2 * a.tip_radius
+    c, d = _cluster(a, s, 0.004, rng)
+    tg, wg = gaps(a, c)
+    if min(tg.min(), wg.min()) < g_c:
+        return  # a start inside the contact range is not a state the integrator produces
+    vf = rng.normal(0.0, 1.0, c.shape) + push * d
+    v, n_act = project_contacts(a, c, vf, dt, g_c)
+    tg2, wg2 = gaps(a, c + dt * v)
+    tol = 1e-12
+    assert min(tg2.min(), wg2.min()) >= g_c - tol
+    # the segment in between too (the gap along a straight relative move is convex in s)
+    for f in (0.25, 0.5, 0.75):
+        tg3, wg3 = gaps(a, c + f * dt * v)
+        assert min(tg3.min(), wg3.min()) >= g_c - tol
+    assert np.linalg.norm(v) <= np.linalg.norm(vf) * (1 + 1e-12)
+    v2, _ = project_contacts(a, c, v, dt, g_c)
+    np.testing.assert_allclose(v2, v, atol=1e-10)
+    # the free move violates nothing -> v is v_free, no active constraint
+    tgf, wgf = gaps(a, c + dt * vf)
+    if min(tgf.min(), wgf.min()) > g_c + 1e-9 and n_act == 0:
+        np.testing.assert_array_equal(v, vf)
+
+
+def test_projection_of_a_head_on_pair_holds_it_and_lets_it_slide():
+    """Two tips at contact pushed straight together stop; a tangential push is kept whole
+    (frictionless contact), the normal part removed symmetrically."""
+    a = PillarArray(2, 1)
+    g_c = 0.1 * 2 * a.tip_radius
+    b = pillar_bases(a)
+    half = a.tip_radius + g_c / 2
+    c = np.array([[1.0 - half, 0.5], [1.0 + half, 0.5]])
+    vf = np.array([[1.0, 0.3], [-2.0, -0.1]])
+    v, n = project_contacts(a, c, vf, 0.1, g_c)
+    assert n == 1
+    np.testing.assert_allclose(v, [[-0.5, 0.3], [-0.5, -0.1]], atol=1e-12)  # mean normal speed, tangents kept
+    assert b.shape == c.shape
+
+
+class _Attract:
+    """``k_b dX/dt = K (T - X)``: every tip pulled towards the centre of the array (a stand-in for a
+    capillary attraction strong enough to drive the tips through each other), no interface."""
+
+    def __init__(self, settings, array, K=2.0):
+        self.array, self.settings, self.k_b = array, settings, K_B
+        self.volume = VolumePath(0.97, 0.97)
+        b = pillar_bases(array)
+        self.T = np.array([array.nx / 2.0, array.ny / 2.0]) - b
+        self.K = K
+        self.last = None
+        self.evaluations = self.remeshes = self.newton_iterations = 0
+        self.stages = []
+        self._sol = SimpleNamespace(pressure=0.0, contact_sine=0.0, pull_fraction=0.0,
+                                    tip_contact_sine=np.zeros(array.n_pillars))
+
+    def __call__(self, t, X):
+        self.evaluations += 1
+        X = np.asarray(X, float).reshape(-1, 2)
+        self.stages.append(X.copy())
+        F = self.K * (self.T - X)
+        z = np.zeros_like(X)
+        return _Eval(t, X.copy(), F / self.k_b, F, z, z, np.full(len(X), 2.25), 0.97, self._sol, 0.0)
+
+
+@pytest.mark.parametrize("nx, ny", [(2, 1), (2, 2)])
+def test_hard_contact_tips_never_interpenetrate_and_come_to_rest_at_the_range(nx, ny):
+    """Large steps (dt_max 2 tau_m against a relaxation time k_b/K ~ 0.06): no stage and no
+    accepted state has a gap below g_c, the run ends steady with the tips held at g_c, and the
+    archived F_rep is the contact reaction that balances the pull (c dX/dt = F_sigma - F_b + F_rep)."""
+    a = PillarArray(nx, ny)
+    g_c = 0.1 * 2 * a.tip_radius
+    st_ = DynamicsSettings(dt_initial=1.0, dt_max=2.0, t_max=50.0, atol=1e-3, dt_min=1e-9,
+                           steady_speed=1e-8, contact="constraint")
+    m = _Attract(st_, a)
+    r = integrate(m, np.zeros((a.n_pillars, 2)))
+    b = pillar_bases(a)
+    every = [min(gaps(a, b + X)[0].min(), gaps(a, b + X)[1].min()) for X in m.stages]
+    assert min(every) >= g_c * (1 - 1e-9)
+    assert r.stop_reason == "steady"
+    assert gaps(a, b + r.X[-1])[0].min() == pytest.approx(g_c, rel=1e-9)
+    net = r.F_sigma[-1] - r.F_b[-1] + r.F_rep[-1]
+    assert np.max(np.abs(net)) < 1e-6 * np.max(np.abs(r.F_sigma[-1]))
+    assert np.allclose(r.F_rep[-1].sum(axis=0), 0.0, atol=1e-9)  # internal reactions only
+    assert r.rejected < len(r.t)  # the contact does not make the controller thrash
+
+
+def test_constraint_is_bs3_only_and_named():
+    with pytest.raises(ValueError):
+        DynamicsSettings(contact="glue")
+    with pytest.raises(ValueError):
+        DynamicsSettings(contact="constraint", method="ros2")
