@@ -277,6 +277,9 @@ class SolverConf:
     #: time stepping of the tip dynamics: explicit Bogacki-Shampine 3(2) or the linearly
     #: implicit Rosenbrock-W ROS2 with a coloured finite-difference Jacobian
     pillar_dyn_method: str = choice("bs3", ("bs3", "ros2"), "one of the implemented time-stepping methods")
+    #: refine the moving interface's mesh (sizes x 0.7) at most this many times when a tiny step
+    #: still finds no surface, before the existence check decides (a coarse mesh's own limit)
+    pillar_dyn_refinements: int = num(0, "[0,5]", "a small number of mesh refinements (each makes every later solve dearer)")
     # elastica table
     elastica_table_n: int = num(2000, "[10,10000000]", "the elastica table needs enough points to interpolate")
 

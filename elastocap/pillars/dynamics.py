@@ -187,6 +187,15 @@ class DynamicsSettings:
         (:func:`project_contacts`), so tips at ``g0`` moving inwards are held on the constraint
         and the step no longer follows the repulsion's stiffness (``bs3`` only).  The archived
         ``F_rep`` is then the contact reaction ``k_b (v - v_free)``.
+    mesh_refinements, refine_factor : int, float
+        When a step of ``depin_dt`` still finds no surface, before the existence check is
+        asked, the interface mesh is refined (every mesh size times ``refine_factor``,
+        :meth:`TipDynamics.refine`), the accepted state re-solved on it and the step retried;
+        at most ``mesh_refinements`` times per run (0: off).  Why: a coarse mesh has its own
+        existence limit, above the converged one where tips cluster tightly (issue 13: the
+        6x6's dynamics mesh lost its surface 5e-3 above the limit the existence check found),
+        so a failure there is the mesh's, not depinning; the finer mesh then stays (each
+        solve dearer).
     transport_hops : int
         Largest number of solves on moved meshes that carry the warm start along with the tips
         when the solver would otherwise interpolate it onto a new mesh
@@ -221,8 +230,12 @@ class DynamicsSettings:
     height_predictor: bool = True
     transport_hops: int = 3
     contact: str = "repulsion"
+    mesh_refinements: int = 0
+    refine_factor: float = 0.7
 
     def __post_init__(self):
+        if not (self.mesh_refinements >= 0 and 0.0 < self.refine_factor < 1.0):
+            raise ValueError("mesh_refinements >= 0 and 0 < refine_factor < 1 required")
         if self.contact not in CONTACTS:
             raise ValueError(f"contact must be one of {', '.join(CONTACTS)}")
         if self.contact == "constraint" and self.method != "bs3":
@@ -639,6 +652,23 @@ class TipDynamics:
         self.transport_solves = 0  #: extra solves of those transports
         self.transport_failures = 0  #: transports abandoned (the ordinary path took over)
         self.existence_seconds = 0.0
+        self.refinements = 0  #: times the mesh was refined (:meth:`refine`)
+
+    def refine(self, factor: float) -> None:
+        """Make every later solve's mesh finer: ``mesh_size`` of the dynamics', the retries' and
+        the existence check's settings times ``factor`` (< 1); the cached mesh and warm starts
+        are dropped (a surface interpolated from the coarse mesh onto the fine one starts near
+        vertical at the tip edges), so the next solve starts cold."""
+        f = float(factor)
+        if not 0.0 < f < 1.0:
+            raise ValueError("refine factor must lie in (0, 1)")
+        self.interface = replace(self.interface, mesh_size=self.interface.mesh_size * f)
+        self.interface_full = replace(self.interface_full, mesh_size=self.interface_full.mesh_size * f)
+        self.retry_interface = replace(self.retry_interface, mesh_size=self.retry_interface.mesh_size * f)
+        self.ref_mesh = self.ref_X = self.ref_room = None
+        self.mesh_origin = None
+        self.last = self.anchor = None
+        self.refinements += 1
 
     def elastic_forces(self, X):
         if self.elastic is not None:
@@ -1030,6 +1060,8 @@ class DynamicsResult:
     #: repulsion floor or a gap the mesh cannot represent), ``no_surface`` (no interface solution)
     rejections: dict = field(default_factory=dict)
     contacts_max: int = 0  #: contact="constraint": most contact constraints active in one projection
+    mesh_refinements: int = 0  #: times the interface mesh was refined (DynamicsSettings.mesh_refinements)
+    final_mesh_size: float = math.nan  #: the interface's mesh size at the end (D)
 
 
 def _interface_stats(model) -> dict:
@@ -1098,7 +1130,9 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             tip_sines_at_end=sines, jacobians=jacobians, jacobian_failures=jacobian_failures, method=st.method,
             interface_stats=_interface_stats(model), existence_verdicts=list(verdicts),
             wall=time.perf_counter() - wall0, solve_seconds=float(getattr(model, "solve_seconds", 0.0)),
-            rejections=dict(rejections), contacts_max=int(contacts_active[0]))
+            rejections=dict(rejections), contacts_max=int(contacts_active[0]),
+            mesh_refinements=int(getattr(model, "refinements", 0)),
+            final_mesh_size=float(getattr(getattr(model, "interface", None), "mesh_size", math.nan)))
 
     cur = None
     rejected = 0
@@ -1245,6 +1279,20 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         except _Depinned as dp:
             rejected += 1
             rejections["no_surface"] += 1
+            if dt <= st.depin_dt and getattr(model, "refinements", st.mesh_refinements) < st.mesh_refinements:
+                # before asking whether a surface exists: the mesh's own existence limit may be
+                # the obstacle (DynamicsSettings.mesh_refinements) -- refine, re-solve the
+                # accepted state cold on the finer mesh, and take the step again
+                model.refine(st.refine_factor)
+                try:
+                    ev0 = model(t, X)
+                except (_Depinned, _TooClose):
+                    pass  # not even the accepted state on the finer mesh: fall through
+                else:
+                    cur = settle(ev0, max(dt, st.dt_min))
+                    model.anchor = cur.sol
+                    dt, limit = st.dt_initial, "refined"
+                    continue
             if dt <= st.depin_dt:
                 # a step of depin_dt still finds no surface after every retry: ask whether one
                 # exists there (once per accepted state: the check is a continuation from V_flat)

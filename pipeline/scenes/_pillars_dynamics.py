@@ -177,6 +177,9 @@ def dynamics_settings(ctx):
         raise ConfigError(f"solver.pillar_dyn_atol: need 0 < atol <= 0.05 (units of D), got {atol}")
     if not 0.0 < dt_max <= 50.0:
         raise ConfigError(f"solver.pillar_dyn_dt_max: need 0 < dt_max <= 50 (tau_m), got {dt_max}")
+    refinements = int(sv.get("pillar_dyn_refinements", 0))
+    if not 0 <= refinements <= 5:
+        raise ConfigError(f"solver.pillar_dyn_refinements: need 0..5, got {refinements}")
     method = str(sv.get("pillar_dyn_method", "bs3"))
     if method not in METHODS:
         raise ConfigError(f"solver.pillar_dyn_method: expected one of {', '.join(METHODS)}, got {method!r}")
@@ -184,6 +187,7 @@ def dynamics_settings(ctx):
                             steady_speed=float(ex.steady_speed), repulsion_range=float(ex.repulsion_range),
                             repulsion_strength=float(ex.repulsion_strength),
                             min_gap_fraction=float(ex.min_gap_fraction), contact=str(ex.get("contact", "repulsion")),
+                            mesh_refinements=refinements,
                             wall_limit=math.inf if ex.wall_time_limit is None else float(ex.wall_time_limit))
 
 
@@ -340,6 +344,9 @@ def run(ctx):
         "rejected_steps": var((), np.int64(res.rejected), "1", "rejected time steps"),
         **{f"rejected_{k}": var((), np.int64(v), "1", f"rejected attempts caused by {k.replace('_', ' ')}")
            for k, v in (res.rejections or {}).items()},
+        "mesh_refinements": var((), np.int64(res.mesh_refinements), "1",
+                                "times the interface mesh was refined after a failed tiny step (solver.pillar_dyn_refinements)"),
+        "final_mesh_size": var((), float(res.final_mesh_size), "1", "interface mesh size at the end / D"),
         "contacts_max": var((), np.int64(res.contacts_max), "1",
                             "most tip contacts held at once (exp.contact=constraint)"),
         "jacobians": var((), np.int64(res.jacobians), "1",

@@ -4,6 +4,7 @@ No interface solves: stand-in right-hand sides."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -124,3 +125,62 @@ def test_constraint_is_bs3_only_and_named():
         DynamicsSettings(contact="glue")
     with pytest.raises(ValueError):
         DynamicsSettings(contact="constraint", method="ros2")
+
+
+class _CoarseFails(_Attract):
+    """A stand-in whose 'coarse mesh' finds no surface once the tips are within 0.2 D of the
+    centre; :meth:`refine` switches to the 'fine mesh', which always finds one."""
+
+    def __init__(self, settings, array):
+        super().__init__(settings, array)
+        self.refinements = 0
+        self.fine = False
+
+    def refine(self, factor):
+        assert 0 < factor < 1
+        self.refinements += 1
+        self.fine = True
+
+    def __call__(self, t, X):
+        from elastocap.pillars.dynamics import _Depinned
+
+        X = np.asarray(X, float).reshape(-1, 2)
+        if not self.fine and np.max(np.linalg.norm(self.T - X, axis=1)) < 0.2:
+            raise _Depinned(0.97, "coarse mesh: no surface", X.copy(), np.full(len(X), 2.25))
+        return super().__call__(t, X)
+
+
+def test_a_failing_mesh_is_refined_before_anyone_calls_it_depinning():
+    """With mesh_refinements = 1 the run refines once where the coarse 'mesh' fails and ends
+    steady (the stand-in has no existence check: reaching it would raise); with 0 it does not
+    refine and stops at the failure."""
+    a = PillarArray(2, 2)
+    st_ = DynamicsSettings(dt_initial=0.05, dt_max=2.0, t_max=50.0, atol=1e-3, dt_min=1e-9, depin_dt=1e-3,
+                           steady_speed=1e-8, contact="constraint", mesh_refinements=1)
+    m = _CoarseFails(st_, a)
+    r = integrate(m, np.zeros((4, 2)))
+    assert r.stop_reason == "steady" and r.mesh_refinements == 1
+    assert "refined" in list(r.dt_limit)
+    m0 = _CoarseFails(replace(st_, mesh_refinements=0), a)
+    with pytest.raises(AttributeError):  # went on to the existence check, which the stand-in lacks
+        integrate(m0, np.zeros((4, 2)))
+    assert m0.refinements == 0
+
+
+def test_refine_makes_the_next_solve_finer_and_cold():
+    from elastocap.pillars.dynamics import TipDynamics
+    from elastocap.pillars.interface import PRESETS
+
+    a = PillarArray(2, 2)
+    coarse = replace(PRESETS["fast"], mesh_size=0.5)
+    m = TipDynamics(a, 0.08925, K_B, coarse, DynamicsSettings(), VolumePath(0.95, 0.95))
+    b = pillar_bases(a)
+    d = np.array([1.0, 1.0]) - b
+    X = 0.05 * d / np.linalg.norm(d, axis=1, keepdims=True) + np.array([[0.01, 0.0], [0, 0], [0, 0], [0, 0]])
+    e1 = m(0.0, X)
+    m.refine(0.6)
+    assert m.last is None and m.anchor is None and m.interface.mesh_size == pytest.approx(0.3)
+    e2 = m(0.0, X)
+    assert e2.sol.mesh.t.shape[1] > e1.sol.mesh.t.shape[1]
+    # same surface to the coarse mesh's accuracy (forces of order 1e-2 sigma D here)
+    assert np.max(np.abs(e2.F_sigma - e1.F_sigma)) < 0.1 * np.max(np.abs(e1.F_sigma))
