@@ -656,15 +656,27 @@ class TipDynamics:
 
     def refine(self, factor: float) -> None:
         """Make every later solve's mesh finer: ``mesh_size`` of the dynamics', the retries' and
-        the existence check's settings times ``factor`` (< 1); the cached mesh and warm starts
+        the existence check's settings times ``factor`` (< 1), and the graded tip layers at
+        least as fine as :class:`InterfaceSolverSettings`' defaults (ring segments, first ring,
+        growth, smallest angle: measured on the 4x4 of issue 13, the ``fast`` preset's coarse
+        tip layers lost the surface at V/V_flat 0.9087 for every mesh size 0.3-0.147 D, while the
+        default layers find it down to 0.8978 at the same tips); the cached mesh and warm starts
         are dropped (a surface interpolated from the coarse mesh onto the fine one starts near
         vertical at the tip edges), so the next solve starts cold."""
         f = float(factor)
         if not 0.0 < f < 1.0:
             raise ValueError("refine factor must lie in (0, 1)")
-        self.interface = replace(self.interface, mesh_size=self.interface.mesh_size * f)
-        self.interface_full = replace(self.interface_full, mesh_size=self.interface_full.mesh_size * f)
-        self.retry_interface = replace(self.retry_interface, mesh_size=self.retry_interface.mesh_size * f)
+        base = InterfaceSolverSettings()
+
+        def finer(s):
+            return replace(s, mesh_size=s.mesh_size * f, ring_segments=max(s.ring_segments, base.ring_segments),
+                           layer_first=min(s.layer_first, base.layer_first),
+                           layer_growth=min(s.layer_growth, base.layer_growth),
+                           min_angle=max(s.min_angle, base.min_angle))
+
+        self.interface = finer(self.interface)
+        self.interface_full = finer(self.interface_full)
+        self.retry_interface = finer(self.retry_interface)
         self.ref_mesh = self.ref_X = self.ref_room = None
         self.mesh_origin = None
         self.last = self.anchor = None
