@@ -301,11 +301,17 @@ def existence_at(archive, meshes=EXISTENCE_MESHES, log=None):
     rows = []
     for name in meshes:
         t0 = time.process_time()
-        r = existence_limit(arr, X, h, _existence_settings(name), step=0.01)
-        lo = r["lower"]
-        row = dict(mesh=name, limit=lo["volume_fraction"], err=lo.get("extrapolation_error"), reason=lo["reason"],
-                   last=lo["last_admissible"], tip=lo["tip"], cpu=round(time.process_time() - t0, 1),
-                   load=os.getloadavg()[0])
+        try:
+            r = existence_limit(arr, X, h, _existence_settings(name), step=0.01)
+        except Exception as e:  # a continuation that fails on this mesh is a row too (no verdict)
+            row = dict(mesh=name, limit=float("nan"), err=float("nan"), reason=f"failed ({type(e).__name__}: "
+                       f"{str(e).split(';')[0][:90]})", last=float("nan"), tip=None,
+                       cpu=round(time.process_time() - t0, 1), load=os.getloadavg()[0])
+        else:
+            lo = r["lower"]
+            row = dict(mesh=name, limit=lo["volume_fraction"], err=lo.get("extrapolation_error"), reason=lo["reason"],
+                       last=lo["last_admissible"], tip=lo["tip"], cpu=round(time.process_time() - t0, 1),
+                       load=os.getloadavg()[0])
         print(json.dumps(row), flush=True)
         if log:
             with open(log, "a") as f:
@@ -374,6 +380,8 @@ def main(argv=None) -> int:
     ap.add_argument("--existence-meshes", nargs="+", default=list(EXISTENCE_MESHES),
                     help="meshes of the existence table: fast, fast_x1.5, default, default_x1.5")
     ap.add_argument("--errata", default=None, help="errata markdown file of the existence block")
+    ap.add_argument("--existence-block", default="pillars_2x2_final_existence",
+                    help="name of the generated block of --errata that receives the existence table")
     a = ap.parse_args(argv)
     if a.existence_at:
         import json
@@ -389,7 +397,7 @@ def main(argv=None) -> int:
         if a.errata:
             from _splice import splice
 
-            splice(a.errata, "pillars_2x2_final_existence", text)
+            splice(a.errata, a.existence_block, text)
         return 0
     load = os.getloadavg()
     lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; "
