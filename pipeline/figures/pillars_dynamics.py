@@ -342,6 +342,8 @@ def doc_rows(paths) -> str:
         ltxt = f"{l0[0]:.1f}, {l1[0]:.1f}" if l0 and l1 else "not recorded"
         method = str(ds["time_stepping"].values) if "time_stepping" in ds else "bs3"
         method += ", " + _contact_mode(prov)
+        if "mesh_refinements" in ds and int(ds["mesh_refinements"]) > 0:
+            method += f", mesh refined {int(ds['mesh_refinements'])}x (to {float(ds['final_mesh_size']):.3g} D)"
         st = _step_stats(ds, prov)
         # shapes recomputed from the final state with the current classifier
         from elastocap.pillars.clusters import fourfold_shapes
