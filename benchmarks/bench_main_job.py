@@ -15,14 +15,12 @@ read the CPU times (user + system of the run and its figure helper), which the l
 less.
 
 Where the time goes: every run logs one ``timings:`` line (:class:`pipeline.runner._Phases`:
-start-up = interpreter, imports and configuration; imports = what the runner starts before
-the simulation; simulation, including its own imports (scipy.integrate); archive; figures),
-wall and CPU seconds of each, and the helper's CPU seconds; the benchmark prints their
-medians.  The helper (:mod:`pipeline.figures.parallel`), forked before the simulation,
-imports xarray, netCDF4 and matplotlib while the run simulates, writes the
-archive (:mod:`pipeline.archive_spec`) and draws the four PNGs while the run's process draws
-the movie, so on two free cores part of the CPU time is not wall time; ``--no-helper``
-measures the runs without it (everything in the run's process).
+start-up = interpreter, imports and configuration; imports = the archive's xarray and the
+figure helper's fork; simulation, including its own imports (scipy.integrate); archive;
+figures), wall and CPU seconds of each; the benchmark prints their medians.  The figure
+helper (:mod:`pipeline.figures.parallel`) imports matplotlib during the simulation and draws
+the four PNGs while the run's process draws the movie, so on two free cores part of the
+figures' CPU time is not wall time; ``--no-helper`` measures the runs without it.
 
 ``--against TREE`` alternates the runs of this tree with those of another checkout (the
 same command with ``PYTHONPATH=TREE``), so that a drifting load affects both alike.
@@ -69,9 +67,9 @@ def phases_of(run_log: Path) -> dict:
     except (OSError, StopIteration):
         return {}
     out = {m.group(1): (float(m.group(2)), float(m.group(3))) for m in _PHASE.finditer(line)}
-    h = re.search(r"(?:figure )?helper cpu ([0-9.]+) s", line)  # ("figure helper" in older trees)
+    h = re.search(r"figure helper cpu ([0-9.]+) s", line)
     if h:
-        out["helper"] = (float("nan"), float(h.group(1)))
+        out["figure helper"] = (float("nan"), float(h.group(1)))
     return out
 
 

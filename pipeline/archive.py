@@ -23,13 +23,11 @@ import sys
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
+import xarray as xr
 import yaml
-
-if TYPE_CHECKING:  # Speed: xarray is imported where a dataset is read (open_archive); a run's
-    import xarray as xr  # process hands its archive to the figure helper and never imports it
 
 from pipeline.errors import ArchiveError
 
@@ -511,8 +509,6 @@ def open_archive(path: str | os.PathLike, load: bool = True) -> tuple[xr.Dataset
     path = Path(path)
     if not path.exists():
         raise ArchiveError(f"{path}: no such archive")
-    import xarray as xr
-
     ds = None
     try:
         ds = xr.open_dataset(path, engine="netcdf4")

@@ -49,9 +49,6 @@ class RunContext:
     components: tuple = ()
     extra: dict = field(default_factory=dict)  #: scenes may record extra provenance here
     checkpoint: Any = None  #: pipeline.checkpoint.Checkpointer for long runs (None: disabled)
-    #: the scene may return a pipeline.archive_spec.DatasetSpec (plain arrays) instead of an
-    #: xarray.Dataset: the figure helper builds and writes the archive (set by the runner)
-    dataset_spec: bool = False
 
 
 @dataclass
@@ -117,11 +114,8 @@ class _Phases:
 
     ``start-up`` is everything before the run's own work (interpreter, imports, composing
     and checking the configuration), measured from the process's start where the platform
-    tells it (Linux ``/proc``), else from the first mark; ``imports`` what the runner imports
-    and starts before the simulation (the figure helper's fork); ``archive`` the archive's
-    writing (by the figure helper, from the plain arrays the scene handed over, where it has
-    one: then this process waits); ``cpu`` is this process's CPU time (user + system);
-    ``helper cpu`` the figure helper's, where it had one.
+    tells it (Linux ``/proc``), else from the first mark; ``cpu`` is this process's CPU time
+    (user + system), plus the figure helper's where it has one.
     """
 
     def __init__(self):
@@ -138,7 +132,7 @@ class _Phases:
         for name, w, c in self.marks:
             parts.append(f"{name} {w - w0:.2f} s (cpu {c - c0:.2f} s)")
             w0, c0 = w, c
-        tail = f"; helper cpu {self.helper_cpu:.2f} s" if self.helper_cpu else ""
+        tail = f"; figure helper cpu {self.helper_cpu:.2f} s" if self.helper_cpu else ""
         return (f"timings: {', '.join(parts)}; total {w0:.2f} s, process cpu {c0:.2f} s" + tail)
 
 
@@ -170,34 +164,6 @@ def _figure_helper(scene, ctx):
     return parallel.start()
 
 
-def _write(ds, path: Path, prov, title: str, helper, keep: bool):
-    """Write the archive of ``ds`` (a dataset or a :class:`pipeline.archive_spec.DatasetSpec`).
-
-    Speed: a DatasetSpec goes to the figure helper, which builds the dataset, writes it and
-    reads it back (:func:`pipeline.archive_spec.write_in_helper`); this returns the
-    :class:`~pipeline.archive_spec.ArchivedFields` it sends back (``keep``: the figures
-    follow), after logging here what it logged.  Without a helper, or if it fails, the
-    archive is built and written here (None)."""
-    from pipeline import archive_spec
-
-    if helper is not None and isinstance(ds, archive_spec.DatasetSpec):
-        from pipeline.figures import parallel
-
-        try:
-            helper.submit("pipeline.archive_spec", "write_in_helper", ds, str(path), prov, title, keep)
-            out = helper.result()
-        except parallel.HelperFailed as err:
-            log.warning("archive: the helper process failed (%s); writing it here", err)
-        else:
-            archive_spec.relog(out["logs"])
-            prov.content_hash, prov.end_time = out["provenance"].content_hash, out["provenance"].end_time
-            return out["fields"]
-    from pipeline.archive import write_archive
-
-    write_archive(archive_spec.as_dataset(ds), path, prov, title=title)
-    return None
-
-
 def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
     phases = _Phases()
     from pipeline.figures import parallel
@@ -214,16 +180,12 @@ def _execute_locked(prep: Prepared, overrides: list[str]) -> Path:
 
 def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Path:
     scene, ctx = prep.scene, prep.ctx
-    from pipeline.archive import Provenance
+    from pipeline.archive import Provenance, write_archive
     from pipeline.diskspace import DiskFull
 
-    # after the configuration's checks, before the simulation (while it runs, the helper
-    # imports xarray and matplotlib on the other core); the scene then hands over plain
-    # arrays (the helper writes the archive: this process never imports xarray)
-    started = time.time()
-    helper = _figure_helper(scene, ctx)
-    ctx.dataset_spec = helper is not None
-    figures_on = bool(ctx.cfg.get("figures", True) and scene.figures is not None)
+    # after xarray's import (the helper inherits it), before the simulation (while it runs,
+    # the helper imports matplotlib on the other core)
+    _figure_helper(scene, ctx)
 
     solver = OmegaConf.to_container(ctx.solver, resolve=True)
     prov = Provenance.new(scene=scene.name, config=prep.config, overrides=overrides,
@@ -267,22 +229,16 @@ def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Pa
         prov.extra["wall_time_s"] = round(time.perf_counter() - t0, 4)
         phases.mark("simulation")
         try:
-            fields = _write(ds, path, prov, scene.title, helper if failure is None else None, figures_on)
+            write_archive(ds, path, prov, title=scene.title)
         except DiskFull as err:  # Reliability: say that a checkpoint was kept
             if ckpt is not None and ckpt.exists():
                 err.args = (f"{err}; the checkpoint {ckpt.path} was kept (resume=true continues from it "
                             "once there is room)",)
             raise
     except KeyboardInterrupt:
-        # Reliability: Ctrl-C before the archive is complete: say what was kept (a helper
-        # writing it is ended first: its rename is atomic, so the archive is whole or absent)
+        # Reliability: Ctrl-C before the archive is complete: say what was kept.
         from pipeline.checkpoint import RunInterrupted
-        from pipeline.figures import parallel
 
-        parallel.stop(kill=True)
-        if path.exists() and path.stat().st_mtime >= started:  # this run's, not an older one's
-            raise RunInterrupted(f"the archive {path} is complete and was kept; the figures were not "
-                                 "rendered (run again with the same overrides to render them)") from None
         raise RunInterrupted(_kept_after_interrupt(ctx, path)) from None
     phases.mark("archive")
     log.info("archive written: %s (%s, %.2f s)", path, prov.status, prov.extra["wall_time_s"])
@@ -290,13 +246,12 @@ def _execute_phases(prep: Prepared, overrides: list[str], phases: _Phases) -> Pa
         ckpt.clear()  # the archive supersedes the checkpoint
     if failure is not None:
         raise failure
-    if figures_on:
+    if ctx.cfg.get("figures", True) and scene.figures is not None:
         from pipeline.archive import open_archive
 
         before = set(ctx.run_dir.iterdir())
         try:
-            # the fields the helper read back from the archive it holds, or the archive read here
-            ds_read = fields if fields is not None else open_archive(path)[0]
+            ds_read, _ = open_archive(path)
             for png in scene.figures(ds_read, ctx.run_dir) or []:
                 log.info("figure: %s", png)
         except OSError as err:

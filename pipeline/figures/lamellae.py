@@ -355,14 +355,6 @@ def static_figures_of(ds, outdir: str) -> list[str]:
     return [str(p) for p in static_figures(ds, outdir)]
 
 
-def static_figures_held(path: str, outdir: str) -> list[str]:
-    """:func:`static_figures` as the figure helper's job after it wrote the archive ``path``
-    (:func:`pipeline.archive_spec.write_in_helper`): from the dataset it read back and holds."""
-    from pipeline.archive_spec import held
-
-    return [str(p) for p in static_figures(held(path), outdir)]
-
-
 def scene_figures(ds, outdir) -> list[Path]:
     """Scene.figures for controlled, drying and drying_random.
 
@@ -370,13 +362,10 @@ def scene_figures(ds, outdir) -> list[Path]:
     process that imported matplotlib while this one simulated), the helper draws the four
     PNGs of ``ds`` (pickled to it: the dataset the runner read from the archive) while this
     process draws the movie; if the helper fails, they are drawn here.  The files are the
-    same either way.  ``ds`` may be the :class:`pipeline.archive_spec.ArchivedFields` of an
-    archive the helper wrote (and holds): the movie is drawn from them, the PNGs by the
-    helper from its dataset (here, from the archive read again, if the helper fails).
+    same either way.
     """
     import logging
 
-    from pipeline.archive_spec import ArchivedFields
     from pipeline.figures import parallel
 
     outdir = Path(outdir)
@@ -386,10 +375,7 @@ def scene_figures(ds, outdir) -> list[Path]:
     offloaded = False
     if helper is not None:
         try:
-            if isinstance(ds, ArchivedFields):
-                helper.submit(__name__, "static_figures_held", ds.path, str(outdir))
-            else:
-                helper.submit(__name__, "static_figures_of", ds, str(outdir))
+            helper.submit(__name__, "static_figures_of", ds, str(outdir))
             offloaded = True
         except parallel.HelperFailed:
             pass
@@ -401,10 +387,6 @@ def scene_figures(ds, outdir) -> list[Path]:
         except parallel.HelperFailed as err:
             logging.getLogger("pipeline").warning("figures: the helper process failed (%s); drawing them here", err)
     if paths is None:
-        if isinstance(ds, ArchivedFields):
-            from pipeline.archive import open_archive
-
-            ds, _ = open_archive(ds.path)
         paths = static_figures(ds, outdir)
     return paths + ([moviepath] if moviepath is not None else [])
 

@@ -6,13 +6,9 @@ movie.  Done one after the other they add to the wall time; on a machine with tw
 they need not.
 
 How: :func:`start` makes a :class:`concurrent.futures.ProcessPoolExecutor` of one worker
-forked (``mp_context`` "fork") from the run's process *before* the simulation (after the
-configuration was checked: bad input never starts it); its initializer imports
-:data:`PRELOAD` (xarray, netCDF4, the archive modules, then matplotlib and the figure
-modules) on the second core while the parent simulates.  The helper then also writes the
-run's archive from the plain arrays the scene hands over (:mod:`pipeline.archive_spec`), so
-the run's process never imports xarray or matplotlib: it draws the movie (Pillow) while
-the helper draws the PNGs from the archive it wrote and read back.  A job is a
+forked (``mp_context`` "fork") from the run's process *before* the simulation, so that the
+child inherits everything imported so far (xarray included).  Its initializer imports
+:data:`PRELOAD` (matplotlib, the figure modules) while the parent simulates.  A job is a
 module-level function named by module and name, with picklable arguments (the dataset read
 from the archive and an output directory, say); the worker runs it and returns its result or
 the error's one-line description.  :meth:`Helper.result` returns the result, or raises
@@ -45,14 +41,9 @@ import sys
 import threading
 from typing import Any, Optional
 
-#: what the child imports for the archive job (pipeline.archive_spec.write_in_helper), first,
-#: and its warm-up (``module:function`` entries are called)
-ARCHIVE_PRELOAD = ("xarray", "netCDF4", "pipeline.archive", "pipeline.archive_spec", "pipeline.stages.bundles",
-                   "pipeline.integrity", "pipeline.diskspace", "pipeline.archive_spec:warm_up")
-#: what the child imports while the parent simulates (the archive job, then what the lamella
-#: figures need)
-PRELOAD = ARCHIVE_PRELOAD + ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.collections",
-                             "matplotlib.colors", "matplotlib.ticker", "pipeline.figures.lamellae")
+#: what the child imports while the parent simulates (what the lamella figures need)
+PRELOAD = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.collections",
+           "matplotlib.colors", "matplotlib.ticker", "pipeline.figures.lamellae")
 
 _current: Optional["Helper"] = None
 
@@ -90,12 +81,9 @@ def _init(preload) -> None:
             os._exit(1)
 
         threading.Thread(target=watch, daemon=True, name="elastocap-helper-watch").start()
-    for name in preload:  # "module" is imported, "module:function" called
+    for name in preload:
         try:
-            mod, _, func = name.partition(":")
-            m = importlib.import_module(mod)
-            if func:
-                getattr(m, func)()
+            importlib.import_module(name)
         except Exception:  # noqa: BLE001 - a failed preload shows up (and is reported) in the job
             pass
 

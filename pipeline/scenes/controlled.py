@@ -21,7 +21,7 @@ import numpy as np
 from pipeline.config import num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
-from pipeline.scenes.drying import accuracy_metrics, _spec, run_dynamics, trajectory_spec
+from pipeline.scenes.drying import accuracy_metrics, _var, run_dynamics, trajectory_dataset
 
 COMPONENTS = ("meniscus_full", "hinge_elasticity", "viscoelastic_damping")
 
@@ -74,21 +74,17 @@ def run(ctx):
     theta0[int(e.perturbed_plate)] *= 1.0 + float(e.perturbation)
     V0 = np.full(N, float(e.V_over_d) * d)
     steady = make_steady(build_model(ctx, 0.0), float(e.steady_rate), float(e.steady_margin))
-    extra = {"perturbed_plate": _spec((), np.int32(e.perturbed_plate), "1", "0-based index of the tilted plate"),
-             "display_plates": _spec((), np.int32(e.display_plates), "1", "plates shown in the figures"),
-             "steady_rate": _spec((), np.float64(e.steady_rate), "1",
-                                  "steady criterion on max |dtheta/dt| (rad/tau_m)")}
+    extra = {"perturbed_plate": _var((), np.int32(e.perturbed_plate), "1", "0-based index of the tilted plate"),
+             "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures"),
+             "steady_rate": _var((), np.float64(e.steady_rate), "1", "steady criterion on max |dtheta/dt| (rad/tau_m)")}
 
-    def to_spec(traj):
-        spec = trajectory_spec(ctx, traj, V_nominal=float(e.V_over_d), extra_vars=extra)
-        spec.after["steady"] = _spec((), np.int8(traj.status == "steady"), "1",
-                                     "the run reached a stable steady state (1)")
-        return spec
+    def to_dataset(traj):
+        ds = trajectory_dataset(ctx, traj, V_nominal=float(e.V_over_d), extra_vars=extra)
+        ds["steady"] = _var((), np.int8(traj.status == "steady"), "1", "the run reached a stable steady state (1)")
+        return ds
 
-    _, traj = run_dynamics(ctx, theta0, V0, t_end=float(e.t_end), eps=0.0, steady=steady,
-                           to_dataset=lambda traj: to_spec(traj).build())
-    # Speed: the runner may take the plain arrays (the figure helper builds and writes the archive)
-    return to_spec(traj) if getattr(ctx, "dataset_spec", False) else to_spec(traj).build()
+    _, traj = run_dynamics(ctx, theta0, V0, t_end=float(e.t_end), eps=0.0, steady=steady, to_dataset=to_dataset)
+    return to_dataset(traj)
 
 
 def figures(ds, outdir):

@@ -145,24 +145,18 @@ def evaporation(ctx, V0: float):
     return er, tau_e
 
 
-from pipeline.variable import spec as _spec, var as _var  # noqa: E402,F401 (_var: the other scenes import it)
+from pipeline.variable import var as _var  # noqa: E402
 
 
 def trajectory_dataset(ctx, traj, *, V_nominal: float, evap=None, tau_e: float = float("inf"),
                        extra_vars: dict | None = None):
     """The archive dataset of one dynamics run (trajectory, bundles, summaries)."""
-    return trajectory_spec(ctx, traj, V_nominal=V_nominal, evap=evap, tau_e=tau_e, extra_vars=extra_vars).build()
-
-
-def trajectory_spec(ctx, traj, *, V_nominal: float, evap=None, tau_e: float = float("inf"),
-                    extra_vars: dict | None = None):
-    """:func:`trajectory_dataset` as a :class:`pipeline.archive_spec.DatasetSpec` (plain arrays:
-    no xarray in this process)."""
-    from pipeline.archive_spec import DatasetSpec
+    import xarray as xr
 
     from elastocap.lamellae import meniscus
 
     from elastocap.lamellae.dynamics import tip_gaps
+    from pipeline.stages.bundles import analyse
 
     g = ctx.groups
     N = traj.theta.shape[1]
@@ -171,84 +165,89 @@ def trajectory_spec(ctx, traj, *, V_nominal: float, evap=None, tau_e: float = fl
     flag_values = np.array(list(cases), dtype=np.int16)
     flag_meanings = " ".join(str(v).strip().replace(" ", "_").replace("-", "_") for v in cases.values())
     data = {
-        "time_s": _spec(("t",), traj.t * tau_m, "s", "time in seconds (t * tau_m)"),
-        "theta": _spec(("t", "plate"), traj.theta, "rad", "plate tilt from the horizontal"),
-        "volume": _spec(("t", "cell"), traj.V, "1", "cell liquid volume per unit depth / L^2"),
-        "V_over_d": _spec(("t", "cell"), traj.V / g["d"], "1", "cell volume / V_flat (V_flat = d L^2)"),
-        "case": _spec(("t", "cell"), traj.case, "1", "meniscus case", flag_values=flag_values,
-                      flag_meanings=flag_meanings),
-        "wet": _spec(("t", "cell"), traj.wet.astype(np.int8), "1", "cell holds liquid",
-                     flag_values=np.array([0, 1], np.int8), flag_meanings="dry wet"),
-        "L_wet_left": _spec(("t", "cell"), traj.L_wet_left, "1",
-                            "wetted length / L on the left plate of the cell (right face of plate n)"),
-        "L_wet_right": _spec(("t", "cell"), traj.L_wet_right, "1",
-                             "wetted length / L on the right plate of the cell (left face of plate n+1)"),
-        "arc_length": _spec(("t", "cell"), traj.arc_length, "1", "liquid-air interface length / L"),
-        "half_angle": _spec(("t", "cell"), traj.half_angle, "rad",
-                            "meniscus half-angle beta (> 0 sagging below the chord)"),
-        "radius": _spec(("t", "cell"), traj.radius, "1", "meniscus radius / L"),
-        "max_rate": _spec(("t",), traj.max_rate, "1", "max over plates of |dtheta/dt| (rad per tau_m)"),
-        "energy": _spec(("t",), traj.energy, "1",
-                        "total energy k_b/2 sum (theta-pi/2)^2 + sum E_cell / (sigma L^2 per depth)"),
-        "dry_time": _spec(("cell",), traj.dry_time, "1", "time (tau_m) at which the cell dried (NaN: wet)"),
-        "touchdown_volume": _spec(("cell",), traj.touchdown_volume, "1",
-                                  "volume / L^2 left when the meniscus touched the substrate and the cell "
-                                  "was declared dry (NaN: wet)"),
-        "t_stop": _spec((), np.float64(traj.t_stop), "1", "time (tau_m) at which the run stopped"),
-        "tip_gap_final": _spec(("cell",), tip_gaps(traj.theta[-1], float(g["d"])), "1",
-                               "distance / L between the plates of the cell near their tips at the stop "
-                               "(0: crossing)"),
-        "in_contact_final": _spec(("cell",), np.isin(np.arange(N), traj.contact_cells).astype(np.int8), "1",
-                                  "1 if the cell's tips touch at the stop"),
-        "V_over_d_nominal": _spec((), np.float64(V_nominal), "1", "nominal initial V/V_flat"),
-        "k_b": _spec((), np.float64(g["k_b"]), "1", "dimensionless hinge stiffness k/(sigma L)"),
-        "d": _spec((), np.float64(g["d"]), "1", "spacing D/L"),
-        "alpha": _spec((), np.float64(g["alpha"]), "rad", "critical contact angle"),
-        "tau_m": _spec((), np.float64(tau_m), "s", "mechanical relaxation time"),
+        "time_s": _var(("t",), traj.t * tau_m, "s", "time in seconds (t * tau_m)"),
+        "theta": _var(("t", "plate"), traj.theta, "rad", "plate tilt from the horizontal"),
+        "volume": _var(("t", "cell"), traj.V, "1", "cell liquid volume per unit depth / L^2"),
+        "V_over_d": _var(("t", "cell"), traj.V / g["d"], "1", "cell volume / V_flat (V_flat = d L^2)"),
+        "case": _var(("t", "cell"), traj.case, "1", "meniscus case", flag_values=flag_values,
+                     flag_meanings=flag_meanings),
+        "wet": _var(("t", "cell"), traj.wet.astype(np.int8), "1", "cell holds liquid",
+                    flag_values=np.array([0, 1], np.int8), flag_meanings="dry wet"),
+        "L_wet_left": _var(("t", "cell"), traj.L_wet_left, "1",
+                           "wetted length / L on the left plate of the cell (right face of plate n)"),
+        "L_wet_right": _var(("t", "cell"), traj.L_wet_right, "1",
+                            "wetted length / L on the right plate of the cell (left face of plate n+1)"),
+        "arc_length": _var(("t", "cell"), traj.arc_length, "1", "liquid-air interface length / L"),
+        "half_angle": _var(("t", "cell"), traj.half_angle, "rad",
+                           "meniscus half-angle beta (> 0 sagging below the chord)"),
+        "radius": _var(("t", "cell"), traj.radius, "1", "meniscus radius / L"),
+        "max_rate": _var(("t",), traj.max_rate, "1", "max over plates of |dtheta/dt| (rad per tau_m)"),
+        "energy": _var(("t",), traj.energy, "1",
+                       "total energy k_b/2 sum (theta-pi/2)^2 + sum E_cell / (sigma L^2 per depth)"),
+        "dry_time": _var(("cell",), traj.dry_time, "1", "time (tau_m) at which the cell dried (NaN: wet)"),
+        "touchdown_volume": _var(("cell",), traj.touchdown_volume, "1",
+                                 "volume / L^2 left when the meniscus touched the substrate and the cell "
+                                 "was declared dry (NaN: wet)"),
+        "t_stop": _var((), np.float64(traj.t_stop), "1", "time (tau_m) at which the run stopped"),
+        "tip_gap_final": _var(("cell",), tip_gaps(traj.theta[-1], float(g["d"])), "1",
+                              "distance / L between the plates of the cell near their tips at the stop "
+                              "(0: crossing)"),
+        "in_contact_final": _var(("cell",), np.isin(np.arange(N), traj.contact_cells).astype(np.int8), "1",
+                                 "1 if the cell's tips touch at the stop"),
+        "V_over_d_nominal": _var((), np.float64(V_nominal), "1", "nominal initial V/V_flat"),
+        "k_b": _var((), np.float64(g["k_b"]), "1", "dimensionless hinge stiffness k/(sigma L)"),
+        "d": _var((), np.float64(g["d"]), "1", "spacing D/L"),
+        "alpha": _var((), np.float64(g["alpha"]), "rad", "critical contact angle"),
+        "tau_m": _var((), np.float64(tau_m), "s", "mechanical relaxation time"),
     }
     if traj.in_contact is not None:
         from elastocap.lamellae.contact import contact_bundles
 
-        data["in_contact"] = _spec(("t", "cell"), traj.in_contact.astype(np.int8), "1",
-                                   "1 where the cell's tips touch (active unilateral contact constraint)",
-                                   flag_values=np.array([0, 1], np.int8), flag_meanings="open contact")
-        data["contact_force"] = _spec(("t", "cell"), traj.contact_force, "1",
-                                      "contact force per unit depth / sigma (> 0 compressive, < 0 held by "
-                                      "adhesion; NaN: no contact)")
-        data["contact_bundle_size"] = _spec(("t", "plate"), contact_bundles(traj.in_contact), "1",
-                                            "size of the plate's bundle by contact (runs of contacting cells)")
+        data["in_contact"] = _var(("t", "cell"), traj.in_contact.astype(np.int8), "1",
+                                  "1 where the cell's tips touch (active unilateral contact constraint)",
+                                  flag_values=np.array([0, 1], np.int8), flag_meanings="open contact")
+        data["contact_force"] = _var(("t", "cell"), traj.contact_force, "1",
+                                     "contact force per unit depth / sigma (> 0 compressive, < 0 held by "
+                                     "adhesion; NaN: no contact)")
+        data["contact_bundle_size"] = _var(("t", "plate"), contact_bundles(traj.in_contact), "1",
+                                           "size of the plate's bundle by contact (runs of contacting cells)")
     law, depth = evaporation_law(ctx)
     w_adh, pull_off, E_star, R_tip = adhesion(ctx)
     data.update({
-        "adhesion": _spec((), np.float64(w_adh), "J/m^2", "work of adhesion of contacting plates (material.adhesion)"),
-        "pull_off_force": _spec((), np.float64(pull_off), "1",
-                                "pull-off force per unit depth / sigma: (3/4)(4 pi E* w^2 R)^(1/3) / sigma, R = h/2 "
-                                "(JKR line contact)"),
-        "contact_gap": _spec((), np.float64(float(ctx.solver.contact_gap)), "1", "contact distance g0 / L"),
+        "adhesion": _var((), np.float64(w_adh), "J/m^2", "work of adhesion of contacting plates (material.adhesion)"),
+        "pull_off_force": _var((), np.float64(pull_off), "1",
+                               "pull-off force per unit depth / sigma: (3/4)(4 pi E* w^2 R)^(1/3) / sigma, R = h/2 "
+                               "(JKR line contact)"),
+        "contact_gap": _var((), np.float64(float(ctx.solver.contact_gap)), "1", "contact distance g0 / L"),
     })
     if evap is not None:
         data.update({
-            "evaporation_depth": _spec((), np.float64(depth if law == "diffusive" else np.inf), "1",
-                                       "W/L of the finite-depth evaporation law (inf: the paper's law)"),
-            "eps": _spec((), np.float64(evap.eps), "1", "evaporation constant: dV/dt = -eps s (time in tau_m)"),
-            "c_e": _spec((), np.float64(evap.c_e), "1",
-                         "int_0^V0 dV / s(V) of the vertical array (eps = c_e tau_m / tau_e)"),
-            "tau_e": _spec((), np.float64(tau_e), "s", "evaporation time scale = drying time of the vertical array"),
-            "tau_m_over_tau_e": _spec((), np.float64(tau_m / tau_e), "1", "tau_m / tau_e"),
-            "all_dry": _spec((), np.int8(bool(np.isfinite(traj.dry_time).all())), "1", "every cell dried (1) or not (0)"),
+            "evaporation_depth": _var((), np.float64(depth if law == "diffusive" else np.inf), "1",
+                                      "W/L of the finite-depth evaporation law (inf: the paper's law)"),
+            "eps": _var((), np.float64(evap.eps), "1", "evaporation constant: dV/dt = -eps s (time in tau_m)"),
+            "c_e": _var((), np.float64(evap.c_e), "1",
+                        "int_0^V0 dV / s(V) of the vertical array (eps = c_e tau_m / tau_e)"),
+            "tau_e": _var((), np.float64(tau_e), "s", "evaporation time scale = drying time of the vertical array"),
+            "tau_m_over_tau_e": _var((), np.float64(tau_m / tau_e), "1", "tau_m / tau_e"),
+            "all_dry": _var((), np.int8(bool(np.isfinite(traj.dry_time).all())), "1", "every cell dried (1) or not (0)"),
         })
     for k, v in (extra_vars or {}).items():
         data[k] = v
     coords = {
-        "t": _spec(("t",), traj.t, "1", "time in units of tau_m"),
-        "plate": _spec(("plate",), np.arange(N, dtype=np.int32), "1", "plate index (0-based)"),
-        "cell": _spec(("cell",), np.arange(N, dtype=np.int32), "1", "cell index n (between plates n, n+1 mod N)"),
+        "t": _var(("t",), traj.t, "1", "time in units of tau_m"),
+        "plate": _var(("plate",), np.arange(N, dtype=np.int32), "1", "plate index (0-based)"),
+        "cell": _var(("cell",), np.arange(N, dtype=np.int32), "1", "cell index n (between plates n, n+1 mod N)"),
     }
-    attrs = {"stop_reason": traj.status, "evaporation_law": law, "n_contact_events": int(traj.n_contact_events),
-             "n_release_events": int(traj.n_release_events)}
+    ds = xr.Dataset(data, coords=coords)
+    an = analyse(ds)
+    ds = xr.merge([ds, an], compat="override")
+    ds.attrs["stop_reason"] = traj.status
+    ds.attrs["evaporation_law"] = law
+    ds.attrs["n_contact_events"] = int(traj.n_contact_events)
+    ds.attrs["n_release_events"] = int(traj.n_release_events)
     for k, v in traj.stats.items():
-        attrs[f"solver_{k}"] = float(v) if isinstance(v, float) else int(v)
-    return DatasetSpec(data, coords, attrs, bundles=True)  # build(): Dataset, analyse() merged, attrs
+        ds.attrs[f"solver_{k}"] = float(v) if isinstance(v, float) else int(v)
+    return ds
 
 
 #: time series archived per plate/cell (theta, volume, V/d, case, wet, two wetted lengths, arc
@@ -331,9 +330,7 @@ def run_drying_scene(ctx, theta0, V0, V_nominal: float, extra_vars=None):
 
     _, traj = run_dynamics(ctx, theta0, V0, t_end=float(ctx.exp.t_end), eps=eps,
                            stop_when_dry=float(ctx.exp.t_after_dry), to_dataset=to_dataset, segment_check=check)
-    spec = trajectory_spec(ctx, traj, V_nominal=V_nominal, evap=er, tau_e=tau_e, extra_vars=extra_vars)
-    # Speed: the runner may take the plain arrays (the figure helper builds and writes the archive)
-    return spec if getattr(ctx, "dataset_spec", False) else spec.build()
+    return to_dataset(traj)
 
 
 #: a drying run stops as "trapped" when every wet cell would need more than this many drying
@@ -384,8 +381,8 @@ def run(ctx):
         raise ConfigError(f"exp.V_over_d: must be in (0, 1.2] (liquid between the plates), got {e.V_over_d}")
     check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - max(float(e.defect), 0.0)), e.V_over_d)
     theta0, V0 = initial_state(ctx)
-    extra = {"defect_cell": _spec((), np.int32(e.defect_cell), "1", "0-based index of the defect cell"),
-             "display_plates": _spec((), np.int32(e.display_plates), "1", "plates shown in the figures")}
+    extra = {"defect_cell": _var((), np.int32(e.defect_cell), "1", "0-based index of the defect cell"),
+             "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures")}
     return run_drying_scene(ctx, theta0, V0, float(e.V_over_d), extra_vars=extra)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from pipeline.config import custom, drying_time_rule, num
 from pipeline.runner import ExpBase
 from pipeline.scenes import Scene
-from pipeline.scenes.drying import accuracy_metrics, COMPONENTS, _spec, run_drying_scene
+from pipeline.scenes.drying import accuracy_metrics, COMPONENTS, _var, run_drying_scene
 
 
 @dataclass(frozen=True)
@@ -57,10 +57,10 @@ def run(ctx):
 
     check_wet_volume(ctx, "exp.V_over_d", float(e.V_over_d) * (1.0 - float(e.amplitude)), e.V_over_d)
     theta0, V0, u, w = initial_state(ctx)
-    extra = {"theta_initial_perturbation": _spec(("plate",), u, "1", "u_n: theta_n(0) = pi/2 (1 + amplitude u_n)"),
-             "volume_initial_perturbation": _spec(("cell",), w, "1", "w_n: V_n(0) = V_over_d d (1 + amplitude w_n)"),
-             "amplitude": _spec((), np.float64(e.amplitude), "1", "maximum relative initial perturbation"),
-             "display_plates": _spec((), np.int32(e.display_plates), "1", "plates shown in the figures")}
+    extra = {"theta_initial_perturbation": _var(("plate",), u, "1", "u_n: theta_n(0) = pi/2 (1 + amplitude u_n)"),
+             "volume_initial_perturbation": _var(("cell",), w, "1", "w_n: V_n(0) = V_over_d d (1 + amplitude w_n)"),
+             "amplitude": _var((), np.float64(e.amplitude), "1", "maximum relative initial perturbation"),
+             "display_plates": _var((), np.int32(e.display_plates), "1", "plates shown in the figures")}
     return run_drying_scene(ctx, theta0, V0, float(e.V_over_d), extra_vars=extra)
 
 

@@ -80,7 +80,7 @@ def test_drying_figures_are_the_same_bytes_with_and_without_the_helper(cli, tmp_
     line = next(ln for ln in (tmp_path / "run" / "run.log").read_text().splitlines() if "timings:" in ln)
     for phase in ("start-up", "imports", "simulation", "archive", "total"):
         assert f" {phase} " in line, line
-    assert "figures" not in line and "helper" not in line  # (figures off: no helper)
+    assert "figures" not in line and "figure helper" not in line
     src = res.stdout.strip().splitlines()[-1]
     ds, _ = open_archive(src)
     here = lamellae.static_figures(ds, tmp_path)
@@ -125,20 +125,6 @@ def test_figures_are_drawn_here_when_the_helper_dies(tmp_path, monkeypatch):
         finally:
             parallel.stop()
         assert paths[0].name == f"static-{os.getpid() if dead else child}.png" and len(paths) == 4
-    # the fields of an archive the helper wrote and holds: a dead helper's PNGs are drawn here,
-    # from the archive read again
-    import pipeline.archive
-    from pipeline.archive_spec import ArchivedFields
-
-    monkeypatch.setattr(pipeline.archive, "open_archive", lambda path: (ds, None))
-    fields = ArchivedFields({}, {}, {"scene": "drying"}, str(tmp_path / "drying.nc"))
-    monkeypatch.setattr(parallel, "_current", parallel.Helper(preload=()))
-    os.kill(parallel._current.pid, 9)
-    try:
-        paths = lamellae.scene_figures(fields, tmp_path / "held")
-    finally:
-        parallel.stop()
-    assert paths[0].name == f"static-{os.getpid()}.png" and len(paths) == 4
 
 
 def test_the_helper_ends_with_its_parent(tmp_path):
@@ -164,73 +150,3 @@ def test_the_helper_ends_with_its_parent(tmp_path):
         time.sleep(0.05)
     os.kill(child, 9)
     pytest.fail(f"the helper {child} outlived its parent")
-
-
-_SMALL = ("+exp=drying", "exp.n_plates=6", "exp.defect_cell=2", "exp.drying_time=0.1 s", "exp.t_end=3",
-          "exp.display_plates=6")
-
-
-def test_the_helper_writes_the_archive_and_the_run_never_imports_xarray(tmp_path):
-    """With the helper (forked before the simulation) the run's process imports neither xarray nor
-    matplotlib; the archive's variables and every figure are those of a run without it
-    (ELASTOCAP_FIGURE_HELPER=0: built, written and drawn in the run's process)."""
-    import subprocess
-    import sys
-
-    import xarray as xr
-
-    root = Path(__file__).resolve().parents[2]
-    code = ("import sys; from pipeline.__main__ import main; rc = main(sys.argv[1:]); "
-            "print('IMPORTED', 'xarray' in sys.modules, 'matplotlib' in sys.modules); sys.exit(rc)")
-    runs = {}
-    for helper in ("1", "0"):
-        d = tmp_path / f"helper{helper}"
-        env = dict(os.environ, PYTHONPATH=str(root), ELASTOCAP_FIGURE_HELPER=helper)
-        res = subprocess.run([sys.executable, "-c", code, "run", *_SMALL, f"hydra.run.dir={d}"], cwd=tmp_path,
-                             capture_output=True, text=True, env=env, timeout=300)
-        assert res.returncode == 0, res.stderr[-2000:]
-        imported = next(ln for ln in res.stdout.splitlines() if ln.startswith("IMPORTED"))
-        runs[helper] = d
-        if helper == "1" and parallel._cpus() >= 2:
-            assert imported == "IMPORTED False False", imported
-            log = (d / "run.log").read_text()
-            assert "archive size:" in log and "helper cpu" in log  # the helper's log line is in run.log
-    a = xr.open_dataset(runs["1"] / "drying.nc").load()
-    b = xr.open_dataset(runs["0"] / "drying.nc").load()
-    assert sorted(a.variables) == sorted(b.variables)
-    for name in a.variables:
-        assert a[name].identical(b[name]), name
-    assert a.attrs["content_hash"] == b.attrs["content_hash"]
-    figs = sorted(p.name for p in runs["0"].iterdir() if p.suffix in (".png", ".gif", ".mp4"))
-    assert len(figs) == 5 and figs == sorted(p.name for p in runs["1"].iterdir() if p.suffix in (".png", ".gif", ".mp4"))
-    for f in figs:
-        assert (runs["1"] / f).read_bytes() == (runs["0"] / f).read_bytes(), f
-
-
-def test_a_failed_archive_job_is_written_here(tmp_path, caplog):
-    """The helper dies before it writes: the runner builds and writes the archive itself, the
-    same file contents as a direct write_archive of the built dataset."""
-    import numpy as np
-
-    from pipeline.archive import Provenance, open_archive, write_archive
-    from pipeline.archive_spec import DatasetSpec
-    from pipeline.runner import _write
-    from pipeline.variable import spec
-
-    ds = DatasetSpec({"x": spec(("t",), np.arange(4.0), "1", "x")}, {"t": spec(("t",), np.arange(4.0), "1", "t")},
-                     {"stop_reason": "done"}, bundles=False)
-
-    def prov():
-        return Provenance.new(scene="toy", config={}, overrides=[], seed=0, solver_settings={}, components=[])
-
-    h = parallel.Helper(preload=())
-    os.kill(h.pid, 9)
-    try:
-        assert _write(ds, tmp_path / "a.nc", prov(), "toy", h, keep=True) is None
-    finally:
-        h.close()
-    assert "writing it here" in caplog.text
-    write_archive(ds.build(), tmp_path / "b.nc", prov(), title="toy")
-    (a, pa), (b, pb) = open_archive(tmp_path / "a.nc"), open_archive(tmp_path / "b.nc")
-    assert a.identical(b.assign_attrs(a.attrs)) and pa.content_hash == pb.content_hash
-    assert a.attrs["stop_reason"] == "done"
