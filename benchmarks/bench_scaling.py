@@ -395,6 +395,17 @@ def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None, ref_
     return rows
 
 
+def emit(doc, name, head, rows):
+    """Print a study's table with the machine and the load around it, and splice it into `doc`."""
+    text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
+    print(text)
+    if doc:
+        from _splice import splice
+
+        splice(doc, name, text)
+    return 0
+
+
 def main(argv=None) -> int:
     import platform
 
@@ -432,23 +443,10 @@ def main(argv=None) -> int:
 
         multirate.EDGE_TOL = float(a.edge_tol)
     if a.phases:
-        rows = phases(a.sizes, a.t_end)
-        text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
-        print(text)
-        if a.doc:
-            from _splice import splice
-
-            splice(a.doc, NAME + " --phases", text)
-        return 0
+        return emit(a.doc, NAME + " --phases", head, phases(a.sizes, a.t_end))
     if a.metric_study is not None:
-        rows = metric_study(a.sizes, a.metric_study or [1e-6, 1e-7, 1e-8], a.ref_rtol, a.cache)
-        text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
-        print(text)
-        if a.doc:
-            from _splice import splice
-
-            splice(a.doc, NAME + " --metric-study", text)
-        return 0
+        return emit(a.doc, NAME + " --metric-study", head,
+                    metric_study(a.sizes, a.metric_study or [1e-6, 1e-7, 1e-8], a.ref_rtol, a.cache))
     if a.ladder is not None:
         entries = [(e.split(":")[0], float(e.split(":")[1])) for e in (a.ladder or ["BDF:1e-6", "multirate:1e-6"])]
         recs = []
