@@ -50,6 +50,20 @@ radius) of where the mesh was built; beyond that the domain is remeshed at the c
 
 The step is also capped at ``stability_factor / lambda``, ``lambda`` the secant estimate
 of the stiffest rate along the step, so that stiff modes decay instead of oscillating.
+That estimate ``|k(X + d) - k(X)| / |d|`` (``d = dt k0 / 2``) is, for the linearised rate
+``J d``, at most the spectral radius and equal to it only while ``d`` lies along the stiff
+mode; once that mode has decayed ``d`` lies along the slow ones, the estimate falls to their
+rates, the step grows past ``~2.5 / lambda_max`` and the stiff mode grows back (measured on
+the hard-contact 4x4 at V_end: free-subspace rates from -18.2 to -0.04 per tau_m; the
+estimate fell from 16 to ~8 before the step-size rejections).  The cap therefore uses the
+largest recent estimate, ``lambda_mem = max(lambda, stability_memory * lambda_mem)`` per
+accepted step.  Near contact the estimate is *not* inflated by the projection: within a step
+every stage is projected on the same convex set (the contact set of the step's start), and
+a projection on a convex set is non-expansive, so ``|k1 - k0| <= |f1 - f0|`` -- the
+estimate is at most the free secant, and equals the free-subspace one ``|P J d|/|d|`` on an
+unchanged active set.  The stiff mode is physical: the clustered tips next to their
+existence limit (contact sine 0.995).  ``method = "ros2"`` (linearly implicit) removes the
+cap, also with the hard contact.
 
 A failed interface solve is not depinning.  A warm-started Newton solve that fails (from a
 start that may be far: a stage of a rejected step, a capped iteration count) is retried by
@@ -101,6 +115,7 @@ __all__ = [
     "METHODS",
     "CONTACTS",
     "project_contacts",
+    "free_subspace",
 ]
 
 # Bogacki-Shampine 3(2) tableau (FSAL)
@@ -150,6 +165,10 @@ class DynamicsSettings:
         steps would only resolve the solver's reach, not physics.
     max_steps : int
         Cap on the number of attempted steps (accepted + rejected).
+    stability_memory : float
+        ``bs3``: the stability cap uses ``max(lambda, stability_memory * lambda_prev)``
+        (module docstring: the secant estimate falls to the slow rates once the stiff mode has
+        decayed); 0 gives the bare secant estimate.
     stability_factor : float
         The step is kept below ``stability_factor / lambda`` with ``lambda`` the secant
         estimate of the stiffest rate (1/tau_m) along the step (BS3's real stability limit
@@ -168,7 +187,8 @@ class DynamicsSettings:
         method ROS2 (Verwer et al. 1999; order 2 for *any* Jacobian approximation, L-stable
         with the exact one), two solves per step plus a finite-difference Jacobian refreshed
         now and then (:func:`fd_jacobian`); no stability cap, so the slow approach to the
-        clusters takes steps set by accuracy alone.
+        clusters takes steps set by accuracy alone.  With ``contact = "constraint"`` the W
+        matrix is built on the held dynamics (:func:`free_subspace`).
     jacobian_max_age : int
         ``ros2``: accepted steps after which the Jacobian is recomputed.
     jacobian_move : float
@@ -185,7 +205,8 @@ class DynamicsSettings:
         ``"constraint"``: its hard-contact limit -- no repulsion force; every gap is kept at or
         above the range ``g0`` by projecting each stage's velocities
         (:func:`project_contacts`), so tips at ``g0`` moving inwards are held on the constraint
-        and the step no longer follows the repulsion's stiffness (``bs3`` only).  The archived
+        and the step no longer follows the repulsion's stiffness (``bs3``, or ``ros2`` on the
+        held dynamics of :func:`free_subspace`).  The archived
         ``F_rep`` is then the contact reaction ``k_b (v - v_free)``.
     mesh_refinements, refine_factor : int, float
         When a step of ``depin_dt`` still finds no surface, before the existence check is
@@ -220,6 +241,7 @@ class DynamicsSettings:
     depin_margin: float = 2e-3
     max_steps: int = 20000
     stability_factor: float = 2.0
+    stability_memory: float = 0.85
     wall_limit: float = math.inf
     solve_halvings: int = 2
     solve_newton_iter: int = 15
@@ -238,8 +260,6 @@ class DynamicsSettings:
             raise ValueError("mesh_refinements >= 0 and 0 < refine_factor < 1 required")
         if self.contact not in CONTACTS:
             raise ValueError(f"contact must be one of {', '.join(CONTACTS)}")
-        if self.contact == "constraint" and self.method != "bs3":
-            raise ValueError("contact='constraint' is implemented for method='bs3' only")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}")
         if not (self.jacobian_max_age >= 1 and self.jacobian_move > 0 and self.jacobian_eps > 0):
@@ -258,6 +278,8 @@ class DynamicsSettings:
             raise ValueError("remesh_fraction must lie in (0, 0.6) (the moved mesh folds beyond ~0.6)")
         if not (self.steady_speed > 0 and self.t_max > 0):
             raise ValueError("steady_speed and t_max must be positive")
+        if not 0.0 <= self.stability_memory < 1.0:
+            raise ValueError("stability_memory must lie in [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -472,6 +494,70 @@ def project_contacts(array: PillarArray, centres: np.ndarray, v_free: np.ndarray
             return v.reshape(-1, 2), int(np.count_nonzero(u > 0))
         act |= more
     raise ValueError("project_contacts: active set did not settle")
+
+
+def free_subspace(array: PillarArray, centres: np.ndarray, v_free: np.ndarray, g_c: float,
+                  J: Optional[np.ndarray] = None, tol: float = 1e-3):
+    r"""Orthogonal projector ``P`` (2N x 2N) on the velocities that keep every contact *at* the
+    range: the null space of the rows ``a`` of :func:`_contact_rows` whose gap excess is below
+    ``tol g_c`` and that the free velocity closes (``a . v_free < 0``): the tips held in contact.
+
+    Why (method ``ros2`` with ``contact = "constraint"``): on a fixed active set the held
+    dynamics is ``dX/dt = P f(X)`` (the contact reactions remove the normal components, the
+    tips slide along the contacts), whose Jacobian is ``P J P`` on ``range(P)``; a Rosenbrock-W
+    step with ``W = I - gamma dt P J P`` maps ``range(P)`` into itself (``W x = y``, ``y`` in
+    ``range(P)`` gives ``(I-P) x = (I-P) y = 0``), so it is the method applied to the held
+    dynamics, and its stability is that of ``P J P`` -- the stiff modes of clustered tips near
+    their existence limit (rates ~18 / tau_m on the 4x4) -- not the explicit bound
+    ``dt <~ 2.5 / lambda``.  The active set is frozen within a step (taken at its start); a
+    contact that forms within the step is caught by the projection of the stage velocities
+    (:func:`project_contacts`).
+
+    With ``J`` (the Jacobian of the free rate, 2N x 2N) returns ``(P, J_held)``, the Jacobian of
+    the held rate ``v(X) = f(X) + A(X)^T mu(X)``, ``mu = -(A A^T)^{-1} A f >= 0`` the reactions
+    (per unit drag) of the contacts: ``dv = P J dX + P (dA^T) mu`` on ``range(P)`` (the term
+    ``A^T dmu`` lies in ``range(A^T)``, which ``P`` removes).  A pair row ``a = (n, -n)``,
+    ``n = (c_i - c_j)/r``, turns with the pair: ``dn = Q (dc_i - dc_j) / r``, ``Q = I - n n^T``,
+    so ``(dA^T) mu`` adds ``(mu_a / r) [[Q, -Q], [-Q, Q]]`` on tips (i, j) (wall rows are constant).
+    Why it matters: a central pull ``f_i = F (c_j - c_i)/r`` has ``J = (F/r) [[-Q, Q], [Q, -Q]]``,
+    an apparent stiffness (or instability) of the pair rotating in contact, cancelled exactly by
+    the curvature term (``mu = F``): held in contact, a central pull does not turn the pair.
+    Without it ``W`` is wrong by ``gamma dt F/r`` and the linearly implicit step turns the pair."""
+    c = np.asarray(centres, float)
+    n = len(c)
+    from scipy.spatial import cKDTree
+
+    rho = array.tip_radius
+    lim = tol * g_c
+    pairs = (np.asarray(sorted(cKDTree(c).query_pairs(2 * rho + g_c + lim)), int).reshape(-1, 2)
+             if n > 1 else np.zeros((0, 2), int))
+    walls = np.argwhere(_wall_gaps(array, c) - g_c < lim).astype(int).reshape(-1, 2)
+    P = np.eye(2 * n)
+    if not len(pairs) and not len(walls):
+        return P if J is None else (P, np.asarray(J, float))
+    A, exc = _contact_rows(array, c, g_c, pairs, walls)
+    on = (exc < lim) & (A @ np.asarray(v_free, float).reshape(-1) < 0)
+    if J is None:
+        if not np.any(on):
+            return P
+        Aa = A[on]
+        return P - Aa.T @ np.linalg.pinv(Aa @ Aa.T) @ Aa
+    if not np.any(on):
+        return P, np.asarray(J, float)
+    Aa = A[on]
+    G = np.linalg.pinv(Aa @ Aa.T)
+    P = P - Aa.T @ G @ Aa
+    mu = np.maximum(-(G @ (Aa @ np.asarray(v_free, float).reshape(-1))), 0.0)
+    C = np.zeros((2 * n, 2 * n))
+    npairs = int(np.count_nonzero(on[:len(pairs)]))
+    for (i, j), m_ in zip(pairs[on[:len(pairs)]], mu[:npairs]):
+        d = c[i] - c[j]
+        r = np.linalg.norm(d)
+        u = d / r
+        Q = (m_ / r) * (np.eye(2) - np.outer(u, u))
+        for p_, q_, sg in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
+            C[2 * p_:2 * p_ + 2, 2 * q_:2 * q_ + 2] += sg * Q
+    return P, P @ (np.asarray(J, float) + C) @ P
 
 
 def height_lift(array: PillarArray, centres: np.ndarray, dh: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -1015,7 +1101,8 @@ def fd_jacobian(model: "TipDynamics", t: float, X: np.ndarray, cur: "_Eval", eps
                     except _TooClose:
                         if sgn < 0:
                             raise
-                df = (ev.rate - cur.rate) / (sgn * eps)  # (n, 2)
+                base = cur.free if cur.free is not None else cur.rate  # the free rate (constraint mode)
+                df = (ev.rate - base) / (sgn * eps)  # (n, 2)
                 for a in (0, 1):
                     J[2 * rows + a, 2 * members[cols] + comp] = df[rows, a]
     finally:
@@ -1194,6 +1281,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     X_jac = X.copy()
     jac_age, jac_stale, jacobians, jacobian_failures = 0, False, 0, 0
     lu, lu_dt = None, None
+    lam_mem = 0.0  # stiffest rate seen over the recent accepted steps (stability_memory)
 
     def depinned(dp, vd):
         # the surface exists at (t, X) but, by the existence check at the trial state a
@@ -1256,13 +1344,26 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                     jacobians += 1
                     X_jac, jac_age, jac_stale = X.copy(), 0, False
                     lu_dt = None
-                if lu_dt != dt:
+                if hard:
+                    # ROS2 on the held dynamics dX/dt = P f(X) (free_subspace): the active set
+                    # frozen within the step, W = I - gamma dt J_held; every stage velocity
+                    # and the solution's are then projected on the step's contact set (held),
+                    # so no gap falls below g_c whatever the step
+                    Pm, Jh = free_subspace(model.array, bases + X, free_rate(cur), g_c, J)
+                    lu = scipy.linalg.lu_factor(np.eye(2 * n_tips) - _ROS2_GAMMA * dt * Jh)
+                    lu_dt = None
+                    f0 = Pm @ free_rate(cur).reshape(-1)
+                elif lu_dt != dt:
                     lu = scipy.linalg.lu_factor(np.eye(2 * n_tips) - _ROS2_GAMMA * dt * J)
                     lu_dt = dt
-                k1 = scipy.linalg.lu_solve(lu, cur.rate.reshape(-1)).reshape(-1, 2)
+                if not hard:
+                    f0 = cur.rate.reshape(-1)
+                k1 = held(scipy.linalg.lu_solve(lu, f0).reshape(-1, 2), X, dt)
                 ev2 = model(t + dt, X + dt * k1)
-                k2 = scipy.linalg.lu_solve(lu, (ev2.rate - 2.0 * k1).reshape(-1)).reshape(-1, 2)
-                Xn = X + dt * (1.5 * k1 + 0.5 * k2)
+                f1 = (Pm @ ev2.rate.reshape(-1)).reshape(-1, 2) if hard else ev2.rate
+                k2 = scipy.linalg.lu_solve(lu, (f1 - 2.0 * k1).reshape(-1)).reshape(-1, 2)
+                v2 = held(1.5 * k1 + 0.5 * k2, X, dt)
+                Xn = X + dt * v2
                 evn = model(t + dt, Xn)
             else:
                 # contact="constraint": every stage velocity is projected on the contact set of
@@ -1337,7 +1438,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             continue
         if ros2:
             # embedded first-order solution X + dt k1 (linearly implicit Euler)
-            err_vec = 0.5 * dt * (k1 + k2)
+            err_vec = dt * (v2 - k1)  # = dt (k1 + k2)/2 unless the contact projection acted
             lam = 0.0
             order = 2.0
         else:
@@ -1359,8 +1460,12 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
             dt = dt * fac
             limit = "error"
             jac_age += 1
-            if lam > 0 and dt > st.stability_factor / lam:
-                dt, limit = st.stability_factor / lam, "stability"
+            # the secant estimate is a lower bound of the stiffest rate (|J d| <= rho |d|) that
+            # falls to the slow rates once the stiff mode has decayed (d then lies along the
+            # slow modes): keep the largest recent estimate, forgotten geometrically
+            lam_mem = max(lam, st.stability_memory * lam_mem)
+            if lam_mem > 0 and dt > st.stability_factor / lam_mem:
+                dt, limit = st.stability_factor / lam_mem, "stability"
         else:
             rejected += 1
             rejections["error"] += 1

@@ -4,6 +4,8 @@ No interface solves: stand-in right-hand sides."""
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -11,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
-from elastocap.pillars.dynamics import (DynamicsSettings, VolumePath, _Eval, gaps, integrate,
+from elastocap.pillars.dynamics import (DynamicsSettings, VolumePath, _Eval, free_subspace, gaps, integrate,
                                         project_contacts)
 from elastocap.pillars.mesh import PillarArray, pillar_bases
 
@@ -120,11 +122,13 @@ def test_hard_contact_tips_never_interpenetrate_and_come_to_rest_at_the_range(nx
     assert r.rejected < len(r.t)  # the contact does not make the controller thrash
 
 
-def test_constraint_is_bs3_only_and_named():
+def test_contact_and_stability_memory_are_checked():
     with pytest.raises(ValueError):
         DynamicsSettings(contact="glue")
-    with pytest.raises(ValueError):
-        DynamicsSettings(contact="constraint", method="ros2")
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError):
+            DynamicsSettings(stability_memory=bad)
+    assert DynamicsSettings(contact="constraint", method="ros2").method == "ros2"
 
 
 class _CoarseFails(_Attract):
@@ -184,3 +188,122 @@ def test_refine_makes_the_next_solve_finer_and_cold():
     assert e2.sol.mesh.t.shape[1] > e1.sol.mesh.t.shape[1]
     # same surface to the coarse mesh's accuracy (forces of order 1e-2 sigma D here)
     assert np.max(np.abs(e2.F_sigma - e1.F_sigma)) < 0.1 * np.max(np.abs(e1.F_sigma))
+
+
+# ----------------------------------------------------------------------------------------------
+# stiff modes of tips held in contact (issue 13: the hard-contact 4x4 crawled at V_end)
+# ----------------------------------------------------------------------------------------------
+@hsettings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), dt=st.floats(1e-2, 2.0))
+def test_projection_is_non_expansive_so_the_secant_is_not_inflated_by_the_contact_set(seed, dt):
+    """Two free velocities projected on the same step's contact set (the stages of one step):
+    |P(a) - P(b)| <= |a - b| even where the active sets of a and b differ, so the secant stiffness
+    estimate of the held velocities never exceeds that of the free ones."""
+    a = PillarArray(2, 2)
+    rng = np.random.default_rng(seed)
+    g_c = 0.1 * 2 * a.tip_radius
+    _, d = _cluster(a, 0.4, 0.0, rng)
+    # put the four tips exactly at the contact range around the centre
+    half = (a.tip_radius + g_c / 2) * math.sqrt(2.0)
+    c = np.array([a.nx / 2.0, a.ny / 2.0]) - half * d
+    va = 0.5 * d + rng.normal(0.0, 0.3, c.shape)
+    vb = va + rng.normal(0.0, 0.3, c.shape)
+    pa, _ = project_contacts(a, c, va, dt, g_c)
+    pb, _ = project_contacts(a, c, vb, dt, g_c)
+    assert np.linalg.norm(pa - pb) <= np.linalg.norm(va - vb) * (1 + 1e-9) + 1e-12
+
+
+def test_free_subspace_removes_the_closing_normal_only():
+    """Projector on the held velocities: symmetric, idempotent, zero on the closing normal of a
+    pair at the range, identity on tangents; a pair pulled apart or not at the range is free."""
+    a = PillarArray(2, 1)
+    g_c = 0.1 * 2 * a.tip_radius
+    half = a.tip_radius + g_c / 2
+    c = np.array([[1.0 - half, 0.5], [1.0 + half, 0.5]])
+    P = free_subspace(a, c, np.array([[1.0, 0.0], [-1.0, 0.0]]), g_c)
+    np.testing.assert_allclose(P, P.T, atol=1e-14)
+    np.testing.assert_allclose(P @ P, P, atol=1e-14)
+    n = np.array([-1.0, 0.0, 1.0, 0.0]) / math.sqrt(2.0)  # rate of the gap
+    np.testing.assert_allclose(P @ n, 0.0, atol=1e-14)
+    for tang in (np.array([0.0, 1.0, 0.0, 0.0]), np.array([1.0, 0.0, 1.0, 0.0])):
+        np.testing.assert_allclose(P @ tang, tang, atol=1e-14)
+    np.testing.assert_array_equal(free_subspace(a, c, np.array([[-1.0, 0.0], [1.0, 0.0]]), g_c), np.eye(4))
+    c2 = c + np.array([[-0.01, 0.0], [0.01, 0.0]])
+    np.testing.assert_array_equal(free_subspace(a, c2, np.array([[1.0, 0.0], [-1.0, 0.0]]), g_c), np.eye(4))
+
+
+class _StiffSlide:
+    """Two tips each pulled by springs towards a target beyond the other (held at the range, on a
+    horizontal line of centres): along x at rate 1, along y tip 0 at the stiff rate ``ls`` (as the
+    clustered tips next to their existence limit, ~18 / tau_m on the 4x4), tip 1 at the slow rate
+    ``lf`` (the slow approach), coupled one way.  One equilibrium: the pair at the range, both at
+    y = 0.1."""
+
+    def __init__(self, settings, array, ls=18.0, lf=0.3):
+        self.array, self.settings, self.k_b = array, settings, K_B
+        self.volume = VolumePath(0.97, 0.97)
+        self.evaluations = self.remeshes = self.newton_iterations = 0
+        self.ls, self.lf, self.last = ls, lf, None
+        self.stages, self.probing = [], False
+        self._sol = SimpleNamespace(pressure=0.0, contact_sine=0.0, pull_fraction=0.0,
+                                    tip_contact_sine=np.zeros(2))
+
+    def __call__(self, t, X):
+        self.evaluations += 1
+        X = np.asarray(X, float).reshape(-1, 2)
+        if not self.probing:  # the Jacobian's finite-difference probes are not states of the run
+            self.stages.append(X.copy())
+        r = np.zeros_like(X)
+        r[:, 0] = np.array([0.45, -0.45]) - X[:, 0]
+        r[0, 1] = -self.ls * (X[0, 1] - 0.1) + 0.2 * self.ls * (X[1, 1] - 0.1)
+        r[1, 1] = -self.lf * (X[1, 1] - 0.1)
+        z = np.zeros_like(X)
+        return _Eval(t, X.copy(), r, self.k_b * r, z, z, np.full(2, 2.25), 0.97, self._sol, 0.0)
+
+
+def _stiff_run(**kw):
+    a = PillarArray(2, 1)
+    st_ = DynamicsSettings(dt_initial=0.05, dt_max=2.0, t_max=200.0, atol=3e-3, dt_min=1e-9,
+                           steady_speed=1e-3, contact="constraint", **kw)
+    m = _StiffSlide(st_, a)
+    r = integrate(m, np.array([[0.0, 0.1], [0.0, -0.05]]))
+    return a, m, r
+
+
+def test_tips_held_in_contact_with_a_stiff_slide_reach_steady_in_few_linearly_implicit_steps(monkeypatch):
+    """ros2 on the held dynamics (W = I - gamma dt P J P) is not capped by the stiff rate: it
+    reaches steady in a fraction of bs3's steps (bs3: dt <~ 2/18 against a slow rate 0.3), with
+    every stage and state at or outside the range and the pair held at the range (the Jacobian's
+    probes, eps = jacobian_eps, may reach inside it: they are not states of the run)."""
+    import elastocap.pillars.dynamics as dyn
+
+    fd = dyn.fd_jacobian
+
+    def probing(model, *args):
+        model.probing = True
+        try:
+            return fd(model, *args)
+        finally:
+            model.probing = False
+
+    monkeypatch.setattr(dyn, "fd_jacobian", probing)
+    a, m, r = _stiff_run(method="ros2")
+    _, mb, rb = _stiff_run(method="bs3")
+    assert r.stop_reason == "steady" and rb.stop_reason == "steady"
+    assert len(r.t) < len(rb.t) / 3
+    assert m.evaluations < mb.evaluations / 2  # Jacobians included
+    b = pillar_bases(a)
+    g_c = 0.1 * 2 * a.tip_radius
+    assert min(min(gaps(a, b + X)[0].min(), gaps(a, b + X)[1].min()) for X in m.stages) >= g_c * (1 - 1e-9)
+    assert gaps(a, b + r.X[-1])[0].min() == pytest.approx(g_c, abs=1e-3 * g_c)  # free_subspace tol
+    np.testing.assert_allclose(r.X[-1][:, 1], 0.1, atol=0.05)  # slid to the targets (speed < 1e-3)
+
+
+def test_stability_memory_cuts_the_rejections_of_the_secant_cap():
+    """The secant estimate falls to the slow rate once the stiff mode has decayed; remembering the
+    largest recent one (stability_memory) keeps the step under the stiff bound: fewer rejected
+    steps than the bare estimate on the same run."""
+    _, _, r0 = _stiff_run(stability_memory=0.0)
+    _, _, r1 = _stiff_run(stability_memory=0.85)
+    assert r0.stop_reason == r1.stop_reason == "steady"
+    assert r1.rejected < r0.rejected
