@@ -117,8 +117,15 @@ class _Cholesky:
     def __init__(self, pattern, generation):
         self.pattern, self.generation = pattern, generation
 
+    @property
+    def usable(self) -> bool:
+        """False once a later factorisation on the shared pattern failed (``factor`` drops F)."""
+        return self.pattern.F is not None
+
     def solve(self, rhs):
         cvx = self.pattern._cvx
+        if not self.usable:
+            raise ConvergenceError("Cholesky factor lost: a later factorisation on the same pattern failed")
         B = cvx.matrix(np.ascontiguousarray(rhs, dtype=float))
         cvx.cholmod.solve(self.pattern.F, B)
         return np.asarray(B).reshape(np.shape(rhs))
@@ -281,6 +288,8 @@ def _newton(disc, S, p, heights, volume, settings, tol):
     """
     b = disc.bvec[disc.free]
     x2 = None
+    if disc.lu is not None and not getattr(disc.lu, "usable", True):
+        disc.lu = None  # its factor was dropped by a failed factorisation on the shared pattern
     if (disc.lu is not None and settings.reuse_factorization and int(settings.chord_max_iter) > 0
             and not getattr(disc, "lu_stale", False)):
         S, p, _, done = _chord(disc, S, p, heights, volume, settings, tol)
@@ -315,6 +324,8 @@ def _newton(disc, S, p, heights, volume, settings, tol):
         K = disc.jacobian(S)
         solved = False
         lu = disc.lu
+        if lu is not None and not getattr(lu, "usable", True):
+            lu = disc.lu = None  # its factor was dropped by a failed factorisation: factorise afresh
         # a Newton update of more than _REFACTOR_UPDATE (the first steps from the
         # small-slope start) changes the Jacobian so much that the factor of its start
         # needs more CG iterations than a new factorisation costs

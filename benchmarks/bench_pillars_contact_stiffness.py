@@ -1,0 +1,134 @@
+"""Stiffness of the held (hard-contact) tip dynamics at an archived state (issue 13).
+
+Question: near contact, is the secant stiffness estimate of the ``bs3`` step cap
+(``|k(X + d) - k(X)| / |d|``, ``d = dt k0/2``, ``k`` the velocities projected on the step's
+contact set) inflated by the projection, so that the cap ``2/lambda`` is spurious?  Measured at
+the last state of a ``exp.contact=constraint`` archive: the Jacobian ``J`` of the free rate (finite
+differences, :func:`elastocap.pillars.dynamics.fd_jacobian`), the held Jacobian ``P (J + C) P`` of
+:func:`elastocap.pillars.dynamics.free_subspace` (its spectrum: the rates of the held dynamics),
+and the secant estimate along the step for three step sizes beside the linearised ones
+``|P J d|/|d|`` and ``|J d|/|d|`` and a repeated solve (the interface's own noise).
+
+Usage: ``python benchmarks/bench_pillars_contact_stiffness.py ARCHIVE.nc [--doc docs/pillars-dynamics.md]``
+(the scene is rebuilt from the archive's overrides; about 20 interface solves).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+class _Done(Exception):
+    pass
+
+
+def measure(archive: str) -> dict:
+    import xarray as xr
+
+    import elastocap.pillars.dynamics as D
+    from elastocap.pillars.mesh import pillar_bases
+    from pipeline.compose import compose
+    from pipeline.runner import execute, prepare
+
+    ds = xr.open_dataset(archive)
+    X = np.asarray(ds.X.values[-1], float)
+    t = float(ds.tau.values[-1])
+    hist = str(ds.attrs.get("history", ""))
+    ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
+    ov = [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra."))]
+    out = {"archive": archive, "t": t, "overrides": ov}
+
+    def probe(model, X0, snaps=(), progress=None):
+        a, st = model.array, model.settings
+        g_c = st.repulsion_range * 2 * a.tip_radius
+        b = pillar_bases(a)
+        c0 = time.process_time()
+        cur = model(t, X)
+        model.last = cur.sol
+        again = model(t, X)
+        model.last = cur.sol
+        f0 = cur.rate
+        out.update(V=float(cur.v), sine=float(cur.sol.contact_sine), cold_cpu=time.process_time() - c0,
+                   noise=float(np.linalg.norm(again.rate - f0)), f0=float(np.linalg.norm(f0)))
+        J = D.fd_jacobian(model, t, X, cur, 1e-3)
+        P, Jh = D.free_subspace(a, b + X, f0, g_c, J)
+        ev = np.sort(np.linalg.eigvals(Jh).real)
+        out.update(active=int(round(2 * len(X) - np.trace(P))), J_min=float(np.linalg.eigvals(J).real.min()),
+                   J_max=float(np.linalg.eigvals(J).real.max()), held=[float(e) for e in ev])
+        rows = []
+        for dt in (0.05, 0.15, 0.4):
+            k0, _ = D.project_contacts(a, b + X, f0, dt, g_c)
+            d = 0.5 * dt * k0
+            model.last = cur.sol
+            e1 = model(t + 0.5 * dt, X + d)
+            k1, _ = D.project_contacts(a, b + X, e1.rate, dt, g_c)
+            nd = float(np.linalg.norm(d))
+            rows.append(dict(dt=dt, d=nd, secant=float(np.linalg.norm(k1 - k0)) / nd,
+                             free=float(np.linalg.norm(e1.rate - f0)) / nd,
+                             PJd=float(np.linalg.norm(P @ (J @ d.reshape(-1)))) / nd,
+                             Jd=float(np.linalg.norm(J @ d.reshape(-1)) / nd)))
+        out["rows"] = rows
+        raise _Done
+
+    D_integrate = D.integrate
+    D.integrate = probe
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            try:
+                execute(prepare(compose(ov), Path(tmp)), ov)
+            except _Done:
+                pass
+    finally:
+        D.integrate = D_integrate
+    return out
+
+
+def table(m: dict) -> str:
+    held = np.asarray(m["held"])
+    free = held[np.abs(held) > 1e-9]
+    lines = [f"State: the last accepted state of `{Path(m['archive']).parent.name}/{Path(m['archive']).name}` "
+             f"(t = {m['t']:.4g} tau_m, V/V_flat = {m['V']:.4f}, largest contact sine {m['sine']:.4f}; "
+             f"overrides {' '.join(m['overrides'])}); {m['active']} contacts held.", "",
+             f"- free-rate Jacobian J: eigenvalues' real parts from {m['J_min']:.3g} to {m['J_max']:.3g} per tau_m",
+             f"- held Jacobian P (J + C) P on its {len(free)} free directions: rates from {free.min():.3g} to "
+             f"{free.max():.3g} per tau_m (stiffness ratio {abs(free.min() / free.max()):.0f})" if len(free) else "",
+             f"- a repeated warm solve changes the free rate by {m['noise']:.2g} D/tau_m (|f| = {m['f0']:.3g})", "",
+             "| dt (tau_m) | abs(d) (D) | secant of the held velocities (1/tau_m) | secant of the free ones | abs(P J d)/abs(d) | abs(J d)/abs(d) | cap 2/secant (tau_m) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in m["rows"]:
+        lines.append(f"| {r['dt']:g} | {r['d']:.3g} | {r['secant']:.3g} | {r['free']:.3g} | {r['PJd']:.3g} | "
+                     f"{r['Jd']:.3g} | {2 / r['secant']:.3g} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("archive")
+    ap.add_argument("--doc", default=None)
+    ap.add_argument("--block", default="bench_pillars_contact_stiffness")
+    a = ap.parse_args(argv)
+    load0, cpu0 = os.getloadavg(), time.process_time()
+    m = measure(a.archive)
+    text = table(m) + (f"\n\nCPU {time.process_time() - cpu0:.1f} s, load average {load0[0]:.2f} "
+                       f"(`python benchmarks/bench_pillars_contact_stiffness.py {a.archive}`).")
+    print(text)
+    print(json.dumps({k: v for k, v in m.items() if k != "held"}, default=float))
+    if a.doc:
+        from _splice import splice
+
+        splice(a.doc, a.block, text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
