@@ -273,7 +273,7 @@ def existence_study(levels, arrangement):
         ext = richardson([r[0] for r in rows], [r[k]["volume_fraction"] for r in rows],
                          fit_error=rows[-1][k]["extrapolation_error"])
         if ext is not None:
-            lines += ["", f"{side.capitalize()} limit extrapolated to zero mesh size: "
+            lines += ["", f"{side.capitalize()} limit {limit_label(ext)}: "
                       f"**{ext['value']:.6f} +- {ext['error']:.1e}** ({ext['how']})."]
     return "\n".join(lines) + "\n"
 
@@ -392,6 +392,12 @@ def _order(h, v):
         return float(brentq(g, 0.05, 12.0))
     except ValueError:
         return None
+
+
+def limit_label(ext) -> str:
+    """How a value of :func:`richardson` was obtained, for the line that quotes it: an
+    extrapolation only where the observed orders agreed, else the finest level itself."""
+    return "extrapolated to zero mesh size" if ext["how"].startswith("Richardson") else "at the finest level"
 
 
 def richardson(levels, values, fit_error=0.0):

@@ -49,7 +49,7 @@ def study(levels):
 
 
 def block(rows, state, levels_arg) -> str:
-    from bench_interface import richardson
+    from bench_interface import limit_label, richardson
 
     a, X, h = state
     lines = ["Existence range of the pinned surface, 2x2 block, **fourfold cluster** (every tip displaced "
@@ -84,7 +84,7 @@ def block(rows, state, levels_arg) -> str:
                       f"three before give the order {qp if qp is not None else float('nan'):.2f}: the asymptotic "
                       "range is not shown, so this is an estimate, not a converged value."]
         else:
-            lines += ["", f"{side.capitalize()} limit extrapolated to zero mesh size: "
+            lines += ["", f"{side.capitalize()} limit {limit_label(ext)}: "
                       f"**{ext['value']:.5f} +- {ext['error']:.1e}** ({ext['how']})."]
     f = np.array([r[0] for r in rows], float)
     lo = np.array([r[1]["volume_fraction"] for r in rows])

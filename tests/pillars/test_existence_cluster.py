@@ -20,7 +20,7 @@ def _block():
             for m in re.finditer(r"^\| ([0-9.]+) \| ([0-9.]+) \| [0-9]+ \| ([0-9.]+) \| ([0-9.e+-]+) \| "
                                  r"[^|]+\| [^|]+\| [^|]+\| ([0-9.]+) \|", block, re.M)]
     ext = {m[1].lower(): (float(m[2]), float(m[3])) for m in re.finditer(
-        r"(Lower|Upper) limit extrapolated to zero mesh size: \*\*([0-9.]+) \+- ([0-9.e+-]+)\*\*", block)}
+        r"(Lower|Upper) limit (?:extrapolated to zero mesh size|at the finest level): \*\*([0-9.]+) \+- ([0-9.e+-]+)\*\*", block)}
     return rows, ext
 
 
