@@ -318,11 +318,16 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     return i, j
 
 
+def _wall_distances(array: PillarArray, c: np.ndarray) -> np.ndarray:
+    """Distance of every tip centre to each wall, (N, 4): x = 0, x = nx, y = 0, y = ny."""
+    return np.column_stack([c[:, 0], array.nx - c[:, 0], c[:, 1], array.ny - c[:, 1]])
+
+
 def room(array: PillarArray, centres: np.ndarray) -> np.ndarray:
     """Room of every tip: min(half the distance to the nearest tip, distance to a wall) minus
     the radius (units of D); the support of :func:`elastocap.pillars.mesh.tip_cutoff`."""
     c = np.asarray(centres, float)
-    d_wall = np.min(np.column_stack([c[:, 0], array.nx - c[:, 0], c[:, 1], array.ny - c[:, 1]]), axis=1)
+    d_wall = np.min(_wall_distances(array, c), axis=1)
     if len(c) > 1:
         d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
         np.fill_diagonal(d, np.inf)
@@ -336,7 +341,7 @@ def gaps(array: PillarArray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """(smallest tip-tip gap of every tip, smallest tip-wall-image gap of every tip) in D."""
     c = np.asarray(centres, float)
     rho = array.tip_radius
-    d_wall = np.min(np.column_stack([c[:, 0], array.nx - c[:, 0], c[:, 1], array.ny - c[:, 1]]), axis=1)
+    d_wall = np.min(_wall_distances(array, c), axis=1)
     wall_gap = 2.0 * (d_wall - rho)
     if len(c) > 1:
         d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
@@ -424,7 +429,7 @@ def _contact_rows(array: PillarArray, centres: np.ndarray, g_c: float, pairs: np
 def _wall_gaps(array: PillarArray, c: np.ndarray) -> np.ndarray:
     """Gap of every tip to its mirror image across each wall, (N, 4): x = 0, x = nx, y = 0, y = ny."""
     rho = array.tip_radius
-    return 2.0 * (np.column_stack([c[:, 0], array.nx - c[:, 0], c[:, 1], array.ny - c[:, 1]]) - rho)
+    return 2.0 * (_wall_distances(array, c) - rho)
 
 
 def project_contacts(array: PillarArray, centres: np.ndarray, v_free: np.ndarray, dt: float, g_c: float
