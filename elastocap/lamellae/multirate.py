@@ -11,22 +11,29 @@ matrix W, so a Jacobian kept over several steps and one that ignores the couplin
 outside a refined set both keep the order; L-stable; embedded solution of order 2):
 
 1. a macro step H for every component (:func:`ros_step`, the Jacobian of the array as W, sparse LU);
-2. the *unit* n (tilt theta_n and volume V_n) is refined when its scaled error
-   ``|e| / (atol + rtol max(|y|, |y1|))`` exceeds 1; the refined set is widened by ``buffer``
-   units on either side, and re-integrated over the macro step in two half steps, each unit of
-   the set with the same ROS step, the plates outside the set given at the stage times by the
+2. the *component* q (interleaved: tilt theta_i -> q = 2i, volume V_i -> q = 2i + 1) is refined
+   when its scaled error ``|e| / (atol + rtol max(|y|, |y1|))`` exceeds 1; the refined set is
+   widened by ``buffer`` units (2 ``buffer`` components) on either side, and re-integrated over
+   the macro step in two half steps, each component of the set with the same ROS step, the plates outside the set given at the stage times by the
    slope-limited cubic Hermite interpolant of the enclosing level (values and derivatives at
-   both ends); the units of a half step whose error still exceeds 1 are refined again,
-   recursively (``max_level`` levels, then "step size underflow");
-3. the exchange error: a refined set's edge units (a neighbour outside the set) whose refined
+   both ends); the components of a half step whose error still exceeds 1 are refined again,
+   recursively (``max_level`` levels, then "step size underflow").  Why components and not units
+   (a plate with the cell on its right, session 8): the mirror image of an array about a cell d
+   maps plate d - k to plate d + 1 + k and cell d - k to cell d + k, i.e. q to 4d + 2 - q, so sets
+   of components grown symmetrically in q are mirror images of each other and a symmetric array
+   stays symmetric to round-off; sets of units are not, and broke the symmetry of the defect
+   scene by about the tolerance at every refined step, which the scene's pairing instability
+   amplifies (session 9, docs/lamellae-dynamics.md: BDF itself loses the pairing near the defect
+   when one plate is tilted by 1e-5 rad at t = 0);
+3. the exchange error: a refined set's edge components (one within the band outside the set) whose refined
    values differ from the enclosing level's by more than the tolerance show that the enclosing
    level's long step carried the set's error to its neighbours; the set is widened there and
    integrated again (:meth:`MultirateStepper._edges`, at most ``MAX_WIDEN`` times);
 4. a refined set costs O(its size), not O(N): its right-hand side is evaluated for its own
-   cells and their neighbours only (:class:`SubsetRhs`, vectorised), W is its own Jacobian at
+   plates and cells and their neighbours only (:class:`SubsetRhs`, vectorised), W is its own Jacobian at
    the start of the set's step, assembled from the exact derivatives of those cells only
-   (:meth:`SubsetRhs.band`), and ``I - gamma h W`` is factorised as a band (LAPACK ``gbtrf``, the
-   units interleaved, :class:`_BandLocal`); the end slope of the coarse interpolant is evaluated
+   (:meth:`SubsetRhs.band_q`), and ``I - gamma h W`` is factorised as a band (LAPACK ``gbtrf``, the
+   components interleaved, :class:`_BandLocal`); the end slope of the coarse interpolant is evaluated
    on the set's halo only;
 5. the next macro step is chosen by cost (:meth:`MultirateStepper._next_factor`): from the unit
    errors of this step, for each candidate ratio the refinement each unit would need and the
@@ -34,7 +41,7 @@ outside a refined set both keep the order; L-stable; embedded solution of order 
    step, :data:`COST_MACRO`, :data:`COST_UNIT`, :data:`COST_HALF`); without refinement this is
    the usual controller ``H (0.9 / E)^(1/3)``;
 6. the dense output is the coarse Hermite interpolant with the refined pieces laid over it,
-   unit by unit.
+   component by component.
 
 A failed right-hand side (no meniscus at a stage state: plates crossing) in the macro step
 shrinks H (the linear solve couples every component); in a refined set it refines the set.
@@ -127,11 +134,43 @@ def _hermite(t, ta, tb, ya, fa, yb, fb):
             + (s3 - s2) * h * fb)
 
 
+
 #: half bandwidths of the array's matrices in the interleaved ordering (theta_i -> 2i, V_i -> 2i+1):
 #: dtheta_i depends on theta_i-1, V_i-1, theta_i, V_i, theta_i+1 (offsets -2 ... +2), dV_i on
 #: theta_i, V_i, theta_i+1
 KL = KU = 2
 _OFF = np.arange(-KL, KU + 1)
+
+
+def _stk(q, n):
+    """Stacked index ([theta (n), V (n)]) of the interleaved components q (theta_i -> 2i, V_i -> 2i+1)."""
+    q = np.asarray(q)
+    return np.where(q % 2 == 0, q // 2, n + q // 2)
+
+
+def _q_of(c, n):
+    """Interleaved index of the stacked components c (the inverse of :func:`_stk`)."""
+    c = np.asarray(c)
+    return np.where(c < n, 2 * c, 2 * (c - n) + 1)
+
+
+def _units_q(S):
+    """The components (interleaved, sorted) of the units S (sorted plate indices): theta_s and V_s."""
+    q = np.empty(2 * S.size, np.intp)
+    q[0::2], q[1::2] = 2 * S, 2 * S + 1
+    return q
+
+
+def _to_q(ys):
+    """A vector of units S in the stacked ordering [theta_S, V_S] -> the interleaved one."""
+    m = ys.size // 2
+    out = np.empty(2 * m)
+    out[0::2], out[1::2] = ys[:m], ys[m:]
+    return out
+
+
+def _from_q(yq):
+    return np.concatenate([yq[0::2], yq[1::2]])
 
 
 class _Band:
@@ -165,39 +204,54 @@ class _Band:
         np.add.at(self.B, (o + KL, pc % (2 * n)), v)
         return self
 
+    def local_q(self, Q, hg):
+        """The factorised ``I - hg W_Q`` of the components Q (interleaved, sorted), W_Q the block
+        of W on Q; vectors in the order of Q."""
+        return _BandLocal(self, Q, hg) if self.ok else _SparseLocal(self.W, self.n, Q, hg)
+
     def local(self, S, hg):
-        """The factorised ``I - hg W_S`` of the units S (sorted), W_S the block of W on S."""
-        return _BandLocal(self, S, hg) if self.ok else _SparseLocal(self.W, self.n, S, hg)
+        """:meth:`local_q` of the units S (sorted plates), vectors in the stacked ordering [theta_S, V_S]."""
+        return _StackedLocal(self.local_q(_units_q(S), hg))
+
+
+class _StackedLocal:
+    """A local factor of a unit set with vectors in the stacked ordering [theta_S, V_S]."""
+
+    def __init__(self, lu):
+        self.lu = lu
+
+    def solve(self, b):
+        return _from_q(self.lu.solve(_to_q(b)))
+
+    def __matmul__(self, x):
+        return _from_q(self.lu @ _to_q(x))
 
 
 class _BandLocal:
-    """``I - hg W_S`` on the units S in the interleaved ordering (the set rotated to start after
-    its largest gap, so that a set wrapping round the periodic array is one band), LU-factorised
-    by LAPACK's banded ``gbtrf``: O(|S|) work instead of a sparse extraction and ``splu``.  The
-    couplings between units that are not neighbours in the array (two clusters of the set, and
-    the wrap-around link of a set that is the whole array) are dropped: a W-method keeps its
-    order for any matrix.  ``solve`` and ``@`` take and give vectors in the stacked ordering of
-    the set ([theta_S, V_S])."""
+    """``I - hg W_Q`` on the components Q (interleaved, sorted; the set rotated to start after its
+    largest gap, so that a set wrapping round the periodic array is one band), LU-factorised by
+    LAPACK's banded ``gbtrf``: O(|Q|) work instead of a sparse extraction and ``splu``.  The
+    couplings between components of Q that are not within the band of each other in the array
+    (two clusters of the set, and the wrap-around link of a set that is the whole array) are
+    dropped: a W-method keeps its order for any matrix.  ``solve`` and ``@`` take and give vectors
+    in the order of Q."""
 
-    def __init__(self, band, S, hg):
+    def __init__(self, band, Q, hg):
         from scipy.linalg import lapack
 
-        n, m = band.n, S.size
-        gaps = (np.roll(S, -1) - S) % n
-        start = (int(np.argmax(gaps)) + 1) % m if m < n else 0
-        pos = np.roll(np.arange(m), -start)
-        seq = S[pos]
-        self.q2s = np.empty(2 * m, np.intp)  # interleaved local index -> stacked local index
-        self.q2s[0::2], self.q2s[1::2] = pos, pos + m
-        gcol = np.empty(2 * m, np.intp)
-        gcol[0::2], gcol[1::2] = 2 * seq, 2 * seq + 1
-        q = np.arange(2 * m)
+        n2, M = 2 * band.n, Q.size
+        gaps = (np.roll(Q, -1) - Q) % n2
+        start = (int(np.argmax(gaps)) + 1) % M if M < n2 else 0
+        pos = np.roll(np.arange(M), -start)
+        gcol = Q[pos]
+        self.q2s = pos  # rotated local index -> sorted local index
+        q = np.arange(M)
         rows = q[None, :] + _OFF[:, None]
-        valid = (rows >= 0) & (rows < 2 * m)
-        valid &= gcol[np.clip(rows, 0, 2 * m - 1)] == (gcol[None, :] + _OFF[:, None]) % (2 * n)
+        valid = (rows >= 0) & (rows < M)
+        valid &= gcol[np.clip(rows, 0, M - 1)] == (gcol[None, :] + _OFF[:, None]) % n2
         L = np.where(valid, band.B[:, gcol], 0.0)
-        self.L, self.size = L, 2 * m
-        ab = np.zeros((2 * KL + KU + 1, 2 * m))
+        self.L, self.size = L, M
+        ab = np.zeros((2 * KL + KU + 1, M))
         ab[KL:, :] = -hg * L  # ab[KL + KU + i - j, j] = A[i, j], i - j = o
         ab[KL + KU, :] += 1.0
         self._lapack = lapack
@@ -224,15 +278,15 @@ class _BandLocal:
 
 
 class _SparseLocal:
-    """The fallback of :class:`_BandLocal` (W off the band): the block of W on S, sparse LU."""
+    """The fallback of :class:`_BandLocal` (W off the band): the block of W on Q, sparse LU."""
 
-    def __init__(self, W, n, S, hg):
+    def __init__(self, W, n, Q, hg):
         import scipy.sparse as sp
         from scipy.sparse.linalg import splu
 
-        cS = np.concatenate([S, n + S])
+        cS = _stk(Q, n)
         self.J = W[cS][:, cS].tocsc()
-        self._lu = splu(sp.csc_matrix(sp.identity(2 * S.size, format="csc") - hg * self.J))
+        self._lu = splu(sp.csc_matrix(sp.identity(Q.size, format="csc") - hg * self.J))
         self.solve = self._lu.solve
 
     def __matmul__(self, x):
@@ -240,8 +294,8 @@ class _SparseLocal:
 
 
 class _Piece:
-    """Hermite pieces of one refined unit set: breakpoints ``tt`` (k+1,), values ``Y`` and
-    derivatives ``F`` (k+1, 2|S|) on components ``idx``."""
+    """Hermite pieces of one refined set: breakpoints ``tt`` (k+1,), values ``Y`` and
+    derivatives ``F`` (k+1, |idx|) on the (stacked) components ``idx``."""
 
     __slots__ = ("idx", "tt", "Y", "F")
 
@@ -261,10 +315,15 @@ class _Piece:
 
 
 class SubsetRhs:
-    """Right-hand side of the units ``S`` (sorted plate indices) at a state given by their own
-    values and, for the neighbouring plates and cells, by ``outer(t, comps)``.  Mirrors
-    :class:`elastocap.lamellae.dynamics._Rhs` (moments of the two cells of each plate, the
-    evaporation of its own cell, the last-wet-rate rule of a cell that reports touchdown)."""
+    """Right-hand side of a set of components at a state given by their own values and, for the
+    neighbouring plates and cells, by ``outer(t, comps)`` (``comps`` stacked indices).  The set is
+    given either as units S (sorted plate indices: ``__call__``, :meth:`band`, :meth:`full`, vectors
+    [theta_S, V_S]) or as components Q (interleaved, sorted: :meth:`of_q`, :meth:`band_q`,
+    :meth:`full_q`, vectors in the order of Q; what the stepper uses, session 9: the mirror image
+    of the defect scene maps component q to 4d + 2 - q, so sets grown in q are mirror-symmetric,
+    sets of units are not).  Mirrors :class:`elastocap.lamellae.dynamics._Rhs` (moments of the two
+    cells of each plate, the evaporation of its own cell, the last-wet-rate rule of a cell that
+    reports touchdown)."""
 
     def __init__(self, rhs):
         self.rhs = rhs
@@ -274,132 +333,157 @@ class SubsetRhs:
         self.full_only = bool(getattr(rhs.model, "ends", False))
         #: cells in contact (closed cells are contacts): the projection of the contact forces
         #: couples the plates of a cluster and a closed cell has its own state, so a set that
-        #: touches one (one of its plates' cells) takes the full evaluation; a set away from every
-        #: contact keeps the subset path (its plates' rates are those of the unconstrained model)
+        #: touches one (one of its plates' cells, or its own cells) takes the full evaluation; a
+        #: set away from every contact keeps the subset path (the rates of the unconstrained model)
         self.blocked = None if rhs.contact is None else np.asarray(rhs.contact.mask(), bool)
-        self.nunits = 0  #: units evaluated in all (a full evaluation counts n)
+        self.nunits = 0  #: units evaluated in all (a full evaluation counts n; a component counts 1/2)
         self.nbands = 0  #: subset Jacobians
         self._plans = {}
 
-    def _plan(self, S):
-        """Index maps of the set S (cached for the last few sets: a refined set is evaluated
-        about ten times): the plates it needs, its halo, its cells and their neighbours."""
-        key = (S.size, S.tobytes())
+    def plan(self, Q):
+        """Index maps of the components Q (cached for the last few sets: a refined set is
+        evaluated about ten times): its plates P and cells Cv (positions iP, iC in Q), the cells
+        whose state it needs (Call: its plates' cells and its own), the plates those need (need),
+        the halo asked of ``outer`` (``hc``, stacked indices) and the positions of each."""
+        key = Q.tobytes()
         plan = self._plans.get(key)
         if plan is None:
             n = self.n
-            need = np.union1d(np.union1d(S, (S - 1) % n), (S + 1) % n)
-            halo = np.setdiff1d(need, S, assume_unique=True)
-            C = np.union1d(S, (S - 1) % n)  # the cells touching the set's plates
-            plan = (need, halo, np.concatenate([halo, n + halo]), np.searchsorted(need, S), np.searchsorted(need, halo),
-                    C, np.searchsorted(need, C), np.searchsorted(need, (C + 1) % n), np.searchsorted(C, S),
-                    np.searchsorted(C, (S - 1) % n))
+            iP, iC = np.flatnonzero(Q % 2 == 0), np.flatnonzero(Q % 2 == 1)
+            P, Cv = Q[iP] // 2, Q[iC] // 2
+            Call = np.union1d(np.union1d(P, (P - 1) % n), Cv)
+            need = np.union1d(Call, (Call + 1) % n)
+            hP = np.setdiff1d(need, P, assume_unique=True)
+            hC = np.setdiff1d(Call, Cv, assume_unique=True)
+            plan = dict(P=P, Cv=Cv, iP=iP, iC=iC, Call=Call, need=need, nhP=hP.size, hc=np.concatenate([hP, n + hC]),
+                        posP=np.searchsorted(need, P), poshP=np.searchsorted(need, hP),
+                        posC=np.searchsorted(Call, Cv), poshC=np.searchsorted(Call, hC),
+                        pc=np.searchsorted(need, Call), pr=np.searchsorted(need, (Call + 1) % n),
+                        iS=np.searchsorted(Call, P), iL=np.searchsorted(Call, (P - 1) % n), idx=_stk(Q, n))
             if len(self._plans) > 64:
                 self._plans.clear()
             self._plans[key] = plan
         return plan
 
-    def full(self, S) -> bool:
-        """Whether the units S need the full evaluation (receding ends, or a contact among the
-        cells of S's plates)."""
-        if self.full_only or S.size == self.n:
+    def full_q(self, Q) -> bool:
+        """Whether the components Q need the full evaluation (receding ends, the whole array, or a
+        contact among the cells of Q's plates and Q's own cells)."""
+        if self.full_only or Q.size == 2 * self.n:
             return True
         if self.blocked is None:
             return False
-        C = self._plan(S)[5]
-        return bool(self.blocked[C].any())
+        return bool(self.blocked[self.plan(Q)["Call"]].any())
 
-    def _gather(self, t, S, yS, outer):
-        """The plan of :meth:`_plan` for ``S`` and the angles and (wet) volumes of every plate
-        it needs: ``yS`` on S itself, the coarse interpolant ``outer`` on its halo.  Returns
-        ``(C, pc, pr, iS, iL, th, Ve)``: the cells, their left/right plates' positions in ``th``,
-        the positions of S's own and left cells in C, the angles, and the cell volumes (0 where
-        dry)."""
-        need, halo, hc, pos_S, pos_h, C, pc, pr, iS, iL = self._plan(S)
-        m = S.size
-        th = np.empty(need.size)
-        V = np.empty(need.size)
-        th[pos_S], V[pos_S] = yS[:m], yS[m:]
-        hv = outer(t, hc)
-        th[pos_h], V[pos_h] = hv[:halo.size], hv[halo.size:]
-        Ve = np.where(self.rhs.wet[C], V[pc], 0.0)
-        return C, pc, pr, iS, iL, th, Ve
+    def full(self, S) -> bool:
+        """:meth:`full_q` of the units S."""
+        return self.full_q(_units_q(S))
 
-    def band(self, t, S, yS, outer):
-        """The rows of the units ``S`` of the array's Jacobian at the state of :meth:`__call__`
+    def _gather(self, t, Q, yS, outer):
+        """The plan of Q and the angles (of the plates ``need``) and wet volumes (of the cells
+        ``Call``, 0 where dry): ``yS`` on Q itself, the coarse interpolant ``outer`` on the halo."""
+        p = self.plan(Q)
+        th = np.empty(p["need"].size)
+        V = np.empty(p["Call"].size)
+        th[p["posP"]], V[p["posC"]] = yS[p["iP"]], yS[p["iC"]]
+        if p["hc"].size:
+            hv = outer(t, p["hc"])
+            k = p["nhP"]
+            th[p["poshP"]], V[p["poshC"]] = hv[:k], hv[k:]
+        Ve = np.where(self.rhs.wet[p["Call"]], V, 0.0)
+        return p, th, Ve
+
+    def band_q(self, t, Q, yS, outer):
+        """The rows of the components Q of the array's Jacobian at the state of :meth:`of_q`
         (the same blocks as :meth:`ArrayModel.jacobian`, with the exact derivatives of the
-        backend's ``cell_state_derivatives`` on the cells of S and of their left neighbours
-        only), as a :class:`_Band`; None where the subset path does not apply (contacts, closed
-        cells, receding ends, a backend without exact derivatives) or the meniscus fails: the
-        caller keeps the macro step's matrix."""
+        backend's ``cell_state_derivatives`` on the cells Q needs only), as a :class:`_Band`;
+        None where the subset path does not apply (contacts, closed cells, receding ends, a
+        backend without exact derivatives) or the meniscus fails: the caller keeps the macro
+        step's matrix."""
         from elastocap.errors import ElastocapError
         from elastocap.lamellae import evaporation as _evap
 
         rhs, n = self.rhs, self.n
         model, wet = rhs.model, rhs.wet
-        m = S.size
-        if n < 3 or self.full(S) or not hasattr(model.backend, "cell_state_derivatives"):
+        if n < 3 or self.full_q(Q) or not hasattr(model.backend, "cell_state_derivatives"):
             return None
-        C, pc, pr, iS, iL, th, Ve = self._gather(t, S, yS, outer)
-        wc = wet[C]
+        p, th, Ve = self._gather(t, Q, yS, outer)
+        wc = wet[p["Call"]]
         try:
-            der = model.cell_pairs(th[pc], th[pr], Ve, derivatives=True)
+            der = model.cell_pairs(th[p["pc"]], th[p["pr"]], Ve, derivatives=True)
         except (ElastocapError, ArithmeticError, ValueError):
             return None
         w = wc.astype(float)[:, None]
         dl, dr, ds = w * np.asarray(der.dM_left), w * np.asarray(der.dM_right), np.asarray(der.darc_length)
         kb = model.k_b
-        wS = wet[S].astype(float)
-        e_top = -model.eps * wS
+        P, Cv = p["P"], p["Cv"]
+        mp, mc = P.size, Cv.size
+        wC = wet[Cv].astype(float)
+        e_top = -model.eps * wC
         e_end = e_top * _evap.end_term_derivative(model.evaporation, model.depth)
-        a, b = dl[iS], dr[iL]  # the plate's own cell (it is the left plate) and the cell on its left
-        i2 = 2 * S
-        o = np.concatenate([np.zeros(m, int), np.full(m, -2), np.full(m, 2), np.full(m, -1), np.full(m, 1),
-                            np.full(m, 1), np.full(m, -1), np.zeros(m, int)])
-        pcol = np.concatenate([i2, i2 + 2, i2 - 2, i2 + 1, i2 - 1, i2, i2 + 2, i2 + 1])
+        a, b = dl[p["iS"]], dr[p["iL"]]  # the plate's own cell (it is the left plate) and the cell on its left
+        dc = ds[p["posC"]]
+        i2, j2 = 2 * P, 2 * Cv
+        o = np.concatenate([np.zeros(mp, int), np.full(mp, -2), np.full(mp, 2), np.full(mp, -1), np.full(mp, 1),
+                            np.full(mc, 1), np.full(mc, -1), np.zeros(mc, int)])
+        pcol = np.concatenate([i2, i2 + 2, i2 - 2, i2 + 1, i2 - 1, j2, j2 + 2, j2 + 1])
         v = np.concatenate([-1.0 + (a[:, 0] + b[:, 1]) / kb, a[:, 1] / kb, b[:, 0] / kb, a[:, 2] / kb, b[:, 2] / kb,
-                            e_top * ds[iS, 0], e_top * ds[iS, 1], e_top * ds[iS, 2] + e_end])
+                            e_top * dc[:, 0], e_top * dc[:, 1], e_top * dc[:, 2] + e_end])
         self.nbands += 1
         return _Band.of_columns(n, o, pcol, v)
 
+    def band(self, t, S, yS, outer):
+        """:meth:`band_q` of the units S (``yS`` stacked [theta_S, V_S])."""
+        return self.band_q(t, _units_q(S), _to_q(yS), outer)
+
     def __call__(self, t, S, yS, outer):
+        """The right-hand side of the units S (sorted plates) at ``yS`` = [theta_S, V_S]."""
+        return _from_q(self.of_q(t, _units_q(S), _to_q(yS), outer))
+
+    def of_q(self, t, Q, yS, outer):
+        """The right-hand side of the components Q (interleaved, sorted) at ``yS`` (order of Q)."""
         from elastocap.errors import ElastocapError
 
         rhs, n = self.rhs, self.n
-        m = S.size
-        if self.full(S):
+        if self.full_q(Q):
+            idx = _stk(Q, n)
             y = np.empty(2 * n)
-            rest = np.setdiff1d(np.arange(n), S)
-            y[rest], y[n + rest] = outer(t, rest), outer(t, n + rest)
-            y[S], y[n + S] = yS[:m], yS[m:]
+            rest = np.setdiff1d(np.arange(2 * n), idx)
+            y[rest] = outer(t, rest)
+            y[idx] = yS
             f = rhs(t, y)
             self.nunits += n
-            return np.concatenate([f[S], f[n + S]])
+            return f[idx]
         model, wet = rhs.model, rhs.wet
-        self.nunits += m
-        C, pc, pr, iS, iL, th, Ve = self._gather(t, S, yS, outer)
+        self.nunits += 0.5 * Q.size
+        p, th, Ve = self._gather(t, Q, yS, outer)
         try:
-            st = model.cell_pairs(th[pc], th[pr], Ve)
+            st = model.cell_pairs(th[p["pc"]], th[p["pr"]], Ve)
         except (ElastocapError, ArithmeticError, ValueError) as err:
             rhs.failed += 1
             rhs.last_error = err
-            return np.full(2 * m, np.nan)
-        wc = wet[C]
+            return np.full(Q.size, np.nan)
+        wc = wet[p["Call"]]
         ML = np.where(wc, np.asarray(st.M_left), 0.0)
         MR = np.where(wc, np.asarray(st.M_right), 0.0)
-        M = ML[iS] + MR[iL]
-        dth = -(yS[:m] - 0.5 * np.pi) + M / model.k_b
-        sealed = None if rhs.sealed is None else rhs.sealed[S]
-        arc = np.asarray(st.arc_length)[iS]
-        dV = np.asarray(model.volume_rates(arc, Ve[iS], wet[S], sealed, None, None), float)
-        if model.eps:
-            case = np.asarray(st.case)[iS]
-            term = wet[S] & model.is_terminal(case)
-            live = wet[S] & ~term
-            rhs.last_rate[S[live]] = dV[live]
-            if term.any():
-                dV = np.where(term, rhs.last_rate[S], dV)
-        return np.concatenate([dth, dV])
+        out = np.empty(Q.size)
+        iP, iC, Cv = p["iP"], p["iC"], p["Cv"]
+        if iP.size:
+            M = ML[p["iS"]] + MR[p["iL"]]
+            out[iP] = -(yS[iP] - 0.5 * np.pi) + M / model.k_b
+        if iC.size:
+            posC = p["posC"]
+            sealed = None if rhs.sealed is None else rhs.sealed[Cv]
+            arc = np.asarray(st.arc_length)[posC]
+            dV = np.asarray(model.volume_rates(arc, Ve[posC], wet[Cv], sealed, None, None), float)
+            if model.eps:
+                case = np.asarray(st.case)[posC]
+                term = wet[Cv] & model.is_terminal(case)
+                live = wet[Cv] & ~term
+                rhs.last_rate[Cv[live]] = dV[live]
+                if term.any():
+                    dV = np.where(term, rhs.last_rate[Cv], dV)
+            out[iC] = dV
+        return out
 
 
 def _shifted(J, hg):
@@ -454,24 +538,27 @@ class MultirateStepper:
         self.jac_every = 1  #: macro steps between Jacobians (sooner after a rejection or an event)
         #: each refined set takes W from its own Jacobian at its start (:meth:`SubsetRhs.band`)
         self.subset_jacobian = True
+        self._stk_all = _stk(np.arange(2 * self.n), self.n)  #: interleaved index -> stacked index
 
     # -- helpers ---------------------------------------------------------------------------
     @property
     def step_size(self):
         return self.t - self.t_old
 
-    def _unit_err(self, y0, y1, e):
+    def _comp_err(self, y0, y1, e):
+        """Scaled error of each component (the order of the vectors)."""
         sc = np.abs(e) / (self.atol + self.rtol * np.maximum(np.abs(y0), np.abs(y1)))
-        sc = np.where(np.isfinite(sc), sc, np.inf)
-        m = sc.size // 2
-        return np.maximum(sc[:m], sc[m:])
+        return np.where(np.isfinite(sc), sc, np.inf)
 
-    def _widen(self, units, within=None, wide=1):
-        n = self.n
-        if units.size == 0:
-            return units
-        b = wide * self.buffer
-        w = np.unique((units[:, None] + np.arange(-b, b + 1)[None, :]) % n)
+    def _widen(self, comps, within=None, wide=1):
+        """Components (interleaved) within ``wide * buffer`` units (2 components a unit) of
+        ``comps``, periodic, inside ``within`` if given: symmetric in q, so a set and its mirror
+        image grow alike."""
+        n2 = 2 * self.n
+        if comps.size == 0:
+            return comps
+        b = 2 * wide * self.buffer
+        w = np.unique((comps[:, None] + np.arange(-b, b + 1)[None, :]) % n2)
         return w if within is None else np.intersect1d(w, within, assume_unique=True)
 
     def set_dry(self, cells, y):
@@ -481,12 +568,14 @@ class MultirateStepper:
         n = self.n
         self.y = np.asarray(y, float).copy()
         units = np.unique(np.concatenate([cells, (cells + 1) % n, (cells - 1) % n]))
+        Q = _units_q(units)
+        c = _stk(Q, n)
         y = self.y
         outer = lambda t, comps: y[comps]  # noqa: E731
-        f = self.sub(self.t, units, np.concatenate([y[units], y[n + units]]), outer)
+        f = self.sub.of_q(self.t, Q, y[c], outer)
         self._J = self._band = None  # the cells' rows changed
         if np.all(np.isfinite(f)):
-            self.f[units], self.f[n + units] = f[:units.size], f[units.size:]
+            self.f[c] = f
         else:
             self.f = np.asarray(self.rhs(self.t, self.y), float)
 
@@ -519,9 +608,9 @@ class MultirateStepper:
                     self._J_age, fresh, self._band = 1, True, None
                 continue
             y1, e = res
-            err = self._unit_err(y, y1, e)
+            err = self._comp_err(y, y1, e)[self._stk_all]  # interleaved
             bad = np.flatnonzero(err > 1.0)
-            if bad.size > self.max_refined * n or not np.all(np.isfinite(err)):
+            if bad.size > self.max_refined * 2 * n or not np.all(np.isfinite(err)):
                 E = float(np.max(err[np.isfinite(err)], initial=0.0)) if bad.size else np.inf
                 self.h = H * max(0.2, min(0.5, 0.9 * (1.0 / E) ** EXP)) if np.isfinite(E) and E > 0 else 0.25 * H
                 self.stats["macro_rejected"] += 1
@@ -551,7 +640,7 @@ class MultirateStepper:
                 self.status, self.message = "failed", "step size underflow in a refined set"
                 return
             S, yS, pieces = res
-            ynew[np.concatenate([S, n + S])] = yS
+            ynew[_stk(S, n)] = yS
         fnew = np.asarray(self.rhs(t1, ynew), float)  # full: the next step's slope, the end cases
         if not np.all(np.isfinite(fnew)):
             self.status, self.message = "failed", "the right-hand side fails at the end of a step"
@@ -563,47 +652,51 @@ class MultirateStepper:
             self.status = "finished"
 
     def _next_factor(self, err):
-        """The next macro step over this one, chosen by cost (item 4 of the module docstring):
-        for each candidate ratio r the unit errors are predicted as ``err (r / 0.9)^3``, each
-        unit's refinement depth as the number of halvings that bring it below 1 (widened by the
-        buffer), and the work per unit time as (the macro step + the refined unit-steps + a fixed
-        cost per refined half step) / r; the cheapest r wins.  Without refinement this is the
-        usual controller (the largest r whose errors are all below 1, up to 2)."""
-        n = self.n
+        """The next macro step over this one, chosen by cost (item 5 of the module docstring):
+        for each candidate ratio r the component errors (interleaved) are predicted as
+        ``err (r / 0.9)^3``, each component's refinement depth as the number of halvings that
+        bring it below 1 (widened by the buffer), and the work per unit time as (the macro step +
+        the refined unit-steps + a fixed cost per refined half step) / r; the cheapest r wins.
+        Without refinement this is the usual controller (the largest r whose errors are all below
+        1, up to 2)."""
+        n2 = 2 * self.n
         r = _RATIOS
         grow = (r[:, None] / 0.9) ** (ORDER_EMB + 1)
-        # only the units that some candidate would refine, and their buffers, cost anything
+        # only the components that some candidate would refine, and their buffers, cost anything
         hot = np.flatnonzero(err * grow[-1, 0] > 1.0)
         if hot.size == 0:
             return float(r[-1])
         cand = self._widen(hot)
-        offs = np.arange(-self.buffer, self.buffer + 1)
-        e = err[(cand[:, None] + offs[None, :]) % n][None, :, :] * grow[:, :, None]  # (R, |cand|, 2b+1)
+        b = 2 * self.buffer
+        offs = np.arange(-b, b + 1)
+        e = err[(cand[:, None] + offs[None, :]) % n2][None, :, :] * grow[:, :, None]  # (R, |cand|, 2b+1)
         lev_all = np.ceil(np.log2(np.maximum(e, 1.0)) / (ORDER_EMB + 1))
-        L = lev_all.max(axis=2)  # a unit is refined as deep as the deepest unit within the buffer
-        lev = lev_all[:, :, self.buffer]
+        L = lev_all.max(axis=2)  # a component is refined as deep as the deepest within the buffer
+        lev = lev_all[:, :, b]
         Lmax = L.max(axis=1)
-        unit_steps = (2.0 ** (L + 1) - 2.0).sum(axis=1)
+        unit_steps = 0.5 * (2.0 ** (L + 1) - 2.0).sum(axis=1)
         half_steps = 2.0 ** (Lmax + 1) - 2.0
-        cost = (COST_MACRO + n + COST_UNIT * unit_steps + COST_HALF * half_steps) / r
-        allowed = (Lmax <= self.max_level - 2) & ((lev > 0).sum(axis=1) <= 0.5 * self.max_refined * n)
+        cost = (COST_MACRO + self.n + COST_UNIT * unit_steps + COST_HALF * half_steps) / r
+        allowed = (Lmax <= self.max_level - 2) & ((lev > 0).sum(axis=1) <= 0.5 * self.max_refined * n2)
         allowed[0] = True
         cost = np.where(allowed, cost, np.inf)
         return float(r[int(np.argmin(cost))])
 
     def _coarse_outer(self, S, t, t1, y, f, y1):
-        """The enclosing level of a refined set S over a macro step: the Hermite interpolant of the
-        coarse step, its end slope evaluated on the halo of S only (what the set's right-hand side
-        asks of it), or everywhere when the set falls back to the full evaluation."""
+        """The enclosing level of a refined set S (components) over a macro step: the Hermite
+        interpolant of the coarse step, its end slope evaluated on the halo of S only (what the
+        set's right-hand side asks of it), or everywhere when the set falls back to the full
+        evaluation."""
         n = self.n
-        halo = np.setdiff1d(np.union1d((S - 1) % n, (S + 1) % n), S, assume_unique=True)
-        if halo.size and self.sub.full(halo):
+        hc = self.sub.plan(S)["hc"]
+        Hq = np.sort(_q_of(hc, n))
+        if self.sub.full_q(S) or (Hq.size and self.sub.full_q(Hq)):
             f1c = np.asarray(self.rhs(t1, y1), float)
         else:
             f1c = f.copy()
-            if halo.size:
-                fh = self.sub(t1, halo, np.concatenate([y1[halo], y1[n + halo]]), lambda tq, c: y1[c])
-                f1c[halo], f1c[n + halo] = fh[:halo.size], fh[halo.size:]
+            if Hq.size:
+                c = _stk(Hq, n)
+                f1c[c] = self.sub.of_q(t1, Hq, y1[c], lambda tq, cc: y1[cc])
         if not np.all(np.isfinite(f1c)):
             f1c = f.copy()
 
@@ -613,42 +706,41 @@ class MultirateStepper:
         return outer
 
     def _edges(self, S, yS, y_coarse, within=None):
-        """Units at the edges of S (a neighbour outside S, inside ``within``) whose refined values
-        differ from the enclosing level's by more than the tolerance: the enclosing level's values
-        there, and so those it handed to the units beyond, carry the error of its long step on
-        the set (the exchange error); those edges are widened and the set integrated again."""
-        n, m = self.n, S.size
-        inS = np.zeros(n, bool)
+        """Components at the edges of S (one within the band, 2 components, outside S and inside
+        ``within``) whose refined values differ from the enclosing level's by more than
+        EDGE_TOL times the tolerance: the enclosing level's values there, and so those it handed
+        to the components beyond, carry the error of its long step on the set (the exchange
+        error); those edges are widened and the set integrated again."""
+        n2 = 2 * self.n
+        inS = np.zeros(n2, bool)
         inS[S] = True
-        outside = lambda u: ~inS[u] if within is None else (~inS[u] & within[u])  # noqa: E731
-        edge = outside((S - 1) % n) | outside((S + 1) % n)
+        out = ~inS if within is None else (~inS & within)
+        edge = out[(S - 1) % n2] | out[(S + 1) % n2] | out[(S - 2) % n2] | out[(S + 2) % n2]
         if not edge.any():
             return S[:0]
-        i = np.flatnonzero(edge)
-        ci = np.concatenate([i, m + i])
-        a, b = yS[ci], y_coarse[ci]
+        a, b = yS[edge], y_coarse[edge]
         d = np.abs(a - b) / (self.atol + self.rtol * np.maximum(np.abs(a), np.abs(b)))
-        d = np.maximum(d[:i.size], d[i.size:])
-        return S[i[d > EDGE_TOL]]
+        return S[edge][d > EDGE_TOL]
 
     def _clusters(self, S):
-        """Labels of the clusters of the sorted units S: runs of array neighbours (periodic).  Two
-        clusters are independent refined problems: the units between them come from the enclosing
-        level, and the banded W drops the couplings of units that are not neighbours."""
-        n, m = self.n, S.size
+        """Labels of the clusters of the sorted components S: runs whose members are within the
+        band (2) of each other (periodic).  Two clusters are independent refined problems: the
+        components between them come from the enclosing level, and the banded W drops the
+        couplings of components that are not within the band."""
+        n2, m = 2 * self.n, S.size
         if m == 0:
             return np.zeros(0, np.intp)
-        lab = np.concatenate([[0], np.cumsum(np.diff(S) > 1)])
-        if m > 1 and lab[-1] > 0 and S[0] + n - S[-1] == 1:  # the last cluster wraps round onto the first
+        lab = np.concatenate([[0], np.cumsum(np.diff(S) > KL)])
+        if m > 1 and lab[-1] > 0 and S[0] + n2 - S[-1] <= KL:  # the last cluster wraps round onto the first
             lab[lab == lab[-1]] = 0
         return lab
 
     def _regrow(self, S, yS, fS, pieces, grow, within, refine):
-        """S widened at its edge units ``grow`` (exchange error), integrated again on the clusters
-        of the widened set that changed only (the others keep their values: they are independent,
-        :meth:`_clusters`): ``(S', y', f', pieces', R, y_R)`` with R the re-integrated units, or
-        None past ``max_level``.  ``refine(R)`` gives ``(y, f, pieces)`` of units R; the new
-        pieces are laid after the old ones (the dense output lets later pieces win)."""
+        """S widened at its edge components ``grow`` (exchange error), integrated again on the
+        clusters of the widened set that changed only (the others keep their values: they are
+        independent, :meth:`_clusters`): ``(S', y', f', pieces', R, y_R)`` with R the re-integrated
+        components, or None past ``max_level``.  ``refine(R)`` gives ``(y, f, pieces)`` of R; the
+        new pieces are laid after the old ones (the dense output lets later pieces win)."""
         add = self._widen(grow, within=within, wide=2)
         Sn = np.union1d(S, add)
         lab = self._clusters(Sn)
@@ -657,39 +749,35 @@ class MultirateStepper:
         yR, fR, pR = refine(R)
         if yR is None:
             return None
-        mn, mr, m = Sn.size, R.size, S.size
-        keep = np.flatnonzero(~redo)
+        ir, keep = np.flatnonzero(redo), np.flatnonzero(~redo)
         lk = np.searchsorted(S, Sn[keep])  # kept clusters are clusters of S
         out = []
         for old, new in ((yS, yR), (fS, fR)):
             if old is None:
                 out.append(None)
                 continue
-            v = np.empty(2 * mn)
-            ir = np.flatnonzero(redo)
-            v[ir], v[mn + ir] = new[:mr], new[mr:]
-            v[keep], v[mn + keep] = old[lk], old[m + lk]
+            v = np.empty(Sn.size)
+            v[ir], v[keep] = new, old[lk]
             out.append(v)
         return Sn, out[0], out[1], list(pieces) + list(pR), R, yR
 
     def _refine_macro(self, S, t, t1, y, f, y1, halvings=1):
-        """(set, values at t1, pieces) of the refined set grown from S over the macro step (the
-        exchange-error check of :meth:`_edges`, the grown clusters integrated again), or None past
-        ``max_level``."""
+        """(set, values at t1, pieces) of the refined set grown from S (components) over the macro
+        step (the exchange-error check of :meth:`_edges`, the grown clusters integrated again), or
+        None past ``max_level``."""
         n = self.n
-        comps = lambda U: np.concatenate([U, n + U])  # noqa: E731
 
         def refine(U):
-            return self._refine(U, t, t1, y[comps(U)], f[comps(U)], self._coarse_outer(U, t, t1, y, f, y1), 1,
-                                halvings)
+            c = _stk(U, n)
+            return self._refine(U, t, t1, y[c], f[c], self._coarse_outer(U, t, t1, y, f, y1), 1, halvings)
 
         yS, _, pieces = refine(S)
         if yS is None:
             return None
         R, yR = S, yS
         for _round in range(MAX_WIDEN):
-            grow = self._edges(R, yR, y1[comps(R)])
-            if not grow.size or S.size == n:
+            grow = self._edges(R, yR, y1[_stk(R, n)])
+            if not grow.size or S.size == 2 * n:
                 break
             self.stats["widened"] += 1
             res = self._regrow(S, yS, None, pieces, grow, None, refine)
@@ -699,9 +787,9 @@ class MultirateStepper:
         return S, yS, pieces
 
     def _refine(self, S, ta, tb, ya, fa, outer, level, halvings=1):
-        """(values at tb, slopes at tb, pieces) of units ``S`` over [ta, tb] in ``2**halvings``
-        substeps (recursively refined where their error asks); (None, None, None) past
-        ``max_level``."""
+        """(values at tb, slopes at tb, pieces) of the components ``S`` over [ta, tb] in
+        ``2**halvings`` substeps (recursively refined where their error asks); (None, None, None)
+        past ``max_level``."""
         n, m = self.n, S.size
         level = level + halvings - 1
         self.stats["max_level"] = max(self.stats["max_level"], level)
@@ -709,19 +797,20 @@ class MultirateStepper:
             return None, None, None
         nsub = 2 ** halvings
         h = (tb - ta) / nsub
-        band = self.sub.band(ta, S, ya, outer) if self.subset_jacobian else None
+        band = self.sub.band_q(ta, S, ya, outer) if self.subset_jacobian else None
         try:
-            lu = (band or self._band).local(S, GAMMA * h)
+            lu = (band or self._band).local_q(S, GAMMA * h)
         except RuntimeError:
             lu = None
         tt, Ys, Fs, sub_pieces = [ta], [ya], [fa], []
         yc, fc, tc = ya, fa, ta
-        fun = lambda tq, yq: self.sub(tq, S, yq, outer)  # noqa: E731
+        fun = lambda tq, yq: self.sub.of_q(tq, S, yq, outer)  # noqa: E731
+        loc = lambda U: np.searchsorted(S, U)  # noqa: E731
         for _k in range(nsub):
             te = tb if _k == nsub - 1 else ta + (_k + 1) * h
             self.stats["refined_steps"] += 1
-            self.stats["refined_units"] += m
-            self._spent += COST_HALF + COST_UNIT * m
+            self.stats["refined_units"] += 0.5 * m
+            self._spent += COST_HALF + 0.5 * COST_UNIT * m
             if self._spent > self._budget:
                 raise _OverBudget
             res = None
@@ -729,19 +818,18 @@ class MultirateStepper:
                 res = ros_step(fun, lu, lu, tc, yc, fc, h)
             if res is not None:
                 yb, e = res
-                err = self._unit_err(yc, yb, e)
-                fb = self.sub(te, S, yb, outer)
-                err = np.where(np.isfinite(fb[:m]) & np.isfinite(fb[m:]), err, np.inf)
+                err = self._comp_err(yc, yb, e)
+                fb = self.sub.of_q(te, S, yb, outer)
+                err = np.where(np.isfinite(fb), err, np.inf)
                 badl = np.flatnonzero(err > 1.0)
             else:
                 yb, fb = yc.copy(), fc.copy()
                 badl = np.arange(m)
             if badl.size:
                 inner = self._inner(S, outer, tc, te, yc, fc, yb, fb)
-                within = np.zeros(n, bool)
+                within = np.zeros(2 * n, bool)
                 within[S] = True
                 F = self._widen(S[badl], within=S)
-                loc = lambda U: np.concatenate([np.searchsorted(S, U), m + np.searchsorted(S, U)])  # noqa: E731
 
                 def refine(U, tc=tc, te=te, yc=yc, fc=fc, inner=inner):
                     return self._refine(U, tc, te, yc[loc(U)], fc[loc(U)], inner, level + 1)
@@ -762,7 +850,7 @@ class MultirateStepper:
                 cF = loc(F)
                 yb = yb.copy()
                 yb[cF] = yF
-                fb = self.sub(te, S, yb, outer)
+                fb = self.sub.of_q(te, S, yb, outer)
                 if not np.all(np.isfinite(fb)):
                     fb = fb.copy()
                     fb[cF] = fF
@@ -771,29 +859,28 @@ class MultirateStepper:
             Ys.append(yb)
             Fs.append(fb)
             yc, fc, tc = yb, fb, te
-        pieces = [_Piece(np.concatenate([S, n + S]), tt, Ys, Fs)] + sub_pieces
+        pieces = [_Piece(_stk(S, n), tt, Ys, Fs)] + sub_pieces
         return yc, fc, pieces
 
     def _inner(self, S, outer, tc, te, yc, fc, yb, fb):
-        """The enclosing level of a set refined inside S over [tc, te]: the components of S from
-        this half step's interpolant, the rest from S's own enclosing level."""
+        """The enclosing level of a set refined inside S (components) over [tc, te]: the
+        components of S from this half step's interpolant, the rest from S's own enclosing level."""
         n, m = self.n, S.size
 
         def inner(tq, comps):
             comps = np.asarray(comps)
-            u = comps % n
-            li = np.searchsorted(S, u)
-            inS = (li < m) & (S[np.minimum(li, m - 1)] == u)
+            q = _q_of(comps, n)
+            li = np.searchsorted(S, q)
+            inS = (li < m) & (S[np.minimum(li, m - 1)] == q)
             out = np.empty(comps.size)
             if not inS.all():  # only what lies outside S is asked of the enclosing level
                 out[~inS] = outer(tq, comps[~inS])
             if inS.any():
-                loc = li[inS] + np.where(comps[inS] >= n, m, 0)
+                loc = li[inS]
                 out[inS] = _hermite(tq, tc, te, yc[loc], fc[loc], yb[loc], fb[loc])
             return out
 
         return inner
-
     def dense_output(self):
         t, t1, y, f, y1, f1, pieces = self._dense
 
