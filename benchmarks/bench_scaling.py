@@ -296,7 +296,7 @@ def asymmetry(tr, defect, t=5.0, K=60) -> float:
 
 
 #: initial tilt perturbations of one plate next to the defect (rad) in the metric study
-PERTURB = (1e-10, 1e-8)
+PERTURB = (1e-8, 1e-6, 1e-5)
 
 METRIC_HEAD = ("| N | BDF rtol | first drying (defect) | cells within 8 | within 24 (the metric) | within 48 | "
                "within 96 | final tilt (rad) | dried-cell mismatch | mirror asymmetry at t = 5 (rad) | CPU (s) | load |")
@@ -395,6 +395,75 @@ def ladder(sizes, entries, ref_rtol, cache: Path, t_end=None, records=None, ref_
     return rows
 
 
+LOCAL_HEAD = ("| stepper | macro / global steps to t_end | largest local error per step (/ tol) | median | "
+              "global error near the defect at t = 1 / 2 / 3 tau_m (rad) |")
+
+
+def local_errors(N, rtol, t_end, cost_halves, cache: Path) -> list[str]:
+    """Rows of the local-versus-global error probe (session 9): multirate at each COST_HALF, every
+    macro step's local error (its end state against scipy BDF at rtol 1e-11 from the same start
+    state, scaled by the tolerance), and the global error of the tilts within FRONT_J cells of the
+    defect at t = 1, 2, 3 against BDF at rtol 1e-10 from t = 0; BDF at ``rtol`` (cached run) for
+    its global error."""
+    from scipy.integrate import solve_ivp
+
+    from elastocap.lamellae import multirate, stepper
+
+    rows = [LOCAL_HEAD, "|" + "---|" * (LOCAL_HEAD.count("|") - 1)]
+    near = _dist(N, N - 2) <= FRONT_J
+    make = stepper.make
+    tight = None
+    for ch in cost_halves:
+        rec = []
+
+        class Rec:
+            def __init__(self, *a, **kw):
+                self.s, self.fun, self.jac = make(*a, **kw), a[1], a[2]
+
+            t = property(lambda self: self.s.t)
+            y = property(lambda self: self.s.y)
+            status = property(lambda self: self.s.status)
+            step_size = property(lambda self: self.s.step_size)
+
+            def __getattr__(self, k):
+                return getattr(self.s, k)
+
+            def step(self):
+                t0, y0 = self.s.t, self.s.y.copy()
+                self.s.step()
+                rec.append((self, t0, y0, self.s.t, self.s.y.copy()))
+
+            def dense_output(self):
+                return self.s.dense_output()
+
+        old = multirate.COST_HALF
+        multirate.COST_HALF, stepper.make = float(ch), Rec
+        try:
+            simulate(N, t_end, dict(method="multirate", rtol=rtol, atol=1e-3 * rtol))
+        finally:
+            multirate.COST_HALF, stepper.make = old, make
+        w0 = rec[0][0]
+        if tight is None:
+            tight = solve_ivp(w0.fun, (0.0, t_end), rec[0][2], method="BDF", rtol=1e-10, atol=1e-13, jac=w0.jac,
+                              dense_output=True).sol
+        loc = []
+        for w, t0, y0, t1, y1 in rec:
+            ye = solve_ivp(w.fun, (t0, t1), y0, method="BDF", rtol=1e-11, atol=1e-14, jac=w.jac).y[:, -1]
+            loc.append(float(np.max(np.abs(y1 - ye) / (1e-3 * rtol + rtol * np.abs(ye)))))
+        ends = np.array([r[3] for r in rec])
+        glob = []
+        for tq in (1.0, 2.0, 3.0):
+            k = int(np.argmin(np.abs(ends - tq)))
+            glob.append(f"{np.abs(rec[k][4][:N] - tight(ends[k])[:N])[near].max():.1e}")
+        rows.append(f"| multirate, COST_HALF {ch:g} | {len(rec)} | {max(loc):.2f} | {np.median(loc):.2f} | "
+                    + " / ".join(glob) + " (at the nearest step end) |")
+        print(rows[-1], flush=True)
+    tr = cached(N, "BDF", rtol, cache, 650.0)[0]
+    glob = [f"{np.abs(tr.theta[int(np.searchsorted(tr.t, tq))] - tight(tq)[:N])[near].max():.1e}" for tq in (1.0, 2.0, 3.0)]
+    rows.append("| BDF (cached run) | - | - | - | " + " / ".join(glob) + " (output times) |")
+    return rows
+
+
 def emit(doc, name, head, rows):
     """Print a study's table with the machine and the load around it, and splice it into `doc`."""
     text = "\n".join([head, "", *rows, "", f"Load average at the end: {os.getloadavg()[0]:.2f}."])
@@ -422,6 +491,11 @@ def main(argv=None) -> int:
                          "against --ref-rtol, at --sizes")
     ap.add_argument("--edge-tol", type=float, default=None,
                     help="multirate.EDGE_TOL for this run (the exchange-error test of the refined sets)")
+    ap.add_argument("--cost-half", type=float, default=None,
+                    help="multirate.COST_HALF for this run (the cost model's fixed cost of a refined half step)")
+    ap.add_argument("--local-errors", action="store_true",
+                    help="multirate's local error per macro step against its global error near the defect (N = --sizes[0], "
+                         "rtol --rtol or 1e-6, to --t-end), at COST_HALF 100 and 300")
     ap.add_argument("--phases", action="store_true", help="multirate's cost by phase of the run (at --sizes, to --t-end)")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--ref-max-n", type=int, default=None,
@@ -442,6 +516,13 @@ def main(argv=None) -> int:
         from elastocap.lamellae import multirate
 
         multirate.EDGE_TOL = float(a.edge_tol)
+    if a.cost_half is not None:
+        from elastocap.lamellae import multirate
+
+        multirate.COST_HALF = float(a.cost_half)
+    if a.local_errors:
+        return emit(a.doc, NAME + " --local-errors", head,
+                    local_errors(a.sizes[0], a.rtol or 1e-6, a.t_end, (100.0, 300.0), a.cache))
     if a.phases:
         return emit(a.doc, NAME + " --phases", head, phases(a.sizes, a.t_end))
     if a.metric_study is not None:
@@ -467,7 +548,8 @@ def main(argv=None) -> int:
             from _splice import splice
 
             splice(a.doc, NAME + " --ladder" + (" --scaling" if len(a.sizes) > 1 else "")
-                   + (f" --edge-tol {a.edge_tol:g}" if a.edge_tol is not None else ""), text)
+                   + (f" --edge-tol {a.edge_tol:g}" if a.edge_tol is not None else "")
+                   + (f" --cost-half {a.cost_half:g}" if a.cost_half is not None else ""), text)
         return 0
     rows, lines, notes = [], [HEAD, "|" + "---|" * (HEAD.count("|") - 1)], []
     for N in a.sizes:

@@ -82,8 +82,15 @@ EXP = 1.0 / (ORDER_EMB + 1)
 MAX_RTOL = 1e-6
 #: the cost model of the macro step choice (:meth:`MultirateStepper._next_factor`), in units of
 #: one plate's share of a macro step (a macro step of N plates costs COST_MACRO + N): measured
-#: with pyinstrument on the defect scene at N = 200 (docs/lamellae-dynamics.md, multirate section)
-COST_MACRO, COST_UNIT, COST_HALF = 40.0, 0.35, 100.0
+#: with pyinstrument on the defect scene at N = 200 (docs/lamellae-dynamics.md, multirate section;
+#: COST_HALF was 100).  Session 9: COST_HALF = 300 is set for accuracy, not measured cost: at 100
+#: (and 200) the model takes long macro steps refined deeply through the pairing transient, each
+#: with a local error below the tolerance (measured against a tight solve from the same state),
+#: whose sum the transient amplifies at about 4 / tau_m into an error of 5e-2 rad near the defect
+#: by t = 3 tau_m and a lost front (N = 200, 400); at 300 the transient takes short macro steps,
+#: almost unrefined, and the front error is below BDF's at the same rtol
+#: (benchmarks/bench_scaling.py --ladder, ``--cost-half`` to compare)
+COST_MACRO, COST_UNIT, COST_HALF = 40.0, 0.35, 300.0
 #: candidate ratios of the next macro step to this one
 _RATIOS = np.geomspace(0.2, 2.0, 21)
 #: a refined set's edge unit whose refined value differs from the enclosing level's by more than
