@@ -459,7 +459,8 @@ def local_errors(N, rtol, t_end, cost_halves, cache: Path) -> list[str]:
                     + " / ".join(glob) + " (at the nearest step end) |")
         print(rows[-1], flush=True)
     tr = cached(N, "BDF", rtol, cache, 650.0)[0]
-    glob = [f"{np.abs(tr.theta[int(np.searchsorted(tr.t, tq))] - tight(tq)[:N])[near].max():.1e}" for tq in (1.0, 2.0, 3.0)]
+    glob = [f"{np.abs(tr.theta[int(np.searchsorted(tr.t, tq))] - tight(tq)[:N])[near].max():.1e}"
+            for tq in (1.0, 2.0, 3.0)]
     rows.append("| BDF (cached run) | - | - | - | " + " / ".join(glob) + " (output times) |")
     return rows
 
@@ -494,8 +495,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cost-half", type=float, default=None,
                     help="multirate.COST_HALF for this run (the cost model's fixed cost of a refined half step)")
     ap.add_argument("--local-errors", action="store_true",
-                    help="multirate's local error per macro step against its global error near the defect (N = --sizes[0], "
-                         "rtol --rtol or 1e-6, to --t-end), at COST_HALF 100 and 300")
+                    help="multirate's local error per macro step against its global error near the defect "
+                         "(N = --sizes[0], rtol --rtol or 1e-6, to --t-end), at COST_HALF 100 and 300")
     ap.add_argument("--phases", action="store_true", help="multirate's cost by phase of the run (at --sizes, to --t-end)")
     ap.add_argument("--ref-rtol", type=float, default=1e-9)
     ap.add_argument("--ref-max-n", type=int, default=None,

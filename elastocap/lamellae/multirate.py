@@ -14,10 +14,11 @@ outside a refined set both keep the order; L-stable; embedded solution of order 
 2. the *component* q (interleaved: tilt theta_i -> q = 2i, volume V_i -> q = 2i + 1) is refined
    when its scaled error ``|e| / (atol + rtol max(|y|, |y1|))`` exceeds 1; the refined set is
    widened by ``buffer`` units (2 ``buffer`` components) on either side, and re-integrated over
-   the macro step in two half steps, each component of the set with the same ROS step, the plates outside the set given at the stage times by the
-   slope-limited cubic Hermite interpolant of the enclosing level (values and derivatives at
-   both ends); the components of a half step whose error still exceeds 1 are refined again,
-   recursively (``max_level`` levels, then "step size underflow").  Why components and not units
+   the macro step in two half steps, each component of the set with the same ROS step, the
+   plates outside the set given at the stage times by the slope-limited cubic Hermite
+   interpolant of the enclosing level (values and derivatives at both ends); the components of
+   a half step whose error still exceeds 1 are refined again, recursively (``max_level``
+   levels, then "step size underflow").  Why components and not units
    (a plate with the cell on its right, session 8): the mirror image of an array about a cell d
    maps plate d - k to plate d + 1 + k and cell d - k to cell d + k, i.e. q to 4d + 2 - q, so sets
    of components grown symmetrically in q are mirror images of each other and a symmetric array
@@ -25,8 +26,8 @@ outside a refined set both keep the order; L-stable; embedded solution of order 
    scene by about the tolerance at every refined step, which the scene's pairing instability
    amplifies (session 9, docs/lamellae-dynamics.md: BDF itself loses the pairing near the defect
    when one plate is tilted by 1e-5 rad at t = 0);
-3. the exchange error: a refined set's edge components (one within the band outside the set) whose refined
-   values differ from the enclosing level's by more than the tolerance show that the enclosing
+3. the exchange error: a refined set's edge components (one within the band outside the set)
+   whose refined values differ from the enclosing level's by more than the tolerance show that the enclosing
    level's long step carried the set's error to its neighbours; the set is widened there and
    integrated again (:meth:`MultirateStepper._edges`, at most ``MAX_WIDEN`` times);
 4. a refined set costs O(its size), not O(N): its right-hand side is evaluated for its own
