@@ -201,7 +201,7 @@ def compose(overrides: list[str]) -> DictConfig:
     return _compose(overrides, job_name="pipeline", return_hydra_config=False)
 
 
-def compose_with_hydra(overrides: list[str], job_name: str = "pipeline") -> DictConfig:
+def compose_with_hydra(overrides: list[str], job_name: str = "pipeline", cache: bool = False) -> DictConfig:
     """Compose ``conf/config.yaml`` with all ``overrides``, ``hydra.*`` ones included; keep the hydra node.
 
     This is the configuration ``hydra.main`` composes for a run (before it adds
@@ -210,12 +210,30 @@ def compose_with_hydra(overrides: list[str], job_name: str = "pipeline") -> Dict
     version base, RunMode.RUN.  :func:`job_config` of it is :func:`compose` of the same
     overrides, so one composition serves both the checks and the run.
 
+    ``cache``: reuse the result of an earlier identical composition kept on disk
+    (:mod:`pipeline.compose_cache`: keyed by the hashes of the configuration files and the
+    package sources; a plain ``run`` uses it).
+
     Raises
     ------
     ConfigError
         As :func:`compose`, and for bad ``hydra.*`` overrides.
     """
-    return _compose(list(overrides), job_name=job_name, return_hydra_config=True)
+    if not cache:
+        return _compose(list(overrides), job_name=job_name, return_hydra_config=True)
+    import copy
+
+    from pipeline import compose_cache
+
+    generic, run_dir = compose_cache.generic_run_dir(list(overrides))
+    key = compose_cache.key(generic, job_name, True, CONF_DIR)
+    cfg = compose_cache.load(key)
+    if cfg is not None:
+        return compose_cache.with_run_dir(cfg, compose_cache.RUN_DIR_PLACEHOLDER, run_dir)
+    cfg = _compose(list(overrides), job_name=job_name, return_hydra_config=True)
+    if key is not None:
+        compose_cache.store(key, compose_cache.with_run_dir(copy.deepcopy(cfg), run_dir, compose_cache.RUN_DIR_PLACEHOLDER))
+    return cfg
 
 
 def job_config(full: DictConfig) -> DictConfig:

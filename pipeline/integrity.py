@@ -261,7 +261,7 @@ def _compose_first_job(job: list[str], job_name: str):
     from pipeline.compose import compose_with_hydra
 
     try:
-        return compose_with_hydra(job, job_name)
+        return compose_with_hydra(job, job_name, cache=True)  # Speed: a plain run's is cached
     except ConfigError:
         return None
 

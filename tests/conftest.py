@@ -8,6 +8,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+# the suite composes afresh (tests change schemas and scenes in-process, which the disk cache of
+# compositions, pipeline/compose_cache.py, does not key on); test_compose_cache.py turns it on
+os.environ.setdefault("ELASTOCAP_COMPOSE_CACHE", "0")
 
 # --- running in parallel (pytest-xdist, `python -m pytest -n auto --dist loadgroup`) -----------
 #: a test module whose tests share state computed once per process (a fixture of module, class,
