@@ -48,5 +48,44 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def _exit_now(status: int) -> None:
+    """Speed (issue 17): end this process without the interpreter's teardown when nothing is
+    left that needs it.
+
+    Freeing the modules of a run (numpy, scipy, xarray, pandas, Pillow, Hydra, ...) object by
+    object costs a fresh ``run`` about half a second after its work is done and its files
+    are closed.  Done only after ``main`` returned (an exception or ``SystemExit`` takes the
+    ordinary way), when no other thread and no child process is alive (the figure helper has
+    been shut down: nothing is left for the exit handlers of ``concurrent.futures`` and
+    ``multiprocessing`` to join); the log handlers are shut down (``logging``'s exit handler)
+    and stdout and stderr flushed first.  The other exit handlers skipped free memory
+    (Pillow's cache) or close files xarray still holds open (a run's archive is closed once
+    written and once read back); our code registers none, and every temporary directory of
+    a run is a ``with`` block, removed before this point.
+    ``ELASTOCAP_FAST_EXIT=0`` exits the ordinary way, and so does a flush that fails (a
+    closed pipe).
+    """
+    import os
+
+    if os.environ.get("ELASTOCAP_FAST_EXIT", "1").strip() == "0":
+        return
+    import threading
+
+    mp = sys.modules.get("multiprocessing")
+    if threading.active_count() != 1 or (mp is not None and mp.active_children()):
+        return
+    import logging
+
+    logging.shutdown()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        return
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    _status = main()
+    _exit_now(int(_status or 0))
+    sys.exit(_status)
