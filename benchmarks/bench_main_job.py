@@ -22,6 +22,13 @@ helper (:mod:`pipeline.figures.parallel`) imports matplotlib during the simulati
 the four PNGs while the run's process draws the movie, so on two free cores part of the
 figures' CPU time is not wall time; ``--no-helper`` measures the runs without it.
 
+Each timed run follows an untimed warm-up run, which also fills the cache of the composed
+configuration (:mod:`pipeline.compose_cache`, keyed by the command line with its run directory
+as a placeholder, the working directory and the configuration and source files), so the timed
+runs are what a user's repeated runs cost; a run of a new command line composes (about 0.4 s
+of CPU more; ``ELASTOCAP_COMPOSE_CACHE=0`` measures that).  The process ends as soon as the run
+is done (``pipeline/__main__.py``, :func:`_exit_now`: no interpreter teardown).
+
 ``--against TREE`` alternates the runs of this tree with those of another checkout (the
 same command with ``PYTHONPATH=TREE``), so that a drifting load affects both alike.
 
