@@ -293,6 +293,77 @@ def forces_and_area(dphi, phi, dx, edofs, S, p, label, chi, n):
     return F, area
 
 
+@njit(cache=True, inline="always")
+def _p2_map(P, X0, X1):
+    """The P2 element map at reference point (X0, X1) of a cell with geometry nodes ``P``
+    (2, 6) (scikit-fem's ``ElementTriP2`` numbering: vertices, then edges 0-1, 1-2, 0-2):
+    ``(Fx, Fy, J00, J01, J10, J11)``."""
+    x, y = X0, X1
+    ph = (1.0 - 3.0 * x - 3.0 * y + 2.0 * x * x + 4.0 * x * y + 2.0 * y * y,
+          2.0 * x * x - x, 2.0 * y * y - y, 4.0 * x - 4.0 * x * x - 4.0 * x * y,
+          4.0 * x * y, 4.0 * y - 4.0 * x * y - 4.0 * y * y)
+    gx = (-3.0 + 4.0 * x + 4.0 * y, 4.0 * x - 1.0, 0.0, 4.0 - 8.0 * x - 4.0 * y, 4.0 * y, -4.0 * y)
+    gy = (-3.0 + 4.0 * x + 4.0 * y, 0.0, 4.0 * y - 1.0, -4.0 * x, 4.0 * x, 4.0 - 4.0 * x - 8.0 * y)
+    Fx = Fy = J00 = J01 = J10 = J11 = 0.0
+    for i in range(6):
+        Fx += P[0, i] * ph[i]
+        Fy += P[1, i] * ph[i]
+        J00 += P[0, i] * gx[i]
+        J01 += P[0, i] * gy[i]
+        J10 += P[1, i] * gx[i]
+        J11 += P[1, i] * gy[i]
+    return Fx, Fy, J00, J01, J10, J11
+
+
+@njit(cache=True)
+def p2_locate(doflocs, gdofs, tri, cand, x, iterations):
+    """For each point ``x[:, m]`` and its candidate cells ``cand[m, :]``: the candidate whose
+    curved (isoparametric P2) map holds the point best and the point's reference coordinates
+    there, by Newton on the map from the straight-sided cell's coordinates (``iterations``
+    steps).  Returns ``(cells, X (2, m), outside)`` with ``outside`` minus the smallest
+    barycentric coordinate (<= 0 inside; ``inf`` where no Newton step sequence stayed finite)."""
+    m = x.shape[1]
+    k = cand.shape[1]
+    cells = np.empty(m, dtype=np.int64)
+    Xo = np.zeros((2, m))
+    outside = np.full(m, np.inf)
+    P = np.empty((2, 6))
+    for j in range(m):
+        px, py = x[0, j], x[1, j]
+        for c in range(k):
+            e = cand[j, c]
+            if e < 0:
+                continue
+            for i in range(6):
+                P[0, i] = doflocs[0, gdofs[i, e]]
+                P[1, i] = doflocs[1, gdofs[i, e]]
+            a0, a1 = doflocs[0, tri[0, e]], doflocs[1, tri[0, e]]
+            v0x, v0y = doflocs[0, tri[1, e]] - a0, doflocs[1, tri[1, e]] - a1
+            v1x, v1y = doflocs[0, tri[2, e]] - a0, doflocs[1, tri[2, e]] - a1
+            det = v0x * v1y - v0y * v1x
+            if det == 0.0:
+                continue
+            X0 = ((px - a0) * v1y - (py - a1) * v1x) / det
+            X1 = (v0x * (py - a1) - v0y * (px - a0)) / det
+            for _ in range(iterations):
+                Fx, Fy, J00, J01, J10, J11 = _p2_map(P, X0, X1)
+                d = J00 * J11 - J01 * J10
+                if d == 0.0:
+                    X0 = np.inf
+                    break
+                rx, ry = px - Fx, py - Fy
+                X0, X1 = X0 + (J11 * rx - J01 * ry) / d, X1 + (-J10 * rx + J00 * ry) / d
+            if not (np.isfinite(X0) and np.isfinite(X1)):
+                continue
+            o = -min(min(X0, X1), 1.0 - X0 - X1)
+            if o < outside[j]:
+                outside[j] = o
+                cells[j] = e
+                Xo[0, j] = X0
+                Xo[1, j] = X1
+    return cells, Xo, outside
+
+
 # -- numpy reference implementations (the einsum formulas the loops replace) ---------------
 # Used when ELASTOCAP_NO_JIT is set (as for the lamella kernels); the same numbers to rounding.
 

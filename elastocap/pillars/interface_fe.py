@@ -29,6 +29,12 @@ def _dot(a, b):
 _ROUNDOFF_FACTOR = 4.0
 
 
+def _outside(X):
+    """How far reference coordinates ``X`` (2, m) lie outside the reference triangle
+    (minus the smallest barycentric coordinate; <= 0 inside)."""
+    return -np.minimum(np.minimum(X[0], X[1]), 1.0 - X[0] - X[1])
+
+
 class _IsoMapping(skfem.MappingIsoparametric):
     """skfem's isoparametric mapping with a robust inverse (used by ``FacetBasis``).
 
@@ -418,15 +424,144 @@ class _Discretisation:
         g = self.grad(S)
         return float(np.sum(np.sqrt(1.0 + np.sum(g * g, axis=0)) * self.dx))
 
+    def _reference_coordinates(self, cells, X, x, iterations=4):
+        """Reference coordinates of the points ``x`` (2, m) in the curved (isoparametric P2)
+        cells ``cells``: Newton on the element map ``F(X) = sum_i x_i phi_i(X)`` from ``X``
+        (those of the straight-sided cell), a fixed number of vectorised steps.
+
+        In the graded ring layers the straight-sided coordinates are far off: a ring edge
+        (1/16 of a circle of radius ~0.1 D) bulges by ~1.4e-3 D, half the thickness of the
+        first ring of the fast preset's layer near the existence limit, so a warm start
+        interpolated with them onto a new mesh had a Newton residual of ~0.4 (more than a cold
+        start's small-slope surface needs iterations).  Points that the straight cell
+        located but that lie just across its curved side get coordinates slightly outside
+        the reference triangle: the cell's polynomial extended a little (smooth), which is
+        as good for a start.  Returns the coordinates (``inf`` where a step diverged)."""
+        gd = self.mesh.dofs.element_dofs[:, cells]  # (nb, m) geometry dofs
+        xe = self.mesh.doflocs[:, gd]  # (2, nb, m)
+        nb = gd.shape[0]
+        X0 = X.copy()
+        for _ in range(iterations):
+            F = np.zeros_like(x)
+            J = np.zeros((2, 2, x.shape[1]))
+            for i in range(nb):
+                ph, dph = self.mesh.elem().lbasis(X, i)
+                F += xe[:, i] * ph
+                J += xe[:, i][:, None, :] * dph[None, :, :]
+            det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+            rx, ry = x[0] - F[0], x[1] - F[1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dX = np.array([J[1, 1] * rx - J[0, 1] * ry, -J[1, 0] * rx + J[0, 0] * ry]) / det
+            X = X + dX
+        X[:, ~np.all(np.isfinite(X), axis=0)] = np.inf  # no preimage found: outside
+        return X
+
+    def _curved_cells(self):
+        """Cells whose P2 geometry is curved (an edge midpoint off the chord by more than
+        1e-12 of the edge), cached."""
+        if getattr(self, "_curved", None) is None:
+            t = self.mesh.t
+            gd = self.mesh.dofs.element_dofs
+            P = self.mesh.doflocs
+            dev = np.zeros(t.shape[1])
+            for k, (i, j) in enumerate(((0, 1), (1, 2), (0, 2))):
+                mid = 0.5 * (P[:, t[i]] + P[:, t[j]])
+                L = np.linalg.norm(P[:, t[i]] - P[:, t[j]], axis=0)
+                dev = np.maximum(dev, np.linalg.norm(P[:, gd[3 + k]] - mid, axis=0) / L)
+            self._curved = dev > 1e-12
+        return self._curved
+
+    def _locate_curved_compiled(self, x, cells, X, cur, k=6):
+        """:meth:`_reference_coordinates` and :meth:`_curved_locate` for the points ``x`` in
+        curved cells (``cur``) as one compiled loop
+        (:func:`elastocap.pillars._interface_kernels.p2_locate`): candidates the straight
+        cell and the ``k`` nearest cells by centroid."""
+        from scipy.spatial import cKDTree
+
+        X = X.copy()
+        cells = cells.copy()
+        idx = np.nonzero(cur)[0]
+        if idx.size == 0:
+            return X, cells
+        nv = int(self.mesh.t.max()) + 1
+        if getattr(self, "_centroid_tree", None) is None:
+            self._centroid_tree = cKDTree(self.mesh.doflocs[:, :nv][:, self.mesh.t].mean(axis=1).T)
+        k = min(k, self.mesh.t.shape[1])
+        xi = np.ascontiguousarray(x[:, idx])
+        _, near = self._centroid_tree.query(xi.T, k=k)
+        cand = np.ascontiguousarray(np.column_stack([cells[idx], np.asarray(near).reshape(len(idx), k)]),
+                                    dtype=np.int64)
+        c2, X2, o = _kern.p2_locate(np.ascontiguousarray(self.mesh.doflocs, dtype=float),
+                                    np.ascontiguousarray(self.mesh.dofs.element_dofs, dtype=np.int64),
+                                    np.ascontiguousarray(self.mesh.t, dtype=np.int64), cand, xi, 6)
+        good = o <= 0.5  # else no candidate holds it: keep the straight-sided guess
+        cells[idx[good]] = c2[good]
+        X[:, idx[good]] = X2[:, good]
+        return X, cells
+
+    def _curved_locate(self, x, cells, X, k=6):
+        """For points ``x`` (2, m) whose coordinates ``X`` in their straight-located cell
+        ``cells`` lie outside the reference triangle: the cell among the ``k`` nearest (by
+        centroid) whose curved map holds the point best (largest smallest barycentric
+        coordinate), and the point's coordinates there."""
+        from scipy.spatial import cKDTree
+
+        if getattr(self, "_centroid_tree", None) is None:
+            nv = int(self.mesh.t.max()) + 1
+            self._centroid_tree = cKDTree(self.mesh.doflocs[:, :nv][:, self.mesh.t].mean(axis=1).T)
+        k = min(k, self.mesh.t.shape[1])
+        _, cand = self._centroid_tree.query(x.T, k=k)
+        cand = np.asarray(cand).reshape(x.shape[1], k)
+        with np.errstate(invalid="ignore"):
+            best_c, best_X, best = cells.copy(), X.copy(), -_outside(X)
+        nv = int(self.mesh.t.max()) + 1
+        for j in range(k):
+            e = cand[:, j]
+            P = self.mesh.doflocs[:, :nv][:, self.mesh.t[:, e]]  # (2, 3, m)
+            v0, v1, v2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0], x - P[:, 0]
+            det = v0[0] * v1[1] - v0[1] * v1[0]
+            X0 = np.array([(v2[0] * v1[1] - v2[1] * v1[0]) / det, (v0[0] * v2[1] - v0[1] * v2[0]) / det])
+            Xe = self._reference_coordinates(e, X0, x)
+            with np.errstate(invalid="ignore"):
+                m = -_outside(Xe)
+            better = m > best
+            best = np.where(better, m, best)
+            best_c = np.where(better, e, best_c)
+            best_X = np.where(better[None], Xe, best_X)
+        return best_c, best_X
+
     def evaluate(self, S, x, fill=np.nan):
         """Values of the FE field at points ``x`` (2, m) (reference coordinates from the
-        straight-sided cell: exact for P1, approximate in curved P2 boundary cells)."""
+        straight-sided cell, corrected by :meth:`_reference_coordinates` in curved P2
+        meshes)."""
         nv = int(self.mesh.t.max()) + 1
         cells, bary = locate_points(self.mesh.doflocs[:, :nv], self.mesh.t, x)
         out = np.full(x.shape[1], fill, dtype=float)
         ok = cells >= 0
         if np.any(ok):
             X = bary[1:, ok]
+            if not self.mesh.affine:
+                c_ok = cells[ok]
+                cur = self._curved_cells()[c_ok]  # straight cells: the coordinates are exact
+                if not _kern.DISABLED:
+                    X, c_ok = self._locate_curved_compiled(x[:, ok], c_ok, X, cur)
+                else:
+                    Xs = X
+                    X = X.copy()
+                    X[:, cur] = self._reference_coordinates(c_ok[cur], X[:, cur], x[:, ok][:, cur])
+                    # a point outside its cell by 1e-4 (reference units) or less: the cell's
+                    # polynomial extended that far is as accurate as the neighbour's
+                    out_ = np.nonzero(_outside(X) > 1e-4)[0]
+                    if out_.size:
+                        # across a curved side: the straight cell that holds the point is not
+                        # the curved cell that does; try the nearby cells' maps
+                        c2, X2 = self._curved_locate(x[:, ok][:, out_], c_ok[out_], X[:, out_])
+                        far = _outside(X2) > 0.5  # no cell holds it: the straight-sided guess
+                        c2[far], X2[:, far] = c_ok[out_][far], Xs[:, out_][:, far]
+                        c_ok = c_ok.copy()
+                        c_ok[out_], X[:, out_] = c2, X2
+                cells = cells.copy()
+                cells[ok] = c_ok
             phis = np.array([self.elem.lbasis(X, i)[0] for i in range(self.edofs.shape[0])])
             out[ok] = np.sum(phis * S[self.edofs[:, cells[ok]]], axis=0)
         return out, ok

@@ -398,6 +398,35 @@ def _same_topology(disc, old) -> bool:
             and old.N == disc.N and np.array_equal(old.free, disc.free))
 
 
+def _pulled_back(disc, old):
+    """Where the warm start is read for each dof of ``disc``: the dof positions carried back
+    with the tips, ``y = x - sum_k dX_k chi_k(x)`` (``dX_k`` the move of tip ``k`` from
+    ``old`` to ``disc``, ``chi_k`` the cutoff of :func:`elastocap.pillars.mesh.tip_cutoff` at
+    the new tips: 1 in the rigid zone of each tip, a smooth ramp to 0 inside its Voronoi
+    cell) -- the inverse, to first order in ``dX``, of the node motion of
+    :func:`elastocap.pillars.mesh.moved_mesh`.
+
+    Read at the dofs themselves (no pull-back), a start on a new mesh at moved tips takes
+    its values next to each tip edge from the *old* tip's steep layer, displaced by the
+    move: the start is then near vertical at the new contact line (measured on the 14x14
+    dynamics mesh, every tip moved by up to 0.02 D at V/V_flat 0.95: Newton's line search
+    fails and the solve ends with ``sin(phi) = 1.000``).  Pulled back, the layer moves with
+    its tip (exactly in the rigid zone) and the start's contact-line slopes are the old
+    state's."""
+    x = disc.doflocs
+    c_new = np.asarray(disc.centres, dtype=float)
+    c_old = np.asarray(getattr(old, "centres", c_new), dtype=float)
+    if c_old.shape != c_new.shape or not np.any(c_new != c_old):
+        return x
+    from .mesh import cutoff_radii, nearest_tip
+
+    inner, outer = cutoff_radii(disc.array, c_new)
+    r, k = nearest_tip(disc.array, c_new, x)
+    s = np.clip((outer[k] - r) / (outer[k] - inner[k]), 0.0, 1.0)
+    chi = s * s * (3.0 - 2.0 * s)
+    return x - (c_new - c_old)[k].T * chi[None, :]
+
+
 def _warm_start(disc: _Discretisation, initial, heights):
     old = initial._disc
     if _same_topology(disc, old):
@@ -408,7 +437,7 @@ def _warm_start(disc: _Discretisation, initial, heights):
         disc._chol = getattr(old, "_chol", None)
         disc.lu_stale = getattr(old, "lu_stale", False)
         return S, float(initial.pressure)
-    x = disc.doflocs
+    x = _pulled_back(disc, old)
     vals, ok = old.evaluate(initial.S, x, fill=np.nan)
     if not np.all(ok):
         from scipy.spatial import cKDTree
