@@ -377,6 +377,139 @@ def clustered_table(ref, rows, lim_ref, cmd) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: moves of the dynamics-like warm solves: within the solver's mesh following (the mesh moved
+#: with the tips, FOLLOW_FRACTION of the rigid zone) and beyond it (a new mesh, the warm start
+#: interpolated), as the dynamics' stages move the tips in mid-collapse (0.2 D/tau_m, dt 0.1)
+DYN_MOVES = {"moved mesh": 0.003, "new mesh": 0.02}
+DYN_JSON = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "interface_dynamics_warm.json")
+
+
+def bench_dynamics_warm(n, repeat, seed=0):
+    """The dynamics' interface solves on an n x n array on the dynamics mesh
+    (:func:`dynamics_mesh_settings`): tips displaced at random by up to 0.02 D (seeded), V/V_flat
+    0.95.  **cold**: a solve from nothing (mesh, layer adaptation, Newton; best of ``repeat``);
+    then from that state, for each move of :data:`DYN_MOVES`, every tip moved at random by up to
+    that much and V lowered by 1e-4 V_flat, warm-started from the previous solution with
+    ``mesh=None`` as :class:`elastocap.pillars.dynamics.TipDynamics` calls it (three such solves
+    in a row, each from the last; their CPU median and Newton iterations / chord steps), with the
+    last one's distance (p, forces) to a cold solve on its own mesh (the solver's tolerance: the
+    warm start must not change the answer).  A warm solve that fails is recorded with its error."""
+    from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
+
+    a = PillarArray(n, n)
+    s = dynamics_mesh_settings()
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-0.02, 0.02, (a.n_pillars, 2))
+    h = np.full(a.n_pillars, a.pillar_length)
+    Vf = flat_volume(a)
+    t, c, sol = _best(lambda: solve_interface(a, X, h, V_FRAC * Vf, s), repeat)
+    out = {"n": n, "dofs": sol.dofs, "cold": [t, c], "cold_newton": sol.newton_iterations, "warm": {}}
+    for name, move in DYN_MOVES.items():
+        cur, Vk, cpu, wall, its, err = sol, V_FRAC * Vf, [], [], [], None
+        for k in range(3):
+            Xk = cur.tip_positions + rng.uniform(-move, move, X.shape)
+            Vk = Vk - 1e-4 * Vf
+            t0, c0 = time.perf_counter(), time.process_time()
+            try:
+                cur = solve_interface(a, Xk, h, Vk, s, initial=cur)
+            except (NoPinnedSurfaceError, ConvergenceError) as exc:
+                err = f"{type(exc).__name__}: {str(exc)[:120]}"
+                cpu.append(time.process_time() - c0)
+                wall.append(time.perf_counter() - t0)
+                break
+            cpu.append(time.process_time() - c0)
+            wall.append(time.perf_counter() - t0)
+            its.append(f"{cur.newton_iterations}/{cur.chord_steps}")
+        row = {"cpu": cpu, "wall": wall, "its": its, "error": err, "dofs": cur.dofs}
+        if err is None:
+            ref = solve_interface(a, cur.tip_positions, h, Vk, s, mesh=cur.mesh)
+            row["vs_cold"] = list(errors(cur, ref))
+        out["warm"][name] = row
+    return out
+
+
+def _plain(o):
+    """numpy scalars for json."""
+    return o.item() if hasattr(o, "item") else str(o)
+
+
+def dynamics_warm_table(runs, cmd) -> str:
+    """Table of :func:`bench_dynamics_warm` results, one row per (tree label, array)."""
+    lines = ["The dynamics' interface solves on the fast dynamics mesh (`PRESETS['fast']`, bulk 0.3 D), tips "
+             f"displaced at random by up to 0.02 D (seeded), V/V_flat = {V_FRAC}: a **cold** solve, then three "
+             "warm solves in a row (every tip moved at random by up to the move, V lowered by 1e-4 V_flat, "
+             "`solve_interface(..., initial=previous)` as `TipDynamics` calls it) with the tips moved within "
+             f"the solver's mesh following ({DYN_MOVES['moved mesh']} D: the mesh moved with the tips, the old "
+             f"factor reused) and beyond it ({DYN_MOVES['new mesh']} D: a new mesh, the warm start interpolated onto it). "
+             "CPU: `time.process_time` of the solve (median of the three warm ones); Newton it. / chord steps of each; "
+             "warm vs cold: the last warm solution against a cold solve on its own mesh (p, forces; relative).", "",
+             "| tree | array | dofs | load | cold CPU (s) | cold wall (s) | move | warm CPU (s, median) | warm wall (s, median) | "
+             "Newton it. / chord steps | warm vs cold: p | warm vs cold: forces |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        for name, w in r["warm"].items():
+            if w["error"] is not None:
+                res = f"**failed** after {w['cpu'][-1]:.2f} s CPU ({w['error']})"
+                lines.append(f"| {r['label']} | {r['n']}x{r['n']} | {r['dofs']} | {r['load']:.1f} | {r['cold'][1]:.2f} | "
+                             f"{r['cold'][0]:.2f} | {name} ({DYN_MOVES[name]} D) | {res} | - | "
+                             f"{', '.join(w['its']) or '-'} | - | - |")
+                continue
+            lines.append(f"| {r['label']} | {r['n']}x{r['n']} | {r['dofs']} | {r['load']:.1f} | {r['cold'][1]:.2f} | "
+                         f"{r['cold'][0]:.2f} | {name} ({DYN_MOVES[name]} D) | {np.median(w['cpu']):.2f} | "
+                         f"{np.median(w['wall']):.2f} | {', '.join(w['its'])} | {w['vs_cold'][0]:.1e} | "
+                         f"{w['vs_cold'][1]:.1e} |")
+    lines += ["", "Load: the 1-min load average after the array's run, on 2 cores (wall times are inflated by it; "
+              "CPU time is the robust number).", "", f"Measured by `{cmd}` (each tree's rows by "
+              "`--dynamics-warm SIZES --label LABEL` with `PYTHONPATH` at that tree, appended to "
+              "benchmarks/results/interface_dynamics_warm.json; the table is every label's latest rows)."]
+    return "\n".join(lines) + "\n"
+
+
+def bench_dynamics_run(n, t_end, wall_limit=900.0):
+    """The dynamics itself: :class:`elastocap.pillars.dynamics.TipDynamics` on an n x n array with the
+    fast preset's knobs (dynamics mesh 0.3 D, ``pillar_dyn_atol`` 3e-3, hard contact), along the
+    scenes' evaporation path (V/V_flat 0.97 -> 0.90 at 0.001875 per tau_m; boundary rows leaning in
+    by 0.01 D, interior tips random within 0.005 D, seed 0) up to ``t_end`` (tau_m): CPU and wall
+    time, steps, evaluations, retried warm solves and the final tips (their difference between
+    trees is the change of trajectory)."""
+    from elastocap.pillars.dynamics import DynamicsSettings, TipDynamics, VolumePath, initial_tips, integrate
+    from elastocap.pillars.elastica import ElasticaTable
+
+    B = 0.08925  # EI/(L^2 sigma D) of the paper's pillars (pipeline/params.py)
+    a = PillarArray(n, n)
+    X0 = initial_tips(a, 0.01, 0.005, np.random.default_rng(0), perturb_boundary=n <= 2)
+    st = DynamicsSettings(atol=3e-3, steady_speed=1e-3, t_max=float(t_end), contact="constraint",
+                          wall_limit=wall_limit)
+    m = TipDynamics(a, B, 3 * B / a.pillar_length, dynamics_mesh_settings(), st,
+                    VolumePath(0.97, 0.90, 0.001875), table=ElasticaTable(n=500))
+    c0, w0 = time.process_time(), time.perf_counter()
+    r = integrate(m, X0)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    ist = r.interface_stats
+    return {"n": n, "t_end": float(r.t[-1]), "stop": r.stop_reason, "steps": len(r.t) - 1,
+            "evals": int(r.evaluations), "retries": int(ist.get("retries", 0)),
+            "solves": int(ist.get("solves", 0) + ist.get("retry_solves", 0) + ist.get("transport_solves", 0)),
+            "cpu": cpu, "wall": wall, "X": np.asarray(r.X[-1]).tolist(), "load": os.getloadavg()[0]}
+
+
+def dynamics_run_table(runs, cmd) -> str:
+    lines = ["The dynamics (`TipDynamics`, fast preset knobs: dynamics mesh 0.3 D, atol 3e-3 D, hard contact) along "
+             "the scenes' evaporation path to the same time, on each tree; final tips against the `before` tree's.", "",
+             "| tree | array | t_end (tau_m) | stop | accepted steps | evaluations | interface solves | retried warm solves | "
+             "CPU (s) | wall (s) | load | final tips vs before (D, max) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    before = {r["n"]: r for r in runs if r["label"] == "before"}
+    for r in runs:
+        b = before.get(r["n"])
+        d = (f"{np.abs(np.asarray(r['X']) - np.asarray(b['X'])).max():.1e}"
+             if b is not None and r is not b and abs(b["t_end"] - r["t_end"]) < 1e-9 else "-")
+        lines.append(f"| {r['label']} | {r['n']}x{r['n']} | {r['t_end']:.2f} | {r['stop']} | {r['steps']} | {r['evals']} | "
+                     f"{r['solves']} | {r['retries']} | {r['cpu']:.1f} | {r['wall']:.1f} | {r['load']:.1f} | {d} |")
+    lines += ["", f"Measured by `{cmd}` (each tree's row with `PYTHONPATH` at that tree and `--label`, appended to "
+              "benchmarks/results/interface_dynamics_run.json)."]
+    return "\n".join(lines) + "\n"
+
+
 def _order(h, v):
     """Observed order from three levels (mesh sizes ``h``, values ``v``, monotone), or None."""
     from scipy.optimize import brentq
@@ -458,11 +591,70 @@ def main():
                     "(block 'bench_interface_scaling')")
     ap.add_argument("--clustered", action="store_true",
                     help="only the tips-in-near-contact study (block 'bench_interface_clustered')")
+    ap.add_argument("--dynamics-warm", default=None,
+                    help="only the dynamics' cold and warm solves on these n x n arrays, e.g. 6,14 "
+                    "(block 'bench_interface_dynamics')")
+    ap.add_argument("--dynamics-run", default=None, help="only the dynamics on an n x n array to --t-end "
+                    "(block 'bench_interface_dynamics_run')")
+    ap.add_argument("--t-end", type=float, default=14.2, help="end time of --dynamics-run (tau_m)")
+    ap.add_argument("--label", default="this tree", help="tree label of the --dynamics-warm rows")
     args = ap.parse_args()
     # one-time costs out of the timings: imports, the compiled cell loops loaded from numba's
     # cache (compiled on the first run after a change of elastocap/pillars/_interface_kernels.py)
     a0, X0, h0, V0 = state(2)
     solve_interface(a0, X0, h0, V0, PRESETS["fast"])
+    if args.dynamics_run or args.dynamics_warm:
+        # the compiled loops of moved meshes and of the interpolation out of the timings too
+        w0 = solve_interface(a0, X0, h0, V0, dynamics_mesh_settings())
+        from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
+        for mv in (1e-3, 0.02):
+            try:
+                solve_interface(a0, X0 + mv, h0, V0, dynamics_mesh_settings(), initial=w0)
+            except (NoPinnedSurfaceError, ConvergenceError):
+                pass  # (a tree whose warm start on a new mesh fails: measured below)
+    if args.dynamics_run:
+        import json
+        import sys
+        path = DYN_JSON.replace("warm", "run")
+        runs = json.load(open(path)) if os.path.exists(path) else []
+        n = int(args.dynamics_run)
+        r = bench_dynamics_run(n, args.t_end)
+        r["label"] = args.label
+        runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
+        with open(path, "w") as fh:
+            json.dump(runs, fh, indent=1, default=_plain)
+        cmd = f"python benchmarks/bench_interface.py --dynamics-run {n} --t-end {args.t_end:g}" + (
+            f" --readme {args.readme}" if args.readme else "")
+        text = dynamics_run_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
+        print(text)
+        if args.readme:
+            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+            from _splice import splice
+            splice(args.readme, "bench_interface_dynamics_run", text)
+        return
+    if args.dynamics_warm:
+        import json
+        import sys
+        runs = []
+        if os.path.exists(DYN_JSON):
+            with open(DYN_JSON) as fh:
+                runs = json.load(fh)
+        for n in (int(x) for x in args.dynamics_warm.split(",")):
+            r = bench_dynamics_warm(n, args.repeat)
+            r.update(label=args.label, load=os.getloadavg()[0])
+            runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
+            print(json.dumps(r, default=_plain), flush=True)
+        with open(DYN_JSON, "w") as fh:
+            json.dump(runs, fh, indent=1, default=_plain)
+        cmd = f"python benchmarks/bench_interface.py --dynamics-warm {args.dynamics_warm} --repeat {args.repeat}" + (
+            f" --readme {args.readme}" if args.readme else "")
+        text = dynamics_warm_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
+        print(text)
+        if args.readme:
+            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+            from _splice import splice
+            splice(args.readme, "bench_interface_dynamics", text)
+        return
     if args.scaling:
         import sys
         sizes = [int(x) for x in args.scaling.split(",")]

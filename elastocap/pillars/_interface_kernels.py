@@ -316,11 +316,11 @@ def _p2_map(P, X0, X1):
 
 
 @njit(cache=True)
-def p2_locate(doflocs, gdofs, tri, cand, x, iterations):
+def p2_locate(doflocs, gdofs, tri, cand, x, iterations, curved):
     """For each point ``x[:, m]`` and its candidate cells ``cand[m, :]``: the candidate whose
     curved (isoparametric P2) map holds the point best and the point's reference coordinates
     there, by Newton on the map from the straight-sided cell's coordinates (``iterations``
-    steps).  Returns ``(cells, X (2, m), outside)`` with ``outside`` minus the smallest
+    steps; none in the cells not flagged ``curved``, whose map is affine).  Returns ``(cells, X (2, m), outside)`` with ``outside`` minus the smallest
     barycentric coordinate (<= 0 inside; ``inf`` where no Newton step sequence stayed finite)."""
     m = x.shape[1]
     k = cand.shape[1]
@@ -345,7 +345,7 @@ def p2_locate(doflocs, gdofs, tri, cand, x, iterations):
                 continue
             X0 = ((px - a0) * v1y - (py - a1) * v1x) / det
             X1 = (v0x * (py - a1) - v0y * (px - a0)) / det
-            for _ in range(iterations):
+            for _ in range(iterations if curved[e] else 0):
                 Fx, Fy, J00, J01, J10, J11 = _p2_map(P, X0, X1)
                 d = J00 * J11 - J01 * J10
                 if d == 0.0:

@@ -964,7 +964,7 @@ class TipDynamics:
         dh = np.asarray(h, float) - np.asarray(sol.tip_heights, float)
         if not np.any(dh):
             return sol
-        x = np.asarray(sol.basis.doflocs, float)
+        x = np.asarray(sol.doflocs, float)  # (sol.basis would build scikit-fem's basis: 1.3 s of 18 s on a 6x6 run)
         centres = self.bases + np.asarray(sol.tip_positions, float)
         S = np.asarray(sol.S, float) + height_lift(self.array, centres, dh, x)
         return replace(sol, S=S, tip_heights=np.asarray(h, float).copy())

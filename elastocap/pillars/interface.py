@@ -327,6 +327,12 @@ class InterfaceSolution:
     chord_steps: int = 0
 
     @property
+    def doflocs(self) -> np.ndarray:
+        """Positions of the dofs of ``S``, shape (2, dofs) (without building :attr:`basis`,
+        which costs more than a warm solve's chord steps on a moved mesh)."""
+        return self._disc.doflocs
+
+    @property
     def basis(self) -> skfem.CellBasis:
         """scikit-fem's basis of ``S`` (built on first use when the mesh was moved)."""
         return self._disc.basis

@@ -140,6 +140,11 @@ class _Discretisation:
             # scikit-fem's Basis built only if asked for (``basis``)
             self._basis = None
             self._cell_data_moved(reuse)
+        elif order == 2 and isinstance(self.mesh, skfem.MeshTri2) and not _kern.DISABLED:
+            # a fresh curved P2 mesh: the cell data from the isoparametric map (the compiled
+            # loop of moved meshes), scikit-fem's Basis built only if asked for
+            self._basis = None
+            self._cell_data_fresh()
         else:
             self._basis = skfem.Basis(self.mesh, elem, intorder=q)
             self._cell_data(self._basis)
@@ -154,7 +159,7 @@ class _Discretisation:
         if moved:
             self.dof_tip, self.dirichlet, self.free = reuse.dof_tip, reuse.dirichlet, reuse.free
         else:
-            b = self._basis
+            b = self._basis if self._basis is not None else self.mesh.dofs  # same numbering
             # dofs on each tip circle: the facets' vertex dofs and (P2) edge dofs
             fv = self.mesh.facets[:, all_tip]  # (2, nf) vertex indices
             parts = [b.nodal_dofs[:, fv[0]], b.nodal_dofs[:, fv[1]]]
@@ -244,6 +249,34 @@ class _Discretisation:
             X, W = b.X, b.W
             dN = np.array([self.elem.lbasis(X, i)[1] for i in range(self.edofs.shape[0])])
             self._ref = (X, W, dN)
+
+    def _cell_data_fresh(self):
+        """Cell data of a new isoparametric P2 mesh without scikit-fem's ``Basis``: its dofs are
+        the mesh's geometry dofs (``mesh.dofs``, the numbering ``Basis`` gives ``ElementTriP2`` on
+        ``MeshTri2``), the quadrature rule ``skfem.quadrature.get_quadrature`` (as ``Basis``),
+        values ``phi`` from the reference element, gradients and weights from the map
+        (:func:`elastocap.pillars._interface_kernels.iso_geometry`, scikit-fem's formulas; they
+        agree to rounding, tests/pillars/test_interface_speed.py).  On the 14x14 dynamics mesh
+        ``Basis`` took 0.2-0.4 s of every solve on a new mesh."""
+        from skfem.quadrature import get_quadrature
+
+        m = self.mesh
+        X, W = get_quadrature(m.refdom, self.intorder)
+        nb = 6
+        vals = [self.elem.lbasis(X, i) for i in range(nb)]
+        dN = np.ascontiguousarray(np.array([v[1] for v in vals]), dtype=float)  # (nb, 2, nq)
+        W = np.ascontiguousarray(W, dtype=float)
+        gd = np.ascontiguousarray(m.dofs.element_dofs, dtype=np.int64)
+        ne = gd.shape[1]
+        self.N = int(m.doflocs.shape[1])
+        self.edofs = gd
+        self.phi = np.ascontiguousarray(np.broadcast_to(
+            np.array([v[0] for v in vals])[:, None, :], (nb, ne, len(W))))
+        self.doflocs = m.doflocs
+        self._ref = (X, W, dN)
+        self.dphi, self.dx, ok = _kern.iso_geometry(np.ascontiguousarray(m.doflocs, dtype=float), gd, dN, W)
+        if not ok:
+            raise ConvergenceError("degenerate cell in the mesh (zero Jacobian determinant)")
 
     def _cell_data_moved(self, old):
         """Cell data of a moved mesh with the topology of ``old.mesh``: the values, dofs
@@ -471,33 +504,44 @@ class _Discretisation:
             self._curved = dev > 1e-12
         return self._curved
 
-    def _locate_curved_compiled(self, x, cells, X, cur, k=6):
-        """:meth:`_reference_coordinates` and :meth:`_curved_locate` for the points ``x`` in
-        curved cells (``cur``) as one compiled loop
-        (:func:`elastocap.pillars._interface_kernels.p2_locate`): candidates the straight
-        cell and the ``k`` nearest cells by centroid."""
+    #: a point is located in the cell whose curved map holds it best when it lies outside that
+    #: cell by at most this (reference units): the cell's polynomial extended that far (the
+    #: slivers between a tip circle and its chords, or round-off on shared sides)
+    LOCATE_SLACK = 0.05
+
+    def _locate_curved_compiled(self, x, k=8):
+        """Cell and reference coordinates of the points ``x`` (2, m) in the curved P2 mesh, as one
+        compiled loop (:func:`elastocap.pillars._interface_kernels.p2_locate`): candidates the
+        ``k`` cells with the nearest centroids (24 for the points none of them holds), in each
+        the straight-sided coordinates refined by Newton on the cell's own map where it is
+        curved, the best holder kept; ``-1`` where none holds the point within
+        :attr:`LOCATE_SLACK` (inside a tip disc, outside the domain)."""
         from scipy.spatial import cKDTree
 
-        X = X.copy()
-        cells = cells.copy()
-        idx = np.nonzero(cur)[0]
-        if idx.size == 0:
-            return X, cells
         nv = int(self.mesh.t.max()) + 1
         if getattr(self, "_centroid_tree", None) is None:
             self._centroid_tree = cKDTree(self.mesh.doflocs[:, :nv][:, self.mesh.t].mean(axis=1).T)
-        k = min(k, self.mesh.t.shape[1])
-        xi = np.ascontiguousarray(x[:, idx])
-        _, near = self._centroid_tree.query(xi.T, k=k)
-        cand = np.ascontiguousarray(np.column_stack([cells[idx], np.asarray(near).reshape(len(idx), k)]),
-                                    dtype=np.int64)
-        c2, X2, o = _kern.p2_locate(np.ascontiguousarray(self.mesh.doflocs, dtype=float),
-                                    np.ascontiguousarray(self.mesh.dofs.element_dofs, dtype=np.int64),
-                                    np.ascontiguousarray(self.mesh.t, dtype=np.int64), cand, xi, 6)
-        good = o <= 0.5  # else no candidate holds it: keep the straight-sided guess
-        cells[idx[good]] = c2[good]
-        X[:, idx[good]] = X2[:, good]
-        return X, cells
+        args = (np.ascontiguousarray(self.mesh.doflocs, dtype=float),
+                np.ascontiguousarray(self.mesh.dofs.element_dofs, dtype=np.int64),
+                np.ascontiguousarray(self.mesh.t, dtype=np.int64))
+        curved = np.ascontiguousarray(self._curved_cells())
+        x = np.ascontiguousarray(x, dtype=float)
+        ne = self.mesh.t.shape[1]
+
+        def run(pts, kk):
+            kk = min(kk, ne)
+            _, cand = self._centroid_tree.query(pts.T, k=kk)
+            cand = np.ascontiguousarray(np.asarray(cand).reshape(pts.shape[1], kk), dtype=np.int64)
+            return _kern.p2_locate(*args, cand, pts, 6, curved)
+
+        cells, X, o = run(x, k)
+        miss = np.nonzero(o > self.LOCATE_SLACK)[0]
+        if miss.size and k < min(24, ne):
+            c2, X2, o2 = run(np.ascontiguousarray(x[:, miss]), 24)
+            better = o2 < o[miss]
+            cells[miss[better]], X[:, miss[better]], o[miss[better]] = c2[better], X2[:, better], o2[better]
+        cells = np.where(o <= self.LOCATE_SLACK, cells, -1)
+        return cells, X
 
     def _curved_locate(self, x, cells, X, k=6):
         """For points ``x`` (2, m) whose coordinates ``X`` in their straight-located cell
@@ -531,35 +575,46 @@ class _Discretisation:
         return best_c, best_X
 
     def evaluate(self, S, x, fill=np.nan):
-        """Values of the FE field at points ``x`` (2, m) (reference coordinates from the
-        straight-sided cell, corrected by :meth:`_reference_coordinates` in curved P2
-        meshes)."""
+        """Values of the FE field at points ``x`` (2, m) and whether each was located.
+
+        P1 (straight cells): the barycentric coordinates of the containing triangle.  Curved
+        P2 meshes: the cell whose own (isoparametric) map holds the point and the point's
+        reference coordinates in it (:meth:`_locate_curved_compiled`; with ``ELASTOCAP_NO_JIT``
+        the numpy formulas of :meth:`_reference_coordinates` / :meth:`_curved_locate`).  With
+        the straight cell's coordinates, as before, the values in the graded ring layers were
+        off by up to 0.012 D even at the mesh's own dofs (a tip-edge midpoint lies in the
+        straight cell of the second ring)."""
+        out = np.full(x.shape[1], fill, dtype=float)
+        if not self.mesh.affine and not _kern.DISABLED:
+            cells, X = self._locate_curved_compiled(x)
+            ok = cells >= 0
+            if np.any(ok):
+                phis = np.array([self.elem.lbasis(X[:, ok], i)[0] for i in range(self.edofs.shape[0])])
+                out[ok] = np.sum(phis * S[self.edofs[:, cells[ok]]], axis=0)
+            return out, ok
         nv = int(self.mesh.t.max()) + 1
         cells, bary = locate_points(self.mesh.doflocs[:, :nv], self.mesh.t, x)
-        out = np.full(x.shape[1], fill, dtype=float)
         ok = cells >= 0
         if np.any(ok):
             X = bary[1:, ok]
             if not self.mesh.affine:
                 c_ok = cells[ok]
                 cur = self._curved_cells()[c_ok]  # straight cells: the coordinates are exact
-                if not _kern.DISABLED:
-                    X, c_ok = self._locate_curved_compiled(x[:, ok], c_ok, X, cur)
-                else:
-                    Xs = X
-                    X = X.copy()
-                    X[:, cur] = self._reference_coordinates(c_ok[cur], X[:, cur], x[:, ok][:, cur])
-                    # a point outside its cell by 1e-4 (reference units) or less: the cell's
-                    # polynomial extended that far is as accurate as the neighbour's
-                    out_ = np.nonzero(_outside(X) > 1e-4)[0]
-                    if out_.size:
-                        # across a curved side: the straight cell that holds the point is not
-                        # the curved cell that does; try the nearby cells' maps
-                        c2, X2 = self._curved_locate(x[:, ok][:, out_], c_ok[out_], X[:, out_])
-                        far = _outside(X2) > 0.5  # no cell holds it: the straight-sided guess
-                        c2[far], X2[:, far] = c_ok[out_][far], Xs[:, out_][:, far]
-                        c_ok = c_ok.copy()
-                        c_ok[out_], X[:, out_] = c2, X2
+                # the numpy formulas (ELASTOCAP_NO_JIT): the straight cell's coordinates refined
+                Xs = X
+                X = X.copy()
+                X[:, cur] = self._reference_coordinates(c_ok[cur], X[:, cur], x[:, ok][:, cur])
+                # a point outside its cell by 1e-4 (reference units) or less: the cell's
+                # polynomial extended that far is as accurate as the neighbour's
+                out_ = np.nonzero(_outside(X) > 1e-4)[0]
+                if out_.size:
+                    # across a curved side: the straight cell that holds the point is not
+                    # the curved cell that does; try the nearby cells' maps
+                    c2, X2 = self._curved_locate(x[:, ok][:, out_], c_ok[out_], X[:, out_])
+                    far = _outside(X2) > 0.5  # no cell holds it: the straight-sided guess
+                    c2[far], X2[:, far] = c_ok[out_][far], Xs[:, out_][:, far]
+                    c_ok = c_ok.copy()
+                    c_ok[out_], X[:, out_] = c2, X2
                 cells = cells.copy()
                 cells[ok] = c_ok
             phis = np.array([self.elem.lbasis(X, i)[0] for i in range(self.edofs.shape[0])])

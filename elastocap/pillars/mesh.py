@@ -427,41 +427,63 @@ def ring_offsets(radii: np.ndarray, cap: np.ndarray) -> np.ndarray:
     ``J`` rings end at ``rho + cap`` (``t0 (q^J - 1)/(q - 1) = cap``, monotone in ``q``:
     bisection); when even ``J`` rings of ``t0`` do not fit (``J t0 > cap``) the ray gets ``J``
     equal rings of ``cap / J``.  Every ray keeps ``J`` rings (the layer stays structured)
-    and its radii increase."""
-    r = np.asarray(radii, dtype=float)
-    cap = np.asarray(cap, dtype=float)
-    J = len(r) - 1
-    out = np.repeat(r[:, None], len(cap), axis=1)
-    if J == 0:
-        return out
-    rho = r[0]
-    T = np.minimum(cap, r[-1] - rho)
-    short = T < r[-1] - rho
-    if not np.any(short):
-        return out
-    t0 = r[1] - r[0]
-    q_hi = (r[2] - r[1]) / t0 if J >= 2 else 1.0
-    Ts = T[short]
-    j = np.arange(J + 1)[:, None]
-    geo = Ts > J * t0 * (1.0 + 1e-12)
-    off = j * (Ts / J)[None, :]  # equal rings
-    if np.any(geo) and q_hi > 1.0:
-        lo = np.ones(int(geo.sum()))
-        hi = np.full_like(lo, q_hi)
-        Tg = Ts[geo]
-        for _ in range(60):  # sum_{j<J} q^j = T/t0, increasing in q
-            mid = 0.5 * (lo + hi)
-            f = (mid[None, :] ** np.arange(J)[:, None]).sum(axis=0) * t0
-            big = f > Tg
-            hi = np.where(big, mid, hi)
-            lo = np.where(big, lo, mid)
-        q = 0.5 * (lo + hi)
-        steps = t0 * q[None, :] ** np.arange(J)[:, None]
-        og = np.vstack([np.zeros((1, len(q))), np.cumsum(steps, axis=0)])
-        og *= (Tg / og[-1])[None, :]  # end exactly at the cap
-        off[:, geo] = og
-    out[:, short] = rho + off
-    return out
+    and its radii increase.  One tip of :func:`ring_offsets_many`."""
+    return ring_offsets_many([radii], [cap])[0]
+
+
+def ring_offsets_many(radii_list, cap_list) -> list:
+    """:func:`ring_offsets` of every tip (``radii_list[k]``, ``cap_list[k]``), the bisections of
+    all the tips' squeezed rays done together (one vectorised loop instead of one per tip: on
+    clustered 6x6 states the per-tip loops were 8 % of the dynamics' time)."""
+    outs, jobs = [], []  # jobs: (tip, ray columns, t0, q_hi, J, T)
+    for k, (radii, cap) in enumerate(zip(radii_list, cap_list)):
+        r = np.asarray(radii, dtype=float)
+        cap = np.asarray(cap, dtype=float)
+        J = len(r) - 1
+        out = np.repeat(r[:, None], len(cap), axis=1)
+        outs.append(out)
+        if J == 0:
+            continue
+        rho = r[0]
+        T = np.minimum(cap, r[-1] - rho)
+        short = T < r[-1] - rho
+        if not np.any(short):
+            continue
+        t0 = r[1] - r[0]
+        q_hi = (r[2] - r[1]) / t0 if J >= 2 else 1.0
+        cols = np.nonzero(short)[0]
+        Ts = T[short]
+        geo = Ts > J * t0 * (1.0 + 1e-12)
+        out[:, cols] = rho + np.arange(J + 1)[:, None] * (Ts / J)[None, :]  # equal rings
+        if np.any(geo) and q_hi > 1.0:
+            jobs.append((k, cols[geo], t0, q_hi, J, Ts[geo]))
+    if not jobs:
+        return outs
+    t0 = np.concatenate([np.full(len(j[1]), j[2]) for j in jobs])
+    qh = np.concatenate([np.full(len(j[1]), j[3]) for j in jobs])
+    JJ = np.concatenate([np.full(len(j[1]), j[4]) for j in jobs])
+    Tg = np.concatenate([j[5] for j in jobs])
+    Jmax = int(JJ.max())
+    jj = np.arange(Jmax)[:, None]
+    mask = jj < JJ[None, :]  # the first J_k powers of each ray
+    lo = np.ones(len(Tg))
+    hi = qh.copy()
+    for _ in range(60):  # sum_{j<J} q^j = T/t0, increasing in q
+        mid = 0.5 * (lo + hi)
+        f = np.where(mask, mid[None, :] ** jj, 0.0).sum(axis=0) * t0
+        big = f > Tg
+        hi = np.where(big, mid, hi)
+        lo = np.where(big, lo, mid)
+    q = 0.5 * (lo + hi)
+    at = 0
+    for k, cols, t0k, _, J, Tk in jobs:
+        qk = q[at:at + len(cols)]
+        at += len(cols)
+        steps = t0k * qk[None, :] ** np.arange(J)[:, None]
+        og = np.vstack([np.zeros((1, len(qk))), np.cumsum(steps, axis=0)])
+        og *= (Tk / og[-1])[None, :]  # end exactly at the cap
+        outs[k][:, cols] = outs[k][0, cols][None, :] + og
+    return outs
 
 
 def _ring_cells(radii: np.ndarray, th: np.ndarray, closed: bool):
@@ -496,7 +518,7 @@ def _layered(array: PillarArray, centres: np.ndarray, settings, rings, nts):
         c_nt = layer_caps(array, centres, int(nt))
         for k in np.nonzero(nts == nt)[0]:
             caps[k] = c_nt[k]
-    local = [ring_offsets(rings[k], caps[k]) for k in range(n)]
+    local = ring_offsets_many(rings, caps)
     units = [np.column_stack([np.cos(2.0 * np.pi * np.arange(nt) / nt),
                               np.sin(2.0 * np.pi * np.arange(nt) / nt)]) for nt in nts]
     R = np.array([loc_r[-1].max() for loc_r in local])
