@@ -149,7 +149,9 @@ class _Discretisation:
             self._basis = skfem.Basis(self.mesh, elem, intorder=q)
             self._cell_data(self._basis)
         translated = reuse is not None and _tip_cells_translated(self.mesh, reuse, self.centres)
-        if translated:
+        own_facets = (not translated and order == 2 and isinstance(self.mesh, skfem.MeshTri2)
+                      and not _kern.DISABLED)
+        if translated or own_facets:
             self.fbasis = None
         else:
             fmap = None if self.mesh.affine else _IsoMapping(self.mesh, self.mesh.elem(),
@@ -181,19 +183,22 @@ class _Discretisation:
             for name in ("hole_area", "fnormals", "fdx", "fdphi", "fedofs", "_ftind"):
                 setattr(self, name, getattr(reuse, name))
         else:
+            if own_facets:
+                xq, nrm, self.fdx, self.fdphi, self.fedofs, self._ftind = self._facet_data(all_tip, q + 1)
+            else:
+                fb = self.fbasis
+                xq = np.asarray(fb.global_coordinates())  # (2, nf, nq)
+                nrm = np.asarray(fb.normals)
+                self.fdx = fb.dx
+                self.fdphi = np.array([bf[0].grad for bf in fb.basis])  # (nb, 2, nf, nq)
+                self.fedofs = fb.element_dofs
+                self._ftind = np.asarray(fb.tind)
             # discrete hole areas a_k = -1/2 oint (x - c_k) . n_Omega ds (n_Omega into the disc)
-            fb = self.fbasis
-            xq = np.asarray(fb.global_coordinates())  # (2, nf, nq)
-            nrm = np.asarray(fb.normals)
             ck = self.centres[self.tip_of_facet].T[:, :, None]
-            integrand = -0.5 * np.sum((xq - ck) * nrm, axis=0) * fb.dx
+            integrand = -0.5 * np.sum((xq - ck) * nrm, axis=0) * self.fdx
             self.hole_area = np.bincount(self.tip_of_facet, weights=integrand.sum(axis=1),
                                          minlength=n)
             self.fnormals = nrm
-            self.fdx = fb.dx
-            self.fdphi = np.array([bf[0].grad for bf in fb.basis])  # (nb, 2, nf, nq)
-            self.fedofs = fb.element_dofs
-            self._ftind = np.asarray(fb.tind)
         # sparsity of the reduced (free x free) Jacobian, precomputed once per topology
         nb = self.edofs.shape[0]
         if reuse is not None:
@@ -224,6 +229,59 @@ class _Discretisation:
             self._indptr = np.concatenate([[0], np.cumsum(np.bincount(pkeys // nf, minlength=nf))]
                                           ).astype(np.int32)
             self.nfree = nf
+
+    def _facet_data(self, facets, intorder):
+        """Quadrature data on the boundary ``facets`` of a curved P2 mesh without scikit-fem's
+        ``FacetBasis``: ``(x (2, nf, nq), outward normals (2, nf, nq), line weights (nf, nq),
+        basis gradients (nb, 2, nf, nq), cell dofs (nb, nf), cells (nf))``.
+
+        Each facet is the side ``k`` of its one cell (scikit-fem's ``t2f``: sides 0-1, 1-2,
+        0-2), so its Gauss points (``get_quadrature`` on the reference line, as ``FacetBasis``)
+        have known reference coordinates in the cell: no inverse of the element map (which
+        ``FacetBasis`` solves by Newton at every point, 0.2-0.3 s on the 14x14 dynamics mesh).
+        The map's Jacobian ``J`` there gives the tangent ``J t_k``, the line element ``|J t_k|``,
+        the outward normal ``J^-T n_k`` (normalised) and ``grad phi_i = J^-T grad_ref phi_i``."""
+        from skfem.quadrature import get_quadrature
+
+        m = self.mesh
+        facets = np.asarray(facets, dtype=np.int64)
+        cells = m.f2t[0, facets]
+        side = np.argmax(m.t2f[:, cells] == facets[None, :], axis=0)
+        s, w = get_quadrature(m.brefdom, intorder)
+        s = s[0]
+        nq, nf, nb = len(s), len(facets), 6
+        ref = {0: (np.vstack([s, 0 * s]), np.array([1.0, 0.0])),
+               1: (np.vstack([1 - s, s]), np.array([-1.0, 1.0])),
+               2: (np.vstack([0 * s, s]), np.array([0.0, 1.0]))}
+        nref = {0: np.array([0.0, -1.0]), 1: np.array([1.0, 1.0]), 2: np.array([-1.0, 0.0])}
+        gd = m.dofs.element_dofs[:, cells]  # (nb, nf)
+        xe = m.doflocs[:, gd]  # (2, nb, nf)
+        x = np.zeros((2, nf, nq))
+        nrm = np.zeros((2, nf, nq))
+        dx = np.zeros((nf, nq))
+        dphi = np.zeros((nb, 2, nf, nq))
+        for k, (Xk, tk) in ref.items():
+            sel = np.nonzero(side == k)[0]
+            if sel.size == 0:
+                continue
+            vals = [self.elem.lbasis(Xk, i) for i in range(nb)]
+            ph = np.array([v[0] for v in vals])  # (nb, nq)
+            dN = np.array([v[1] for v in vals])  # (nb, 2, nq)
+            xs = xe[:, :, sel]  # (2, nb, ns)
+            x[:, sel] = np.einsum("aib,iq->abq", xs, ph)
+            J = np.einsum("aib,icq->acbq", xs, dN)  # J[a, c] = d x_a / d X_c, (2, 2, ns, nq)
+            det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+            T = np.einsum("acbq,c->abq", J, tk)
+            L = np.sqrt(T[0] ** 2 + T[1] ** 2)
+            dx[sel] = L * w[None, :]
+            inv = np.array([[J[1, 1], -J[0, 1]], [-J[1, 0], J[0, 0]]]) / det[None, None]
+            # the outward normal is a covector: n ~ J^-T n_ref (n . J dX = n_ref . dX keeps the
+            # sign of every direction into the cell, whatever the cell's orientation)
+            nvec = np.einsum("cabq,c->abq", inv, nref[k])
+            nrm[:, sel] = nvec / np.sqrt(nvec[0] ** 2 + nvec[1] ** 2)[None]
+            # grad phi_i = J^-T dN_i: (grad phi)_a = sum_c inv[c, a] dN_c
+            dphi[:, :, sel] = np.einsum("cabq,icq->iabq", inv, dN)
+        return x, nrm, dx, dphi, np.asarray(m.dofs.element_dofs[:, cells]), cells
 
     @property
     def basis(self):

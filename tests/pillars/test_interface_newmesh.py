@@ -87,3 +87,25 @@ def test_ring_offsets_batched_over_tips_equal_tip_by_tip():
         assert np.array_equal(ring_offsets_many([r], [c])[0], m)
         assert np.all(np.diff(m, axis=0) > 0)
         np.testing.assert_allclose(m[-1] - m[0], np.minimum(c, r[-1] - r[0]), rtol=1e-12)
+
+
+def test_own_facet_data_equal_scikit_fem_facet_basis(solved):
+    # the tip-circle quadrature without FacetBasis: same hole areas, line elements, normals
+    # and boundary gradients (compared through what uses them: sums over each facet's points)
+    from elastocap.pillars.interface_fe import _IsoMapping
+
+    d = solved._disc
+    m = d.mesh
+    facets = np.concatenate([np.asarray(m.boundaries[f"tip{k}"]) for k in range(4)])
+    fb = skfem.FacetBasis(m, d.elem, facets=facets, intorder=d.intorder + 1,
+                          mapping=_IsoMapping(m, m.elem(), m.bndelem))
+    x, nrm, dx, dphi, fed, cells = d._facet_data(facets, d.intorder + 1)
+    assert np.array_equal(cells, fb.tind) and np.array_equal(fed, fb.element_dofs)
+    np.testing.assert_allclose(dx.sum(axis=1), fb.dx.sum(axis=1), rtol=1e-12)
+    np.testing.assert_allclose((nrm * dx).sum(axis=2), (fb.normals * fb.dx).sum(axis=2), rtol=0, atol=1e-14)
+    g_fb = np.array([bf[0].grad for bf in fb.basis])
+    S = solved.S[fed]  # the surface gradient on the contact line, integrated per facet
+    np.testing.assert_allclose(np.einsum("ikfq,if,fq->kf", dphi, S, dx),
+                               np.einsum("ikfq,if,fq->kf", g_fb, S, fb.dx), rtol=0, atol=1e-11)
+    xq = np.asarray(fb.global_coordinates())
+    np.testing.assert_allclose((x * dx).sum(axis=2), (xq * fb.dx).sum(axis=2), rtol=0, atol=1e-14)
