@@ -597,13 +597,15 @@ def main():
     ap.add_argument("--dynamics-run", default=None, help="only the dynamics on an n x n array to --t-end "
                     "(block 'bench_interface_dynamics_run')")
     ap.add_argument("--t-end", type=float, default=14.2, help="end time of --dynamics-run (tau_m)")
+    ap.add_argument("--from-json", action="store_true", help="with --dynamics-warm / --dynamics-run: no run, "
+                    "only the table of the rows stored in benchmarks/results (and --readme)")
     ap.add_argument("--label", default="this tree", help="tree label of the --dynamics-warm rows")
     args = ap.parse_args()
     # one-time costs out of the timings: imports, the compiled cell loops loaded from numba's
     # cache (compiled on the first run after a change of elastocap/pillars/_interface_kernels.py)
     a0, X0, h0, V0 = state(2)
     solve_interface(a0, X0, h0, V0, PRESETS["fast"])
-    if args.dynamics_run or args.dynamics_warm:
+    if (args.dynamics_run or args.dynamics_warm) and not args.from_json:
         # the compiled loops of moved meshes and of the interpolation out of the timings too
         w0 = solve_interface(a0, X0, h0, V0, dynamics_mesh_settings())
         from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
@@ -618,11 +620,12 @@ def main():
         path = DYN_JSON.replace("warm", "run")
         runs = json.load(open(path)) if os.path.exists(path) else []
         n = int(args.dynamics_run)
-        r = bench_dynamics_run(n, args.t_end)
-        r["label"] = args.label
-        runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
-        with open(path, "w") as fh:
-            json.dump(runs, fh, indent=1, default=_plain)
+        if not args.from_json:
+            r = bench_dynamics_run(n, args.t_end)
+            r["label"] = args.label
+            runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
+            with open(path, "w") as fh:
+                json.dump(runs, fh, indent=1, default=_plain)
         cmd = f"python benchmarks/bench_interface.py --dynamics-run {n} --t-end {args.t_end:g}" + (
             f" --readme {args.readme}" if args.readme else "")
         text = dynamics_run_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
@@ -640,6 +643,8 @@ def main():
             with open(DYN_JSON) as fh:
                 runs = json.load(fh)
         for n in (int(x) for x in args.dynamics_warm.split(",")):
+            if args.from_json:
+                continue
             r = bench_dynamics_warm(n, args.repeat)
             r.update(label=args.label, load=os.getloadavg()[0])
             runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]

@@ -110,7 +110,10 @@ def test_transported_warm_start_solves_without_retry_and_agrees(moved_pair):
     err_t = np.max(np.abs(ev_t.F_sigma - ref.forces)) / F
     err_p = np.max(np.abs(ev_p.F_sigma - ref.forces)) / F
     assert err_t <= err_p
-    assert abs(ev_t.sol.pressure - ev_p.sol.pressure) < 5e-4 * abs(ev_p.sol.pressure)
+    # p: no less accurate either (the plain path's new mesh is designed from the warm start's
+    # contact sines, so it need not be the cold solve's mesh: on this 0.5 D mesh p's
+    # discretisation error is ~2e-3, measured 1.9e-3 transported against 2.5e-3 plain)
+    assert abs(ev_t.sol.pressure / ref.pressure - 1.0) <= abs(ev_p.sol.pressure / ref.pressure - 1.0)
 
 
 # ----------------------------------------------------------------------------------------------
