@@ -505,8 +505,9 @@ def dynamics_run_table(runs, cmd) -> str:
              if b is not None and r is not b and abs(b["t_end"] - r["t_end"]) < 1e-9 else "-")
         lines.append(f"| {r['label']} | {r['n']}x{r['n']} | {r['t_end']:.2f} | {r['stop']} | {r['steps']} | {r['evals']} | "
                      f"{r['solves']} | {r['retries']} | {r['cpu']:.1f} | {r['wall']:.1f} | {r['load']:.1f} | {d} |")
-    lines += ["", f"Measured by `{cmd}` (each tree's row with `PYTHONPATH` at that tree and `--label`, appended to "
-              "benchmarks/results/interface_dynamics_run.json)."]
+    lines += ["", "Each row: `python benchmarks/bench_interface.py --dynamics-run N --t-end T_END --label TREE` with "
+              "`PYTHONPATH` at that tree (N and T_END of the row; stored in benchmarks/results/interface_dynamics_run.json); "
+              f"the table: `{cmd}`. CPU is the whole run's (`time.process_time`: interface, elastica, integrator)."]
     return "\n".join(lines) + "\n"
 
 
@@ -626,7 +627,7 @@ def main():
             runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
             with open(path, "w") as fh:
                 json.dump(runs, fh, indent=1, default=_plain)
-        cmd = f"python benchmarks/bench_interface.py --dynamics-run {n} --t-end {args.t_end:g}" + (
+        cmd = f"python benchmarks/bench_interface.py --dynamics-run {n} --from-json" + (
             f" --readme {args.readme}" if args.readme else "")
         text = dynamics_run_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
         print(text)
