@@ -16,6 +16,7 @@ Usage: ``python benchmarks/bench_pillars_contact_stiffness.py ARCHIVE.nc [--doc 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import json
 import os
 import sys
@@ -93,6 +94,105 @@ def measure(archive: str) -> dict:
     return out
 
 
+def failure(archive: str, levels: int = 2) -> dict:
+    """Why a run ended ``interface_failure``: at its last accepted state (tips ``X``, heights from
+    the elastica), for the run's mesh and ``levels`` refinements of it
+    (:meth:`TipDynamics.refine`, the step ``solver.pillar_dyn_refinements`` takes), the existence
+    limit at these tips (:meth:`TipDynamics.existence`) and the solve at the failing volume the
+    way the dynamics makes it: a cold start at the last accepted volume, then a warm solve at the
+    failing one on the solver's adapted tip layers, and the same on layers designed for the
+    steepest contact line (``layer_sine = max_contact_sine``)."""
+    import xarray as xr
+
+    import elastocap.pillars.dynamics as D
+    from elastocap.pillars.interface import flat_volume, solve_interface
+    from pipeline.compose import compose
+    from pipeline.runner import execute, prepare
+
+    ds = xr.open_dataset(archive)
+    X = np.asarray(ds.X.values[-1], float)
+    t = float(ds.tau.values[-1])
+    v_fail = float(ds["failed_V_over_Vflat"].values)
+    if not np.isfinite(v_fail):  # interface_failure: the trial volume is the last one (dt -> dt_min)
+        v_fail = float(ds["V_over_Vflat"].values[-1]) if "V_over_Vflat" in ds else float("nan")
+    hist = str(ds.attrs.get("history", ""))
+    ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
+    ov = [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra."))]
+    out = {"archive": archive, "t": t, "overrides": ov, "v_fail": v_fail, "stop": str(ds.attrs.get("stop_reason"))}
+
+    def attempt(fn):
+        c0 = time.process_time()
+        try:
+            sol = fn()
+            return {"ok": True, "sine": float(sol.contact_sine), "dofs": int(sol.dofs),
+                    "cpu": time.process_time() - c0, "sol": sol}
+        except Exception as e:  # noqa: BLE001 -- the failure is the measurement
+            return {"ok": False, "err": str(e).split(";")[0][:160], "cpu": time.process_time() - c0}
+
+    def probe(model, X0, snaps=(), progress=None):
+        a = model.array
+        Vf = flat_volume(a)
+        v_last = float(model.volume(t))
+        out["v_last"] = v_last
+        F_b, h = model.elastic_forces(X)
+        rows = []
+        for lev in range(levels + 1):
+            if lev:
+                model.refine(model.settings.refine_factor)
+            ifc = model.interface
+            c0 = time.process_time()
+            ex = model.existence(X, h, v_fail)
+            ex_cpu = time.process_time() - c0
+            cold = replace(model.retry_interface, continuation_steps=max(model.retry_interface.continuation_steps,
+                                                                           D.RETRY_COLD_STEPS))
+            last = attempt(lambda: solve_interface(a, X, h, v_last * Vf, cold))
+            warm = {"ok": False, "err": "no start"}
+            if last["ok"]:
+                warm = attempt(lambda: solve_interface(a, X, h, v_fail * Vf, ifc, initial=last["sol"]))
+            # the same cold start on tip layers designed for the steepest contact line (the
+            # existence check's phase-2 mesh)
+            design = attempt(lambda: solve_interface(a, X, h, v_fail * Vf, cold, layer_sine=ifc.max_contact_sine))
+            for r in (last, warm, design):
+                r.pop("sol", None)
+            rows.append({"level": lev, "mesh": ifc.mesh_size, "ring_segments": ifc.ring_segments,
+                         "layer_first": ifc.layer_first, "limit": ex["limit"], "error": ex["error"],
+                         "reason": ex["reason"], "tip": ex["tip"], "last_admissible": ex["last_admissible"],
+                         "exists": ex["exists"], "ex_cpu": ex_cpu, "last": last, "warm": warm, "design": design})
+            print(json.dumps(rows[-1], default=str), flush=True)
+        out["rows"] = rows
+        raise _Done
+
+    D_integrate = D.integrate
+    D.integrate = probe
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            try:
+                execute(prepare(compose(ov), Path(tmp)), ov)
+            except _Done:
+                pass
+    finally:
+        D.integrate = D_integrate
+    return out
+
+
+def failure_table(m: dict) -> str:
+    def res(r):
+        if r.get("ok"):
+            return f"solved, largest contact sine {r['sine']:.4f} ({r['dofs']} dofs, {r['cpu']:.1f} s)"
+        return f"fails ({r.get('err', '')})"
+
+    lines = [f"State: the last accepted state of `{Path(m['archive']).parent.name}/{Path(m['archive']).name}` "
+             f"(stop `{m['stop']}`, t = {m['t']:.4g} tau_m, V/V_flat = {m['v_last']:.4f}; the failing volume "
+             f"{m['v_fail']:.4f}; overrides {' '.join(m['overrides'])}).", "",
+             "| mesh level (refinements) | bulk mesh (D) | ring segments, first ring | existence limit at these tips (V/V_flat) | last solved | tip | cold solve at the last accepted volume, adapted layers | warm solve from it at the failing volume | cold solve, layers designed for the steepest line |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in m["rows"]:
+        lim = f"{r['limit']:.4f} +- {r['error']:.1e} ({r['reason']})" if np.isfinite(r["limit"]) else r["reason"]
+        lines.append(f"| {r['level']} | {r['mesh']:.3g} | {r['ring_segments']}, {r['layer_first']:g} | {lim} | "
+                     f"{r['last_admissible']:.4f} | {r['tip']} | {res(r['last'])} | {res(r['warm'])} | {res(r['design'])} |")
+    return "\n".join(lines)
+
+
 def table(m: dict) -> str:
     held = np.asarray(m["held"])
     free = held[np.abs(held) > 1e-9]
@@ -115,9 +215,39 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("archive")
     ap.add_argument("--doc", default=None)
-    ap.add_argument("--block", default="bench_pillars_contact_stiffness")
+    ap.add_argument("--block", default=None)
+    ap.add_argument("--failure", action="store_true",
+                    help="diagnose an interface_failure archive instead (existence limit and solves per mesh level)")
+    ap.add_argument("--levels", type=int, default=2, help="--failure: refinements of the run's mesh")
+    ap.add_argument("--from-log", default=None, help="--failure: rebuild the table from the JSON rows a (stopped) "
+                    "--failure run printed to this log, instead of measuring")
     a = ap.parse_args(argv)
     load0, cpu0 = os.getloadavg(), time.process_time()
+    if a.failure:
+        cmd = f"`python benchmarks/bench_pillars_contact_stiffness.py {a.archive} --failure --levels {a.levels}`"
+        if a.from_log:
+            import xarray as xr
+
+            rows = [json.loads(ln) for ln in Path(a.from_log).read_text().splitlines() if ln.startswith('{"level"')]
+            ds = xr.open_dataset(a.archive)
+            hist = str(ds.attrs.get("history", ""))
+            ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
+            m = {"archive": a.archive, "t": float(ds.tau.values[-1]), "stop": str(ds.attrs.get("stop_reason")),
+                 "v_last": float(ds["V_over_Vflat"].values[-1]), "v_fail": float(ds["V_over_Vflat"].values[-1]),
+                 "overrides": [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra."))], "rows": rows}
+            cpu = sum(r["ex_cpu"] + sum(r[k].get("cpu", 0.0) for k in ("last", "warm", "design")) for r in rows)
+            text = failure_table(m) + (f"\n\nCPU of the rows {cpu:.0f} s ({cmd}, stopped after {len(rows)} "
+                                       f"level(s); table rebuilt with `--from-log`).")
+        else:
+            m = failure(a.archive, a.levels)
+            text = failure_table(m) + (f"\n\nCPU {time.process_time() - cpu0:.1f} s, load average {load0[0]:.2f} "
+                                       f"({cmd}).")
+        print(text)
+        if a.doc:
+            from _splice import splice
+
+            splice(a.doc, a.block or "bench_pillars_failure", text)
+        return 0
     m = measure(a.archive)
     text = table(m) + (f"\n\nCPU {time.process_time() - cpu0:.1f} s, load average {load0[0]:.2f} "
                        f"(`python benchmarks/bench_pillars_contact_stiffness.py {a.archive}`).")
@@ -126,7 +256,7 @@ def main(argv=None) -> int:
     if a.doc:
         from _splice import splice
 
-        splice(a.doc, a.block, text)
+        splice(a.doc, a.block or "bench_pillars_contact_stiffness", text)
     return 0
 
 

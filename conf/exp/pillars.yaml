@@ -31,4 +31,4 @@ exp:
   snapshot_times: []
   grid_points_per_spacing: 16
   cluster_contraction: 0.8
-  square_tol: 0.1              # fourfold shape: unequal / mean shortening of the diagonals (clusters.py)
+  square_tol: 0.1              # fourfold shape: unequal / mean shortening of the sides (else irregular); equal sides: rhombus below 75 deg (clusters.py)

@@ -17,22 +17,29 @@ form a cluster.
 
 Fourfold shape (independent of the size of the perturbation and of how far the cluster has
 contracted): the four tip centres, ordered by angle about their centroid, form a quadrilateral
-with diagonals ``d1 >= d2`` and sides ``s_1..s_4``.  On the lattice the diagonals are
-``sqrt(2)`` and the sides 1; a cluster shortens them.  The shape is judged by the *ratio* of
-the unequal part of that shortening to the shortening itself:
+with diagonals ``d1 >= d2``, sides ``s_1..s_4`` and interior angles ``theta_1..theta_4``.
 
-* diagonal ratio ``q_d = (d1 - d2) / (2 sqrt(2) - d1 - d2)`` (0: both diagonals shortened
-  alike; 1: one diagonal kept its lattice length),
-* side ratio ``q_s = (s_max - s_min) / (2 - s_max - s_min)`` (0: equal sides; 1 for two dimers
-  side by side, whose pair sides shortened and whose other sides did not).
+* Sides, relative to their own mean: ``r_s = (s_max - s_min) / mean(s)``.  With ``r_s >=
+  square_tol`` the quadrilateral is *irregular* (e.g. a rectangle: two dimers side by side,
+  whether far apart or held at contact a gap apart).
+* Otherwise (four equal sides) the shape is told by the quadrilateral's own smallest interior
+  angle ``theta_min`` (for a rhombus ``2 arctan(d2/d1)``): a *rhombus* when ``theta_min <
+  RHOMBUS_ANGLE`` (75 deg), a *square* otherwise.  Why 75 deg: the paper's rhombus (Sec.
+  III.C: "stable against shear deformations", frictionless tips) is the square of touching tips
+  sheared until the tips of its short diagonal touch as well, two equilateral triangles with
+  ``theta_min = 60`` deg; 75 deg is half-way between it and the square (90 deg).  The angle is a
+  property of the shape alone (unchanged when the cluster contracts further or is scaled), and
+  a random start of amplitude ``a`` moves it by ~``a / side`` rad (0.005 D on a side of 0.2 D:
+  1.4 deg), far below the 15 deg margin.
 
-With ``q_s < square_tol`` the four sides are equal: a *square* when ``q_d < square_tol``, a
-*rhombus* otherwise; with ``q_s >= square_tol`` the quadrilateral is *irregular* (e.g. a
-rectangle of two dimers).  Both ratios compare two amplitudes of the same collapse, so they do
-not change when the whole cluster contracts further, and the random start contributes only
-``~ perturbation / contraction`` (about 0.01 for the scenes' 0.005 D against a contraction of
-~0.3 D, a tenth of the default ``square_tol`` 0.1).  The paper: rhombi are the more likely,
-being stable against shear when friction is neglected.
+The former rules divided by the shortening *from the lattice* instead: ``q_d = (d1 - d2) /
+(2 sqrt 2 - d1 - d2) < square_tol`` for the diagonals (still returned as ``'mismatch'``) and
+``q_s = (s_max - s_min) / (2 - s_max - s_min)`` for the sides (``'side_mismatch'``).  For a
+cluster in contact those shortenings are ~2.3 and ~1.6, while the whole rhombus/square
+difference is at most ``(sqrt 3 - 1) s`` ~ 0.12 (``s`` the contact distance of two tips) and a
+rectangle of two dimers held 0.085 D apart differs from a square by 0.07 in its sides: the
+former rules called both a square (issue 13; docs/pillars-dynamics.md).  The paper: rhombi
+are the more likely, being stable against shear when friction is neglected.
 
 Everything is vectorised over pillars; the connected components use scipy.sparse.csgraph.
 """
@@ -47,15 +54,20 @@ from scipy.sparse.csgraph import connected_components
 
 from .mesh import PillarArray, pillar_bases
 
-__all__ = ["ClusterSettings", "neighbour_pairs", "cluster_ids", "cluster_history", "fourfold_shapes",
+#: smallest interior angle (deg) below which four equal sides make a rhombus: half-way between
+#: the square (90) and the rhombus of touching frictionless tips (60; module docstring)
+RHOMBUS_ANGLE = 75.0
+
+__all__ = ["RHOMBUS_ANGLE", "ClusterSettings", "neighbour_pairs", "cluster_ids", "cluster_history", "fourfold_shapes",
            "join_times", "ring_index", "first_join_times", "front_by_ring", "arrested_clusters"]
 
 
 @dataclass(frozen=True)
 class ClusterSettings:
     """``contraction``: bond when the tip distance < contraction spacings (0 < c < 1);
-    ``square_tol``: ratio of the unequal to the mean shortening of the diagonals (and of the
-    sides) below which a fourfold cluster's diagonals (sides) count as equal (module docstring)."""
+    ``square_tol``: spread of a fourfold cluster's sides over their mean below which they
+    count as equal (module docstring; the diagonals are judged by the smallest interior angle
+    against :data:`RHOMBUS_ANGLE`)."""
 
     contraction: float = 0.8
     square_tol: float = 0.1
@@ -145,10 +157,12 @@ def cluster_history(array: PillarArray, X_t: np.ndarray, settings: ClusterSettin
 
 def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
                     settings: ClusterSettings = ClusterSettings()) -> list[dict]:
-    """Shape of every fourfold cluster: ``{'id', 'members', 'diagonals', 'mismatch' (q_d),
-    'side_mismatch' (q_s), 'ring', 'shape'}`` with ``shape`` 'square', 'rhombus' or
-    'irregular' (module docstring) and ``ring`` the smallest ring index of its members
-    (0: a member next to a wall)."""
+    """Shape of every fourfold cluster: ``{'id', 'members', 'diagonals', 'mismatch' (q_d) and
+    'side_mismatch' (q_s) (the former rules' ratios), 'side_spread' (r_s), 'angle' (smallest
+    interior angle, deg),
+    'side_gap' (largest edge-to-edge gap along a side, D), 'ring', 'shape'}`` with ``shape``
+    'square', 'rhombus' or 'irregular' (module docstring) and ``ring`` the smallest ring index
+    of its members (0: a member next to a wall)."""
     c = pillar_bases(array) + np.asarray(X, float).reshape(-1, 2)
     ring = ring_index(array)
     out = []
@@ -164,12 +178,20 @@ def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
         sides = np.linalg.norm(q - np.roll(q, -1, axis=0), axis=1)
         q_d = (d1 - d2) / max(2.0 * np.sqrt(2.0) - d1 - d2, 1e-12)
         q_s = float((sides.max() - sides.min()) / max(2.0 - sides.max() - sides.min(), 1e-12))
-        if q_s >= settings.square_tol:
+        e_in, e_out = np.roll(q, 1, axis=0) - q, np.roll(q, -1, axis=0) - q
+        cosang = np.einsum("ij,ij->i", e_in, e_out) / np.maximum(
+            np.linalg.norm(e_in, axis=1) * np.linalg.norm(e_out, axis=1), 1e-300)
+        angle = float(np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0))).min())
+        r_s = float((sides.max() - sides.min()) / max(sides.mean(), 1e-12))
+        if r_s >= settings.square_tol:
             shape = "irregular"  # e.g. a rectangle: two dimers side by side (equal diagonals)
         else:
-            shape = "square" if q_d < settings.square_tol else "rhombus"
+            shape = "rhombus" if angle < RHOMBUS_ANGLE else "square"
         out.append({"id": int(cid), "members": mem.tolist(), "diagonals": (d1, d2),
-                    "mismatch": float(q_d), "side_mismatch": q_s, "ring": int(ring[mem].min()), "shape": shape})
+                    "mismatch": float(q_d), "side_mismatch": q_s, "side_spread": r_s, "angle": angle,
+                    "side_gap": float(sides.max() - 2.0 * array.tip_radius),
+                    "sides": (float(sides.min()), float(sides.max())),
+                    "ring": int(ring[mem].min()), "shape": shape})
     return out
 
 

@@ -735,7 +735,7 @@ class TipDynamics:
         self.solves = 0  #: every solve_interface call, retries and existence checks excluded
         self.retry_solves = 0  #: solve_interface calls of the retries
         self.retries = 0  #: evaluations whose warm solve failed and were retried
-        self.rescued = {"continuation": 0, "cold": 0}  #: retries that found the surface, by kind
+        self.rescued = {"continuation": 0, "cold": 0, "steep_layers": 0}  #: retries that found the surface, by kind
         self.unrescued = 0  #: evaluations that failed after every retry
         self.existence_checks = 0  #: existence_limit calls (each a continuation from V_flat)
         self.mesh_origin: Optional[np.ndarray] = None  #: tips at which the current mesh was built
@@ -985,9 +985,11 @@ class TipDynamics:
            in ``RETRY_SUBSTEPS`` equal steps of tips, heights and volume together, each
            warm-started from the previous one (the mesh follows, or is rebuilt for, the tips);
         2. then a cold start (small-slope linear surface at the target, the volume ramped in
-           ``RETRY_COLD_STEPS`` continuation steps),
+           ``RETRY_COLD_STEPS`` continuation steps) on the solver's adapted tip layers,
+        3. then the same cold start on tip layers designed for the steepest contact line
+           (``layer_sine = max_contact_sine``, as the existence check's fixed mesh),
 
-        with the static solver's caps (``retry_interface``).  If both fail, :class:`_Depinned`
+        with the static solver's caps (``retry_interface``).  If all fail, :class:`_Depinned`
         goes to the integrator, which shortens the step; only the existence check turns that
         into ``depinned``."""
         self.retries += 1
@@ -1009,16 +1011,26 @@ class TipDynamics:
                 errs.append(f"continuation from the accepted state: {e}")
         cold = replace(self.retry_interface, continuation_steps=max(self.retry_interface.continuation_steps,
                                                                      RETRY_COLD_STEPS))
-        t0 = time.perf_counter()
-        self.retry_solves += 1
-        try:
-            sol = solve_interface(self.array, X, h, v * self.Vflat, cold)
-            self.rescued["cold"] += 1
-            return sol
-        except (NoPinnedSurfaceError, ConvergenceError) as e:
-            errs.append(f"cold start: {e}")
-        finally:
-            self.solve_seconds += time.perf_counter() - t0
+        # 2. cold start on the solver's adapted tip layers (first, so that every rescue that
+        # succeeded before is unchanged: test_transported_warm_start_solves_without_retry_and_agrees);
+        # 3. the same on tip layers designed for the steepest contact line (layer_sine =
+        # max_contact_sine, the existence check's phase-2 mesh).  Why 3: measured on the 6x6 of
+        # issue 13 at its interface_failure (V/V_flat 0.9363, existence limit 0.9337 at those
+        # tips; docs/pillars-dynamics.md), the adapted layers lose the
+        # surface (sin phi -> 1) on every start (a failed cold solve: 7 s of CPU), the steep design
+        # solves it (largest sine 0.997, 1.5 s) on the same bulk mesh
+        # (benchmarks/bench_pillars_contact_stiffness.py --failure)
+        for kind, design in (("cold", None), ("steep_layers", float(self.retry_interface.max_contact_sine))):
+            t0 = time.perf_counter()
+            self.retry_solves += 1
+            try:
+                sol = solve_interface(self.array, X, h, v * self.Vflat, cold, layer_sine=design)
+                self.rescued[kind] += 1
+                return sol
+            except (NoPinnedSurfaceError, ConvergenceError, PhysicalLimitError) as e:
+                errs.append(f"{'cold start' if design is None else 'cold start on steep tip layers'}: {e}")
+            finally:
+                self.solve_seconds += time.perf_counter() - t0
         self.unrescued += 1
         raise _Depinned(v, "; ".join(errs), X.copy(), h.copy())
 
@@ -1175,6 +1187,7 @@ def _interface_stats(model) -> dict:
     res = getattr(model, "rescued", {}) or {}
     out["rescued_continuation"] = int(res.get("continuation", 0))
     out["rescued_cold"] = int(res.get("cold", 0))
+    out["rescued_steep_layers"] = int(res.get("steep_layers", 0))
     return out
 
 

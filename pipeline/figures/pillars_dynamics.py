@@ -239,7 +239,10 @@ def _step_stats(ds, prov) -> dict:
     if "interface_solves" in ds:
         solves = int(ds["interface_solves"]) + int(ds["interface_retry_solves"]) + (
             int(ds["interface_transport_solves"]) if "interface_transport_solves" in ds else 0)
-        spp = f"{solves / max(steps, 1):.2f} ({int(ds['interface_retries'])} retries, {int(ds['interface_retry_solves'])} solves)"
+        steep = (f"; {int(ds['interface_rescued_steep_layers'])} rescued on steep tip layers"
+                 if "interface_rescued_steep_layers" in ds else "")
+        spp = (f"{solves / max(steps, 1):.2f} ({int(ds['interface_retries'])} retries, "
+               f"{int(ds['interface_retry_solves'])} solves{steep})")
     else:
         solves = int(ds["evaluations"])
         spp = f"{solves / max(steps, 1):.2f} (not recorded)"
@@ -388,8 +391,9 @@ def analysis_rows(paths, square_tol=None) -> str:
     from pipeline.archive import open_archive
 
     cs = ClusterSettings() if square_tol is None else ClusterSettings(square_tol=float(square_tol))
-    four = ["| run | pillars | stop | members | smallest ring (0: wall) | d1, d2 (D) | diagonal ratio q_d | "
-            "side ratio q_s | shape |", "|---|---|---|---|---|---|---|---|---|"]
+    four = ["| run | pillars | stop | members | smallest ring (0: wall) | d1, d2 (D) | smallest angle (deg) | "
+            "side spread r_s | sides (D): min, max | former ratios q_d, q_s | shape |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     arrested = ["| run | pillars | stop | t_end (tau_m) | cluster size | clusters | of them away from the walls "
                 "(ring >= 1) | tip gap to nearest member (D): min / mean | lone pillars |",
                 "|---|---|---|---|---|---|---|---|---|"]
@@ -408,8 +412,9 @@ def analysis_rows(paths, square_tol=None) -> str:
             tot[f["shape"]] += 1
             tot["interior"] += int(f["ring"] >= 1)
             four.append(f"| {run_k} | {shape} | {stop} | {', '.join(str(m) for m in f['members'])} | {f['ring']} | "
-                        f"{f['diagonals'][0]:.3f}, {f['diagonals'][1]:.3f} | {f['mismatch']:.3f} | "
-                        f"{f['side_mismatch']:.3f} | {f['shape']} |")
+                        f"{f['diagonals'][0]:.3f}, {f['diagonals'][1]:.3f} | {f['angle']:.1f} | {f['side_spread']:.3f} | "
+                        f"{f['sides'][0]:.3f}, {f['sides'][1]:.3f} | {f['mismatch']:.3f}, {f['side_mismatch']:.3f} | "
+                        f"{f['shape']} |")
         cl = arrested_clusters(arr, X[-1], ids[-1])
         lone = int(np.sum(ids[-1] < 0))
         for size in sorted(set(c["size"] for c in cl)):
@@ -438,6 +443,89 @@ def analysis_rows(paths, square_tol=None) -> str:
                      + fronts)
 
 
+def _override(prov, key: str, default: str) -> str:
+    """The value of ``key=...`` among the run's overrides (``default`` when not overridden)."""
+    for w in (prov.overrides if prov is not None else []):
+        if str(w).split("=", 1)[0].lstrip("+") == key:
+            return str(w).split("=", 1)[1]
+    return default
+
+
+def seeds_rows(paths) -> str:
+    """Seeds and settings compared (issue 13: rhombus/square statistics, ros2 vs bs3, fast vs
+    default): one row per archive (array, seed, preset, method, stop, CPU, the fourfold
+    clusters' smallest angles and shapes), then the shape counts per array over all runs, then
+    for every pair of runs of one array and seed that differ only in the method or the preset,
+    whether their final cluster assignments (``cluster_id`` of every pillar) are the same."""
+    from pipeline.archive import open_archive
+    from elastocap.pillars.clusters import RHOMBUS_ANGLE, ClusterSettings, fourfold_shapes
+
+    cs = ClusterSettings()
+    rows, runs = [], []
+    head = ["| run | pillars | seed | preset | method, contact | stop | t_end (tau_m) | accepted steps | CPU (s) | "
+            "load (start, end) | fourfold: smallest angle (deg), side spread r_s, shape, (held at contact) | final clusters (size: count) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for k, p in enumerate(paths, 1):
+        ds, prov = open_archive(p)
+        arr = _array_of(ds)
+        seed = _override(prov, "seed", "0")
+        preset = _override(prov, "solver", "default")
+        method = str(ds["time_stepping"].values) if "time_stepping" in ds else "bs3"
+        contact = _contact_mode(prov)
+        ids = np.asarray(ds["cluster_id"].values)[-1]
+        X = np.asarray(ds["X"].values)[-1]
+        g_c = 2.0 * arr.tip_radius * float(_override(prov, "exp.repulsion_range", "0.1"))
+        shapes = fourfold_shapes(arr, X, ids, cs)
+        st = _step_stats(ds, prov)
+        ex = prov.extra if prov is not None else {}
+        l0, l1 = ex.get("load_average_start"), ex.get("load_average_end")
+        ltxt = f"{l0[0]:.1f}, {l1[0]:.1f}" if l0 and l1 else "not recorded"
+        ff = "; ".join(f"{f['angle']:.1f}, {f['side_spread']:.2f}, {f['shape']}{' (contact)' if f['side_gap'] < 2 * g_c else ''}"
+                       for f in shapes) or "none"
+        counts = np.asarray(ds["cluster_counts"].values)[-1]
+        sizes = np.asarray(ds["cluster_size"].values)
+        csz = ", ".join(f"{sz}: {c}" for sz, c in zip(sizes, counts) if c)
+        runs.append(dict(k=k, shape=f"{arr.nx}x{arr.ny}", seed=seed, preset=preset, method=method, contact=contact,
+                         ids=ids, X=X, shapes=shapes, stop=str(ds.attrs.get("stop_reason")), cpu=st["cpu"],
+                         g_c=g_c))
+        rows.append(f"| {k} | {arr.nx}x{arr.ny} | {seed} | {preset} | {method}, {contact} | {ds.attrs.get('stop_reason')} | "
+                    f"{float(ds['tau'].values[-1]):.1f} | {st['steps']} | {st['cpu_txt']} | {ltxt} | {ff} | {csz} |")
+    # shape counts per array size
+    tab = ["| pillars | runs (seeds) | fourfold clusters | rhombi | squares | irregular | held at contact: rhombi / squares / irregular | smallest angle over all (deg) |",
+           "|---|---|---|---|---|---|---|---|"]
+    for shape in sorted(set(r["shape"] for r in runs), key=lambda s: [int(x) for x in s.split("x")]):
+        sel = [r for r in runs if r["shape"] == shape]
+        fs = [(f, r["g_c"]) for r in sel for f in r["shapes"]]
+        n = {c: sum(f["shape"] == c for f, _ in fs) for c in ("rhombus", "square", "irregular")}
+        nc = {c: sum(f["shape"] == c and f["side_gap"] < 2 * g for f, g in fs) for c in ("rhombus", "square", "irregular")}
+        amin = min((f["angle"] for f, _ in fs), default=float("nan"))
+        tab.append(f"| {shape} | {len(sel)} ({len(set(r['seed'] for r in sel))}) | {len(fs)} | {n['rhombus']} | "
+                   f"{n['square']} | {n['irregular']} | {nc['rhombus']} / {nc['square']} / {nc['irregular']} | {amin:.1f} |")
+    # same array and seed, one setting changed
+    cmp_ = ["| pillars | seed | runs compared | differ in | both steady | same final cluster assignment | "
+            "largest final tip difference (D) | CPU (s) |", "|---|---|---|---|---|---|---|---|"]
+    for i, a in enumerate(runs):
+        for b in runs[i + 1:]:
+            if a["shape"] != b["shape"] or a["seed"] != b["seed"] or a["contact"] != b["contact"]:
+                continue
+            diff = [k for k in ("method", "preset") if a[k] != b[k]]
+            if len(diff) != 1:
+                continue
+            what = f"{diff[0]}: {a[diff[0]]} / {b[diff[0]]}"
+            same = "yes" if np.array_equal(a["ids"], b["ids"]) else "no"
+            dx = float(np.max(np.linalg.norm(a["X"] - b["X"], axis=1)))
+            cpu = " / ".join("n/a" if r["cpu"] is None else f"{float(r['cpu']):.0f}" for r in (a, b))
+            cmp_.append(f"| {a['shape']} | {a['seed']} | {a['k']}, {b['k']} | {what} | "
+                        f"{'yes' if a['stop'] == b['stop'] == 'steady' else 'no'} | {same} | {dx:.3g} | {cpu} |")
+    rule = (f"Shape rule (`elastocap/pillars/clusters.py`): four sides equal (their spread over their mean "
+            f"below `square_tol` = {cs.square_tol:g}, else irregular), then a rhombus when the smallest interior "
+            f"angle of the tip quadrilateral is below {RHOMBUS_ANGLE:g} deg, a square otherwise; "
+            f"'held at contact': every side's edge-to-edge gap below twice the contact range.")
+    return "\n".join(head + rows + ["", rule, "", "Shape counts over the runs above:", ""] + tab
+                     + ["", "Runs of one array and seed that differ in one setting:", ""]
+                     + (cmp_ if len(cmp_) > 2 else ["(none)"]))
+
+
 def main(argv=None) -> int:
     import argparse
 
@@ -451,7 +539,20 @@ def main(argv=None) -> int:
                     "(frames.png, clusters.png, front.png, final.png, movie.gif; small, for the docs)")
     ap.add_argument("--analysis-block", default=None, help="also splice the cluster analysis (analysis_rows: "
                     "fourfold shapes, arrested clusters, front by ring) of the same archives into this block")
+    ap.add_argument("--seeds-block", default=None, help="splice only the seeds / settings comparison "
+                    "(seeds_rows) of these archives into this block")
     a = ap.parse_args(argv)
+    if a.seeds_block:
+        import sys
+
+        text = seeds_rows(a.archives)
+        print(text)
+        if a.doc:
+            sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+            from _splice import splice
+
+            splice(a.doc, a.seeds_block, text)
+        return 0
     if a.figures:
         from pipeline.archive import open_archive
 

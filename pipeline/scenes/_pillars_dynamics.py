@@ -92,9 +92,9 @@ class PillarsDynamicsExp(ExpBase):
     grid_points_per_spacing: int = num(16, "[2,200]", "at least two samples per spacing")
     #: bond: neighbouring tips closer than this, units of D
     cluster_contraction: float = num(0.8, "(0,1)", "a bond distance shorter than the lattice spacing D")
-    #: fourfold cluster is a square when its diagonals differ less
-    #: (elastocap.pillars.clusters: ratio of the unequal to the mean shortening of diagonals / sides)
-    square_tol: float = num(0.1, "(0,1)", "a tolerance on the ratio of the unequal to the mean shortening of the diagonals")
+    #: fourfold cluster's sides count as equal below this ratio of the unequal to the mean
+    #: shortening of the sides (else irregular); equal sides: rhombus below 75 deg (elastocap.pillars.clusters)
+    square_tol: float = num(0.1, "(0,1)", "a tolerance on the ratio of the unequal to the mean shortening of the sides")
 
 
 def _validate(ex):
@@ -361,8 +361,11 @@ def run(ctx):
         "interface_retry_solves": var((), np.int64(res.interface_stats.get("retry_solves", 0)), "1",
                                       "interface solves spent in those retries"),
         "interface_rescued": var((), np.int64(res.interface_stats.get("rescued_continuation", 0)
-                                             + res.interface_stats.get("rescued_cold", 0)), "1",
+                                             + res.interface_stats.get("rescued_cold", 0)
+                                             + res.interface_stats.get("rescued_steep_layers", 0)), "1",
                                  "retries that found the surface"),
+        "interface_rescued_steep_layers": var((), np.int64(res.interface_stats.get("rescued_steep_layers", 0)), "1",
+                                              "of those, found only on tip layers designed for the steepest contact line"),
         "interface_unrescued": var((), np.int64(res.interface_stats.get("unrescued", 0)), "1",
                                    "evaluations that failed after every retry (the step was shortened)"),
         "existence_checks": var((), np.int64(res.interface_stats.get("existence_checks", 0)), "1",
@@ -380,6 +383,9 @@ def run(ctx):
                                         "1", "pillars of each fourfold cluster at the end")
         dvars["fourfold_mismatch"] = var(("fourfold",), np.array([s["mismatch"] for s in shapes]), "1",
                                          "diagonal ratio (d1 - d2)/(2 sqrt 2 - d1 - d2) of each fourfold cluster")
+        dvars["fourfold_angle"] = var(("fourfold",), np.array([s["angle"] for s in shapes]), "deg",
+                                      "smallest interior angle of each fourfold cluster's tip quadrilateral "
+                                      "(rhombus below elastocap.pillars.clusters.RHOMBUS_ANGLE)")
         dvars["fourfold_is_square"] = var(("fourfold",), np.array([s["shape"] == "square" for s in shapes], np.int8),
                                           "1", "1: square, 0: rhombus or irregular (fourfold_shape)")
         dvars["fourfold_side_mismatch"] = var(("fourfold",), np.array([s["side_mismatch"] for s in shapes]), "1",

@@ -149,14 +149,46 @@ def test_fourfold_shape_does_not_depend_on_contraction_or_perturbation(frac, amp
         assert f[0]["ring"] == 1  # the central block of a 4x4: no member next to a wall
 
 
-def test_fourfold_ratio_is_scale_free():
-    # the same quadrilateral shape contracted twice as far gives the same diagonal ratio
+def test_fourfold_shape_is_scale_free():
+    # the same quadrilateral scaled about its centre (a cluster contracting further) keeps its
+    # smallest angle and its verdict
     a = PillarArray(2, 2)
+    X0, _ = _block(a, 0, 0, 0.3, shear=0.1)
+    c = pillar_bases(a) + X0
+    m = c.mean(axis=0)
     r = []
-    for frac in (0.15, 0.30):
-        X, _ = _block(a, 0, 0, frac, shear=frac / 3)
-        r.append(fourfold_shapes(a, X, np.zeros(4, int))[0]["mismatch"])
-    assert abs(r[0] - r[1]) < 1e-12 and r[0] > ClusterSettings().square_tol
+    for k in (1.0, 0.6):
+        X = m + k * (c - m) - pillar_bases(a)
+        f = fourfold_shapes(a, X, np.zeros(4, int))[0]
+        r.append((f["angle"], f["shape"]))
+    assert abs(r[0][0] - r[1][0]) < 1e-9 and r[0][1] == r[1][1] == "rhombus"
+
+
+def test_touching_tips_sheared_into_the_papers_rhombus_are_a_rhombus():
+    # the square of touching tips (side s = contact distance) and the square sheared until its
+    # short diagonal touches too (60 deg, Sec. III.C): square and rhombus; the former diagonal
+    # ratio q_d called both a square (its denominator is the shortening from the lattice)
+    a = PillarArray(2, 2)
+    s = 2.0 * a.tip_radius * 1.1
+    b = pillar_bases(a)
+    centre = b.mean(axis=0)
+    for theta, want in ((90.0, "square"), (60.0, "rhombus"), (80.0, "square"), (70.0, "rhombus")):
+        half1, half2 = s * np.cos(np.radians(theta / 2)), s * np.sin(np.radians(theta / 2))
+        # long diagonal along the 0-3 diagonal of the block, short one along 1-2
+        u = (b[3] - b[0]) / np.linalg.norm(b[3] - b[0])
+        w = (b[2] - b[1]) / np.linalg.norm(b[2] - b[1])
+        tips = np.array([centre - half1 * u, centre - half2 * w, centre + half2 * w, centre + half1 * u])
+        f = fourfold_shapes(a, tips - b, np.zeros(4, int))[0]
+        assert f["shape"] == want and abs(f["angle"] - theta) < 1e-9
+        assert f["side_gap"] == pytest.approx(s - 2 * a.tip_radius)
+        if theta == 60.0:
+            assert f["mismatch"] < ClusterSettings().square_tol  # what the former rule saw
+    # a rectangle of two dimers held at contact, 0.085 D apart: irregular (the former side ratio,
+    # relative to the sides' shortening from the lattice, called it a square)
+    rect = np.array([centre + [-0.118, -s / 2], centre + [0.118, -s / 2], centre + [-0.118, s / 2],
+                     centre + [0.118, s / 2]])
+    f = fourfold_shapes(a, rect - b, np.zeros(4, int))[0]
+    assert f["shape"] == "irregular" and f["side_mismatch"] < ClusterSettings().square_tol
 
 
 def test_arrested_cluster_gaps_are_the_edge_to_edge_distances():

@@ -186,7 +186,7 @@ def test_warm_start_failure_is_not_depinning():
     st = r.interface_stats
     assert st["retries"] >= r.evaluations - 1 >= 3  # every warm solve but the first failed
     assert st["unrescued"] == 0 and st["existence_checks"] == 0 and r.rejected == 0
-    assert st["rescued_continuation"] + st["rescued_cold"] == st["retries"]
+    assert st["rescued_continuation"] + st["rescued_cold"] + st["rescued_steep_layers"] == st["retries"]
     ref = integrate(_model(a, VolumePath(0.95, 0.95), **kw), X0)
     assert ref.interface_stats["retries"] == 0
     move, move_ref = r.X[-1] - X0, ref.X[-1] - X0
@@ -241,7 +241,7 @@ def test_rhombus_and_square():
     rh[[0, 3], :] *= 1.0  # the 0-3 diagonal keeps its length
     rh[[1, 2], :] *= 0.75  # the other diagonal gets longer
     s = fourfold_shapes(a, rh, cluster_ids(a, rh))[0]
-    assert s["shape"] == "rhombus" and s["mismatch"] > 0.05
+    assert s["shape"] == "rhombus" and s["angle"] < 75.0
 
 
 def test_join_times():
