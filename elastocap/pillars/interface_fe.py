@@ -29,6 +29,12 @@ def _dot(a, b):
 _ROUNDOFF_FACTOR = 4.0
 
 
+def _outside(X):
+    """How far reference coordinates ``X`` (2, m) lie outside the reference triangle
+    (minus the smallest barycentric coordinate; <= 0 inside)."""
+    return -np.minimum(np.minimum(X[0], X[1]), 1.0 - X[0] - X[1])
+
+
 class _IsoMapping(skfem.MappingIsoparametric):
     """skfem's isoparametric mapping with a robust inverse (used by ``FacetBasis``).
 
@@ -134,11 +140,18 @@ class _Discretisation:
             # scikit-fem's Basis built only if asked for (``basis``)
             self._basis = None
             self._cell_data_moved(reuse)
+        elif order == 2 and isinstance(self.mesh, skfem.MeshTri2) and not _kern.DISABLED:
+            # a fresh curved P2 mesh: the cell data from the isoparametric map (the compiled
+            # loop of moved meshes), scikit-fem's Basis built only if asked for
+            self._basis = None
+            self._cell_data_fresh()
         else:
             self._basis = skfem.Basis(self.mesh, elem, intorder=q)
             self._cell_data(self._basis)
         translated = reuse is not None and _tip_cells_translated(self.mesh, reuse, self.centres)
-        if translated:
+        own_facets = (not translated and order == 2 and isinstance(self.mesh, skfem.MeshTri2)
+                      and not _kern.DISABLED)
+        if translated or own_facets:
             self.fbasis = None
         else:
             fmap = None if self.mesh.affine else _IsoMapping(self.mesh, self.mesh.elem(),
@@ -148,7 +161,7 @@ class _Discretisation:
         if moved:
             self.dof_tip, self.dirichlet, self.free = reuse.dof_tip, reuse.dirichlet, reuse.free
         else:
-            b = self._basis
+            b = self._basis if self._basis is not None else self.mesh.dofs  # same numbering
             # dofs on each tip circle: the facets' vertex dofs and (P2) edge dofs
             fv = self.mesh.facets[:, all_tip]  # (2, nf) vertex indices
             parts = [b.nodal_dofs[:, fv[0]], b.nodal_dofs[:, fv[1]]]
@@ -170,19 +183,22 @@ class _Discretisation:
             for name in ("hole_area", "fnormals", "fdx", "fdphi", "fedofs", "_ftind"):
                 setattr(self, name, getattr(reuse, name))
         else:
+            if own_facets:
+                xq, nrm, self.fdx, self.fdphi, self.fedofs, self._ftind = self._facet_data(all_tip, q + 1)
+            else:
+                fb = self.fbasis
+                xq = np.asarray(fb.global_coordinates())  # (2, nf, nq)
+                nrm = np.asarray(fb.normals)
+                self.fdx = fb.dx
+                self.fdphi = np.array([bf[0].grad for bf in fb.basis])  # (nb, 2, nf, nq)
+                self.fedofs = fb.element_dofs
+                self._ftind = np.asarray(fb.tind)
             # discrete hole areas a_k = -1/2 oint (x - c_k) . n_Omega ds (n_Omega into the disc)
-            fb = self.fbasis
-            xq = np.asarray(fb.global_coordinates())  # (2, nf, nq)
-            nrm = np.asarray(fb.normals)
             ck = self.centres[self.tip_of_facet].T[:, :, None]
-            integrand = -0.5 * np.sum((xq - ck) * nrm, axis=0) * fb.dx
+            integrand = -0.5 * np.sum((xq - ck) * nrm, axis=0) * self.fdx
             self.hole_area = np.bincount(self.tip_of_facet, weights=integrand.sum(axis=1),
                                          minlength=n)
             self.fnormals = nrm
-            self.fdx = fb.dx
-            self.fdphi = np.array([bf[0].grad for bf in fb.basis])  # (nb, 2, nf, nq)
-            self.fedofs = fb.element_dofs
-            self._ftind = np.asarray(fb.tind)
         # sparsity of the reduced (free x free) Jacobian, precomputed once per topology
         nb = self.edofs.shape[0]
         if reuse is not None:
@@ -214,6 +230,59 @@ class _Discretisation:
                                           ).astype(np.int32)
             self.nfree = nf
 
+    def _facet_data(self, facets, intorder):
+        """Quadrature data on the boundary ``facets`` of a curved P2 mesh without scikit-fem's
+        ``FacetBasis``: ``(x (2, nf, nq), outward normals (2, nf, nq), line weights (nf, nq),
+        basis gradients (nb, 2, nf, nq), cell dofs (nb, nf), cells (nf))``.
+
+        Each facet is the side ``k`` of its one cell (scikit-fem's ``t2f``: sides 0-1, 1-2,
+        0-2), so its Gauss points (``get_quadrature`` on the reference line, as ``FacetBasis``)
+        have known reference coordinates in the cell: no inverse of the element map (which
+        ``FacetBasis`` solves by Newton at every point, 0.2-0.3 s on the 14x14 dynamics mesh).
+        The map's Jacobian ``J`` there gives the tangent ``J t_k``, the line element ``|J t_k|``,
+        the outward normal ``J^-T n_k`` (normalised) and ``grad phi_i = J^-T grad_ref phi_i``."""
+        from skfem.quadrature import get_quadrature
+
+        m = self.mesh
+        facets = np.asarray(facets, dtype=np.int64)
+        cells = m.f2t[0, facets]
+        side = np.argmax(m.t2f[:, cells] == facets[None, :], axis=0)
+        s, w = get_quadrature(m.brefdom, intorder)
+        s = s[0]
+        nq, nf, nb = len(s), len(facets), 6
+        ref = {0: (np.vstack([s, 0 * s]), np.array([1.0, 0.0])),
+               1: (np.vstack([1 - s, s]), np.array([-1.0, 1.0])),
+               2: (np.vstack([0 * s, s]), np.array([0.0, 1.0]))}
+        nref = {0: np.array([0.0, -1.0]), 1: np.array([1.0, 1.0]), 2: np.array([-1.0, 0.0])}
+        gd = m.dofs.element_dofs[:, cells]  # (nb, nf)
+        xe = m.doflocs[:, gd]  # (2, nb, nf)
+        x = np.zeros((2, nf, nq))
+        nrm = np.zeros((2, nf, nq))
+        dx = np.zeros((nf, nq))
+        dphi = np.zeros((nb, 2, nf, nq))
+        for k, (Xk, tk) in ref.items():
+            sel = np.nonzero(side == k)[0]
+            if sel.size == 0:
+                continue
+            vals = [self.elem.lbasis(Xk, i) for i in range(nb)]
+            ph = np.array([v[0] for v in vals])  # (nb, nq)
+            dN = np.array([v[1] for v in vals])  # (nb, 2, nq)
+            xs = xe[:, :, sel]  # (2, nb, ns)
+            x[:, sel] = np.einsum("aib,iq->abq", xs, ph)
+            J = np.einsum("aib,icq->acbq", xs, dN)  # J[a, c] = d x_a / d X_c, (2, 2, ns, nq)
+            det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+            T = np.einsum("acbq,c->abq", J, tk)
+            L = np.sqrt(T[0] ** 2 + T[1] ** 2)
+            dx[sel] = L * w[None, :]
+            inv = np.array([[J[1, 1], -J[0, 1]], [-J[1, 0], J[0, 0]]]) / det[None, None]
+            # the outward normal is a covector: n ~ J^-T n_ref (n . J dX = n_ref . dX keeps the
+            # sign of every direction into the cell, whatever the cell's orientation)
+            nvec = np.einsum("cabq,c->abq", inv, nref[k])
+            nrm[:, sel] = nvec / np.sqrt(nvec[0] ** 2 + nvec[1] ** 2)[None]
+            # grad phi_i = J^-T dN_i: (grad phi)_a = sum_c inv[c, a] dN_c
+            dphi[:, :, sel] = np.einsum("cabq,icq->iabq", inv, dN)
+        return x, nrm, dx, dphi, np.asarray(m.dofs.element_dofs[:, cells]), cells
+
     @property
     def basis(self):
         """scikit-fem's Basis on this mesh (built on first use for a moved mesh)."""
@@ -238,6 +307,34 @@ class _Discretisation:
             X, W = b.X, b.W
             dN = np.array([self.elem.lbasis(X, i)[1] for i in range(self.edofs.shape[0])])
             self._ref = (X, W, dN)
+
+    def _cell_data_fresh(self):
+        """Cell data of a new isoparametric P2 mesh without scikit-fem's ``Basis``: its dofs are
+        the mesh's geometry dofs (``mesh.dofs``, the numbering ``Basis`` gives ``ElementTriP2`` on
+        ``MeshTri2``), the quadrature rule ``skfem.quadrature.get_quadrature`` (as ``Basis``),
+        values ``phi`` from the reference element, gradients and weights from the map
+        (:func:`elastocap.pillars._interface_kernels.iso_geometry`, scikit-fem's formulas; they
+        agree to rounding, tests/pillars/test_interface_speed.py).  On the 14x14 dynamics mesh
+        ``Basis`` took 0.2-0.4 s of every solve on a new mesh."""
+        from skfem.quadrature import get_quadrature
+
+        m = self.mesh
+        X, W = get_quadrature(m.refdom, self.intorder)
+        nb = 6
+        vals = [self.elem.lbasis(X, i) for i in range(nb)]
+        dN = np.ascontiguousarray(np.array([v[1] for v in vals]), dtype=float)  # (nb, 2, nq)
+        W = np.ascontiguousarray(W, dtype=float)
+        gd = np.ascontiguousarray(m.dofs.element_dofs, dtype=np.int64)
+        ne = gd.shape[1]
+        self.N = int(m.doflocs.shape[1])
+        self.edofs = gd
+        self.phi = np.ascontiguousarray(np.broadcast_to(
+            np.array([v[0] for v in vals])[:, None, :], (nb, ne, len(W))))
+        self.doflocs = m.doflocs
+        self._ref = (X, W, dN)
+        self.dphi, self.dx, ok = _kern.iso_geometry(np.ascontiguousarray(m.doflocs, dtype=float), gd, dN, W)
+        if not ok:
+            raise ConvergenceError("degenerate cell in the mesh (zero Jacobian determinant)")
 
     def _cell_data_moved(self, old):
         """Cell data of a moved mesh with the topology of ``old.mesh``: the values, dofs
@@ -418,15 +515,166 @@ class _Discretisation:
         g = self.grad(S)
         return float(np.sum(np.sqrt(1.0 + np.sum(g * g, axis=0)) * self.dx))
 
+    def _reference_coordinates(self, cells, X, x, iterations=4):
+        """Reference coordinates of the points ``x`` (2, m) in the curved (isoparametric P2)
+        cells ``cells``: Newton on the element map ``F(X) = sum_i x_i phi_i(X)`` from ``X``
+        (those of the straight-sided cell), a fixed number of vectorised steps.
+
+        In the graded ring layers the straight-sided coordinates are far off: a ring edge
+        (1/16 of a circle of radius ~0.1 D) bulges by ~1.4e-3 D, half the thickness of the
+        first ring of the fast preset's layer near the existence limit, so a warm start
+        interpolated with them onto a new mesh had a Newton residual of ~0.4 (more than a cold
+        start's small-slope surface needs iterations).  Points that the straight cell
+        located but that lie just across its curved side get coordinates slightly outside
+        the reference triangle: the cell's polynomial extended a little (smooth), which is
+        as good for a start.  Returns the coordinates (``inf`` where a step diverged)."""
+        gd = self.mesh.dofs.element_dofs[:, cells]  # (nb, m) geometry dofs
+        xe = self.mesh.doflocs[:, gd]  # (2, nb, m)
+        nb = gd.shape[0]
+        X0 = X.copy()
+        for _ in range(iterations):
+            F = np.zeros_like(x)
+            J = np.zeros((2, 2, x.shape[1]))
+            for i in range(nb):
+                ph, dph = self.mesh.elem().lbasis(X, i)
+                F += xe[:, i] * ph
+                J += xe[:, i][:, None, :] * dph[None, :, :]
+            det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+            rx, ry = x[0] - F[0], x[1] - F[1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dX = np.array([J[1, 1] * rx - J[0, 1] * ry, -J[1, 0] * rx + J[0, 0] * ry]) / det
+            X = X + dX
+        X[:, ~np.all(np.isfinite(X), axis=0)] = np.inf  # no preimage found: outside
+        return X
+
+    def _curved_cells(self):
+        """Cells whose P2 geometry is curved (an edge midpoint off the chord by more than
+        1e-12 of the edge), cached."""
+        if getattr(self, "_curved", None) is None:
+            t = self.mesh.t
+            gd = self.mesh.dofs.element_dofs
+            P = self.mesh.doflocs
+            dev = np.zeros(t.shape[1])
+            for k, (i, j) in enumerate(((0, 1), (1, 2), (0, 2))):
+                mid = 0.5 * (P[:, t[i]] + P[:, t[j]])
+                L = np.linalg.norm(P[:, t[i]] - P[:, t[j]], axis=0)
+                dev = np.maximum(dev, np.linalg.norm(P[:, gd[3 + k]] - mid, axis=0) / L)
+            self._curved = dev > 1e-12
+        return self._curved
+
+    #: a point is located in the cell whose curved map holds it best when it lies outside that
+    #: cell by at most this (reference units): the cell's polynomial extended that far (the
+    #: slivers between a tip circle and its chords, or round-off on shared sides)
+    LOCATE_SLACK = 0.05
+
+    def _locate_curved_compiled(self, x, k=8):
+        """Cell and reference coordinates of the points ``x`` (2, m) in the curved P2 mesh, as one
+        compiled loop (:func:`elastocap.pillars._interface_kernels.p2_locate`): candidates the
+        ``k`` cells with the nearest centroids (24 for the points none of them holds), in each
+        the straight-sided coordinates refined by Newton on the cell's own map where it is
+        curved, the best holder kept; ``-1`` where none holds the point within
+        :attr:`LOCATE_SLACK` (inside a tip disc, outside the domain)."""
+        from scipy.spatial import cKDTree
+
+        nv = int(self.mesh.t.max()) + 1
+        if getattr(self, "_centroid_tree", None) is None:
+            self._centroid_tree = cKDTree(self.mesh.doflocs[:, :nv][:, self.mesh.t].mean(axis=1).T)
+        args = (np.ascontiguousarray(self.mesh.doflocs, dtype=float),
+                np.ascontiguousarray(self.mesh.dofs.element_dofs, dtype=np.int64),
+                np.ascontiguousarray(self.mesh.t, dtype=np.int64))
+        curved = np.ascontiguousarray(self._curved_cells())
+        x = np.ascontiguousarray(x, dtype=float)
+        ne = self.mesh.t.shape[1]
+
+        def run(pts, kk):
+            kk = min(kk, ne)
+            _, cand = self._centroid_tree.query(pts.T, k=kk)
+            cand = np.ascontiguousarray(np.asarray(cand).reshape(pts.shape[1], kk), dtype=np.int64)
+            return _kern.p2_locate(*args, cand, pts, 6, curved)
+
+        cells, X, o = run(x, k)
+        miss = np.nonzero(o > self.LOCATE_SLACK)[0]
+        if miss.size and k < min(24, ne):
+            c2, X2, o2 = run(np.ascontiguousarray(x[:, miss]), 24)
+            better = o2 < o[miss]
+            cells[miss[better]], X[:, miss[better]], o[miss[better]] = c2[better], X2[:, better], o2[better]
+        cells = np.where(o <= self.LOCATE_SLACK, cells, -1)
+        return cells, X
+
+    def _curved_locate(self, x, cells, X, k=6):
+        """For points ``x`` (2, m) whose coordinates ``X`` in their straight-located cell
+        ``cells`` lie outside the reference triangle: the cell among the ``k`` nearest (by
+        centroid) whose curved map holds the point best (largest smallest barycentric
+        coordinate), and the point's coordinates there."""
+        from scipy.spatial import cKDTree
+
+        if getattr(self, "_centroid_tree", None) is None:
+            nv = int(self.mesh.t.max()) + 1
+            self._centroid_tree = cKDTree(self.mesh.doflocs[:, :nv][:, self.mesh.t].mean(axis=1).T)
+        k = min(k, self.mesh.t.shape[1])
+        _, cand = self._centroid_tree.query(x.T, k=k)
+        cand = np.asarray(cand).reshape(x.shape[1], k)
+        with np.errstate(invalid="ignore"):
+            best_c, best_X, best = cells.copy(), X.copy(), -_outside(X)
+        nv = int(self.mesh.t.max()) + 1
+        for j in range(k):
+            e = cand[:, j]
+            P = self.mesh.doflocs[:, :nv][:, self.mesh.t[:, e]]  # (2, 3, m)
+            v0, v1, v2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0], x - P[:, 0]
+            det = v0[0] * v1[1] - v0[1] * v1[0]
+            X0 = np.array([(v2[0] * v1[1] - v2[1] * v1[0]) / det, (v0[0] * v2[1] - v0[1] * v2[0]) / det])
+            Xe = self._reference_coordinates(e, X0, x)
+            with np.errstate(invalid="ignore"):
+                m = -_outside(Xe)
+            better = m > best
+            best = np.where(better, m, best)
+            best_c = np.where(better, e, best_c)
+            best_X = np.where(better[None], Xe, best_X)
+        return best_c, best_X
+
     def evaluate(self, S, x, fill=np.nan):
-        """Values of the FE field at points ``x`` (2, m) (reference coordinates from the
-        straight-sided cell: exact for P1, approximate in curved P2 boundary cells)."""
+        """Values of the FE field at points ``x`` (2, m) and whether each was located.
+
+        P1 (straight cells): the barycentric coordinates of the containing triangle.  Curved
+        P2 meshes: the cell whose own (isoparametric) map holds the point and the point's
+        reference coordinates in it (:meth:`_locate_curved_compiled`; with ``ELASTOCAP_NO_JIT``
+        the numpy formulas of :meth:`_reference_coordinates` / :meth:`_curved_locate`).  With
+        the straight cell's coordinates, as before, the values in the graded ring layers were
+        off by up to 0.012 D even at the mesh's own dofs (a tip-edge midpoint lies in the
+        straight cell of the second ring)."""
+        out = np.full(x.shape[1], fill, dtype=float)
+        if not self.mesh.affine and not _kern.DISABLED:
+            cells, X = self._locate_curved_compiled(x)
+            ok = cells >= 0
+            if np.any(ok):
+                phis = np.array([self.elem.lbasis(X[:, ok], i)[0] for i in range(self.edofs.shape[0])])
+                out[ok] = np.sum(phis * S[self.edofs[:, cells[ok]]], axis=0)
+            return out, ok
         nv = int(self.mesh.t.max()) + 1
         cells, bary = locate_points(self.mesh.doflocs[:, :nv], self.mesh.t, x)
-        out = np.full(x.shape[1], fill, dtype=float)
         ok = cells >= 0
         if np.any(ok):
             X = bary[1:, ok]
+            if not self.mesh.affine:
+                c_ok = cells[ok]
+                cur = self._curved_cells()[c_ok]  # straight cells: the coordinates are exact
+                # the numpy formulas (ELASTOCAP_NO_JIT): the straight cell's coordinates refined
+                Xs = X
+                X = X.copy()
+                X[:, cur] = self._reference_coordinates(c_ok[cur], X[:, cur], x[:, ok][:, cur])
+                # a point outside its cell by 1e-4 (reference units) or less: the cell's
+                # polynomial extended that far is as accurate as the neighbour's
+                out_ = np.nonzero(_outside(X) > 1e-4)[0]
+                if out_.size:
+                    # across a curved side: the straight cell that holds the point is not
+                    # the curved cell that does; try the nearby cells' maps
+                    c2, X2 = self._curved_locate(x[:, ok][:, out_], c_ok[out_], X[:, out_])
+                    far = _outside(X2) > 0.5  # no cell holds it: the straight-sided guess
+                    c2[far], X2[:, far] = c_ok[out_][far], Xs[:, out_][:, far]
+                    c_ok = c_ok.copy()
+                    c_ok[out_], X[:, out_] = c2, X2
+                cells = cells.copy()
+                cells[ok] = c_ok
             phis = np.array([self.elem.lbasis(X, i)[0] for i in range(self.edofs.shape[0])])
             out[ok] = np.sum(phis * S[self.edofs[:, cells[ok]]], axis=0)
         return out, ok
