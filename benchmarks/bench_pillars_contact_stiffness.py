@@ -29,8 +29,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
-class _Done(Exception):
-    pass
+def scene_model(overrides: list[str], run_dir: str):
+    """The :class:`~elastocap.pillars.dynamics.TipDynamics` the scene of ``overrides`` would
+    integrate (built by the scene's own public ``build_model``, nothing run)."""
+    from pipeline.compose import compose
+    from pipeline.runner import prepare
+    from pipeline.scenes._pillars_dynamics import build_model
+
+    return build_model(prepare(compose(overrides), Path(run_dir)).ctx)["model"]
 
 
 def measure(archive: str) -> dict:
@@ -38,8 +44,6 @@ def measure(archive: str) -> dict:
 
     import elastocap.pillars.dynamics as D
     from elastocap.pillars.mesh import pillar_bases
-    from pipeline.compose import compose
-    from pipeline.runner import execute, prepare
 
     ds = xr.open_dataset(archive)
     X = np.asarray(ds.X.values[-1], float)
@@ -49,7 +53,7 @@ def measure(archive: str) -> dict:
     ov = [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra."))]
     out = {"archive": archive, "t": t, "overrides": ov}
 
-    def probe(model, X0, snaps=(), progress=None):
+    def probe(model):
         a, st = model.array, model.settings
         g_c = st.repulsion_range * 2 * a.tip_radius
         b = pillar_bases(a)
@@ -79,18 +83,9 @@ def measure(archive: str) -> dict:
                              PJd=float(np.linalg.norm(P @ (J @ d.reshape(-1)))) / nd,
                              Jd=float(np.linalg.norm(J @ d.reshape(-1)) / nd)))
         out["rows"] = rows
-        raise _Done
 
-    D_integrate = D.integrate
-    D.integrate = probe
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            try:
-                execute(prepare(compose(ov), Path(tmp)), ov)
-            except _Done:
-                pass
-    finally:
-        D.integrate = D_integrate
+    with tempfile.TemporaryDirectory() as tmp:
+        probe(scene_model(ov, tmp))
     return out
 
 
@@ -106,8 +101,6 @@ def failure(archive: str, levels: int = 2) -> dict:
 
     import elastocap.pillars.dynamics as D
     from elastocap.pillars.interface import flat_volume, solve_interface
-    from pipeline.compose import compose
-    from pipeline.runner import execute, prepare
 
     ds = xr.open_dataset(archive)
     X = np.asarray(ds.X.values[-1], float)
@@ -129,7 +122,7 @@ def failure(archive: str, levels: int = 2) -> dict:
         except Exception as e:  # noqa: BLE001 -- the failure is the measurement
             return {"ok": False, "err": str(e).split(";")[0][:160], "cpu": time.process_time() - c0}
 
-    def probe(model, X0, snaps=(), progress=None):
+    def probe(model):
         a = model.array
         Vf = flat_volume(a)
         v_last = float(model.volume(t))
@@ -160,18 +153,9 @@ def failure(archive: str, levels: int = 2) -> dict:
                          "exists": ex["exists"], "ex_cpu": ex_cpu, "last": last, "warm": warm, "design": design})
             print(json.dumps(rows[-1], default=str), flush=True)
         out["rows"] = rows
-        raise _Done
 
-    D_integrate = D.integrate
-    D.integrate = probe
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            try:
-                execute(prepare(compose(ov), Path(tmp)), ov)
-            except _Done:
-                pass
-    finally:
-        D.integrate = D_integrate
+    with tempfile.TemporaryDirectory() as tmp:
+        probe(scene_model(ov, tmp))
     return out
 
 

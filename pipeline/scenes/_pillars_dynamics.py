@@ -197,13 +197,15 @@ def _sample(sol, ppd: int):
     return sample(sol, ppd)
 
 
-def simulate(ctx, progress: bool = True, model_factory=None):
-    """Run the dynamics of ``ctx``; returns (result, array, model, setup dict).
-    ``model_factory``: a :class:`TipDynamics` subclass (same arguments) to run instead
-    (pillars_collapse: the lattice-symmetric mesh moved with the tips)."""
-    from elastocap.pillars.dynamics import TipDynamics, VolumePath, initial_tips, integrate
+def build_model(ctx, model_factory=None) -> dict:
+    """The dynamics of ``ctx`` before it runs: ``{'array', 'model', 'X0', 't_snap', 'nx', 'ny',
+    'setup'}`` (``model`` the :class:`~elastocap.pillars.dynamics.TipDynamics` the scene
+    integrates from the tips ``X0``, with its snapshot times ``t_snap``).  :func:`simulate`
+    runs it; benchmarks that probe the model at an archived state build it here
+    (``ctx = pipeline.runner.prepare(cfg, run_dir).ctx``) instead of running the scene.
+    ``model_factory``: a :class:`TipDynamics` subclass (same arguments) to build instead."""
+    from elastocap.pillars.dynamics import TipDynamics, VolumePath, initial_tips
     from elastocap.pillars.elastica import ElasticaTable
-    from pipeline.progress import Progress
 
     quiet_skfem()
     ex = ctx.exp
@@ -225,6 +227,20 @@ def simulate(ctx, progress: bool = True, model_factory=None):
     model = (model_factory or TipDynamics)(array, pg["B"], pg["k_b"], iface, dyn, path, table=table)
     t_snap = sorted(set([float(s) for s in snaps]
                         + list(np.arange(0.0, float(ex.t_max) + 1e-9, float(ex.snapshot_interval)))))
+    setup = {"path": path, "rate_si": rate_si, "rate": rate, "X0": X0, "iface": iface, "dyn": dyn, "pg": pg}
+    return {"array": array, "model": model, "X0": X0, "t_snap": t_snap, "nx": nx, "ny": ny, "setup": setup}
+
+
+def simulate(ctx, progress: bool = True, model_factory=None):
+    """Run the dynamics of ``ctx``; returns (result, array, model, setup dict).
+    ``model_factory``: a :class:`TipDynamics` subclass (same arguments) to run instead
+    (pillars_collapse: the lattice-symmetric mesh moved with the tips)."""
+    from elastocap.pillars.dynamics import integrate
+    from pipeline.progress import Progress
+
+    b = build_model(ctx, model_factory)
+    array, model, X0, t_snap, nx, ny, setup = b["array"], b["model"], b["X0"], b["t_snap"], b["nx"], b["ny"], b["setup"]
+    ex, path, iface, dyn, rate = ctx.exp, setup["path"], setup["iface"], setup["dyn"], setup["rate"]
     log.info("%dx%d pillars: %s from V/V_flat = %.4f to %.4f (rate %.4g per tau_m), mesh %.3g D P%d, "
              "atol %.2g D", nx, ny, ex.volume_path, path.v_start, path.v_end, rate, iface.mesh_size,
              iface.element_order, dyn.atol)
@@ -241,7 +257,6 @@ def simulate(ctx, progress: bool = True, model_factory=None):
     ctx.extra["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     (log.warning if res.stop_reason in ("depinned", "interface_failure", "step_underflow") else log.info)(
         "pillars %dx%d: %s", nx, ny, res.message)
-    setup = {"path": path, "rate_si": rate_si, "rate": rate, "X0": X0, "iface": iface, "dyn": dyn, "pg": pg}
     return res, array, model, setup
 
 
