@@ -15,3 +15,11 @@ def splice(path: str | Path, name: str, text: str) -> None:
     head, rest = src.split(begin, 1)
     _, tail = rest.split(end, 1)
     path.write_text(f"{head}{begin}\n{text.rstrip()}\n{end}{tail}")
+
+
+def emit(text: str, path: str | Path | None, name: str) -> None:
+    """Print a generated block, and splice it into ``path`` as block ``name`` when ``path`` is
+    given (the ``--readme`` / ``--doc`` option of a benchmark)."""
+    print(text)
+    if path:
+        splice(path, name, text)

@@ -30,11 +30,15 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
 
 from elastocap.pillars.interface import PRESETS, PillarArray, flat_volume, solve_interface
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _splice import emit  # noqa: E402  (this folder, put on the path above)
 
 V_FRAC = 0.95
 DISPLACEMENT = 0.05
@@ -617,7 +621,6 @@ def main():
                 pass  # (a tree whose warm start on a new mesh fails: measured below)
     if args.dynamics_run:
         import json
-        import sys
         path = DYN_JSON.replace("warm", "run")
         runs = json.load(open(path)) if os.path.exists(path) else []
         n = int(args.dynamics_run)
@@ -630,15 +633,10 @@ def main():
         cmd = f"python benchmarks/bench_interface.py --dynamics-run {n} --from-json" + (
             f" --readme {args.readme}" if args.readme else "")
         text = dynamics_run_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
-        print(text)
-        if args.readme:
-            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-            from _splice import splice
-            splice(args.readme, "bench_interface_dynamics_run", text)
+        emit(text, args.readme, "bench_interface_dynamics_run")
         return
     if args.dynamics_warm:
         import json
-        import sys
         runs = []
         if os.path.exists(DYN_JSON):
             with open(DYN_JSON) as fh:
@@ -655,35 +653,21 @@ def main():
         cmd = f"python benchmarks/bench_interface.py --dynamics-warm {args.dynamics_warm} --repeat {args.repeat}" + (
             f" --readme {args.readme}" if args.readme else "")
         text = dynamics_warm_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
-        print(text)
-        if args.readme:
-            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-            from _splice import splice
-            splice(args.readme, "bench_interface_dynamics", text)
+        emit(text, args.readme, "bench_interface_dynamics")
         return
     if args.scaling:
-        import sys
         sizes = [int(x) for x in args.scaling.split(",")]
         rows = bench_scaling(sizes, args.repeat)
         cmd = f"python benchmarks/bench_interface.py --scaling {args.scaling} --repeat {args.repeat}" + (
             f" --readme {args.readme}" if args.readme else "")
         text = scaling_table(rows, (os.getloadavg()[0], os.cpu_count()), cmd)
-        print(text)
-        if args.readme:
-            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-            from _splice import splice
-            splice(args.readme, "bench_interface_scaling", text)
+        emit(text, args.readme, "bench_interface_scaling")
         return
     if args.clustered:
-        import sys
         cmd = f"python benchmarks/bench_interface.py --clustered --repeat {args.repeat}" + (
             f" --readme {args.readme}" if args.readme else "")
         text = clustered_table(*bench_clustered(args.repeat), cmd)
-        print(text)
-        if args.readme:
-            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-            from _splice import splice
-            splice(args.readme, "bench_interface_clustered", text)
+        emit(text, args.readme, "bench_interface_clustered")
         return
     if args.existence:
         text = existence_study([float(x) for x in args.levels.split(",")], args.existence)
@@ -692,7 +676,6 @@ def main():
                  + (f" --readme {args.readme}`." if args.readme else "`."))
         print(text)
         if args.readme:
-            import sys
             sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
             from _splice import splice
             splice(args.readme, f"existence_{args.existence}", text)
@@ -703,7 +686,6 @@ def main():
     text = table(ref, rows, large, load)
     print(text)
     if args.readme:
-        import sys
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
         from _splice import splice
         splice(args.readme, "bench_interface",
