@@ -3,7 +3,6 @@ Hydra composes, and any change to what the composition reads is another key."""
 
 from __future__ import annotations
 
-import pickle
 import shutil
 from pathlib import Path
 
