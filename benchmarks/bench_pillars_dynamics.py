@@ -270,6 +270,111 @@ def compare_archives(paths):
     return out
 
 
+def _partition(ids) -> frozenset:
+    """The final cluster assignment as a set of pillar sets (labels do not matter; a negative
+    id is a lone pillar)."""
+    ids = np.asarray(ids)
+    groups = {}
+    for i, c in enumerate(ids):
+        groups.setdefault(("lone", i) if c < 0 else int(c), []).append(i)
+    return frozenset(frozenset(g) for g in groups.values())
+
+
+def _assignment_map(bases, ids) -> str:
+    """The final assignment drawn as rows of letters (top row = largest y), one letter per
+    cluster in reading order, '.' for a lone pillar: e.g. ``.AA/BCC/BCC`` (mirror images of
+    one pattern read differently)."""
+    ids = np.asarray(ids)
+    order = np.lexsort((np.round(bases[:, 0], 6), -np.round(bases[:, 1], 6)))
+    letters, out, prev = {}, [], None
+    for k in order:
+        if prev is not None and round(float(bases[k, 1]), 6) != prev:
+            out.append("/")
+        prev = round(float(bases[k, 1]), 6)
+        c = int(ids[k])
+        out.append("." if c < 0 else letters.setdefault(c, chr(ord("A") + len(letters))))
+    return "".join(out)
+
+
+def _divergence_time(ds, ref, threshold: float) -> float:
+    """First output time (tau_m) at which some tip of ``ds`` is farther than ``threshold`` (D)
+    from the same tip of ``ref`` (``ref`` linearly interpolated in time); nan: never, over the
+    common time span."""
+    t, X = np.asarray(ds["tau"].values, float), np.asarray(ds["X"].values, float)
+    tr, Xr = np.asarray(ref["tau"].values, float), np.asarray(ref["X"].values, float)
+    sel = t <= min(t[-1], tr[-1])
+    t, X = t[sel], X[sel]
+    flat = Xr.reshape(len(tr), -1)
+    Xi = np.stack([np.interp(t, tr, flat[:, j]) for j in range(flat.shape[1])], axis=1).reshape(X.shape)
+    d = np.max(np.linalg.norm(X - Xi, axis=-1), axis=-1)
+    hit = np.nonzero(d > threshold)[0]
+    return float(t[hit[0]]) if len(hit) else float("nan")
+
+
+def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
+    """One row per run of one array and seed that differ in solver knobs / the perturbation
+    amplitude (issue 13: which knob sets the fast preset's final clusters apart from the
+    default's): the overrides that are not common to every run, stop, CPU, final clusters,
+    whether the final assignment (as a partition of the pillars) is the reference run's, the
+    largest final tip distance to the reference and the first time the tips part from the
+    reference's by more than each of ``thresholds`` (D)."""
+    from pipeline.archive import open_archive
+    import sys
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+    from pipeline.figures.pillars_dynamics import _step_stats
+
+    runs = []
+    for p in paths:
+        ds, prov = open_archive(p)
+        runs.append((p, ds, prov))
+    over = [set(str(w) for w in (prov.overrides if prov is not None else [])) for _, _, prov in runs]
+    common = set.intersection(*over) if over else set()
+    rds, _ = open_archive(ref_path)
+    rpart = _partition(np.asarray(rds["cluster_id"].values)[-1])
+    rX = np.asarray(rds["X"].values)[-1]
+    head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | stop | t_end (tau_m) | accepted steps | "
+            "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | same final assignment as the reference | "
+            "largest final tip distance to the reference (D) | "
+            + " | ".join(f"tips part from the reference's by > {th:g} D at t (tau_m)" for th in thresholds) + " |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
+    rows = []
+    for (p, ds, prov), ov in zip(runs, over):
+        name = os.path.basename(os.path.dirname(p)) or p
+        extra = " ".join(sorted(w for w in ov if w not in common and not w.startswith("exp.wall_time_limit")))
+        if "tau" not in ds.sizes:  # a failed run's archive holds no trajectory
+            err = str(ds.attrs.get("failure_reason", "no trajectory stored"))[:160].replace("|", "\\|")
+            rows.append(f"| {name} | {extra or '(none)'} | | | {ds.attrs.get('status', 'failed')}: {err} |"
+                        + " |" * (8 + len(thresholds)))
+            continue
+        st = _step_stats(ds, prov)
+        counts = np.asarray(ds["cluster_counts"].values)[-1]
+        sizes = np.asarray(ds["cluster_size"].values)
+        csz = ", ".join(f"{sz}: {c}" for sz, c in zip(sizes, counts) if c)
+        part = _partition(np.asarray(ds["cluster_id"].values)[-1])
+        from pipeline.figures.pillars_dynamics import _array_of
+        from elastocap.pillars.mesh import pillar_bases
+
+        arr = _array_of(ds)
+        bases = pillar_bases(arr)
+        amap = _assignment_map(bases, np.asarray(ds["cluster_id"].values)[-1])
+        inner = ((bases[:, 0] > 1) & (bases[:, 0] < arr.nx - 1) & (bases[:, 1] > 1) & (bases[:, 1] < arr.ny - 1))
+        X0 = np.asarray(ds["X"].values)[0][inner]
+        x0 = "; ".join(f"{x:+.4f}, {y:+.4f}" for x, y in X0) if len(X0) <= 2 else f"{len(X0)} tips"
+        dX = float(np.max(np.linalg.norm(np.asarray(ds["X"].values)[-1] - rX, axis=-1)))
+        isref = os.path.abspath(p) == os.path.abspath(ref_path)
+        tdiv = " | ".join("(reference)" if isref else
+                          (lambda v: "never" if np.isnan(v) else f"{v:.1f}")(_divergence_time(ds, rds, th))
+                          for th in thresholds)
+        rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | "
+                    f"{ds.attrs.get('stop_reason') or ds.attrs.get('status')} | {float(ds['tau'].values[-1]):.1f} | {st['steps']} | "
+                    f"{st['cpu_txt']} | {x0} | {csz} | `{amap}` | {'(reference)' if isref else ('yes' if part == rpart else 'no')} | "
+                    f"{dX:.3g} | {tdiv} |")
+    note = (f"Common overrides: `{' '.join(sorted(w for w in common if not w.startswith('exp.wall_time_limit')))}`; "
+            f"reference: `{os.path.basename(os.path.dirname(ref_path)) or ref_path}`.")
+    return "\n".join([note, ""] + head + rows)
+
+
 EXISTENCE_MESHES = ("fast", "default", "default_x1.5")
 
 
@@ -379,10 +484,26 @@ def main(argv=None) -> int:
     ap.add_argument("--existence-from-log", action="store_true")
     ap.add_argument("--existence-meshes", nargs="+", default=list(EXISTENCE_MESHES),
                     help="meshes of the existence table: fast, fast_x1.5, default, default_x1.5")
+    ap.add_argument("--knobs", nargs="+", default=None, help="archives of one array and seed that differ in "
+                    "solver knobs or the perturbation: final clusters against --knobs-ref (knob_rows)")
+    ap.add_argument("--knobs-ref", default=None, help="reference archive of --knobs (default: the first)")
+    ap.add_argument("--knobs-block", default="bench_pillars_knobs", help="generated block of --doc for --knobs")
     ap.add_argument("--errata", default=None, help="errata markdown file of the existence block")
     ap.add_argument("--existence-block", default="pillars_2x2_final_existence",
                     help="name of the generated block of --errata that receives the existence table")
     a = ap.parse_args(argv)
+    if a.knobs:
+        import sys
+
+        text = knob_rows(a.knobs, a.knobs_ref or a.knobs[0])
+        cmd = "python benchmarks/bench_pillars_dynamics.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        text += f"\n\n(`{cmd}`)"
+        print(text)
+        if a.doc:
+            from _splice import splice
+
+            splice(a.doc, a.knobs_block, text)
+        return 0
     if a.existence_at:
         import json
 
