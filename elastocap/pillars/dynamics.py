@@ -68,7 +68,9 @@ cap, also with the hard contact.
 A failed interface solve is not depinning.  A warm-started Newton solve that fails (from a
 start that may be far: a stage of a rejected step, a capped iteration count) is retried by
 continuation from the accepted state's converged surface in tips, heights and volume, then
-from a cold start (:meth:`TipDynamics._retry`); only if both fail is the step shortened.  A
+from a cold start (:meth:`TipDynamics._retry`); only if both fail is the step shortened.  Tips
+whose surface is near vertical stay on tip layers designed for the steepest contact line
+(``steep_layer_sine``, :meth:`TipDynamics._mark_steep`).  A
 step of ``depin_dt`` that still finds no surface triggers the existence check
 (:meth:`TipDynamics.existence`, the physical criterion of
 :func:`elastocap.pillars.interface_existence.existence_limit`: continuation in the volume from
@@ -221,6 +223,15 @@ class DynamicsSettings:
         Largest number of solves on moved meshes that carry the warm start along with the tips
         when the solver would otherwise interpolate it onto a new mesh
         (:meth:`TipDynamics._transport`); 0: off.
+    steep_layer_sine : float
+        A tip whose converged contact-line ``|sin phi|`` reaches this value (or the steepest tip
+        of a solve rescued only on steep tip layers) keeps ring layers designed for the steepest
+        contact line (``max_contact_sine``) in every later solve (sticky,
+        :meth:`TipDynamics._mark_steep`), so that a warm solve next to the existence limit does
+        not first fail on layers adapted to its start.  A rule on the surface's own slope,
+        independent of the perturbation amplitude.  Why: the ros2 6x6 of issue 13 failed every
+        stage solve on the adapted layers next to a tip at sine 0.9999 and was rescued on steep
+        layers, several solves per stage (docs/pillars-dynamics.md).
     """
 
     atol: float = 1e-3
@@ -251,11 +262,14 @@ class DynamicsSettings:
     jacobian_eps: float = 1e-4
     height_predictor: bool = True
     transport_hops: int = 3
+    steep_layer_sine: float = 0.99
     contact: str = "repulsion"
     mesh_refinements: int = 0
     refine_factor: float = 0.7
 
     def __post_init__(self):
+        if not 0.0 < self.steep_layer_sine <= 1.0:
+            raise ValueError("steep_layer_sine must lie in (0, 1] (1: only after a rescue on steep layers)")
         if not (self.mesh_refinements >= 0 and 0.0 < self.refine_factor < 1.0):
             raise ValueError("mesh_refinements >= 0 and 0 < refine_factor < 1 required")
         if self.contact not in CONTACTS:
@@ -744,6 +758,11 @@ class TipDynamics:
         self.transport_failures = 0  #: transports abandoned (the ordinary path took over)
         self.existence_seconds = 0.0
         self.refinements = 0  #: times the mesh was refined (:meth:`refine`)
+        #: tips whose ring layers are designed for the steepest contact line in every later
+        #: solve (:meth:`_mark_steep`); sticky: set once a converged contact sine reached
+        #: ``settings.steep_layer_sine`` or a rescue on steep layers succeeded
+        self.steep = np.zeros(array.n_pillars, bool)
+        self.steep_solves = 0  #: warm solves made on the sticky steep design
 
     def refine(self, factor: float) -> None:
         """Make every later solve's mesh finer: ``mesh_size`` of the dynamics', the retries' and
@@ -820,12 +839,15 @@ class TipDynamics:
         mesh = None if layered else self.build_mesh(X)
         t_solve = time.perf_counter()
         start = self.predict(self.last, h) if self.settings.height_predictor else self.last
+        steep = layered and bool(np.any(self.steep))
         try:
             try:
                 sol = self._transport(start, X, h, v) if (layered and self.settings.transport_hops > 0) else None
                 if sol is None:
-                    sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface,
-                                          initial=start, mesh=mesh)
+                    sol = solve_interface(self.array, X, h, v * self.Vflat, self.interface, initial=start, mesh=mesh,
+                                          layer_sine=self._design(start) if steep else None)
+                if steep:
+                    self.steep_solves += 1
                 self._note_mesh(start, sol)
             except (NoPinnedSurfaceError, ConvergenceError):
                 raise
@@ -857,6 +879,8 @@ class TipDynamics:
             if not self.rescue:
                 raise _Depinned(v, first_err, X.copy(), np.asarray(h, float)) from None
             sol = self._retry(X, np.asarray(h, float), v, first_err)
+        if self.rescue and layered:
+            self._mark_steep(sol)
         self.last = sol
         self.evaluations += 1
         self.newton_iterations += sol.newton_iterations
@@ -904,7 +928,9 @@ class TipDynamics:
         from .interface import FOLLOW_FRACTION, layer_fits
         from .mesh import cutoff_radii
 
-        if start is None or len(start.tip_positions) != len(X) or start.settings != self.interface:
+        steep = bool(np.any(self.steep))
+        if start is None or len(start.tip_positions) != len(X) or \
+                (start.settings != self.interface and not steep):
             return None
         X0 = np.asarray(start.tip_positions, float)
         dX = X - X0
@@ -912,11 +938,11 @@ class TipDynamics:
         c0 = self.bases + X0
         rho = self.array.tip_radius
         inner, _ = cutoff_radii(self.array, c0)
-        if np.all(move <= FOLLOW_FRACTION * (inner - rho)):
+        if np.all(move <= FOLLOW_FRACTION * (inner - rho)) and not steep:
             return None  # the solver moves its own mesh
         st = self.settings
         lim = st.remesh_fraction * room(self.array, c0)
-        n_sub = int(math.ceil(float(np.max(move / lim))))
+        n_sub = max(1, int(math.ceil(float(np.max(move / lim)))))
         if n_sub > st.transport_hops:
             return None
         ifc = self.interface
@@ -925,9 +951,9 @@ class TipDynamics:
         origin = self.mesh_origin if self.mesh_origin is not None else X0
         prev = start
         try:
-            if np.any(np.linalg.norm(X - origin, axis=1) > lim):
-                design = np.clip(np.maximum(np.asarray(start.tip_contact_sine, float), ifc.layer_sine),
-                                 0.0, ifc.max_contact_sine)
+            if np.any(np.linalg.norm(X - origin, axis=1) > lim) or (steep and not self._fits(start)):
+                design = self._design(start) if steep else np.clip(np.maximum(
+                    np.asarray(start.tip_contact_sine, float), ifc.layer_sine), 0.0, ifc.max_contact_sine)
                 prev = solve_interface(self.array, X0, h0, v0 * self.Vflat, ifc, initial=start, layer_sine=design)
                 self.transport_solves += 1
                 self.mesh_origin = X0.copy()
@@ -944,10 +970,54 @@ class TipDynamics:
             self.transport_failures += 1
             return None
         self.transported += 1
-        if layer_fits(ifc, prev.mesh, prev.tip_contact_sine):
+        if self._fits(prev) if steep else layer_fits(ifc, prev.mesh, prev.tip_contact_sine):
             self.transport_solves -= 1  # the last hop is the evaluation's own solve
             return prev
-        return solve_interface(self.array, X, h, v * self.Vflat, ifc, initial=prev)
+        return solve_interface(self.array, X, h, v * self.Vflat, ifc, initial=prev,
+                               layer_sine=self._design(prev) if steep else None)
+
+    # -- sticky steep tip layers ---------------------------------------------------------------
+    def _design(self, sol: Optional[InterfaceSolution]) -> np.ndarray:
+        """Per-tip design sine of the ring layers: ``max_contact_sine`` on the sticky steep tips,
+        the solver's own adaptation elsewhere (``sol``'s contact sines, at least ``layer_sine``)."""
+        ifc = self.interface
+        n = len(self.steep)
+        s = np.full(n, ifc.layer_sine) if sol is None or getattr(sol, "tip_contact_sine", None) is None \
+            or len(sol.tip_contact_sine) != n else np.abs(np.asarray(sol.tip_contact_sine, float))
+        s = np.clip(np.maximum(s, ifc.layer_sine), 0.0, ifc.max_contact_sine)
+        return np.where(self.steep, float(ifc.max_contact_sine), s)
+
+    def _fits(self, sol: InterfaceSolution) -> bool:
+        """Whether ``sol``'s mesh has steep layers on the sticky steep tips and layers fitting
+        its own contact sines (:func:`.interface.layer_fits`'s factors) on the others."""
+        from .interface import layer_fits
+
+        have = getattr(sol.mesh, "layer_sine", None)
+        n = len(self.steep)
+        if have is None or getattr(sol, "tip_contact_sine", None) is None or len(sol.tip_contact_sine) != n:
+            return False
+        have = np.broadcast_to(np.asarray(have, float), (n,))
+        if np.any(have[self.steep] < 0.999 * float(self.interface.max_contact_sine)):
+            return False
+        free = ~self.steep
+        if not np.any(free):
+            return True
+        m = type("_M", (), {"layer_sine": have[free]})()
+        return layer_fits(self.interface, m, np.asarray(sol.tip_contact_sine, float)[free])
+
+    def _mark_steep(self, sol: InterfaceSolution, rescued: bool = False) -> None:
+        """Make tips sticky-steep: those whose converged contact sine reached
+        ``settings.steep_layer_sine`` and, after a rescue on steep layers, also the steepest
+        tip not yet steep (the adapted layers lost the surface there).  A rule on the surface's
+        own slope, independent of the perturbation amplitude; never undone (a tip held in a
+        cluster stays steep)."""
+        s = getattr(sol, "tip_contact_sine", None)
+        if s is None or len(s) != len(self.steep):
+            return
+        s = np.abs(np.asarray(s, float))
+        self.steep |= s >= float(self.settings.steep_layer_sine)
+        if rescued and not np.all(self.steep):
+            self.steep[np.flatnonzero(~self.steep)[np.argmax(s[~self.steep])]] = True
 
     def predict(self, sol: Optional[InterfaceSolution], h: np.ndarray) -> Optional[InterfaceSolution]:
         """Warm start of a solve at tip heights ``h`` from the solution ``sol``: ``sol`` with
@@ -972,8 +1042,10 @@ class TipDynamics:
     def _solve_retry(self, X, h, v, initial):
         t0 = time.perf_counter()
         self.retry_solves += 1
+        steep = bool(np.any(self.steep)) and bool(getattr(self.retry_interface, "tip_layer", False))
         try:
-            return solve_interface(self.array, X, h, v * self.Vflat, self.retry_interface, initial=initial)
+            return solve_interface(self.array, X, h, v * self.Vflat, self.retry_interface, initial=initial,
+                                   layer_sine=self._design(initial) if steep else None)
         finally:
             self.solve_seconds += time.perf_counter() - t0
 
@@ -1020,12 +1092,16 @@ class TipDynamics:
         # surface (sin phi -> 1) on every start (a failed cold solve: 7 s of CPU), the steep design
         # solves it (largest sine 0.997, 1.5 s) on the same bulk mesh
         # (benchmarks/bench_pillars_contact_stiffness.py --failure)
-        for kind, design in (("cold", None), ("steep_layers", float(self.retry_interface.max_contact_sine))):
+        # With sticky steep tips (:meth:`_mark_steep`) the cold start of 2. is on their design.
+        first = self._design(anchor) if (np.any(self.steep) and getattr(cold, "tip_layer", False)) else None
+        for kind, design in (("cold", first), ("steep_layers", float(self.retry_interface.max_contact_sine))):
             t0 = time.perf_counter()
             self.retry_solves += 1
             try:
                 sol = solve_interface(self.array, X, h, v * self.Vflat, cold, layer_sine=design)
                 self.rescued[kind] += 1
+                if kind == "steep_layers" and self.rescue:
+                    self._mark_steep(sol, rescued=True)
                 return sol
             except (NoPinnedSurfaceError, ConvergenceError, PhysicalLimitError) as e:
                 errs.append(f"{'cold start' if design is None else 'cold start on steep tip layers'}: {e}")
@@ -1188,6 +1264,8 @@ def _interface_stats(model) -> dict:
     out["rescued_continuation"] = int(res.get("continuation", 0))
     out["rescued_cold"] = int(res.get("cold", 0))
     out["rescued_steep_layers"] = int(res.get("steep_layers", 0))
+    out["steep_solves"] = int(getattr(model, "steep_solves", 0))
+    out["steep_tips"] = int(np.count_nonzero(getattr(model, "steep", ())))
     return out
 
 

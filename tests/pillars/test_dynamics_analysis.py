@@ -116,6 +116,33 @@ def test_transported_warm_start_solves_without_retry_and_agrees(moved_pair):
     assert abs(ev_t.sol.pressure / ref.pressure - 1.0) <= abs(ev_p.sol.pressure / ref.pressure - 1.0)
 
 
+def test_sticky_steep_layers_solve_once_and_stay(moved_pair):
+    """A tip whose converged contact sine reaches ``steep_layer_sine`` keeps ring layers designed
+    for the steepest contact line in every later warm solve: one solve per evaluation on the
+    steep design (no failed adapted solve first, no retry), the steep mesh moved with the tips
+    (same topology) for the next evaluation, and the same surface as the adapted solve."""
+    a, iface, X0, X1 = moved_pair
+    m = _model(a, iface, steep_layer_sine=0.05)  # low: every tip of this 2x2 qualifies
+    m(0.0, X0)
+    assert m.steep.all() and m.steep_solves == 0  # marked by the first (adapted) solve
+    m.anchor = m.last
+    ev1 = m(0.0, X1)
+    assert m.retries == 0 and m.steep_solves == 1
+    design = np.broadcast_to(ev1.sol.mesh.layer_sine, (a.n_pillars,))
+    assert np.all(design >= 0.999 * iface.max_contact_sine)
+    ev2 = m(0.0, X1 + 0.2 * _towards(a, 0.01))
+    assert m.retries == 0 and m.steep_solves == 2
+    assert np.array_equal(ev2.sol.mesh.t, ev1.sol.mesh.t)  # moved, not rebuilt
+    ref = _model(a, iface)  # the adapted path (steep_layer_sine default, not reached here)
+    ref(0.0, X0)
+    ev_a = ref(0.0, X1)
+    assert not ref.steep.any()
+    # same surface: p and the forces agree to the 0.5 D mesh's discretisation error
+    # (p ~2e-3, forces ~1.5 % of the largest, test_transported_warm_start_... above)
+    assert abs(ev1.sol.pressure / ev_a.sol.pressure - 1.0) < 3e-3
+    assert np.max(np.abs(ev1.F_sigma - ev_a.F_sigma)) < 0.02 * np.max(np.abs(ev_a.F_sigma))
+
+
 # ----------------------------------------------------------------------------------------------
 # cluster analysis on synthetic tip sets
 # ----------------------------------------------------------------------------------------------

@@ -1,0 +1,156 @@
+"""Restart a pillar-dynamics archive from its last accepted state and count what the steps cost,
+with the sticky steep tip layers of :meth:`elastocap.pillars.dynamics.TipDynamics._mark_steep`
+(``new``) or without them (``old``: the steep design only inside the rescue retry).
+
+Usage: ``python benchmarks/bench_pillars_steep_restart.py ARCHIVE.nc --mode new --wall 600``
+
+The model is the archive's own (its ``history`` overrides, composed by the pipeline), refined as
+often as the archive's run refined it (``mesh_refinements``); the volume path is the archive's,
+shifted so that the restart's t = 0 is the archive's last t.  Prints one JSON line: accepted
+steps, rejected, interface solves, retries, rescues by kind, warm solves on the sticky steep
+design, CPU (``time.process_time``) and wall, t reached (archive time), V/V_flat, stop reason.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+
+def restart(archive: str, mode: str, wall: float) -> dict:
+    import xarray as xr
+
+    import elastocap.pillars.dynamics as D
+    from pipeline.compose import compose
+    from pipeline.runner import execute, prepare
+
+    ds = xr.open_dataset(archive)
+    X_last = np.asarray(ds.X.values[-1], float)
+    t0 = float(ds.tau.values[-1])
+    n_ref = int(ds["mesh_refinements"].values) if "mesh_refinements" in ds else 0
+    hist = str(ds.attrs.get("history", ""))
+    ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
+    ov = [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra.", "figures="))]
+    out = {"archive": archive, "mode": mode, "t0": t0, "overrides": ov, "refinements": n_ref}
+    real = D.integrate
+
+    class _Done(Exception):
+        pass
+
+    def probe(model, X0, snapshot_times=(), progress=None):
+        vp = model.volume
+        model.volume = D.VolumePath(v_start=vp(t0), v_end=vp.v_end, rate=vp.rate if vp(t0) > vp.v_end else 0.0)
+        for _ in range(n_ref):
+            model.refine(model.settings.refine_factor)
+        model.settings = replace(model.settings, wall_limit=float(wall), mesh_refinements=0)
+        if mode == "old":
+            model._mark_steep = lambda *a, **k: None
+        c0, w0 = time.process_time(), time.perf_counter()
+        retry = model._retry
+
+        def logged_retry(X, h, v, err):  # each retry's outcome on stderr (the diagnosis)
+            try:
+                sol = retry(X, h, v, err)
+                print(f"retry rescued at V/V_flat {v:.5f} (sine {sol.contact_sine:.5f}); warm: {str(err)[:200]}",
+                      file=sys.stderr, flush=True)
+                return sol
+            except Exception as e:
+                print(f"retry failed at V/V_flat {v:.5f}: {str(e)[:600]}", file=sys.stderr, flush=True)
+                raise
+
+        model._retry = logged_retry
+
+        def progress(t):
+            print(f"step t = {t0 + t:.6f} cpu {time.process_time() - c0:.0f} s solves {model.solves} retries "
+                  f"{model.retries} rescued {model.rescued} steep tips {int(model.steep.sum())} "
+                  f"steep solves {model.steep_solves}", file=sys.stderr, flush=True)
+
+        res = real(model, X_last, progress=progress)
+        st = res.interface_stats
+        out.update(stop=res.stop_reason, t_end=t0 + float(res.t[-1]), V_end=float(model.volume(float(res.t[-1]))),
+                   accepted=int(res.t.size - 1), rejected=int(res.rejected), no_surface=int(sum(1 for x in res.dt_limit if str(x) == "no_surface")),
+                   cpu=time.process_time() - c0, wall=time.perf_counter() - w0, solves=int(st["solves"]),
+                   retries=int(st["retries"]), retry_solves=int(st["retry_solves"]),
+                   rescued_cont=int(st["rescued_continuation"]), rescued_cold=int(st["rescued_cold"]),
+                   rescued_steep=int(st["rescued_steep_layers"]), unrescued=int(st["unrescued"]),
+                   existence_checks=int(st["existence_checks"]), steep_solves=int(st.get("steep_solves", 0)),
+                   steep_tips=int(st.get("steep_tips", 0)),
+                   sine_max_end=float(np.max(res.tip_sines_at_end)) if len(res.tip_sines_at_end) else float("nan"),
+                   message=str(getattr(res, "message", ""))[:300],
+                   verdicts=[{k: (v if isinstance(v, (str, bool, type(None))) else float(v) if np.ndim(v) == 0
+                                  else np.asarray(v).tolist()) for k, v in vd.items()}
+                             for vd in getattr(res, "existence_verdicts", [])])
+        raise _Done
+
+    D.integrate = probe
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            try:
+                execute(prepare(compose(ov), Path(tmp)), ov)
+            except _Done:
+                pass
+    finally:
+        D.integrate = real
+    return out
+
+
+def table(rows: list[dict], load: str = "") -> str:
+    """The markdown table of restart rows (one per JSON line)."""
+    r0 = rows[0]
+    head = (f"Restart of `{r0['archive']}` from its last accepted state (t = {r0['t0']:.2f} tau_m, "
+            f"mesh refined {r0['refinements']}x as in its run; overrides {' '.join(r0['overrides'])}); "
+            f"`old`: steep tip layers only inside the rescue retry, `new`: sticky steep layers "
+            f"(`TipDynamics._mark_steep`). CPU = `time.process_time` of the integration"
+            + (f"; load average {load}" if load else "") + ".\n\n")
+    cols = ("| mode | stop | t reached (tau_m) | V/V_flat | accepted steps | rejected steps | "
+            "interface solves | solves per step | retried warm solves | retry solves | rescued: continuation / cold / steep | "
+            "warm solves on sticky steep layers | steep tips at the end | existence checks | CPU (s) | CPU per step (s) | wall (s) of its limit |")
+    out = [cols, "|" + "---|" * (cols.count("|") - 1)]
+    for r in rows:
+        n = r["accepted"]
+        per_solve = f"{r['solves'] / n:.1f}" if n else "-"
+        per_cpu = f"{r['cpu'] / n:.1f}" if n else "-"
+        out.append(f"| {r['mode']} | {r['stop']} | {r['t_end']:.3f} | {r['V_end']:.4f} | {n} | "
+                   f"{r['rejected']} | {r['solves']} | {per_solve} | {r['retries']} | "
+                   f"{r['retry_solves']} | {r['rescued_cont']} / {r['rescued_cold']} / {r['rescued_steep']} | "
+                   f"{r['steep_solves']} | {r['steep_tips']} | {r['existence_checks']} | {r['cpu']:.0f} | "
+                   f"{per_cpu} | {r['wall']:.0f} of {r.get('wall_limit', '?')} |")
+    return head + "\n".join(out) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("archive", nargs="?")
+    ap.add_argument("--mode", choices=("old", "new"), default="new")
+    ap.add_argument("--wall", type=float, default=600.0, help="wall-time limit of the restart (s)")
+    ap.add_argument("--from-json", nargs="+", help="build the table from these printed JSON lines instead")
+    ap.add_argument("--load", default="", help="load average to quote beside the times")
+    ap.add_argument("--doc", help="splice the table into this markdown file (block bench_pillars_steep_restart)")
+    a = ap.parse_args(argv)
+    if a.from_json:
+        rows = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in a.from_json]
+        text = table(rows, a.load) + (f"\n(`python benchmarks/bench_pillars_steep_restart.py ARCHIVE --mode old|new "
+                                      f"--wall W`, nice -n 19, the limit checked between steps; rows spliced with `--from-json`)\n")
+        if a.doc:
+            import sys
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            from _splice import splice
+
+            splice(a.doc, "bench_pillars_steep_restart", text)
+        print(text)
+        return
+    if not a.archive:
+        raise SystemExit("give an archive (or --from-json)")
+    row = restart(a.archive, a.mode, a.wall)
+    row["wall_limit"] = a.wall
+    print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
