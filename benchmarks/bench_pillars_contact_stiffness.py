@@ -27,16 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-
-def scene_model(overrides: list[str], run_dir: str):
-    """The :class:`~elastocap.pillars.dynamics.TipDynamics` the scene of ``overrides`` would
-    integrate (built by the scene's own public ``build_model``, nothing run)."""
-    from pipeline.compose import compose
-    from pipeline.runner import prepare
-    from pipeline.scenes._pillars_dynamics import build_model
-
-    return build_model(prepare(compose(overrides), Path(run_dir)).ctx)["model"]
+from _pillar_archive import archive_overrides, scene_model  # noqa: E402  (this folder)
 
 
 def measure(archive: str) -> dict:
@@ -48,9 +39,7 @@ def measure(archive: str) -> dict:
     ds = xr.open_dataset(archive)
     X = np.asarray(ds.X.values[-1], float)
     t = float(ds.tau.values[-1])
-    hist = str(ds.attrs.get("history", ""))
-    ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
-    ov = [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra."))]
+    ov = archive_overrides(ds)
     out = {"archive": archive, "t": t, "overrides": ov}
 
     def probe(model):
@@ -108,9 +97,7 @@ def failure(archive: str, levels: int = 2) -> dict:
     v_fail = float(ds["failed_V_over_Vflat"].values)
     if not np.isfinite(v_fail):  # interface_failure: the trial volume is the last one (dt -> dt_min)
         v_fail = float(ds["V_over_Vflat"].values[-1]) if "V_over_Vflat" in ds else float("nan")
-    hist = str(ds.attrs.get("history", ""))
-    ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
-    ov = [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra."))]
+    ov = archive_overrides(ds)
     out = {"archive": archive, "t": t, "overrides": ov, "v_fail": v_fail, "stop": str(ds.attrs.get("stop_reason"))}
 
     def attempt(fn):
@@ -214,11 +201,9 @@ def main(argv=None) -> int:
 
             rows = [json.loads(ln) for ln in Path(a.from_log).read_text().splitlines() if ln.startswith('{"level"')]
             ds = xr.open_dataset(a.archive)
-            hist = str(ds.attrs.get("history", ""))
-            ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
             m = {"archive": a.archive, "t": float(ds.tau.values[-1]), "stop": str(ds.attrs.get("stop_reason")),
                  "v_last": float(ds["V_over_Vflat"].values[-1]), "v_fail": float(ds["V_over_Vflat"].values[-1]),
-                 "overrides": [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra."))], "rows": rows}
+                 "overrides": archive_overrides(ds), "rows": rows}
             cpu = sum(r["ex_cpu"] + sum(r[k].get("cpu", 0.0) for k in ("last", "warm", "design")) for r in rows)
             text = failure_table(m) + (f"\n\nCPU of the rows {cpu:.0f} s ({cmd}, stopped after {len(rows)} "
                                        f"level(s); table rebuilt with `--from-log`).")

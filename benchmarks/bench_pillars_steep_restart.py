@@ -4,7 +4,7 @@ with the sticky steep tip layers of :meth:`elastocap.pillars.dynamics.TipDynamic
 
 Usage: ``python benchmarks/bench_pillars_steep_restart.py ARCHIVE.nc --mode new --wall 600``
 
-The model is the archive's own (its ``history`` overrides, composed by the pipeline), refined as
+The model is the archive's own (its overrides, built by the scene's ``build_model``), refined as
 often as the archive's run refined it (``mesh_refinements``); the volume path is the archive's,
 shifted so that the restart's t = 0 is the archive's last t.  Prints one JSON line: accepted
 steps, rejected, interface solves, retries, rescues by kind, warm solves on the sticky steep
@@ -22,28 +22,22 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _pillar_archive import archive_overrides, scene_model  # noqa: E402  (this folder)
+
 
 def restart(archive: str, mode: str, wall: float) -> dict:
     import xarray as xr
 
     import elastocap.pillars.dynamics as D
-    from pipeline.compose import compose
-    from pipeline.runner import execute, prepare
 
     ds = xr.open_dataset(archive)
     X_last = np.asarray(ds.X.values[-1], float)
     t0 = float(ds.tau.values[-1])
     n_ref = int(ds["mesh_refinements"].values) if "mesh_refinements" in ds else 0
-    hist = str(ds.attrs.get("history", ""))
-    ov = [w for w in hist.split("python -m pipeline run", 1)[-1].split() if "=" in w]
-    ov = [w for w in ov if not w.startswith(("exp.wall_time_limit", "hydra.", "figures="))]
+    ov = archive_overrides(ds, drop=("exp.wall_time_limit", "hydra.", "figures="))
     out = {"archive": archive, "mode": mode, "t0": t0, "overrides": ov, "refinements": n_ref}
-    real = D.integrate
-
-    class _Done(Exception):
-        pass
-
-    def probe(model, X0, snapshot_times=(), progress=None):
+    def probe(model):
         vp = model.volume
         model.volume = D.VolumePath(v_start=vp(t0), v_end=vp.v_end, rate=vp.rate if vp(t0) > vp.v_end else 0.0)
         for _ in range(n_ref):
@@ -71,7 +65,7 @@ def restart(archive: str, mode: str, wall: float) -> dict:
                   f"{model.retries} rescued {model.rescued} steep tips {int(model.steep.sum())} "
                   f"steep solves {model.steep_solves}", file=sys.stderr, flush=True)
 
-        res = real(model, X_last, progress=progress)
+        res = D.integrate(model, X_last, progress=progress)
         st = res.interface_stats
         out.update(stop=res.stop_reason, t_end=t0 + float(res.t[-1]), V_end=float(model.volume(float(res.t[-1]))),
                    accepted=int(res.t.size - 1), rejected=int(res.rejected), no_surface=int(sum(1 for x in res.dt_limit if str(x) == "no_surface")),
@@ -86,17 +80,9 @@ def restart(archive: str, mode: str, wall: float) -> dict:
                    verdicts=[{k: (v if isinstance(v, (str, bool, type(None))) else float(v) if np.ndim(v) == 0
                                   else np.asarray(v).tolist()) for k, v in vd.items()}
                              for vd in getattr(res, "existence_verdicts", [])])
-        raise _Done
 
-    D.integrate = probe
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            try:
-                execute(prepare(compose(ov), Path(tmp)), ov)
-            except _Done:
-                pass
-    finally:
-        D.integrate = real
+    with tempfile.TemporaryDirectory() as tmp:
+        probe(scene_model(ov, tmp))
     return out
 
 
@@ -135,8 +121,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.from_json:
         rows = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in a.from_json]
-        text = table(rows, a.load) + (f"\n(`python benchmarks/bench_pillars_steep_restart.py ARCHIVE --mode old|new "
-                                      f"--wall W`, nice -n 19, the limit checked between steps; rows spliced with `--from-json`)\n")
+        text = table(rows, a.load) + ("\n(`python benchmarks/bench_pillars_steep_restart.py ARCHIVE --mode old|new "
+                                      "--wall W`, nice -n 19, the limit checked between steps; rows spliced with `--from-json`)\n")
         if a.doc:
             import sys
             sys.path.insert(0, str(Path(__file__).resolve().parent))
