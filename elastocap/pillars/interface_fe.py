@@ -531,7 +531,6 @@ class _Discretisation:
         gd = self.mesh.dofs.element_dofs[:, cells]  # (nb, m) geometry dofs
         xe = self.mesh.doflocs[:, gd]  # (2, nb, m)
         nb = gd.shape[0]
-        X0 = X.copy()
         for _ in range(iterations):
             F = np.zeros_like(x)
             J = np.zeros((2, 2, x.shape[1]))

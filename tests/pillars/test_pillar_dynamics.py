@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
 from elastocap.errors import NoPinnedSurfaceError
-from elastocap.pillars.clusters import (ClusterSettings, cluster_history, cluster_ids, fourfold_shapes,
+from elastocap.pillars.clusters import (cluster_history, cluster_ids, fourfold_shapes,
                                         join_times, ring_index)
 from elastocap.pillars.dynamics import (DynamicsSettings, TipDynamics, VolumePath, gaps, initial_tips,
                                         integrate, repulsion_forces)
