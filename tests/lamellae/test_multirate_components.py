@@ -14,19 +14,10 @@ from elastocap.lamellae import multirate as mr
 D, ALPHA, KB = 0.25, np.pi / 6, 13.239187996469552
 TOL = meniscus.MeniscusTolerances(root_tol=1e-13)
 H = 0.5 * np.pi
-N = 12
 
-
-def _array(seed, dry):
-    er = ld.evaporation_rate(D, ALPHA, 0.92 * D, 20.0, tol=TOL)
-    m = ld.ArrayModel(n=N, d=D, alpha=ALPHA, k_b=KB, eps=er.eps, tol=TOL, derivatives="exact")
-    rng = np.random.default_rng(seed)
-    theta = H + 0.03 * rng.standard_normal(N)
-    V = 0.9 * D * (1 + 0.05 * rng.standard_normal(N))
-    wet = np.ones(N, bool)
-    wet[list(dry)] = False
-    V[~wet] = 0.0
-    return m, ld._Rhs(m, wet), np.concatenate([theta, V])
+# the same random wet array (12 plates, random tilts and volumes, some cells dry) as the
+# subset right-hand side tests of test_stepper_multirate.py
+from test_stepper_multirate import _N_SUB as N, _random_array as _array  # noqa: E402
 
 
 _qsets = st.lists(st.integers(0, 2 * N - 1), min_size=1, max_size=2 * N - 1, unique=True).map(
