@@ -1331,7 +1331,9 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
 
     cur = None
     rejected = 0
-    rejections = {"error": 0, "too_close": 0, "no_surface": 0}  # rejected attempts by cause
+    # rejected attempts by cause; "out_of_range": a trial state outside the model's range (the
+    # elastica's |X| limit), i.e. a trial step too long -- halved like a too-close one
+    rejections = {"error": 0, "too_close": 0, "no_surface": 0, "out_of_range": 0}
     verdicts = []
     wall0 = time.perf_counter()
     hard = getattr(st, "contact", "repulsion") == "constraint"
@@ -1484,6 +1486,20 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                 return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g}: tips "
                               "cannot approach further without crossing the repulsion floor (or a gap "
                               "narrower than the mesh's tip-edge cells)")
+            continue
+        except PhysicalLimitError as pe:
+            # a stage or the step's end outside the model's range (issue 13: a 3x3 at
+            # solver=default stopped with "elastica |X| = 1.31 >= 0.97" on its first trial step,
+            # from an accepted state well inside it): the trial step was too long
+            if isinstance(pe, NoPinnedSurfaceError):
+                raise  # not a range: the interface's own verdict (model() turns it into _Depinned)
+            rejected += 1
+            rejections["out_of_range"] += 1
+            dt *= 0.5
+            limit = "out_of_range"
+            if dt < st.dt_min:
+                return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g}: every "
+                              f"trial step leaves the model's range ({pe})")
             continue
         except _Depinned as dp:
             rejected += 1

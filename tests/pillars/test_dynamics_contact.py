@@ -307,3 +307,44 @@ def test_stability_memory_cuts_the_rejections_of_the_secant_cap():
     _, _, r1 = _stiff_run(stability_memory=0.85)
     assert r0.stop_reason == r1.stop_reason == "steady"
     assert r1.rejected < r0.rejected
+
+
+class _Ranged:
+    """Two free tips drifting at speed 0.15 towards targets at |X| = 0.2 (``0.15 tanh((0.2 -
+    |X|)/0.01)``: flat far away, so the Jacobian at the start is ~0 and ros2 steps as explicitly
+    as bs3), in a model that (like the elastica beyond |X| = 0.97 of the length) raises
+    PhysicalLimitError for any state with |X| > 0.21: a first trial step of 2 tau_m from 0
+    lands at 0.3, outside."""
+
+    def __init__(self, settings, array):
+        self.array, self.settings, self.k_b = array, settings, K_B
+        self.volume = VolumePath(0.97, 0.97)
+        self.evaluations = self.remeshes = self.newton_iterations = 0
+        self.last = None
+        self._sol = SimpleNamespace(pressure=0.0, contact_sine=0.0, pull_fraction=0.0,
+                                    tip_contact_sine=np.zeros(2))
+
+    def __call__(self, t, X):
+        from elastocap.errors import PhysicalLimitError
+
+        self.evaluations += 1
+        X = np.asarray(X, float).reshape(-1, 2)
+        if np.max(np.abs(X)) > 0.21:
+            raise PhysicalLimitError(f"stub range: |X| = {np.max(np.abs(X)):.3g} > 0.21")
+        r = 0.15 * np.tanh((np.array([[-0.2, 0.0], [0.2, 0.0]]) - X) / 0.01)
+        r[:, 1] = 0.0
+        z = np.zeros_like(X)
+        return _Eval(t, X.copy(), r, self.k_b * r, z, z, np.full(2, 2.25), 0.97, self._sol, 0.0)
+
+
+@pytest.mark.parametrize("method", ["bs3", "ros2"])
+def test_a_trial_step_outside_the_models_range_is_halved_not_fatal(method):
+    """A trial state outside the model's range (PhysicalLimitError from the elastica) rejects the
+    step and halves it, as a too-close one does; the run goes on to steady at the targets."""
+    a = PillarArray(2, 1)
+    st_ = DynamicsSettings(dt_initial=2.0, dt_max=2.0, t_max=100.0, atol=3e-3, dt_min=1e-9,
+                           steady_speed=1e-3, method=method)
+    r = integrate(_Ranged(st_, a), np.zeros((2, 2)))
+    assert r.rejections["out_of_range"] >= 1
+    assert r.stop_reason == "steady"
+    np.testing.assert_allclose(np.abs(r.X[-1][:, 0]), 0.2, atol=2e-3)
