@@ -1477,29 +1477,23 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                 Xn = X + dt * (_BS_B3[0] * k[0] + _BS_B3[1] * k[1] + _BS_B3[2] * k[2])
                 evn = model(t + dt, Xn)
                 k.append(held(evn.rate, X, dt))
-        except _TooClose:
-            rejected += 1
-            rejections["too_close"] += 1
-            dt *= 0.5
-            limit = "too_close"
-            if dt < st.dt_min:
-                return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g}: tips "
-                              "cannot approach further without crossing the repulsion floor (or a gap "
-                              "narrower than the mesh's tip-edge cells)")
-            continue
-        except PhysicalLimitError as pe:
-            # a stage or the step's end outside the model's range (issue 13: a 3x3 at
-            # solver=default stopped with "elastica |X| = 1.31 >= 0.97" on its first trial step,
-            # from an accepted state well inside it): the trial step was too long
-            if isinstance(pe, NoPinnedSurfaceError):
+        except (_TooClose, PhysicalLimitError) as e:
+            # too close: the step would cross the repulsion floor; out of range: a stage or the
+            # step's end outside the model's range (issue 13: a 3x3 at solver=default stopped
+            # with "elastica |X| = 1.31 >= 0.97" on its first trial step, from an accepted state
+            # well inside it).  Either way the trial step was too long: halve it.
+            if isinstance(e, NoPinnedSurfaceError):
                 raise  # not a range: the interface's own verdict (model() turns it into _Depinned)
+            cause = "too_close" if isinstance(e, _TooClose) else "out_of_range"
             rejected += 1
-            rejections["out_of_range"] += 1
+            rejections[cause] += 1
             dt *= 0.5
-            limit = "out_of_range"
+            limit = cause
             if dt < st.dt_min:
-                return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g}: every "
-                              f"trial step leaves the model's range ({pe})")
+                why = ("tips cannot approach further without crossing the repulsion floor (or a gap "
+                       "narrower than the mesh's tip-edge cells)") if cause == "too_close" else \
+                    f"every trial step leaves the model's range ({e})"
+                return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g}: {why}")
             continue
         except _Depinned as dp:
             rejected += 1
