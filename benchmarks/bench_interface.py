@@ -515,6 +515,219 @@ def dynamics_run_table(runs, cmd) -> str:
     return "\n".join(lines) + "\n"
 
 
+# (names built from the folder: a worktree path may itself contain "warm")
+SCENE_JSON = os.path.join(os.path.dirname(DYN_JSON), "interface_dynamics_scene.json")
+CORNER_JSON = os.path.join(os.path.dirname(DYN_JSON), "interface_dynamics_corner.json")
+RUN_JSON = os.path.join(os.path.dirname(DYN_JSON), "interface_dynamics_run.json")
+SCENE_OVERRIDES = ["+exp=pillars", "solver=fast", "exp.contact=constraint", "solver.pillar_dyn_method=ros2",
+                   "figures=false"]
+
+
+def scene_solve_log(model):
+    """Wrap the interface solve of ``model``'s dynamics (``elastocap.pillars.dynamics.solve_interface``,
+    the name the module calls) so that every call is logged: where it came from (the dynamics'
+    own solve, its transport, its retries, the finite-difference Jacobian), the largest tip move
+    from its warm start, success, CPU, Newton iterations / chord steps and, for a failure,
+    whether its verdict was conclusive (``interface_newton._verdict``).  Returns the log (a list
+    of dicts, filled as the run goes) and a function that undoes the wrap."""
+    import inspect
+
+    import elastocap.pillars.dynamics as dyn
+    from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
+
+    orig, log = dyn.solve_interface, []
+
+    def logged(array, X, h, V, settings, initial=None, mesh=None, check_limits=True, layer_sine=None):
+        names = [f.function for f in inspect.stack(0)[1:6]]
+        rec = {"where": "jacobian" if "fd_jacobian" in names else names[0],
+               "move": float(np.max(np.linalg.norm(np.asarray(X) - initial.tip_positions, axis=1)))
+               if initial is not None else None}
+        c0 = time.process_time()
+        try:
+            sol = orig(array, X, h, V, settings, initial=initial, mesh=mesh, check_limits=check_limits,
+                       layer_sine=layer_sine)
+        except (NoPinnedSurfaceError, ConvergenceError) as e:
+            rec.update(ok=False, cpu=time.process_time() - c0, conclusive=bool(getattr(e, "conclusive", False)),
+                       err=str(e)[:160])
+            log.append(rec)
+            raise
+        rec.update(ok=True, cpu=time.process_time() - c0, its=int(sol.newton_iterations),
+                   chord=int(sol.chord_steps), sine=float(sol.contact_sine))
+        log.append(rec)
+        return sol
+
+    dyn.solve_interface = logged
+
+    def undo():
+        dyn.solve_interface = orig
+    return log, undo
+
+
+def scene_row(n, log, r, stats, cpu, wall, cluster_X=None):
+    """One row of the scene run table from :func:`scene_solve_log`'s log and the run's result."""
+    from elastocap.pillars.clusters import cluster_ids
+    from elastocap.pillars.mesh import PillarArray as _PA
+
+    ids = cluster_ids(_PA(n, n), np.asarray(r["X"][-1] if cluster_X is None else cluster_X))
+    sizes = np.bincount(np.unique(ids[ids >= 0], return_counts=True)[1]) if np.any(ids >= 0) else np.zeros(1, int)
+    counts = {1: int(np.count_nonzero(ids < 0))}
+    counts.update({int(k): int(c) for k, c in enumerate(sizes) if k >= 2 and c})
+    ok = [q for q in log if q["ok"]]
+    bad = [q for q in log if not q["ok"]]
+    steps = len(r["t"]) - 1
+    # a rejected evaluation: a maximal run of consecutive failed solves (the warm solve, its
+    # transport, the retries) -- its CPU is what one trial state without a solve costs
+    chains, cur = [], None
+    for q in log:
+        if not q["ok"]:
+            cur = (cur or 0.0) + q["cpu"]
+        elif cur is not None:
+            chains.append(cur)
+            cur = None
+    if cur is not None:
+        chains.append(cur)
+    return {"n": n, "t_end": float(r["t"][-1]), "V_end": float(r["V"][-1]), "stop": str(r["stop"]),
+            "steps": steps, "solves": len(log), "failed": len(bad),
+            "failed_conclusive": (sum(bool(q["conclusive"]) for q in bad)
+                                  if all("conclusive" in q for q in bad) else None),
+            "rejected_evals": len(chains), "cpu_per_rejected_median": float(np.median(chains)) if chains else 0.0,
+            "cpu_per_rejected": [round(float(c), 1) for c in chains],
+            "retries": int(stats.get("retries", 0)), "not_retried": int(stats.get("conclusive_failures", 0)),
+            "rescued": int(sum(int(stats.get(k, 0)) for k in ("rescued_continuation", "rescued_cold",
+                                                               "rescued_steep_layers"))),
+            "its_ok_max": int(max([q.get("its", 0) for q in ok] or [0])),
+            "move_failed_max": float(max([q["move"] for q in bad if q.get("move") is not None] or [float("nan")])),
+            "cpu": float(cpu), "wall": float(wall), "cpu_per_step": float(cpu) / max(steps, 1),
+            "cpu_ok_median": float(np.median([q["cpu"] for q in ok])) if ok else float("nan"),
+            "cpu_ok_sum": float(sum(q["cpu"] for q in ok)), "cpu_failed_sum": float(sum(q["cpu"] for q in bad)),
+            "clusters": counts, "load": os.getloadavg()[0],
+            # the last accepted state (the start of --corner-check)
+            "X_last": np.asarray(r["X"][-1]).tolist(), "h_last": np.asarray(r["h"][-1]).tolist()}
+
+
+def bench_dynamics_scene(n, t_end, wall_limit):
+    """The scene ``+exp=pillars`` (14x14: the issue's command, SCENE_OVERRIDES) on an n x n array,
+    its model built by the scene's own ``build_model`` (nothing archived), integrated to ``t_end``
+    (tau_m) or ``wall_limit`` (s) with every interface solve logged (:func:`scene_solve_log`)."""
+    from dataclasses import replace
+    from pathlib import Path
+    import tempfile
+
+    from elastocap.pillars.dynamics import _interface_stats, integrate
+    from pipeline.compose import compose
+    from pipeline.runner import prepare
+    from pipeline.scenes._pillars_dynamics import build_model
+
+    ov = SCENE_OVERRIDES + ([] if n == 14 else [f"exp.nx={n}", f"exp.ny={n}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        b = build_model(prepare(compose(ov), Path(tmp)).ctx)
+    model = b["model"]
+    model.settings = replace(model.settings, t_max=float(t_end), wall_limit=float(wall_limit))
+    log, undo = scene_solve_log(model)
+    c0, w0 = time.process_time(), time.perf_counter()
+    try:
+        res = integrate(model, b["X0"])
+    finally:
+        undo()
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    r = {"t": res.t, "X": res.X, "h": res.h, "V": res.V, "stop": res.stop_reason}
+    row = scene_row(n, log, r, _interface_stats(model), cpu, wall)
+    row["message"] = str(res.message)[:300]
+    return row
+
+
+def dynamics_scene_table(runs, cmd) -> str:
+    lines = ["The scene `+exp=pillars` itself (`" + " ".join(SCENE_OVERRIDES[1:-1]) + "`; its model from the scene's "
+             "`build_model`), integrated with every interface solve logged: the dynamics' own solves, its transports, the "
+             "finite-difference Jacobian's and the retries. Failed: solves that raised (no pinned surface / no "
+             "convergence); conclusive: of those, the verdicts of a converged surface vertical at a tip already on its "
+             "steepest layers (`interface_newton._verdict`); not retried: failed warm solves the dynamics did not retry "
+             "for that reason. CPU: `time.process_time` (the run's, and summed over the solves).", "",
+             "| tree | array | t_end (tau_m) | V/V_flat | stop | accepted steps | solves | Newton steps of a converged "
+             "solve (max) | failed (conclusive) | largest tip move of a failed solve from its start (D) | retried | "
+             "rescued by a retry | not retried | CPU (s) | CPU per step (s) | CPU per converged solve, median (s) | "
+             "CPU in failed solves (s) | rejected evaluations | CPU per rejected evaluation, median (s) | "
+             "clusters {size: count} | load |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        cl = "{" + ", ".join(f"{k}: {v}" for k, v in sorted(r["clusters"].items(), key=lambda kv: int(kv[0]))) + "}"
+        lines.append(f"| {r['label']} | {r['n']}x{r['n']} | {r['t_end']:.2f} | {r['V_end']:.4f} | {r['stop']} | "
+                     f"{r['steps']} | {r['solves']} | {r['its_ok_max']} | {r['failed']} "
+                     f"({'-' if r['failed_conclusive'] is None else r['failed_conclusive']}) | "
+                     f"{r['move_failed_max']:.2f} | {r['retries']} | {r['rescued']} | "
+                     f"{r['not_retried']} | {r['cpu']:.0f} | {r['cpu_per_step']:.1f} | {r['cpu_ok_median']:.2f} | "
+                     f"{r['cpu_failed_sum']:.0f} | {r['rejected_evals']} | {r['cpu_per_rejected_median']:.1f} | {cl} | "
+                     f"{r['load']:.1f} |")
+    lines += [""] + [f"- {r['label']}: {r['message']} CPU of each rejected evaluation in turn (s): "
+                     f"{', '.join(str(c) for c in r['cpu_per_rejected'])}." for r in runs if r.get("message")]
+    lines += ["", "Each row: `python benchmarks/bench_interface.py --dynamics-scene 14 --t-end T --wall W --label TREE` "
+              "with `PYTHONPATH` at that tree (stored in benchmarks/results/interface_dynamics_scene.json); the table: "
+              f"`{cmd}`. The machine is shared (load: 1-min average at the end); CPU time is the robust number."]
+    return "\n".join(lines) + "\n"
+
+
+def corner_check(row, tips=4):
+    """The last accepted state of a scene run (``row`` of :func:`bench_dynamics_scene`) solved cold
+    on the dynamics mesh (its steepest tip's layer on the steep design, as the dynamics has it)
+    and on two refinements of it -- the same bulk with the ``default`` preset's tip layers, and
+    every length refined 1.5x -- with p, the steepest tip's contact sine and the forces of the
+    ``tips`` steepest tips against the finest; then the existence limit at these tips
+    (:func:`existence_limit` on the dynamics' settings, as the dynamics' check calls it)."""
+    from dataclasses import replace
+
+    from elastocap.pillars.interface import existence_limit
+
+    n = row["n"]
+    a = PillarArray(n, n)
+    X, h, v = np.asarray(row["X_last"]), np.asarray(row["h_last"]), float(row["V_end"])
+    base = dynamics_mesh_settings()
+    meshes = {"dynamics (fast, 0.3 D)": base,
+              "0.3 D, default tip layers": replace(base, ring_segments=16, layer_growth=1.6, layer_first=0.4,
+                                                   min_angle=30.0),
+              "dynamics refined 1.5x": base.refined(1.5)}
+    first = solve_interface(a, X, h, v * flat_volume(a), base)  # which tips are steep
+    steep = np.argsort(-first.tip_contact_sine)[:tips]
+    sols = {}
+    for name, st in meshes.items():
+        c0 = time.process_time()
+        design = np.where(np.isin(np.arange(a.n_pillars), steep), st.max_contact_sine, st.layer_sine)
+        sols[name] = (solve_interface(a, X, h, v * flat_volume(a), st, layer_sine=design), time.process_time() - c0)
+    ref = sols["dynamics refined 1.5x"][0]
+    rows = []
+    for name, (sol, cpu) in sols.items():
+        rows.append({"mesh": name, "dofs": int(sol.dofs), "p": float(sol.pressure),
+                     "p_rel": abs(sol.pressure - ref.pressure) / abs(ref.pressure),
+                     "tip": int(np.argmax(sol.tip_contact_sine)), "sine": float(np.max(sol.tip_contact_sine)),
+                     "F_rel": float(np.max(np.abs(sol.forces[steep] - ref.forces[steep])) / np.max(np.abs(ref.forces[steep]))),
+                     "cpu": cpu})
+    c0 = time.process_time()
+    res = existence_limit(a, X, h, replace(base, max_step_halvings=1), step=0.01)["lower"]
+    ext = {"limit": float(res["volume_fraction"]), "error": float(res.get("extrapolation_error", np.nan)),
+           "last": float(res["last_admissible"]), "reason": str(res["reason"]), "tip": res.get("tip"),
+           "cpu": time.process_time() - c0}
+    return {"label": row["label"], "n": n, "t": row["t_end"], "V": v, "steep": [int(k) for k in steep],
+            "rows": rows, "existence": ext, "load": os.getloadavg()[0]}
+
+
+def corner_table(chk, cmd) -> str:
+    e = chk["existence"]
+    lines = [f"The last accepted state of the `{chk['label']}` scene run above ({chk['n']}x{chk['n']}, t = {chk['t']:.3f} "
+             f"tau_m, V/V_flat = {chk['V']:.5f}) solved cold on the dynamics mesh and on two refinements of it (the "
+             f"{len(chk['steep'])} steepest tips, {', '.join(map(str, chk['steep']))}, on the steep layer design as in "
+             "the dynamics); errors against the finest (p; the forces of those tips, relative to the largest):", "",
+             "| mesh | dofs | p | p rel. error | steepest tip | its contact sine | force rel. error | CPU (s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in chk["rows"]:
+        lines.append(f"| {r['mesh']} | {r['dofs']} | {r['p']:.6f} | {r['p_rel']:.1e} | {r['tip']} | {r['sine']:.5f} | "
+                     f"{r['F_rel']:.1e} | {r['cpu']:.1f} |")
+    lines += ["", f"Existence limit at these tips (the dynamics' check: continuation from V_flat on the dynamics "
+              f"mesh, extrapolated to a vertical contact line): V/V_flat = {e['limit']:.5f} +- {e['error']:.1e} "
+              f"({e['reason']}, tip {e['tip']}); the solver's last admissible state {e['last']:.5f} "
+              f"({e['cpu']:.0f} s CPU).", "",
+              f"Load average (1 min) {chk['load']:.1f}. Measured by `{cmd}`."]
+    return "\n".join(lines) + "\n"
+
+
 def _order(h, v):
     """Observed order from three levels (mesh sizes ``h``, values ``v``, monotone), or None."""
     from scipy.optimize import brentq
@@ -601,6 +814,11 @@ def main():
                     "(block 'bench_interface_dynamics')")
     ap.add_argument("--dynamics-run", default=None, help="only the dynamics on an n x n array to --t-end "
                     "(block 'bench_interface_dynamics_run')")
+    ap.add_argument("--dynamics-scene", default=None, help="only the scene +exp=pillars (n x n) with every "
+                    "interface solve logged, to --t-end or --wall (block 'bench_interface_dynamics_scene')")
+    ap.add_argument("--corner-check", default=None, help="only: the last accepted state of the --dynamics-scene "
+                    "row of this label on refined meshes, and its existence limit (block 'bench_interface_corner')")
+    ap.add_argument("--wall", type=float, default=900.0, help="wall-time limit of --dynamics-scene (s)")
     ap.add_argument("--t-end", type=float, default=14.2, help="end time of --dynamics-run (tau_m)")
     ap.add_argument("--from-json", action="store_true", help="with --dynamics-warm / --dynamics-run: no run, "
                     "only the table of the rows stored in benchmarks/results (and --readme)")
@@ -610,7 +828,7 @@ def main():
     # cache (compiled on the first run after a change of elastocap/pillars/_interface_kernels.py)
     a0, X0, h0, V0 = state(2)
     solve_interface(a0, X0, h0, V0, PRESETS["fast"])
-    if (args.dynamics_run or args.dynamics_warm) and not args.from_json:
+    if (args.dynamics_run or args.dynamics_warm or args.dynamics_scene) and not args.from_json:
         # the compiled loops of moved meshes and of the interpolation out of the timings too
         w0 = solve_interface(a0, X0, h0, V0, dynamics_mesh_settings())
         from elastocap.errors import ConvergenceError, NoPinnedSurfaceError
@@ -619,9 +837,39 @@ def main():
                 solve_interface(a0, X0 + mv, h0, V0, dynamics_mesh_settings(), initial=w0)
             except (NoPinnedSurfaceError, ConvergenceError):
                 pass  # (a tree whose warm start on a new mesh fails: measured below)
+    if args.corner_check:
+        import json
+        runs = json.load(open(SCENE_JSON))
+        row = [q for q in runs if q["label"] == args.corner_check][-1]
+        path = CORNER_JSON
+        if not args.from_json:
+            chk = corner_check(row)
+            with open(path, "w") as fh:
+                json.dump(chk, fh, indent=1, default=_plain)
+        chk = json.load(open(path))
+        cmd = f"python benchmarks/bench_interface.py --corner-check '{args.corner_check}'" + (
+            f" --readme {args.readme}" if args.readme else "")
+        emit(corner_table(chk, cmd), args.readme, "bench_interface_corner")
+        return
+    if args.dynamics_scene:
+        import json
+        runs = json.load(open(SCENE_JSON)) if os.path.exists(SCENE_JSON) else []
+        n = int(args.dynamics_scene)
+        if not args.from_json:
+            r = bench_dynamics_scene(n, args.t_end, args.wall)
+            r["label"] = args.label
+            print(json.dumps(r, default=_plain), flush=True)
+            runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
+            with open(SCENE_JSON, "w") as fh:
+                json.dump(runs, fh, indent=1, default=_plain)
+        cmd = f"python benchmarks/bench_interface.py --dynamics-scene {n} --from-json" + (
+            f" --readme {args.readme}" if args.readme else "")
+        emit(dynamics_scene_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd),
+             args.readme, "bench_interface_dynamics_scene")
+        return
     if args.dynamics_run:
         import json
-        path = DYN_JSON.replace("warm", "run")
+        path = RUN_JSON
         runs = json.load(open(path)) if os.path.exists(path) else []
         n = int(args.dynamics_run)
         if not args.from_json:

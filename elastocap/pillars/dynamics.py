@@ -751,6 +751,7 @@ class TipDynamics:
         self.retries = 0  #: evaluations whose warm solve failed and were retried
         self.rescued = {"continuation": 0, "cold": 0, "steep_layers": 0}  #: retries that found the surface, by kind
         self.unrescued = 0  #: evaluations that failed after every retry
+        self.conclusive_failures = 0  #: failed warm solves not retried: a conclusive verdict (pwarm)
         self.existence_checks = 0  #: existence_limit calls (each a continuation from V_flat)
         self.mesh_origin: Optional[np.ndarray] = None  #: tips at which the current mesh was built
         self.transported = 0  #: evaluations whose warm start was carried with the tips (:meth:`_transport`)
@@ -876,7 +877,13 @@ class TipDynamics:
             self.solve_seconds += time.perf_counter() - t_solve
         self.solves += 1
         if sol is None:
-            if not self.rescue:
+            # a conclusive verdict (a converged surface vertical at a tip already on its steepest
+            # layers, or the tips carrying the whole pull: interface_newton._verdict) is not
+            # retried -- every retry reaches the same state (issue 13, 14x14 corner tip: 15-19 s
+            # per rejected step); the existence check at depin_dt stays the arbiter
+            if getattr(first_err, "conclusive", False) and self.rescue:
+                self.conclusive_failures += 1
+            if not self.rescue or getattr(first_err, "conclusive", False):
                 raise _Depinned(v, first_err, X.copy(), np.asarray(h, float)) from None
             sol = self._retry(X, np.asarray(h, float), v, first_err)
         if self.rescue and layered:
@@ -1258,7 +1265,7 @@ class DynamicsResult:
 
 def _interface_stats(model) -> dict:
     keys = ("solves", "retries", "retry_solves", "unrescued", "existence_checks", "existence_seconds",
-            "transported", "transport_solves", "transport_failures")
+            "transported", "transport_solves", "transport_failures", "conclusive_failures")
     out = {k: getattr(model, k, 0) for k in keys}
     res = getattr(model, "rescued", {}) or {}
     out["rescued_continuation"] = int(res.get("continuation", 0))

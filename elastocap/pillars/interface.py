@@ -428,11 +428,14 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
             m = None
         try:
             disc, S, p, it = _solve_on(array, X, h, volume, settings, initial, m, check_limits)
-        except (NoPinnedSurfaceError, ConvergenceError):
+        except (NoPinnedSurfaceError, ConvergenceError) as err:
             # near a limit the first layer may be far too coarse for the surface (a cold
-            # start designed for layer_sine): retry on steeper designs before giving up
+            # start designed for layer_sine): retry on steeper designs before giving up --
+            # unless the verdict is conclusive (the failing tip is on its steepest design
+            # already: steeper layers elsewhere cannot pin it; interface_newton._verdict)
             cur = _layer_design(settings, design, n)
-            if not adapt or pass_ == passes or np.all(cur >= 0.999 * settings.max_contact_sine):
+            if not adapt or pass_ == passes or np.all(cur >= 0.999 * settings.max_contact_sine) \
+                    or getattr(err, "conclusive", False):
                 raise
             design = np.maximum(cur, 1.0 - 0.1 * (1.0 - cur))  # 1 - sin shrinks tenfold
             followed = None

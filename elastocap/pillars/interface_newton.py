@@ -464,6 +464,36 @@ def _state_checks(disc, S, p, settings):
     return smax, pull
 
 
+def _verdict(err, disc, settings, tip, sine, pull, volume_fraction):
+    """``err`` (a :class:`NoPinnedSurfaceError` raised on a *converged* surface) with what it
+    found as attributes: ``converged = True``, ``tip`` (the steepest tip), ``contact_sine``,
+    ``pull_fraction``, ``volume_fraction``, ``design_sine`` (the contact sine the tip's ring
+    layer was designed for; NaN without layers) and ``conclusive``: the surface turned
+    vertical (sine at ``max_contact_sine``) at a tip whose layer is already designed for the
+    steepest resolvable surface (its design width :func:`elastocap.pillars.mesh.layer_width`
+    within :func:`elastocap.pillars.interface.layer_fits`' factor 1.3 of the width at
+    ``max_contact_sine``: a design sine of 0.9998 is twice as wide as 0.9999 and is not), or the tips carry
+    the whole pull (a bound that holds for any pinned graph, whatever the mesh).  A conclusive
+    verdict is not a Newton failure from a poor start: a retry from another start or on
+    another layer design of this mesh family reaches the same converged state (measured on the
+    14x14 dynamics mesh at the corner tip's existence limit, issue 13: continuation from the
+    accepted state, a cold start and a cold start on steep layers all ended at the same tip,
+    15-19 s of CPU per rejected step).  A Newton failure (``ConvergenceError``, or the
+    ``NoPinnedSurfaceError`` of a branch that ends on a failure) has ``converged = False``."""
+    design = getattr(disc.mesh, "layer_sine", None)
+    n = disc.array.n_pillars
+    ds = float(np.broadcast_to(np.asarray(design, dtype=float), (n,))[tip]) if design is not None else float("nan")
+    cap = float(settings.max_contact_sine)
+    err.converged = True
+    err.tip, err.contact_sine, err.pull_fraction = int(tip), float(sine), float(pull)
+    err.volume_fraction, err.design_sine = float(volume_fraction), ds
+    from .mesh import layer_width
+
+    steepest = bool(np.isfinite(ds) and layer_width(1.0, ds) <= 1.3 * layer_width(1.0, cap))
+    err.conclusive = bool(pull >= 1.0 or (sine >= cap and steepest))
+    return err
+
+
 def _solve_core(disc, S, p, h, volume, settings, check_limits=True):
     """Continuation in V from the start state (S, p) to ``volume``, Newton at each step,
     physical checks.  Returns (S, p, total Newton iterations)."""
@@ -495,9 +525,9 @@ def _solve_core(disc, S, p, h, volume, settings, check_limits=True):
                             if smax >= settings.max_contact_sine else
                             f"the tips would carry more than the whole pull (|p||A|/(2 pi rho N)"
                             f"={pull:.4f}, must be < 1; largest sin(phi)={smax:.5f} at tip {k})")
-                    raise NoPinnedSurfaceError(
+                    raise _verdict(NoPinnedSurfaceError(
                         f"no pinned surface at V/V_flat={Vt / Vflat:.4f}: {what}; a wetting "
-                        "meniscus depins there")
+                        "meniscus depins there"), disc, settings, k, smax, pull, Vt / Vflat)
         except ConvergenceError as exc:
             halvings += 1
             if halvings > settings.max_step_halvings:
