@@ -161,7 +161,8 @@ class DynamicsSettings:
         with ``stop_reason = depinned``.
     depin_margin : float
         When the existence check finds a surface at the failing trial state but less than
-        ``max(depin_margin, extrapolation error)`` (in ``V/V_flat``) above the existence limit
+        ``max(depin_margin, the limit's error, the solver's reach)`` (in ``V/V_flat``; reach: how far
+        above the limit the surface meets the solver's contact-sine cap) above the existence limit
         at those tips, the run ends ``depinned`` too: it has reached the limit within the
         limit's own accuracy (errata I4: ~1e-3), and creeping towards it in ever smaller
         steps would only resolve the solver's reach, not physics.
@@ -675,6 +676,9 @@ RETRY_HALVINGS = 4
 RETRY_COLD_STEPS = 4
 #: volume step (V/V_flat) of the existence check's continuation from V_flat
 EXISTENCE_STEP = 0.01
+#: the existence check repeats its decision on a refined mesh (error estimate) when the limit it
+#: found lies within this of the trial volume (V/V_flat)
+EXISTENCE_REFINE_WITHIN = 0.01
 
 
 @dataclass
@@ -1111,40 +1115,31 @@ class TipDynamics:
         raise _Depinned(v, "; ".join(errs), X.copy(), h.copy())
 
     def existence(self, X, h, v) -> dict:
-        """Whether a pinned surface exists at tips ``X`` (heights ``h``) and ``V/V_flat = v``,
-        by the physical criterion of :func:`elastocap.pillars.interface_existence.existence_limit`
-        (continuation in the volume from ``V_flat`` at these tips, on a mesh whose tip layers
-        follow the steepening surface, to where the surface turns vertical at a tip edge).
+        """Whether a pinned surface exists at tips ``X`` (heights ``h``) and ``V/V_flat = v``, by
+        the physical criterion (the surface turning vertical at a tip edge): the decision of
+        :func:`elastocap.pillars.interface_existence.existence_at` at these tips, on the
+        retries' mesh settings, repeated on a mesh refined by ``LEVEL_FACTOR`` when the limit
+        lies within ``EXISTENCE_REFINE_WITHIN`` of ``v`` (the error estimate under refinement).
 
-        Returns ``{'exists': bool | None, 'limit', 'error', 'last_admissible', 'reason',
-        'tip'}``: ``exists`` is True when the branch was solved at or below ``v``, False when
-        it ends above ``v`` with the surface vertical at a tip edge (or the tips carrying the
-        whole pull), None when it ended on a Newton failure (no verdict)."""
-        from .interface_existence import existence_limit
+        Returns ``{'exists': bool | None, 'limit', 'error', 'reach', 'last_admissible',
+        'reason', 'tip', 'levels'}``: ``exists`` True when ``v`` lies at or above the limit
+        located at these tips, False below it, None when no level was conclusive (no verdict).
+        Why not :func:`existence_limit` (as before): on the clustered tips of the ros2 6x6 of
+        issue 13 its continuation failed at V/V_flat 0.94, the check was inconclusive and the
+        run crawled at tip 10 instead of stopping (docs/pillars-dynamics.md)."""
+        from .interface_existence import existence_at
 
         t0 = time.perf_counter()
         self.existence_checks += 1
         try:
-            # each solve of the continuation fails fast (its own volume step is halved down to
-            # volume_tol instead); the mesh and tolerances are the dynamics' own
-            res = existence_limit(self.array, X, h, replace(self.retry_interface, max_step_halvings=1),
-                                  step=EXISTENCE_STEP)
+            return existence_at(self.array, X, h, v, self.retry_interface, levels=2,
+                                refine_within=EXISTENCE_REFINE_WITHIN, step=EXISTENCE_STEP)
         except (NoPinnedSurfaceError, ConvergenceError, PhysicalLimitError) as e:
-            return {"exists": None, "limit": math.nan, "error": math.nan, "last_admissible": math.nan,
-                    "reason": f"existence check failed: {e}", "tip": None}
+            return {"exists": None, "limit": math.nan, "error": math.nan, "reach": math.nan,
+                    "last_admissible": math.nan, "reason": f"existence check failed: {e}", "tip": None,
+                    "levels": []}
         finally:
             self.existence_seconds += time.perf_counter() - t0
-        lo = res["lower"]
-        last = float(lo["last_admissible"])
-        if last <= v + 1e-12:
-            exists = True
-        elif lo["reason"] in ("vertical", "pull"):
-            exists = False
-        else:
-            exists = None
-        return {"exists": exists, "limit": float(lo["volume_fraction"]),
-                "error": float(lo.get("extrapolation_error", math.nan)), "last_admissible": last,
-                "reason": str(lo["reason"]), "tip": lo.get("tip")}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1381,22 +1376,37 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     lu, lu_dt = None, None
     lam_mem = 0.0  # stiffest rate seen over the recent accepted steps (stability_memory)
 
+    def margin_of(vd):
+        """How close above the existence limit a failing trial state counts as having reached
+        it: the largest of ``depin_margin``, the limit's error estimate and the solver's reach
+        (how far above the limit the surface meets the contact-sine cap: no solve with the
+        physical checks converges closer)."""
+        return max([st.depin_margin] + [float(vd.get(k, math.nan)) for k in ("error", "reach")
+                                        if math.isfinite(float(vd.get(k, math.nan)))])
+
     def depinned(dp, vd):
         # the surface exists at (t, X) but, by the existence check at the trial state a
-        # depin_dt later, not there: it ceases to exist here
+        # depin_dt later, not there (or only within margin_of(vd) of its limit): it ceases to exist here
         sines = tip_contact_sines(cur.sol)
         worst = np.nonzero(sines >= 0.98 * sines.max())[0]
         if vd.get("tip") is not None and int(vd["tip"]) not in worst:
             worst = np.append(worst, int(vd["tip"]))
-        within = "" if vd["exists"] is False else (
-            f" (a surface was still found there, within {max(st.depin_margin, vd['error']):.1e} of the limit)")
-        msg = (f"depinned{within}: no pinned liquid surface at V/V_flat = {dp.volume_fraction:.4f} beyond t = "
-               f"{t:.4g} tau_m: continued from V_flat at the tips reached, the surface "
-               f"{'turns vertical at the edge of tip ' + str(vd['tip']) if vd['reason'] == 'vertical' else 'makes the tips carry the whole pull'}"
-               f" at V/V_flat = {vd['limit']:.4f} +- {vd['error']:.1e} (last solved {vd['last_admissible']:.4f}); "
-               f"last pinned state at V/V_flat = {cur.v:.4f}, pull fraction {cur.sol.pull_fraction:.3f}, "
-               f"steepest contact line on tip(s) {', '.join(str(int(w)) for w in worst)} "
-               f"(|sin phi| = {sines.max():.3f})")
+        where = ("turns vertical at the edge of tip " + str(vd["tip"]) if vd["reason"] == "vertical"
+                 else "makes the tips carry the whole pull")
+        if vd["exists"] is False:
+            head = (f"depinned: no pinned liquid surface at V/V_flat = {dp.volume_fraction:.4f} beyond t = "
+                    f"{t:.4g} tau_m: at the tips reached, continued from V_flat, the surface {where}")
+        else:
+            head = (f"depinned: at V/V_flat = {dp.volume_fraction:.4f} beyond t = {t:.4g} tau_m the pinned "
+                    f"surface is {dp.volume_fraction - vd['limit']:.1e} above its existence limit at the tips "
+                    f"reached, closer than {margin_of(vd):.1e} (the largest of depin_margin, the limit's "
+                    f"error and the solver's reach {vd.get('reach', math.nan):.1e} at its contact-sine cap): "
+                    f"continued from V_flat, the surface {where}")
+        lev = vd.get("levels") or []
+        msg = (f"{head} at V/V_flat = {vd['limit']:.4f} +- {vd['error']:.1e} (last solved "
+               f"{vd['last_admissible']:.4f}; {len(lev)} mesh level(s)); last pinned state at V/V_flat = "
+               f"{cur.v:.4f}, pull fraction {cur.sol.pull_fraction:.3f}, steepest contact line on tip(s) "
+               f"{', '.join(str(int(w)) for w in worst)} (|sin phi| = {sines.max():.4f})")
         return finish("depinned", msg, worst, dp.volume_fraction)
 
     checked_at = None  # (accepted-step count, verdict) of the last existence check
@@ -1523,8 +1533,8 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                     verdicts.append(vd)
                     checked_at = (n_acc, vd)
                 vd = checked_at[1]
-                near = vd["exists"] is True and dp.volume_fraction < vd["limit"] + max(
-                    st.depin_margin, vd["error"] if math.isfinite(vd["error"]) else 0.0)
+                near = vd["exists"] is True and math.isfinite(vd["limit"]) and \
+                    dp.volume_fraction < vd["limit"] + margin_of(vd)
                 if vd["exists"] is False or near:
                     return depinned(dp, vd)
                 # the surface exists (or the check is inconclusive): a numerical failure, not

@@ -33,6 +33,7 @@ symmetry (``make_mesh(symmetric=True)``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -313,3 +314,214 @@ def _unbounded(v, sol):
                                                        "dofs": None},
            "force_balance_volume_fraction": None, "force_balance_reason": "unbounded"}
     return res
+
+
+# ----------------------------------------------------------------------------------------------
+# a decision at given tips and volume (the dynamics' existence check)
+# ----------------------------------------------------------------------------------------------
+#: :func:`existence_at`'s march on the fixed mesh: a trial state is accepted only if its angle
+#: gap is at least this fraction of the previous state's (inside the fit window) ...
+MARCH_KEEP = 0.4
+#: ... and, entering the window from outside, at least this fraction of FIT_WINDOW (so that
+#: the fit window holds several states even where ``g(V)`` is far from linear outside it)
+MARCH_ENTRY = 0.6
+#: a step at most this factor longer than the last accepted one
+MARCH_GROWTH = 2.0
+#: :func:`existence_at`'s second level: every mesh length divided by this factor
+LEVEL_FACTOR = 1.5
+
+
+def _limit_on_level(array, X, h, v_target, settings, step, volume_tol, designs, max_solves):
+    """One mesh level of :func:`existence_at` (its docstring): returns a dict with
+    ``conclusive``, ``limit``, ``extrapolation_error``, ``reach``, ``tip``, ``reason``,
+    ``last_admissible``, ``design_sine``, ``dofs``, ``solves``, ``fit``, and, when phase 1
+    already solved ``v_target`` far from the limit, ``solved_far``."""
+    from .interface import flat_volume, layer_fits, solve_interface
+    from .mesh import make_mesh
+
+    n = array.n_pillars
+    Vf = flat_volume(array)
+    count = [0]
+    cap = float(settings.max_contact_sine)
+    fixed = replace(settings, max_step_halvings=min(int(settings.max_step_halvings), 2))
+    last_adm = [math.inf]
+
+    def solve(v, s, **kw):
+        count[0] += 1
+        sol = solve_interface(array, X, h, v * Vf, s, **kw)
+        if sol.contact_sine < cap:
+            last_adm[0] = min(last_adm[0], float(v))
+        return sol
+
+    out = {"conclusive": False, "limit": math.nan, "extrapolation_error": math.nan, "reach": math.nan,
+           "tip": None, "reason": "newton", "design_sine": None, "dofs": None, "fit": None}
+
+    def done(**kw):
+        out.update(kw)
+        out["solves"] = count[0]
+        out["last_admissible"] = float(last_adm[0]) if math.isfinite(last_adm[0]) else math.nan
+        return out
+
+    # phase 1: adaptive meshes from V_flat down to the fit window (or to the target, if the
+    # surface is still far from vertical there)
+    try:
+        sol = solve(1.0, settings)
+    except (NoPinnedSurfaceError, ConvergenceError) as e:
+        return done(reason=f"no surface at V_flat: {e}")
+    v, dv = 1.0, float(step)
+    outside = (v, sol)
+    while True:
+        g, tip = angle_gap(sol)
+        if g > FIT_WINDOW:
+            outside = (v, sol)
+        if g <= FIT_WINDOW or sol.contact_sine >= SWITCH_SINE:
+            break
+        if v <= v_target + 1e-12:
+            return done(conclusive=True, reason="solved", tip=int(tip), solved_far=float(g))
+        if dv <= volume_tol:
+            break  # phase 2 takes over from the last state outside the window
+        vt = round(max(v - dv, v_target) if v - dv < v_target < v else v - dv, 12)
+        keep = settings.tip_layer and layer_fits(settings, sol.mesh, sol.tip_contact_sine)
+        try:
+            new = solve(vt, settings, initial=sol, mesh=sol.mesh if keep else None)
+        except (NoPinnedSurfaceError, ConvergenceError):
+            dv *= 0.5
+            continue
+        sol, v = new, vt
+    # phase 2: one fixed mesh per design of the ladder, marching down from the last state
+    # outside the fit window with steps set by the angle gap's own rate
+    v0, s0 = outside
+    reason = "newton"
+    for d in designs:
+        if count[0] >= max_solves:
+            reason = f"solve budget {max_solves} exhausted"
+            break
+        g_min = float(np.arccos(d))
+        g_stop = 0.85 * g_min
+        m = make_mesh(array, X, settings, contact_sine=np.full(n, float(d)))
+        cur = None
+        for init in (s0, None):  # warm first: a cold start may land on a spurious cliff
+            try:
+                cur = solve(v0, fixed, initial=init, mesh=m, check_limits=False)
+                break
+            except (NoPinnedSurfaceError, ConvergenceError):
+                continue
+        if cur is None:
+            continue
+        states, v, dv_last = [], v0, None
+        while count[0] < max_solves:
+            g, tip = angle_gap(cur)
+            states.append((v, g, tip))
+            if g < g_stop:
+                break
+            dv = 0.2 * float(step)
+            if len(states) >= 2 and states[-1][1] < states[-2][1]:
+                (v1, g1, _), (v2, g2, _) = states[-2], states[-1]
+                dv = 0.35 * g2 / ((g1 - g2) / abs(v2 - v1))
+            if dv_last is not None:
+                dv = min(dv, MARCH_GROWTH * dv_last)
+            floor = MARCH_ENTRY * FIT_WINDOW if g > FIT_WINDOW else MARCH_KEEP * g
+            while dv > 1e-3 * volume_tol and count[0] < max_solves:
+                vt = round(v - dv, 12)
+                try:
+                    new = solve(vt, fixed, initial=cur, mesh=m, check_limits=False)
+                except (NoPinnedSurfaceError, ConvergenceError):
+                    dv *= 0.5
+                    continue
+                if angle_gap(new)[0] < floor:
+                    dv *= 0.5  # a dive through the window (or onto a cliff past the limit)
+                    continue
+                cur, v, dv_last = new, vt, dv
+                break
+            else:
+                break
+        fit = np.array([(vv, gg) for vv, gg, _ in states if g_min <= gg <= FIT_WINDOW])
+        if len(fit) < 3:
+            reason = f"fewer than 3 states in the fit window on the {d} design"
+            continue
+        deg = 3 if len(fit) >= 5 else 2
+        c_hi = np.polyfit(fit[:, 1], fit[:, 0], deg)
+        v_hi = float(np.polyval(c_hi, 0.0))
+        v_lo = float(np.polyval(np.polyfit(fit[:, 1], fit[:, 0], deg - 1), 0.0))
+        reach = float(np.polyval(c_hi, float(np.arccos(cap)))) - v_hi
+        return done(conclusive=True, limit=v_hi, extrapolation_error=abs(v_hi - v_lo), reach=reach,
+                    tip=int(states[-1][2]), reason="vertical", design_sine=float(d), dofs=int(cur.dofs),
+                    fit={"volume_fraction": [float(s[0]) for s in states],
+                         "angle_gap": [float(s[1]) for s in states]})
+    return done(reason=reason)
+
+
+def existence_at(array, tip_positions, tip_heights, volume_fraction: float, settings=None, *,
+                 levels: int = 1, refine_within: float = math.inf, step: float = 0.01,
+                 volume_tol: float = 2e-4, designs=FALLBACK_DESIGNS, max_solves: int = 60) -> dict:
+    """Whether a surface pinned on every tip exists at these tips at ``V/V_flat =
+    volume_fraction``: a decision by the physical criterion of :func:`existence_limit` (the
+    surface turning vertical at a tip edge, the simple root of the angle gap ``g(V)``), made
+    for tips in any arrangement (clustered tips included) and at a volume next to the limit.
+
+    Phase 1: continuation from ``V_flat`` on the solver's adaptive meshes in steps of ``step``
+    (halved on failure), until the angle gap enters the fit window (``g <= FIT_WINDOW``) or the
+    target volume is solved first (then: exists, far from the limit, ``reason='solved'``).
+    Phase 2: on one fixed mesh built at the tips with ring layers designed for the first sine of
+    ``designs`` the solver converges on (the fallback ladder of :func:`existence_limit`), a
+    march down in ``V`` from the last phase-1 state outside the window, each state warm-started
+    from the previous one, the next step 35 % of the way to the root predicted by the last two
+    states, at most ``MARCH_GROWTH`` times the last accepted step, and a trial state accepted
+    only if it does not dive through the window (``g`` at least ``MARCH_ENTRY FIT_WINDOW`` when
+    entering it, at least ``MARCH_KEEP`` of the previous ``g`` inside); until ``g`` is below
+    0.85 ``arccos(design)``.  The limit ``V*`` is the value at ``g = 0`` of the least-squares
+    fit of ``V(g)`` through the states with ``arccos(design) <= g <= FIT_WINDOW`` (cubic from 5
+    states, else quadratic), its extrapolation error the difference from the fit one degree
+    lower.  Why not :func:`existence_limit` itself: on clustered tips whose surface is steep
+    already at ``V_flat`` (the 6x6 of issue 13: ``sin phi = 0.94`` at tip 10), ``g(V)`` is flat
+    and then drops sharply, so its linear predictor proposes volume steps of 0.3, each failing
+    and halved, and its entry step lands past the window: inconclusive after ~100 solves.
+
+    ``levels=2``: the decision repeated with every mesh length divided by ``LEVEL_FACTOR``
+    (only if the first level's limit lies within ``refine_within`` of ``volume_fraction``);
+    ``error`` is then the largest of the two extrapolation errors and the difference of the
+    two limits, and ``limit`` the finer level's.
+
+    Returns ``{'exists': True | False | None, 'limit', 'error', 'reach', 'last_admissible',
+    'reason', 'tip', 'levels'}``: ``exists`` True when ``volume_fraction >= limit`` (or phase 1
+    solved it far from vertical), False below, None when no level was conclusive; ``reach``:
+    how far above the limit the surface's contact sine reaches ``settings.max_contact_sine``
+    (the solver's cap: closer to the limit than this no solve with the physical checks on
+    converges); ``tip``: where the surface turns vertical; ``levels``: per level the limit,
+    its extrapolation error, the design, the dofs and the solves."""
+    from .interface import InterfaceSolverSettings
+
+    settings = InterfaceSolverSettings() if settings is None else settings
+    n = array.n_pillars
+    h = np.asarray(tip_heights, dtype=float).reshape(-1)
+    if h.size == 1:
+        h = np.full(n, float(h[0]))
+    X = np.asarray(tip_positions, dtype=float).reshape(n, 2)
+    v = float(volume_fraction)
+    rows = []
+    for lev in range(int(levels)):
+        s = settings if lev == 0 else settings.refined(LEVEL_FACTOR ** lev)
+        if lev > 0 and not (rows[0]["conclusive"] and rows[0]["reason"] == "vertical"
+                            and abs(v - rows[0]["limit"]) < refine_within):
+            break
+        rows.append(_limit_on_level(array, X, h, v, s, step, volume_tol, designs, max_solves))
+    good = [r for r in rows if r["conclusive"]]
+    summary = [{k: r.get(k) for k in ("limit", "extrapolation_error", "design_sine", "dofs", "solves",
+                                       "reason")} for r in rows]
+    if not good:
+        r = rows[-1]
+        return {"exists": None, "limit": math.nan, "error": math.nan, "reach": math.nan,
+                "last_admissible": r["last_admissible"], "reason": r["reason"], "tip": r["tip"],
+                "levels": summary}
+    r = good[-1]
+    if r["reason"] == "solved":
+        return {"exists": True, "limit": math.nan, "error": math.nan, "reach": math.nan,
+                "last_admissible": r["last_admissible"], "reason": "solved", "tip": r["tip"],
+                "levels": summary}
+    err = max(x["extrapolation_error"] for x in good if x["reason"] == "vertical")
+    lims = [x["limit"] for x in good if x["reason"] == "vertical"]
+    if len(lims) >= 2:
+        err = max(err, abs(lims[-1] - lims[-2]))
+    return {"exists": bool(v >= r["limit"]), "limit": float(r["limit"]), "error": float(err),
+            "reach": float(r["reach"]), "last_admissible": r["last_admissible"], "reason": "vertical",
+            "tip": r["tip"], "levels": summary}
