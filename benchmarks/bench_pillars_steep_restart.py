@@ -4,6 +4,12 @@ with the sticky steep tip layers of :meth:`elastocap.pillars.dynamics.TipDynamic
 
 Usage: ``python benchmarks/bench_pillars_steep_restart.py ARCHIVE.nc --mode new --wall 600``
 
+``--existence``: instead of restarting, the existence check at the archive's last state (its tips,
+heights and volume) made the former way (``existence_limit`` with ``max_step_halvings=1``, as
+``TipDynamics.existence`` called it up to session 9) and the new way
+(:func:`elastocap.pillars.interface_existence.existence_at`, two mesh levels), with the number
+of interface solves and the CPU of each; one JSON line (``--existence-from-json`` builds the table).
+
 The model is the archive's own (its overrides, built by the scene's ``build_model``), refined as
 often as the archive's run refined it (``mesh_refinements``); the volume path is the archive's,
 shifted so that the restart's t = 0 is the archive's last t.  Prints one JSON line: accepted
@@ -86,6 +92,78 @@ def restart(archive: str, mode: str, wall: float) -> dict:
     return out
 
 
+def existence_rows(archive: str) -> dict:
+    """The former and the new existence check at the last state of ``archive`` (module docstring)."""
+    import xarray as xr
+
+    import elastocap.pillars.interface as I
+    from elastocap.pillars.interface_existence import existence_at, existence_limit
+
+    ds = xr.open_dataset(archive)
+    X = np.asarray(ds.X.values[-1], float)
+    t0 = float(ds.tau.values[-1])
+    n_ref = int(ds["mesh_refinements"].values) if "mesh_refinements" in ds else 0
+    ov = archive_overrides(ds, drop=("exp.wall_time_limit", "hydra.", "figures="))
+    out = {"archive": archive, "t0": t0, "overrides": ov, "refinements": n_ref,
+           "stop": str(ds.attrs.get("stop_reason", "")), "rows": []}
+    count = [0]
+    orig = I.solve_interface
+
+    def counted(*a, **k):
+        count[0] += 1
+        return orig(*a, **k)
+
+    I.solve_interface = counted
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            model = scene_model(ov, tmp)
+            for _ in range(n_ref):
+                model.refine(model.settings.refine_factor)
+            v = float(model.volume(t0))
+            _, h = model.elastic_forces(X)
+            out["V"] = v
+            s = model.retry_interface
+            count[0], c0 = 0, time.process_time()
+            lo = existence_limit(model.array, X, h, replace(s, max_step_halvings=1), step=0.01)["lower"]
+            last = float(lo["last_admissible"])
+            exists = True if last <= v + 1e-12 else (False if lo["reason"] in ("vertical", "pull") else None)
+            out["rows"].append({"check": "former: existence_limit (max_step_halvings=1, both sides)",
+                                "exists": exists, "limit": float(lo["volume_fraction"]),
+                                "error": float(lo.get("extrapolation_error", float("nan"))),
+                                "reach": float("nan"), "reason": str(lo["reason"]), "tip": lo.get("tip"),
+                                "last_admissible": last, "solves": count[0], "cpu": time.process_time() - c0})
+            count[0], c0 = 0, time.process_time()
+            vd = existence_at(model.array, X, h, v, s, levels=2, step=0.01)
+            out["rows"].append({"check": "new: existence_at (2 mesh levels)", "exists": vd["exists"],
+                                "limit": vd["limit"], "error": vd["error"], "reach": vd["reach"],
+                                "reason": vd["reason"], "tip": vd["tip"], "last_admissible": vd["last_admissible"],
+                                "solves": count[0], "cpu": time.process_time() - c0, "levels": vd["levels"]})
+    finally:
+        I.solve_interface = orig
+    return out
+
+
+def existence_table(res: list[dict], load: str = "") -> str:
+    """Markdown table of :func:`existence_rows` results (one per archive)."""
+    cols = ("| archive state | check | verdict at the state's volume | existence limit (V/V_flat) | error | "
+            "solver's reach above it | reason | tip | last solved under the cap | per level: limit (extrapolation "
+            "error; design; dofs; solves) | interface solves | CPU (s) |")
+    out = [cols, "|" + "---|" * (cols.count("|") - 1)]
+    for r in res:
+        state = f"`{r['archive']}` t = {r['t0']:.2f}, V/V_flat = {r['V']:.5f} ({r['stop']})"
+        for row in r["rows"]:
+            lev = "; ".join(f"{x['limit']:.5f} ({x['extrapolation_error']:.1e}; {x['design_sine']}; {x['dofs']}; "
+                            f"{x['solves']})" for x in row.get("levels", []) if x.get("limit") is not None
+                            and x.get("reason") == "vertical") or "-"
+            word = {True: "exists", False: "no surface", None: "inconclusive"}[row["exists"]]
+            out.append(f"| {state} | {row['check']} | {word} | {row['limit']:.5f} | {row['error']:.1e} | "
+                       f"{row['reach']:.1e} | {row['reason']} | {row['tip']} | {row['last_admissible']:.5f} | {lev} | "
+                       f"{row['solves']} | {row['cpu']:.0f} |")
+    return ("CPU = `time.process_time`" + (f"; load average {load}" if load else "") + ".\n\n"
+            + "\n".join(out) + "\n\n(`python benchmarks/bench_pillars_steep_restart.py ARCHIVE --existence`, "
+            "nice -n 10; table spliced with `--existence-from-json`)\n")
+
+
 def table(rows: list[dict], load: str = "") -> str:
     """The markdown table of restart rows (one per JSON line)."""
     r0 = rows[0]
@@ -118,7 +196,25 @@ def main(argv=None):
     ap.add_argument("--from-json", nargs="+", help="build the table from these printed JSON lines instead")
     ap.add_argument("--load", default="", help="load average to quote beside the times")
     ap.add_argument("--doc", help="splice the table into this markdown file (block bench_pillars_steep_restart)")
+    ap.add_argument("--existence", action="store_true", help="the former and the new existence check at the "
+                    "archive's last state instead of a restart (one JSON line)")
+    ap.add_argument("--existence-from-json", nargs="+", help="build the existence table (block "
+                    "bench_pillars_existence_at of --doc) from these printed JSON lines")
     a = ap.parse_args(argv)
+    if a.existence_from_json:
+        res = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in a.existence_from_json]
+        text = existence_table(res, a.load)
+        if a.doc:
+            from _splice import splice
+
+            splice(a.doc, "bench_pillars_existence_at", text)
+        print(text)
+        return
+    if a.existence:
+        if not a.archive:
+            raise SystemExit("give an archive")
+        print(json.dumps(existence_rows(a.archive), default=str), flush=True)
+        return
     if a.from_json:
         rows = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in a.from_json]
         text = table(rows, a.load) + ("\n(`python benchmarks/bench_pillars_steep_restart.py ARCHIVE --mode old|new "

@@ -161,7 +161,7 @@ class DynamicsSettings:
         with ``stop_reason = depinned``.
     depin_margin : float
         When the existence check finds a surface at the failing trial state but less than
-        ``max(depin_margin, the limit's error, the solver's reach)`` (in ``V/V_flat``; reach: how far
+        ``max(depin_margin, the limit's error + the solver's reach)`` (in ``V/V_flat``; reach: how far
         above the limit the surface meets the solver's contact-sine cap) above the existence limit
         at those tips, the run ends ``depinned`` too: it has reached the limit within the
         limit's own accuracy (errata I4: ~1e-3), and creeping towards it in ever smaller
@@ -1378,17 +1378,21 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
 
     def margin_of(vd):
         """How close above the existence limit a failing trial state counts as having reached
-        it: the largest of ``depin_margin``, the limit's error estimate and the solver's reach
+        it: ``depin_margin`` or, if larger, the limit's error estimate plus the solver's reach
         (how far above the limit the surface meets the contact-sine cap: no solve with the
-        physical checks converges closer)."""
-        return max([st.depin_margin] + [float(vd.get(k, math.nan)) for k in ("error", "reach")
-                                        if math.isfinite(float(vd.get(k, math.nan)))])
+        physical checks converges closer, and the limit itself is known only to its error)."""
+        extra = sum(float(vd.get(k, math.nan)) for k in ("error", "reach")
+                    if math.isfinite(float(vd.get(k, math.nan))))
+        return max(st.depin_margin, extra)
 
     def depinned(dp, vd):
         # the surface exists at (t, X) but, by the existence check at the trial state a
         # depin_dt later, not there (or only within margin_of(vd) of its limit): it ceases to exist here
         sines = tip_contact_sines(cur.sol)
-        worst = np.nonzero(sines >= 0.98 * sines.max())[0]
+        # the tips whose angle gap arccos|sin phi| is within 1.5x of the smallest (a rule on
+        # the angle to vertical, not on the sine: 0.98 and 0.9999 are 11 and 0.8 degrees)
+        gap = np.arccos(np.clip(np.abs(sines), 0.0, 1.0))
+        worst = np.nonzero(gap <= 1.5 * gap.min() + 1e-12)[0]
         if vd.get("tip") is not None and int(vd["tip"]) not in worst:
             worst = np.append(worst, int(vd["tip"]))
         where = ("turns vertical at the edge of tip " + str(vd["tip"]) if vd["reason"] == "vertical"
@@ -1399,8 +1403,8 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         else:
             head = (f"depinned: at V/V_flat = {dp.volume_fraction:.4f} beyond t = {t:.4g} tau_m the pinned "
                     f"surface is {dp.volume_fraction - vd['limit']:.1e} above its existence limit at the tips "
-                    f"reached, closer than {margin_of(vd):.1e} (the largest of depin_margin, the limit's "
-                    f"error and the solver's reach {vd.get('reach', math.nan):.1e} at its contact-sine cap): "
+                    f"reached, closer than {margin_of(vd):.1e} (depin_margin, or the limit's error plus the "
+                    f"solver's reach {vd.get('reach', math.nan):.1e} at its contact-sine cap if larger): "
                     f"continued from V_flat, the surface {where}")
         lev = vd.get("levels") or []
         msg = (f"{head} at V/V_flat = {vd['limit']:.4f} +- {vd['error']:.1e} (last solved "
