@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _pillar_archive import archive_overrides, scene_model  # noqa: E402  (this folder)
 
 
-def restart(archive: str, mode: str, wall: float) -> dict:
+def restart(archive: str, mode: str, wall: float, cap: float | None = None, depin_margin: float | None = None) -> dict:
     import xarray as xr
 
     import elastocap.pillars.dynamics as D
@@ -43,12 +43,22 @@ def restart(archive: str, mode: str, wall: float) -> dict:
     n_ref = int(ds["mesh_refinements"].values) if "mesh_refinements" in ds else 0
     ov = archive_overrides(ds, drop=("exp.wall_time_limit", "hydra.", "figures="))
     out = {"archive": archive, "mode": mode, "t0": t0, "overrides": ov, "refinements": n_ref}
+    if cap is not None:
+        out["mode"] += f", cap {cap:g}"
+    if depin_margin is not None:
+        out["mode"] += f", depin_margin {depin_margin:g}"
     def probe(model):
         vp = model.volume
         model.volume = D.VolumePath(v_start=vp(t0), v_end=vp.v_end, rate=vp.rate if vp(t0) > vp.v_end else 0.0)
         for _ in range(n_ref):
             model.refine(model.settings.refine_factor)
         model.settings = replace(model.settings, wall_limit=float(wall), mesh_refinements=0)
+        if cap is not None:  # the solver's contact-sine cap of every solve (warm, retries, existence)
+            model.interface = replace(model.interface, max_contact_sine=float(cap))
+            model.interface_full = replace(model.interface_full, max_contact_sine=float(cap))
+            model.retry_interface = replace(model.retry_interface, max_contact_sine=float(cap))
+        if depin_margin is not None:
+            model.settings = replace(model.settings, depin_margin=float(depin_margin))
         if mode == "old":
             model._mark_steep = lambda *a, **k: None
         c0, w0 = time.process_time(), time.perf_counter()
@@ -185,7 +195,15 @@ def table(rows: list[dict], load: str = "") -> str:
                    f"{r['retry_solves']} | {r['rescued_cont']} / {r['rescued_cold']} / {r['rescued_steep']} | "
                    f"{r['steep_solves']} | {r['steep_tips']} | {r['existence_checks']} | {r['cpu']:.0f} | "
                    f"{per_cpu} | {r['wall']:.0f} of {r.get('wall_limit', '?')} |")
-    return head + "\n".join(out) + "\n"
+    notes = []
+    for r in rows:  # the existence verdicts of the rows that have them (rows of session 10 on)
+        vds = [v for v in r.get("verdicts", []) if v.get("limit") is not None and "reach" in v]
+        if vds:
+            notes.append(f"- {r['mode']}: stop message `{r['message']}...`; existence verdicts (V/V_flat of the trial "
+                         f"state: exists, limit +- error, reach): " + "; ".join(
+                             f"{v['v']:.5f}: {v['exists']}, {v['limit']:.5f} +- {v['error']:.1e}, {v['reach']:.1e}"
+                             for v in vds))
+    return head + "\n".join(out) + "\n" + ("\n" + "\n".join(notes) + "\n" if notes else "")
 
 
 def main(argv=None):
@@ -193,16 +211,20 @@ def main(argv=None):
     ap.add_argument("archive", nargs="?")
     ap.add_argument("--mode", choices=("old", "new"), default="new")
     ap.add_argument("--wall", type=float, default=600.0, help="wall-time limit of the restart (s)")
+    ap.add_argument("--cap", type=float, default=None, help="the solver's contact-sine cap (max_contact_sine) "
+                    "of every solve of the restart (default: the archive's, 0.9999)")
+    ap.add_argument("--depin-margin", type=float, default=None, help="DynamicsSettings.depin_margin of the restart")
     ap.add_argument("--from-json", nargs="+", help="build the table from these printed JSON lines instead")
+    ap.add_argument("--block", default="bench_pillars_steep_restart", help="generated block of --doc for --from-json")
     ap.add_argument("--load", default="", help="load average to quote beside the times")
     ap.add_argument("--doc", help="splice the table into this markdown file (block bench_pillars_steep_restart)")
     ap.add_argument("--existence", action="store_true", help="the former and the new existence check at the "
                     "archive's last state instead of a restart (one JSON line)")
     ap.add_argument("--existence-from-json", nargs="+", help="build the existence table (block "
-                    "bench_pillars_existence_at of --doc) from these printed JSON lines")
+                    "bench_pillars_existence_at of --doc) from these files of printed JSON lines (every line)")
     a = ap.parse_args(argv)
     if a.existence_from_json:
-        res = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in a.existence_from_json]
+        res = [json.loads(line) for f in a.existence_from_json for line in Path(f).read_text().strip().splitlines()]
         text = existence_table(res, a.load)
         if a.doc:
             from _splice import splice
@@ -224,12 +246,12 @@ def main(argv=None):
             sys.path.insert(0, str(Path(__file__).resolve().parent))
             from _splice import splice
 
-            splice(a.doc, "bench_pillars_steep_restart", text)
+            splice(a.doc, a.block, text)
         print(text)
         return
     if not a.archive:
         raise SystemExit("give an archive (or --from-json)")
-    row = restart(a.archive, a.mode, a.wall)
+    row = restart(a.archive, a.mode, a.wall, a.cap, a.depin_margin)
     row["wall_limit"] = a.wall
     print(json.dumps(row), flush=True)
 

@@ -73,14 +73,16 @@ whose surface is near vertical stay on tip layers designed for the steepest cont
 (``steep_layer_sine``, :meth:`TipDynamics._mark_steep`).  A
 step of ``depin_dt`` that still finds no surface triggers the existence check
 (:meth:`TipDynamics.existence`, the physical criterion of
-:func:`elastocap.pillars.interface_existence.existence_limit`: continuation in the volume from
-``V_flat`` at the trial tips to where the surface turns vertical at a tip edge).
+:func:`elastocap.pillars.interface_existence.existence_at`: continuation in the volume from
+``V_flat`` at the trial tips to where the surface turns vertical at a tip edge, on two mesh
+levels near the limit).
 
 Stop reasons: ``steady`` (volume at its end value and every tip speed, instantaneous and
 averaged over two steps, below ``steady_speed``), ``time_limit``, ``wall_limit``,
 ``depinned`` (the existence check shows that no pinned surface exists at the trial state:
 its branch from ``V_flat`` ends above the trial volume with the surface vertical at a tip
-edge; the message names the volume, the limit and the tips), ``interface_failure`` (the
+edge, or ends below it by less than ``max(depin_margin, error + reach)``; the message names the
+volume, the limit and the tips), ``interface_failure`` (the
 solve kept failing down to ``dt_min`` although the existence check found a surface, or
 could not decide), ``step_underflow``.
 Nothing here does I/O.
@@ -755,7 +757,7 @@ class TipDynamics:
         self.retries = 0  #: evaluations whose warm solve failed and were retried
         self.rescued = {"continuation": 0, "cold": 0, "steep_layers": 0}  #: retries that found the surface, by kind
         self.unrescued = 0  #: evaluations that failed after every retry
-        self.existence_checks = 0  #: existence_limit calls (each a continuation from V_flat)
+        self.existence_checks = 0  #: existence checks (each a continuation from V_flat, :meth:`existence`)
         self.mesh_origin: Optional[np.ndarray] = None  #: tips at which the current mesh was built
         self.transported = 0  #: evaluations whose warm start was carried with the tips (:meth:`_transport`)
         self.transport_solves = 0  #: extra solves of those transports
