@@ -214,7 +214,7 @@ def main(argv=None):
     ap.add_argument("--cap", type=float, default=None, help="the solver's contact-sine cap (max_contact_sine) "
                     "of every solve of the restart (default: the archive's, 0.9999)")
     ap.add_argument("--depin-margin", type=float, default=None, help="DynamicsSettings.depin_margin of the restart")
-    ap.add_argument("--from-json", nargs="+", help="build the table from these printed JSON lines instead")
+    ap.add_argument("--from-json", nargs="+", help="build the table from these files of printed JSON lines (every line) instead")
     ap.add_argument("--block", default="bench_pillars_steep_restart", help="generated block of --doc for --from-json")
     ap.add_argument("--load", default="", help="load average to quote beside the times")
     ap.add_argument("--doc", help="splice the table into this markdown file (block bench_pillars_steep_restart)")
@@ -238,7 +238,7 @@ def main(argv=None):
         print(json.dumps(existence_rows(a.archive), default=str), flush=True)
         return
     if a.from_json:
-        rows = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in a.from_json]
+        rows = [json.loads(line) for f in a.from_json for line in Path(f).read_text().strip().splitlines()]
         text = table(rows, a.load) + ("\n(`python benchmarks/bench_pillars_steep_restart.py ARCHIVE --mode old|new "
                                       "--wall W`, nice -n 19, the limit checked between steps; rows spliced with `--from-json`)\n")
         if a.doc:
