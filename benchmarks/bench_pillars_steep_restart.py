@@ -102,7 +102,7 @@ def restart(archive: str, mode: str, wall: float, cap: float | None = None, depi
     return out
 
 
-def existence_rows(archive: str) -> dict:
+def existence_rows(archive: str, levels: int = 2, former: bool = True) -> dict:
     """The former and the new existence check at the last state of ``archive`` (module docstring)."""
     import xarray as xr
 
@@ -134,17 +134,18 @@ def existence_rows(archive: str) -> dict:
             out["V"] = v
             s = model.retry_interface
             count[0], c0 = 0, time.process_time()
-            lo = existence_limit(model.array, X, h, replace(s, max_step_halvings=1), step=0.01)["lower"]
-            last = float(lo["last_admissible"])
-            exists = True if last <= v + 1e-12 else (False if lo["reason"] in ("vertical", "pull") else None)
-            out["rows"].append({"check": "former: existence_limit (max_step_halvings=1, both sides)",
-                                "exists": exists, "limit": float(lo["volume_fraction"]),
-                                "error": float(lo.get("extrapolation_error", float("nan"))),
-                                "reach": float("nan"), "reason": str(lo["reason"]), "tip": lo.get("tip"),
-                                "last_admissible": last, "solves": count[0], "cpu": time.process_time() - c0})
+            lo = None if not former else existence_limit(model.array, X, h, replace(s, max_step_halvings=1), step=0.01)["lower"]
+            last = float(lo["last_admissible"]) if lo else float("nan")
+            exists = True if last <= v + 1e-12 else (False if lo and lo["reason"] in ("vertical", "pull") else None)
+            if lo is not None:
+                out["rows"].append({"check": "former: existence_limit (max_step_halvings=1, both sides)",
+                                    "exists": exists, "limit": float(lo["volume_fraction"]),
+                                    "error": float(lo.get("extrapolation_error", float("nan"))),
+                                    "reach": float("nan"), "reason": str(lo["reason"]), "tip": lo.get("tip"),
+                                    "last_admissible": last, "solves": count[0], "cpu": time.process_time() - c0})
             count[0], c0 = 0, time.process_time()
-            vd = existence_at(model.array, X, h, v, s, levels=2, step=0.01)
-            out["rows"].append({"check": "new: existence_at (2 mesh levels)", "exists": vd["exists"],
+            vd = existence_at(model.array, X, h, v, s, levels=levels, step=0.01)
+            out["rows"].append({"check": f"new: existence_at ({levels} mesh levels)", "exists": vd["exists"],
                                 "limit": vd["limit"], "error": vd["error"], "reach": vd["reach"],
                                 "reason": vd["reason"], "tip": vd["tip"], "last_admissible": vd["last_admissible"],
                                 "solves": count[0], "cpu": time.process_time() - c0, "levels": vd["levels"]})
@@ -220,6 +221,8 @@ def main(argv=None):
     ap.add_argument("--doc", help="splice the table into this markdown file (block bench_pillars_steep_restart)")
     ap.add_argument("--existence", action="store_true", help="the former and the new existence check at the "
                     "archive's last state instead of a restart (one JSON line)")
+    ap.add_argument("--levels", type=int, default=2, help="--existence: mesh levels of existence_at (factor 1.5 each)")
+    ap.add_argument("--skip-former", action="store_true", help="--existence: only the new check")
     ap.add_argument("--existence-from-json", nargs="+", help="build the existence table (block "
                     "bench_pillars_existence_at of --doc) from these files of printed JSON lines (every line)")
     a = ap.parse_args(argv)
@@ -235,7 +238,7 @@ def main(argv=None):
     if a.existence:
         if not a.archive:
             raise SystemExit("give an archive")
-        print(json.dumps(existence_rows(a.archive), default=str), flush=True)
+        print(json.dumps(existence_rows(a.archive, a.levels, not a.skip_former), default=str), flush=True)
         return
     if a.from_json:
         rows = [json.loads(line) for f in a.from_json for line in Path(f).read_text().strip().splitlines()]
