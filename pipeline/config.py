@@ -269,6 +269,9 @@ class SolverConf:
     ring_segments: Optional[int] = num(None, "[8,100000]", "a tip circle needs at least 8 segments (fewer crash Triangle or miss the pressure)")
     layer_growth: Optional[float] = num(None, "[1,4]", "ring thicknesses grow outward by a factor of at least 1")
     layer_first: Optional[float] = num(None, "(0,1]", "the first ring is a positive fraction of the steep layer's width")
+    #: Triangle's quality bound (smallest angle, degrees) of the mesh outside the tip layers
+    #: (null: the preset's, 25 deg for fast, 30 deg for the others)
+    min_angle: Optional[float] = num(None, "[0,34]", "Triangle's quality refinement terminates only up to about 34 degrees")
     # pillar dynamics (pillars_2x2, pillars, pillars_10x16): the moving interface is solved
     # at every stage of every step, so it has its own (coarser) mesh knob
     pillar_dyn_mesh_size: float = num(0.3, "(0,1]", "bulk mesh edge of the moving interface, units of D")

@@ -12,6 +12,7 @@ elastica_table_n: 500
 ring_segments: 8
 layer_growth: 2.0
 layer_first: 0.6
+min_angle: 25.0
 continuation_steps: 1
 pillar_dyn_mesh_size: 0.3
 pillar_dyn_atol: 3.0e-3

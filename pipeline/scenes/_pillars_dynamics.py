@@ -26,7 +26,8 @@ Other stop reasons: ``steady``, ``time_limit``, ``wall_limit``, ``interface_fail
 solve kept failing although a surface exists), ``step_underflow``.
 
 Solver knobs (``solver.*``, conf/solver): ``pillar_dyn_mesh_size`` (bulk mesh edge / D of the
-moving interface, on top of :data:`elastocap.pillars.interface.PRESETS` ``[solver.preset]``),
+moving interface, on top of :data:`elastocap.pillars.interface.PRESETS` ``[solver.preset]``
+and the tip-layer keys of :data:`DYNAMICS_INTERFACE_KEYS`),
 ``pillar_dyn_atol`` (error tolerance per step on the tip positions, D) and
 ``pillar_dyn_dt_max`` (largest step, tau_m) and ``pillar_dyn_method`` (``bs3`` explicit,
 ``ros2`` linearly implicit; :class:`elastocap.pillars.dynamics.DynamicsSettings`).  The static scenes' ``solver.mesh_size`` is not
@@ -153,17 +154,60 @@ def evaporation_rate_per_tau(ctx) -> tuple[float, float]:
     return r * float(ctx.groups["tau_m_s"]), r
 
 
+#: solver keys the dynamics' interface takes on top of ``PRESETS[solver.preset]`` (null: the
+#: preset's value): the tip layers (ring segments, growth, first ring), Triangle's angle bound
+#: and the Newton tolerance.  Their values in conf/solver/{fast,default}.yaml equal the PRESETS
+#: ones, so those presets' dynamics are what they were before the keys reached it.
+DYNAMICS_INTERFACE_KEYS = ("ring_segments", "layer_growth", "layer_first", "min_angle", "newton_tol")
+#: interface keys of the static pillar scenes that the dynamics does not read, with the field of
+#: :class:`~elastocap.pillars.interface.InterfaceSolverSettings` they set there: the dynamics
+#: has its own bulk mesh (``solver.pillar_dyn_mesh_size``), P2 elements, and Newton iterations,
+#: damping and continuation of the preset (a warm solve per stage; retries are the dynamics')
+STATIC_ONLY_KEYS = {"mesh_size": "mesh_size", "element_order": "element_order",
+                    "newton_max_iter": "newton_max_iter", "newton_damping": "damping",
+                    "continuation_steps": "continuation_steps"}
+
+
+def unused_solver_keys(ctx, settings) -> dict:
+    """``{key: (configured, used)}`` of the :data:`STATIC_ONLY_KEYS` set to a value other than
+    the schema's default and other than what the dynamics' interface ``settings`` use (the
+    dynamics ignores them: :func:`dynamics_interface_settings` warns and archives them)."""
+    from pipeline.config import SolverConf
+
+    sv, dflt, out = ctx.solver, SolverConf(), {}
+    for key, fld in STATIC_ONLY_KEYS.items():
+        v = sv.get(key)
+        if key == "mesh_size" or v is None:
+            continue  # mesh_size: always replaced by pillar_dyn_mesh_size (documented, not a surprise)
+        if v != getattr(dflt, key) and v != getattr(settings, fld):
+            out[key] = (v, getattr(settings, fld))
+    return out
+
+
 def dynamics_interface_settings(ctx):
-    """Interface settings of the dynamics: PRESETS[solver.preset] with solver.pillar_dyn_mesh_size."""
-    from elastocap.pillars.interface import PRESETS, InterfaceSolverSettings
+    """Interface settings of the dynamics: ``PRESETS[solver.preset]`` with the solver keys of
+    :data:`DYNAMICS_INTERFACE_KEYS` that are set (validated as in the static scenes,
+    :func:`pipeline.scenes.pillars_interface.interface_settings`) and the bulk mesh edge
+    ``solver.pillar_dyn_mesh_size``.  Keys of the static scenes that do not reach the dynamics
+    (:data:`STATIC_ONLY_KEYS`) are logged as a warning when set to a value the dynamics does
+    not use, and archived (``unused_solver_keys``)."""
+    from pipeline.scenes.pillars_interface import interface_settings
 
     sv = ctx.solver
-    base = PRESETS.get(str(sv.get("preset", "default")), InterfaceSolverSettings())
+    base = interface_settings(ctx, keys=DYNAMICS_INTERFACE_KEYS)
     h = sv.get("pillar_dyn_mesh_size")
     if h is not None:
         if not 0.0 < float(h) <= 1.0:
             raise ConfigError(f"solver.pillar_dyn_mesh_size: need 0 < size <= 1 (units of D), got {h}")
         base = replace(base, mesh_size=float(h))
+    unused = unused_solver_keys(ctx, base)
+    if unused:
+        log.warning("pillar dynamics: %s not used by the dynamics (it solves with %s; see "
+                    "_pillars_dynamics.STATIC_ONLY_KEYS)",
+                    ", ".join(f"solver.{k}={v[0]}" for k, v in unused.items()),
+                    ", ".join(f"{STATIC_ONLY_KEYS[k]}={v[1]}" for k, v in unused.items()))
+    if getattr(ctx, "extra", None) is not None:
+        ctx.extra["unused_solver_keys"] = {k: str(v[0]) for k, v in unused.items()}
     return base
 
 

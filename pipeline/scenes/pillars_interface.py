@@ -112,13 +112,15 @@ class PillarsInterfaceExp(ExpBase):
 # ------------------------------------------------------------------------------------------
 # helpers shared by the pillar scenes
 # ------------------------------------------------------------------------------------------
-def interface_settings(ctx):
+def interface_settings(ctx, keys=None):
     """:class:`elastocap.pillars.interface.InterfaceSolverSettings` from ``ctx.solver``.
 
     Starts from ``PRESETS[solver.preset]`` (the plain defaults when the preset has no
     interface entry, e.g. ``reference``) and applies the knobs ``mesh_size``,
     ``element_order``, ``newton_tol``, ``newton_max_iter``, ``newton_damping`` (->
-    ``damping``) and ``continuation_steps``.  Bad values raise ConfigError.
+    ``damping``), ``continuation_steps``, the tip layers' ``ring_segments``, ``layer_growth``,
+    ``layer_first`` and ``min_angle``; with ``keys`` only those of ``keys`` (the dynamics:
+    :data:`pipeline.scenes._pillars_dynamics.DYNAMICS_INTERFACE_KEYS`).  Bad values raise ConfigError.
     """
     from elastocap.pillars.interface import PRESETS, InterfaceSolverSettings
 
@@ -128,7 +130,9 @@ def interface_settings(ctx):
              "newton_tol": ("newton_tol", float), "newton_max_iter": ("newton_max_iter", int),
              "newton_damping": ("damping", float), "continuation_steps": ("continuation_steps", int),
              "ring_segments": ("ring_segments", int), "layer_growth": ("layer_growth", float),
-             "layer_first": ("layer_first", float)}
+             "layer_first": ("layer_first", float), "min_angle": ("min_angle", float)}
+    if keys is not None:
+        knobs = {k: v for k, v in knobs.items() if k in keys}
     kw = {}
     for key, (field_name, typ) in knobs.items():
         if sv.get(key) is not None:
@@ -147,6 +151,9 @@ def interface_settings(ctx):
     if "layer_first" in kw and not 0.0 < kw["layer_first"] <= 2.0:
         raise ConfigError(f"solver.layer_first: need 0 < first <= 2 (first ring / steep-layer width), "
                           f"got {kw['layer_first']}")
+    if "min_angle" in kw and not 0.0 <= kw["min_angle"] <= 34.0:
+        raise ConfigError(f"solver.min_angle: need 0 <= angle <= 34 degrees (Triangle's refinement does not "
+                          f"terminate above), got {kw['min_angle']}")
     for key in ("newton_max_iter", "continuation_steps"):
         if key in kw and kw[key] < 1:
             raise ConfigError(f"solver.{key}: need an integer >= 1, got {kw[key]}")

@@ -73,3 +73,45 @@ def test_large_scenes_are_configured_as_in_the_paper():
         cfg = compose([f"+exp={scene}"])
         assert (cfg.exp.nx, cfg.exp.ny, cfg.exp.V_end) == (nx, ny, v)
         assert cfg.exp.V_start > 0.966  # above the critical volume of pillars_stability
+
+
+def _dyn_iface(tmp_path, *overrides):
+    from pipeline.compose import compose
+    from pipeline.runner import prepare
+    from pipeline.scenes._pillars_dynamics import dynamics_interface_settings
+
+    ctx = prepare(compose(["+exp=pillars_2x2", *overrides]), tmp_path).ctx
+    return dynamics_interface_settings(ctx), ctx
+
+
+@pytest.mark.parametrize("preset", ["fast", "default"])
+def test_the_presets_tip_layers_reach_the_dynamics_unchanged(tmp_path, preset):
+    """conf/solver/{fast,default}.yaml give the dynamics PRESETS[preset] (with the dynamics' own
+    bulk mesh): their archived runs are what they were before the keys reached the dynamics."""
+    from dataclasses import replace
+
+    from elastocap.pillars.interface import PRESETS
+
+    s, ctx = _dyn_iface(tmp_path, f"solver={preset}")
+    assert s == replace(PRESETS[preset], mesh_size=float(ctx.solver.pillar_dyn_mesh_size))
+
+
+@pytest.mark.parametrize("key, value, field", [
+    ("ring_segments", 16, "ring_segments"), ("layer_growth", 1.6, "layer_growth"),
+    ("layer_first", 0.4, "layer_first"), ("min_angle", 30.0, "min_angle"), ("newton_tol", 1e-10, "newton_tol"),
+])
+def test_a_configured_tip_layer_key_changes_the_dynamics_interface(tmp_path, key, value, field):
+    """solver.ring_segments / layer_* / min_angle / newton_tol reach the dynamics (they did not:
+    the dynamics took PRESETS[solver.preset] only)."""
+    s0, _ = _dyn_iface(tmp_path, "solver=fast")
+    s1, _ = _dyn_iface(tmp_path, "solver=fast", f"solver.{key}={value}")
+    assert getattr(s0, field) != value and getattr(s1, field) == value
+    assert {k: v for k, v in vars(s1).items() if k != field} == {k: v for k, v in vars(s0).items() if k != field}
+
+
+def test_a_key_the_dynamics_does_not_read_is_flagged_and_a_bad_angle_rejected(tmp_path, caplog):
+    _, ctx = _dyn_iface(tmp_path, "solver=fast", "solver.newton_max_iter=7")
+    assert ctx.extra["unused_solver_keys"] == {"newton_max_iter": "7"}
+    assert "solver.newton_max_iter=7 not used by the dynamics" in caplog.text
+    with pytest.raises(ConfigError, match=r"solver\.min_angle"):
+        _dyn_iface(tmp_path, "solver=fast", "solver.min_angle=40")
