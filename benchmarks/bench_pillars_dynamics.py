@@ -270,14 +270,29 @@ def compare_archives(paths):
     return out
 
 
-def _partition(ids) -> frozenset:
-    """The final cluster assignment as a set of pillar sets (labels do not matter; a negative
-    id is a lone pillar)."""
-    ids = np.asarray(ids)
-    groups = {}
-    for i, c in enumerate(ids):
-        groups.setdefault(("lone", i) if c < 0 else int(c), []).append(i)
-    return frozenset(frozenset(g) for g in groups.values())
+#: a perturbation (D) below this many times the larger step tolerance of two runs is not resolved
+#: by them: the lattice symmetries it breaks by less count as symmetries of the initial state
+#: when their final assignments are compared (session 9's proposal: each component of the
+#: perturbation at least ~10 pillar_dyn_atol)
+RESOLVE_FACTOR = 10.0
+
+
+def compare_assignments(arr, ds, ref, factor: float = RESOLVE_FACTOR) -> dict:
+    """The final assignments of two archives of one array as partitions
+    (:func:`elastocap.pillars.clusters.matching_symmetry`): ``plain`` (labels aside),
+    ``group`` (names of the lattice symmetries that keep both initial states within ``tol =
+    factor * max(atol)``), ``via`` (the symmetry of ``group`` that maps the run's partition onto
+    the reference's, None if none does)."""
+    from elastocap.pillars.clusters import matching_symmetry, same_partition, state_symmetries
+
+    ids, rids = np.asarray(ds["cluster_id"].values)[-1], np.asarray(ref["cluster_id"].values)[-1]
+    tol = factor * max(float(ds["atol"]), float(ref["atol"]))
+    mine = state_symmetries(arr, np.asarray(ds["X"].values)[0], tol)
+    theirs = {g.name for g in state_symmetries(arr, np.asarray(ref["X"].values)[0], tol)}
+    group = [g for g in mine if g.name in theirs]
+    g = matching_symmetry(ids, rids, group)
+    return {"plain": same_partition(ids, rids), "tol": tol, "group": [h.name for h in group],
+            "via": None if g is None else g.name}
 
 
 def _assignment_map(bases, ids) -> str:
@@ -311,11 +326,26 @@ def _divergence_time(ds, ref, threshold: float) -> float:
     return float(t[hit[0]]) if len(hit) else float("nan")
 
 
+def _layers(prov) -> str:
+    """The archived tip layers of the dynamics' interface (extra_interface_settings)."""
+    import json
+
+    raw = (getattr(prov, "extra", None) or {}).get("interface_settings") if prov is not None else None
+    if isinstance(raw, str):
+        raw = json.loads(raw)
+    if not raw:
+        return "?"
+    return (f"{raw['ring_segments']}, {raw['layer_growth']:g}, {raw['layer_first']:.3g}, {raw['min_angle']:g}, "
+            f"{raw['newton_tol']:g}")
+
+
 def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     """One row per run of one array and seed that differ in solver knobs / the perturbation
     amplitude (issue 13: which knob sets the fast preset's final clusters apart from the
     default's): the overrides that are not common to every run, stop, CPU, final clusters,
-    whether the final assignment (as a partition of the pillars) is the reference run's, the
+    whether the final assignment (as a partition of the pillars) is the reference run's, as it is
+    and modulo the lattice symmetries that both initial states keep within ``RESOLVE_FACTOR``
+    times the larger step tolerance (:func:`compare_assignments`), the
     largest final tip distance to the reference and the first time the tips part from the
     reference's by more than each of ``thresholds`` (D)."""
     from pipeline.archive import open_archive
@@ -331,13 +361,15 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     over = [set(str(w) for w in (prov.overrides if prov is not None else [])) for _, _, prov in runs]
     common = set.intersection(*over) if over else set()
     rds, _ = open_archive(ref_path)
-    rpart = _partition(np.asarray(rds["cluster_id"].values)[-1])
     rX = np.asarray(rds["X"].values)[-1]
-    head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | stop | t_end (tau_m) | accepted steps | "
-            "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | same final assignment as the reference | "
+    head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | tip layers: ring segments, growth, "
+            "first ring, min angle (deg), Newton tol | stop | t_end (tau_m) | accepted steps | "
+            "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | "
+            "same partition as the reference | lattice symmetries both initial states keep within "
+            f"{RESOLVE_FACTOR:g} atol | same partition modulo those (via) | "
             "largest final tip distance to the reference (D) | "
             + " | ".join(f"tips part from the reference's by > {th:g} D at t (tau_m)" for th in thresholds) + " |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
     rows = []
     for (p, ds, prov), ov in zip(runs, over):
         name = os.path.basename(os.path.dirname(p)) or p
@@ -345,13 +377,12 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         if "tau" not in ds.sizes:  # a failed run's archive holds no trajectory
             err = str(ds.attrs.get("failure_reason", "no trajectory stored"))[:160].replace("|", "\\|")
             rows.append(f"| {name} | {extra or '(none)'} | | | {ds.attrs.get('status', 'failed')}: {err} |"
-                        + " |" * (8 + len(thresholds)))
+                        + " |" * (11 + len(thresholds)))
             continue
         st = _step_stats(ds, prov)
         counts = np.asarray(ds["cluster_counts"].values)[-1]
         sizes = np.asarray(ds["cluster_size"].values)
         csz = ", ".join(f"{sz}: {c}" for sz, c in zip(sizes, counts) if c)
-        part = _partition(np.asarray(ds["cluster_id"].values)[-1])
         from pipeline.figures.pillars_dynamics import _array_of
         from elastocap.pillars.mesh import pillar_bases
 
@@ -363,12 +394,20 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         x0 = "; ".join(f"{x:+.4f}, {y:+.4f}" for x, y in X0) if len(X0) <= 2 else f"{len(X0)} tips"
         dX = float(np.max(np.linalg.norm(np.asarray(ds["X"].values)[-1] - rX, axis=-1)))
         isref = os.path.abspath(p) == os.path.abspath(ref_path)
+        cmp = compare_assignments(arr, ds, rds)
+        group = ", ".join(n for n in cmp["group"] if n != "identity") or "identity only"
+        if isref:
+            same, modulo = "(reference)", "(reference)"
+        else:
+            same = "yes" if cmp["plain"] else "no"
+            modulo = "no" if cmp["via"] is None else ("yes" if cmp["via"] == "identity" else f"yes ({cmp['via']})")
+        lay = _layers(prov)
         tdiv = " | ".join("(reference)" if isref else
                           (lambda v: "never" if np.isnan(v) else f"{v:.1f}")(_divergence_time(ds, rds, th))
                           for th in thresholds)
-        rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | "
+        rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | {lay} | "
                     f"{ds.attrs.get('stop_reason') or ds.attrs.get('status')} | {float(ds['tau'].values[-1]):.1f} | {st['steps']} | "
-                    f"{st['cpu_txt']} | {x0} | {csz} | `{amap}` | {'(reference)' if isref else ('yes' if part == rpart else 'no')} | "
+                    f"{st['cpu_txt']} | {x0} | {csz} | `{amap}` | {same} | {group} | {modulo} | "
                     f"{dX:.3g} | {tdiv} |")
     note = (f"Common overrides: `{' '.join(sorted(w for w in common if not w.startswith('exp.wall_time_limit')))}`; "
             f"reference: `{os.path.basename(os.path.dirname(ref_path)) or ref_path}`.")

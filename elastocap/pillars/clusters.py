@@ -41,6 +41,18 @@ rectangle of two dimers held 0.085 D apart differs from a square by 0.07 in its 
 former rules called both a square (issue 13; docs/pillars-dynamics.md).  The paper: rhombi
 are the more likely, being stable against shear when friction is neglected.
 
+Comparing final assignments (issue 13, "a fast preset whose final cluster assignment matches
+the default's"): an assignment is a *partition* of the pillars (the cluster labels carry no
+meaning, lone pillars are blocks of one; :func:`canonical_partition`).  Where the initial
+state is symmetric under a symmetry of the lattice (the boundary tilt is, a perturbation below
+the runs' errors is not resolved), the dynamics cannot tell its mirror images apart: a run
+that ends in the mirror image of another's partition has reached the same final state.  Two
+assignments are therefore the same when some symmetry ``g`` of the lattice
+(:func:`lattice_symmetries`: D4 of a square array, D2 of a rectangle) that leaves both initial
+states unchanged within a tolerance (:func:`state_symmetries`) maps one partition onto the
+other (:func:`matching_symmetry`).  With a perturbation large against the tolerance only the
+identity is left and the comparison is the plain one.
+
 Everything is vectorised over pillars; the connected components use scipy.sparse.csgraph.
 """
 
@@ -59,7 +71,9 @@ from .mesh import PillarArray, pillar_bases
 RHOMBUS_ANGLE = 75.0
 
 __all__ = ["RHOMBUS_ANGLE", "ClusterSettings", "neighbour_pairs", "cluster_ids", "cluster_history", "fourfold_shapes",
-           "join_times", "ring_index", "first_join_times", "front_by_ring", "arrested_clusters"]
+           "join_times", "ring_index", "first_join_times", "front_by_ring", "arrested_clusters",
+           "LatticeSymmetry", "lattice_symmetries", "state_symmetries", "canonical_partition", "map_ids",
+           "matching_symmetry", "same_partition"]
 
 
 @dataclass(frozen=True)
@@ -272,3 +286,98 @@ def arrested_clusters(array: PillarArray, X: np.ndarray, ids: np.ndarray) -> lis
                     "gap_min": float(gm.min()) if gm.size else float("nan"),
                     "gap_mean": float(gm.mean()) if gm.size else float("nan")})
     return out
+
+
+# ----------------------------------------------------------------------------------------
+# comparing final assignments: partitions modulo the lattice's symmetries
+
+#: the eight orthogonal maps of the square onto itself, acting on displacements (x, y)
+_SQUARE_MAPS = (
+    ("identity", ((1, 0), (0, 1))), ("rotation 90", ((0, -1), (1, 0))), ("rotation 180", ((-1, 0), (0, -1))),
+    ("rotation 270", ((0, 1), (-1, 0))), ("mirror x", ((-1, 0), (0, 1))), ("mirror y", ((1, 0), (0, -1))),
+    ("diagonal", ((0, 1), (1, 0))), ("antidiagonal", ((0, -1), (-1, 0))),
+)
+
+
+@dataclass(frozen=True, eq=False)
+class LatticeSymmetry:
+    """A symmetry of the array of bases: ``R`` (2x2, orthogonal) maps displacements and base
+    offsets from the array's centre; the base of pillar ``k`` goes to that of ``perm[k]``.  A
+    state ``X`` (N, 2) is mapped to ``Y`` with ``Y[perm[k]] = R X[k]``.  ``name``: e.g.
+    ``'mirror x'`` (x -> -x)."""
+
+    name: str
+    R: np.ndarray
+    perm: np.ndarray
+
+
+def lattice_symmetries(array: PillarArray) -> list[LatticeSymmetry]:
+    """The symmetries of the ``nx x ny`` lattice of bases (and of its walls): the eight of D4
+    for a square array, the four of D2 (identity, the two mirrors, the half turn) otherwise;
+    the identity first."""
+    b = pillar_bases(array)
+    c = 0.5 * np.array([array.nx, array.ny], float)
+    out = []
+    for name, R in _SQUARE_MAPS:
+        R = np.array(R, float)
+        img = (b - c) @ R.T + c - 0.5
+        ij = np.rint(img)
+        if (np.max(np.abs(img - ij)) > 1e-9 or ij[:, 0].min() < 0 or ij[:, 0].max() > array.nx - 1
+                or ij[:, 1].min() < 0 or ij[:, 1].max() > array.ny - 1):
+            continue
+        out.append(LatticeSymmetry(name, R, (ij[:, 1] * array.nx + ij[:, 0]).astype(int)))
+    return out
+
+
+def state_symmetries(array: PillarArray, X: np.ndarray, tol: float,
+                     symmetries: list[LatticeSymmetry] | None = None) -> list[LatticeSymmetry]:
+    """The lattice symmetries that map the tip displacements ``X`` (N, 2; units of D) onto
+    themselves within ``tol`` (largest tip distance, D): the symmetries a run of that initial
+    state cannot break by more than its errors (``tol`` ~ those errors)."""
+    X = np.asarray(X, float).reshape(array.n_pillars, 2)
+    syms = lattice_symmetries(array) if symmetries is None else symmetries
+    return [g for g in syms if np.max(np.linalg.norm(X[g.perm] - X @ g.R.T, axis=1), initial=0.0) <= tol]
+
+
+def canonical_partition(ids: np.ndarray) -> np.ndarray:
+    """The partition of the pillars that the cluster ids ``ids`` (N,) define, as the smallest
+    pillar index of each pillar's block (a negative id: a lone pillar, a block of its own).
+    Two id arrays define the same partition iff their canonical arrays are equal, whatever the
+    labels."""
+    ids = np.asarray(ids).ravel()
+    n = ids.size
+    key = np.where(ids < 0, -1 - np.arange(n), ids)  # lone pillars: distinct labels of their own
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    return first[inv.ravel()]
+
+
+def map_ids(ids: np.ndarray, g: LatticeSymmetry) -> np.ndarray:
+    """Cluster ids of the state mapped by ``g``: pillar ``perm[k]`` gets pillar ``k``'s id."""
+    ids = np.asarray(ids).ravel()
+    out = np.empty_like(ids)
+    out[g.perm] = ids
+    return out
+
+
+def matching_symmetry(ids_a: np.ndarray, ids_b: np.ndarray,
+                      symmetries: list[LatticeSymmetry] | None = None) -> LatticeSymmetry | None:
+    """The first of ``symmetries`` (default: none but the identity, i.e. the partitions as they
+    are) that maps the partition of ``ids_a`` onto that of ``ids_b``; None if none does."""
+    ids_a, ids_b = np.asarray(ids_a).ravel(), np.asarray(ids_b).ravel()
+    if ids_a.shape != ids_b.shape:
+        raise ValueError(f"assignments of different arrays ({ids_a.size} and {ids_b.size} pillars)")
+    target = canonical_partition(ids_b)
+    if symmetries is None:
+        n = ids_a.size
+        symmetries = [LatticeSymmetry("identity", np.eye(2), np.arange(n))]
+    for g in symmetries:
+        if np.array_equal(canonical_partition(map_ids(ids_a, g)), target):
+            return g
+    return None
+
+
+def same_partition(ids_a: np.ndarray, ids_b: np.ndarray,
+                   symmetries: list[LatticeSymmetry] | None = None) -> bool:
+    """Whether the two assignments are the same partition, modulo ``symmetries``
+    (:func:`matching_symmetry`)."""
+    return matching_symmetry(ids_a, ids_b, symmetries) is not None
