@@ -36,10 +36,19 @@ PRESET_KNOBS = {  # conf/solver/*.yaml pillar_dyn_mesh_size, pillar_dyn_atol
 
 
 def _iface(preset):
-    from elastocap.pillars.interface import PRESETS, InterfaceSolverSettings
+    """The dynamics' interface settings of ``solver=preset`` as the scenes build them
+    (conf/solver/PRESET.yaml through ``dynamics_interface_settings``: PRESETS[preset] with the
+    yaml's tip layers, Newton tolerance and pillar_dyn_mesh_size)."""
+    import tempfile
 
-    base = PRESETS.get(preset, InterfaceSolverSettings())
-    return replace(base, mesh_size=PRESET_KNOBS[preset][0])
+    from pipeline.compose import compose
+    from pipeline.runner import prepare
+    from pipeline.scenes._pillars_dynamics import dynamics_interface_settings
+
+    with tempfile.TemporaryDirectory() as td:
+        s = dynamics_interface_settings(prepare(compose(["+exp=pillars_2x2", f"solver={preset}"]), td).ctx)
+    assert s.mesh_size == PRESET_KNOBS[preset][0], (preset, s.mesh_size)  # PRESET_KNOBS mirrors conf/solver
+    return s
 
 
 def eval_cost(n: int, preset: str, repeat: int) -> dict:
@@ -75,10 +84,10 @@ def run_2x2(preset: str, volume: float, steady: float = 1e-3, t_max: float = 60.
     atol = PRESET_KNOBS[preset][1]
     m = TipDynamics(a, B, K_B, _iface(preset), DynamicsSettings(atol=atol, steady_speed=steady, t_max=t_max),
                     VolumePath(volume, volume))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = integrate(m, X0)
-    wall = time.perf_counter() - t0
-    return {"preset": preset, "wall": wall, "steps": len(r.t) - 1, "rejected": r.rejected,
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"preset": preset, "wall": wall, "cpu": cpu, "steps": len(r.t) - 1, "rejected": r.rejected,
             "evals": r.evaluations, "X": r.X[-1], "t": r.t[-1], "stop": r.stop_reason,
             "ids": cluster_ids(a, r.X[-1])}
 
@@ -527,6 +536,8 @@ def main(argv=None) -> int:
                     "solver knobs or the perturbation: final clusters against --knobs-ref (knob_rows)")
     ap.add_argument("--knobs-ref", default=None, help="reference archive of --knobs (default: the first)")
     ap.add_argument("--knobs-block", default="bench_pillars_knobs", help="generated block of --doc for --knobs")
+    ap.add_argument("--presets-block", default=None, help="generated block of --doc that receives the 2x2 preset "
+                    "table alone (default: it joins the 'bench_pillars_dynamics' block)")
     ap.add_argument("--errata", default=None, help="errata markdown file of the existence block")
     ap.add_argument("--existence-block", default="pillars_2x2_final_existence",
                     help="name of the generated block of --errata that receives the existence table")
@@ -577,16 +588,23 @@ def main(argv=None) -> int:
             rows.append(run_2x2(p, a.volume, a.steady))
             print(p, rows[-1]["wall"], rows[-1]["evals"], rows[-1]["stop"], flush=True)
         ref = rows[-1]
-        lines += ["", f"2x2 at fixed V/V_flat = {a.volume} to steady state (tip drift < {a.steady:g} D/tau_m, the scenes' "
-                  "criterion; at most 60 tau_m), "
-                  "against the reference preset:", "",
-                  "| preset | wall (s) | steps | rejected | evaluations | t_end (tau_m) | stop | "
-                  "max final tip error (D) | cluster ids as reference |", "|---|---|---|---|---|---|---|---|---|"]
+        from elastocap.pillars.clusters import same_partition
+
+        load1 = os.getloadavg()
+        preset_lines = ["", f"2x2 at fixed V/V_flat = {a.volume} to steady state (tip drift < {a.steady:g} D/tau_m, the scenes' "
+                        "criterion; at most 60 tau_m), each preset's dynamics settings (conf/solver), "
+                        "against the reference preset (load average "
+                        f"{load[0]:.2f} at the start, {load1[0]:.2f} at the end; CPU is the robust number):", "",
+                        "| preset | CPU (s) | wall (s) | steps | rejected | evaluations | t_end (tau_m) | stop | "
+                        "largest final tip distance to the reference (D) | same final partition as the reference |",
+                        "|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
-            lines.append(f"| {r['preset']} | {r['wall']:.2f} | {r['steps']} | {r['rejected']} | {r['evals']} | "
-                         f"{r['t']:.1f} | {r['stop']} | {np.max(np.abs(r['X'] - ref['X'])):.2e} | "
-                         f"{'yes' if np.array_equal(r['ids'], ref['ids']) else 'no'} |")
-            print(lines[-1], flush=True)
+            preset_lines.append(f"| {r['preset']} | {r['cpu']:.1f} | {r['wall']:.1f} | {r['steps']} | {r['rejected']} | {r['evals']} | "
+                                f"{r['t']:.1f} | {r['stop']} | {np.max(np.linalg.norm(r['X'] - ref['X'], axis=-1)):.2e} | "
+                                f"{'yes' if same_partition(r['ids'], ref['ids']) else 'no'} |")
+            print(preset_lines[-1], flush=True)
+        if not a.presets_block:
+            lines += preset_lines
     warm_lines = []
     if a.warm_start:
         warm_lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; CPU time is "
@@ -639,10 +657,14 @@ def main(argv=None) -> int:
     print(text)
     if sweep_lines:
         print("\n".join(sweep_lines))
+    if a.doc and a.presets_block and not a.skip_2x2:
+        from _splice import splice
+
+        splice(a.doc, a.presets_block, "\n".join(preset_lines[1:] + ["", f"(`{cmd}`)"]))
     if a.doc:
         from _splice import splice
 
-        if not (a.skip_cost and a.skip_2x2 and not a.archives):
+        if not (a.skip_cost and (a.skip_2x2 or a.presets_block) and not a.archives):
             splice(a.doc, "bench_pillars_dynamics", text)
         if method_lines:
             splice(a.doc, "bench_pillars_methods", "\n".join(method_lines))
