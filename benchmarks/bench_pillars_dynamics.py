@@ -58,17 +58,19 @@ def eval_cost(n: int, preset: str, repeat: int) -> dict:
     a = PillarArray(n, n)
     m = TipDynamics(a, B, K_B, _iface(preset), DynamicsSettings(), VolumePath(0.96, 0.96))
     X = initial_tips(a, 0.01, 0.005, np.random.default_rng(0), perturb_boundary=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ev = m(0.0, X)
-    cold = time.perf_counter() - t0
-    times = []
+    cold, cold_cpu = time.perf_counter() - t0, time.process_time() - c0
+    times, cpus = [], []
     rng = np.random.default_rng(1)
     for _ in range(repeat):
         Xs = X + 1e-3 * rng.uniform(-1, 1, X.shape)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         m(0.1, Xs)
         times.append(time.perf_counter() - t0)
-    return {"n": n * n, "preset": preset, "dofs": ev.sol.dofs, "cold": cold, "warm": min(times)}
+        cpus.append(time.process_time() - c0)
+    return {"n": n * n, "preset": preset, "dofs": ev.sol.dofs, "cold": cold, "warm": min(times),
+            "cold_cpu": cold_cpu, "warm_cpu": min(cpus)}
 
 
 def run_2x2(preset: str, volume: float, steady: float = 1e-3, t_max: float = 60.0) -> dict:
@@ -372,13 +374,13 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     rds, _ = open_archive(ref_path)
     rX = np.asarray(rds["X"].values)[-1]
     head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | tip layers: ring segments, growth, "
-            "first ring, min angle (deg), Newton tol | stop | t_end (tau_m) | accepted steps | "
+            "first ring, min angle (deg), Newton tol | stop | t_end (tau_m) | accepted steps | interface solves | "
             "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | "
             "same partition as the reference | lattice symmetries both initial states keep within "
             f"{RESOLVE_FACTOR:g} atol | same partition modulo those (via) | "
             "largest final tip distance to the reference (D) | "
             + " | ".join(f"tips part from the reference's by > {th:g} D at t (tau_m)" for th in thresholds) + " |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
     rows = []
     for (p, ds, prov), ov in zip(runs, over):
         name = os.path.basename(os.path.dirname(p)) or p
@@ -386,7 +388,7 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         if "tau" not in ds.sizes:  # a failed run's archive holds no trajectory
             err = str(ds.attrs.get("failure_reason", "no trajectory stored"))[:160].replace("|", "\\|")
             rows.append(f"| {name} | {extra or '(none)'} | | | {ds.attrs.get('status', 'failed')}: {err} |"
-                        + " |" * (11 + len(thresholds)))
+                        + " |" * (12 + len(thresholds)))
             continue
         st = _step_stats(ds, prov)
         counts = np.asarray(ds["cluster_counts"].values)[-1]
@@ -416,7 +418,7 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
                           for th in thresholds)
         rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | {lay} | "
                     f"{ds.attrs.get('stop_reason') or ds.attrs.get('status')} | {float(ds['tau'].values[-1]):.1f} | {st['steps']} | "
-                    f"{st['cpu_txt']} | {x0} | {csz} | `{amap}` | {same} | {group} | {modulo} | "
+                    f"{int(ds['interface_solves']) if 'interface_solves' in ds else int(ds['evaluations'])} | {st['cpu_txt']} | {x0} | {csz} | `{amap}` | {same} | {group} | {modulo} | "
                     f"{dX:.3g} | {tdiv} |")
     note = (f"Common overrides: `{' '.join(sorted(w for w in common if not w.startswith('exp.wall_time_limit')))}`; "
             f"reference: `{os.path.basename(os.path.dirname(ref_path)) or ref_path}`.")
@@ -536,6 +538,8 @@ def main(argv=None) -> int:
                     "solver knobs or the perturbation: final clusters against --knobs-ref (knob_rows)")
     ap.add_argument("--knobs-ref", default=None, help="reference archive of --knobs (default: the first)")
     ap.add_argument("--knobs-block", default="bench_pillars_knobs", help="generated block of --doc for --knobs")
+    ap.add_argument("--cost-block", default=None, help="generated block of --doc that receives the cost table alone "
+                    "(with the fitted growth with N)")
     ap.add_argument("--presets-block", default=None, help="generated block of --doc that receives the 2x2 preset "
                     "table alone (default: it joins the 'bench_pillars_dynamics' block)")
     ap.add_argument("--errata", default=None, help="errata markdown file of the existence block")
@@ -574,14 +578,26 @@ def main(argv=None) -> int:
     lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; "
              "`python benchmarks/bench_pillars_dynamics.py`).", "",
              "Cost of one force evaluation (warm interface solve on a moved mesh; a step costs three):", "",
-             "| pillars | preset | dofs | cold solve (s) | warm evaluation (s) | per pillar (ms) | bs3 step (3 evaluations, s) |",
-             "|---|---|---|---|---|---|---|"]
+             "| pillars | preset | dofs | cold solve CPU (s) | warm evaluation CPU (s) | warm evaluation wall (s) | "
+             "CPU per pillar (ms) | bs3 step (3 evaluations, CPU s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    costs = []
     for n in ([] if a.skip_cost else a.sizes):
         for preset in ("fast", "default"):
             r = eval_cost(n, preset, a.repeat)
-            lines.append(f"| {r['n']} | {preset} | {r['dofs']} | {r['cold']:.3f} | {r['warm']:.3f} | "
-                         f"{1e3 * r['warm'] / r['n']:.1f} | {3 * r['warm']:.2f} |")
+            costs.append(r)
+            lines.append(f"| {r['n']} | {preset} | {r['dofs']} | {r['cold_cpu']:.3f} | {r['warm_cpu']:.3f} | "
+                         f"{r['warm']:.3f} | {1e3 * r['warm_cpu'] / r['n']:.1f} | {3 * r['warm_cpu']:.2f} |")
             print(lines[-1], flush=True)
+    for preset in ("fast", "default"):
+        rs = [r for r in costs if r["preset"] == preset]
+        if len({r["n"] for r in rs}) >= 2:
+            ns, w = np.array([r["n"] for r in rs], float), np.array([r["warm_cpu"] for r in rs])
+            k = np.polyfit(np.log(ns), np.log(w), 1)[0]
+            k_hi = np.polyfit(np.log(ns[-2:]), np.log(w[-2:]), 1)[0]
+            lines += ["", f"`{preset}`: warm evaluation CPU ~ N^{k:.2f} over N = {int(ns.min())}..{int(ns.max())} "
+                      f"(least squares in log-log), N^{k_hi:.2f} between the two largest arrays."]
+    n_cost = len(lines)
     if not a.skip_2x2:
         rows = []
         for p in ("fast", "default", "accurate", "reference"):
@@ -657,6 +673,11 @@ def main(argv=None) -> int:
     print(text)
     if sweep_lines:
         print("\n".join(sweep_lines))
+    if a.doc and a.cost_block and not a.skip_cost:
+        from _splice import splice
+
+        load2 = os.getloadavg()
+        splice(a.doc, a.cost_block, "\n".join(lines[:n_cost] + ["", f"(`{cmd}`; load average {load2[0]:.2f} at the end)"]))
     if a.doc and a.presets_block and not a.skip_2x2:
         from _splice import splice
 
@@ -664,7 +685,7 @@ def main(argv=None) -> int:
     if a.doc:
         from _splice import splice
 
-        if not (a.skip_cost and (a.skip_2x2 or a.presets_block) and not a.archives):
+        if not ((a.skip_cost or a.cost_block) and (a.skip_2x2 or a.presets_block) and not a.archives):
             splice(a.doc, "bench_pillars_dynamics", text)
         if method_lines:
             splice(a.doc, "bench_pillars_methods", "\n".join(method_lines))
