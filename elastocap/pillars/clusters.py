@@ -291,11 +291,12 @@ def arrested_clusters(array: PillarArray, X: np.ndarray, ids: np.ndarray) -> lis
 # ----------------------------------------------------------------------------------------
 # comparing final assignments: partitions modulo the lattice's symmetries
 
-#: the eight orthogonal maps of the square onto itself, acting on displacements (x, y)
+#: the eight orthogonal maps of the square onto itself, acting on displacements (x, y); those
+#: of a rectangle (D2) first, so that a match is named by the simplest map that makes it
 _SQUARE_MAPS = (
-    ("identity", ((1, 0), (0, 1))), ("rotation 90", ((0, -1), (1, 0))), ("rotation 180", ((-1, 0), (0, -1))),
-    ("rotation 270", ((0, 1), (-1, 0))), ("mirror x", ((-1, 0), (0, 1))), ("mirror y", ((1, 0), (0, -1))),
-    ("diagonal", ((0, 1), (1, 0))), ("antidiagonal", ((0, -1), (-1, 0))),
+    ("identity", ((1, 0), (0, 1))), ("mirror x", ((-1, 0), (0, 1))), ("mirror y", ((1, 0), (0, -1))),
+    ("rotation 180", ((-1, 0), (0, -1))), ("diagonal", ((0, 1), (1, 0))), ("antidiagonal", ((0, -1), (-1, 0))),
+    ("rotation 90", ((0, -1), (1, 0))), ("rotation 270", ((0, 1), (-1, 0))),
 )
 
 
