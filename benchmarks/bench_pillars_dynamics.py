@@ -509,6 +509,7 @@ def main(argv=None) -> int:
     ap.add_argument("--volume", type=float, default=0.95)
     ap.add_argument("--skip-2x2", action="store_true")
     ap.add_argument("--steady", type=float, default=1e-3, help="steady-state tip drift of the 2x2 preset runs")
+    ap.add_argument("--t-max", type=float, default=60.0, help="time limit (tau_m) of the 2x2 preset runs")
     ap.add_argument("--sweep", type=int, nargs="*", default=None,
                     help="array sizes n (n x n) of the collapse-volume sweep, e.g. --sweep 2 4")
     ap.add_argument("--sweep-volumes", type=float, nargs="+", default=[0.955, 0.96, 0.965, 0.97, 0.975])
@@ -601,14 +602,14 @@ def main(argv=None) -> int:
     if not a.skip_2x2:
         rows = []
         for p in ("fast", "default", "accurate", "reference"):
-            rows.append(run_2x2(p, a.volume, a.steady))
+            rows.append(run_2x2(p, a.volume, a.steady, a.t_max))
             print(p, rows[-1]["wall"], rows[-1]["evals"], rows[-1]["stop"], flush=True)
         ref = rows[-1]
         from elastocap.pillars.clusters import same_partition
 
         load1 = os.getloadavg()
-        preset_lines = ["", f"2x2 at fixed V/V_flat = {a.volume} to steady state (tip drift < {a.steady:g} D/tau_m, the scenes' "
-                        "criterion; at most 60 tau_m), each preset's dynamics settings (conf/solver), "
+        preset_lines = ["", f"2x2 at fixed V/V_flat = {a.volume} to steady state (tip drift < {a.steady:g} D/tau_m; the scenes use 1e-3, "
+                        f"at most {a.t_max:g} tau_m), each preset's dynamics settings (conf/solver), "
                         "against the reference preset (load average "
                         f"{load[0]:.2f} at the start, {load1[0]:.2f} at the end; CPU is the robust number):", "",
                         "| preset | CPU (s) | wall (s) | steps | rejected | evaluations | t_end (tau_m) | stop | "
