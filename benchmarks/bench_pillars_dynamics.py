@@ -620,6 +620,12 @@ def main(argv=None) -> int:
                                 f"{r['t']:.1f} | {r['stop']} | {np.max(np.linalg.norm(r['X'] - ref['X'], axis=-1)):.2e} | "
                                 f"{'yes' if same_partition(r['ids'], ref['ids']) else 'no'} |")
             print(preset_lines[-1], flush=True)
+        names = [r["preset"] for r in rows]
+        pair = lambda u, v: float(np.max(np.linalg.norm(u["X"] - v["X"], axis=-1)))  # noqa: E731
+        preset_lines += ["", "Largest final tip distance between the presets (D; a converging sequence shrinks "
+                         "along each row and column towards the reference):", "",
+                         "| | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        preset_lines += [f"| {u['preset']} | " + " | ".join(f"{pair(u, v):.2e}" for v in rows) + " |" for u in rows]
         if not a.presets_block:
             lines += preset_lines
     warm_lines = []
