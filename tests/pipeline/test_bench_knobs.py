@@ -9,15 +9,34 @@ import numpy as np
 import xarray as xr
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from bench_pillars_dynamics import _assignment_map, _divergence_time, _partition  # noqa: E402
+from bench_pillars_dynamics import _assignment_map, _divergence_time, compare_assignments  # noqa: E402
 
 
-def test_partition_ignores_labels_and_keeps_lone_pillars_apart():
-    a = _partition([0, 0, 2, 2, -1, -1])
-    assert a == _partition([2, 2, 0, 0, -1, -1])
-    assert a == _partition([5, 5, 3, 3, -1, -1])
-    assert a != _partition([0, 0, 2, 2, 4, 4])      # two lone pillars are not a dimer
-    assert a != _partition([0, 0, 0, 2, -1, -1])
+def _run(X0, ids, atol):
+    X = np.stack([X0, X0])
+    return xr.Dataset({"X": (("tau", "pillar", "component"), X), "cluster_id": (("tau", "pillar"), np.stack([ids, ids])),
+                       "atol": atol}, coords={"tau": [0.0, 1.0]})
+
+
+def test_a_mirror_image_is_the_same_partition_only_while_the_perturbation_is_not_resolved():
+    """Session 9's 3x3: ABB/ABB/.CC against its x-mirror AAB/AAB/CC. from the same start, the
+    centre tip perturbed along y; the x-mirror keeps that start, so the two match modulo it,
+    until a perturbation along x above 10 atol breaks the mirror."""
+    from elastocap.pillars.dynamics import initial_tips
+    from elastocap.pillars.mesh import PillarArray
+
+    a = PillarArray(3, 3)
+    ref_ids = np.array([-1, 7, 7, 3, 4, 4, 3, 4, 4])
+    mirror_ids = np.array([1, 1, -1, 4, 4, 5, 4, 4, 5])
+    X0 = initial_tips(a, 0.01, 0.0, np.random.default_rng(0), perturb_boundary=False)
+    X0[4] = (0.0, 0.02)
+    c = compare_assignments(a, _run(X0, mirror_ids, 1e-3), _run(X0, ref_ids, 1e-3))
+    assert not c["plain"] and c["via"] == "mirror x" and set(c["group"]) == {"identity", "mirror x"}
+    X0[4] = (0.02, 0.02)                     # 0.04 D off the mirror: resolved at 10 x 1e-3
+    c = compare_assignments(a, _run(X0, mirror_ids, 1e-3), _run(X0, ref_ids, 1e-3))
+    assert c["via"] is None and c["group"] == ["identity", "diagonal"]
+    c = compare_assignments(a, _run(X0, np.where(ref_ids < 0, -1, ref_ids + 10), 1e-3), _run(X0, ref_ids, 1e-3))
+    assert c["plain"] and c["via"] == "identity"  # relabelled: the same partition
 
 
 def _ds(t, X):
