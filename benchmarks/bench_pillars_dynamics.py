@@ -425,6 +425,34 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     return "\n".join([note, ""] + head + rows)
 
 
+def settings_check(paths) -> list[str]:
+    """For each pillar-dynamics archive: the dynamics' interface settings rebuilt from its
+    archived overrides with this tree, against the archived ones (``extra_interface_settings``):
+    'same' or the differing fields (archived, now).  Same settings: the run is reproduced."""
+    import tempfile
+
+    from pipeline.archive import open_archive
+    from pipeline.compose import compose
+    from pipeline.runner import prepare
+    from pipeline.scenes._pillars_dynamics import dynamics_interface_settings
+    from pipeline.scenes.pillars_interface import settings_record
+
+    logging.getLogger("pipeline").setLevel(logging.ERROR)
+    out = []
+    for p in paths:
+        _, prov = open_archive(p)
+        old = (prov.extra or {}).get("interface_settings") if prov is not None else None
+        name = os.path.basename(os.path.dirname(p)) or p
+        if not old:
+            out.append(f"{name}: no interface settings archived")
+            continue
+        with tempfile.TemporaryDirectory() as td:
+            new = settings_record(dynamics_interface_settings(prepare(compose(list(prov.overrides)), td).ctx))
+        diff = {k: (old[k], new[k]) for k in old if k in new and old[k] != new[k]}
+        out.append(f"{name}: " + ("same" if not diff else f"differs {diff}") + " (" + " ".join(prov.overrides) + ")")
+    return out
+
+
 EXISTENCE_MESHES = ("fast", "default", "default_x1.5")
 
 
@@ -539,6 +567,8 @@ def main(argv=None) -> int:
                     "solver knobs or the perturbation: final clusters against --knobs-ref (knob_rows)")
     ap.add_argument("--knobs-ref", default=None, help="reference archive of --knobs (default: the first)")
     ap.add_argument("--knobs-block", default="bench_pillars_knobs", help="generated block of --doc for --knobs")
+    ap.add_argument("--check-settings", nargs="+", default=None, help="pillar-dynamics archives: are their archived "
+                    "interface settings what this tree builds from their overrides (settings_check)")
     ap.add_argument("--cost-block", default=None, help="generated block of --doc that receives the cost table alone "
                     "(with the fitted growth with N)")
     ap.add_argument("--presets-block", default=None, help="generated block of --doc that receives the 2x2 preset "
@@ -547,6 +577,11 @@ def main(argv=None) -> int:
     ap.add_argument("--existence-block", default="pillars_2x2_final_existence",
                     help="name of the generated block of --errata that receives the existence table")
     a = ap.parse_args(argv)
+    if a.check_settings:
+        lines = settings_check(a.check_settings)
+        print("\n".join(lines))
+        print(f"{sum(x.split(': ', 1)[1].startswith('same') for x in lines)} of {len(lines)} archives: same settings")
+        return 0
     if a.knobs:
         import sys
 
