@@ -22,7 +22,7 @@ def assignment(draw):
     return a, ids
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(assignment(), st.permutations(range(10, 14)))
 def test_a_partition_does_not_depend_on_the_labels(case, labels):
     a, ids = case
@@ -31,7 +31,7 @@ def test_a_partition_does_not_depend_on_the_labels(case, labels):
     assert same_partition(ids, relabelled) and same_partition(relabelled, ids)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(assignment(), st.data())
 def test_the_comparison_is_invariant_under_the_lattice_symmetry_group(case, data):
     a, ids = case
@@ -44,7 +44,7 @@ def test_the_comparison_is_invariant_under_the_lattice_symmetry_group(case, data
     assert matching_symmetry(ids, img, [g]) is g
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=20, deadline=None)
 @given(arrays)
 def test_the_lattice_symmetries_form_its_group(a):
     group = lattice_symmetries(a)

@@ -96,22 +96,41 @@ def test_the_presets_tip_layers_reach_the_dynamics_unchanged(tmp_path, preset):
     assert s == replace(PRESETS[preset], mesh_size=float(ctx.solver.pillar_dyn_mesh_size))
 
 
+@pytest.fixture(scope="module")
+def fast_ctx(tmp_path_factory):
+    return _dyn_iface(tmp_path_factory.mktemp("fast"), "solver=fast")[1]
+
+
+def _with(ctx, **keys):
+    """``ctx`` with solver keys changed (no new composition: what dynamics_interface_settings reads)."""
+    from types import SimpleNamespace
+
+    from omegaconf import OmegaConf
+
+    return SimpleNamespace(solver=OmegaConf.merge(ctx.solver, keys), extra={})
+
+
 @pytest.mark.parametrize("key, value, field", [
     ("ring_segments", 16, "ring_segments"), ("layer_growth", 1.6, "layer_growth"),
     ("layer_first", 0.4, "layer_first"), ("min_angle", 30.0, "min_angle"), ("newton_tol", 1e-10, "newton_tol"),
 ])
-def test_a_configured_tip_layer_key_changes_the_dynamics_interface(tmp_path, key, value, field):
+def test_a_configured_tip_layer_key_changes_the_dynamics_interface(fast_ctx, key, value, field):
     """solver.ring_segments / layer_* / min_angle / newton_tol reach the dynamics (they did not:
     the dynamics took PRESETS[solver.preset] only)."""
-    s0, _ = _dyn_iface(tmp_path, "solver=fast")
-    s1, _ = _dyn_iface(tmp_path, "solver=fast", f"solver.{key}={value}")
+    from pipeline.scenes._pillars_dynamics import dynamics_interface_settings
+
+    s0 = dynamics_interface_settings(_with(fast_ctx))
+    s1 = dynamics_interface_settings(_with(fast_ctx, **{key: value}))
     assert getattr(s0, field) != value and getattr(s1, field) == value
     assert {k: v for k, v in vars(s1).items() if k != field} == {k: v for k, v in vars(s0).items() if k != field}
 
 
-def test_a_key_the_dynamics_does_not_read_is_flagged_and_a_bad_angle_rejected(tmp_path, caplog):
-    _, ctx = _dyn_iface(tmp_path, "solver=fast", "solver.newton_max_iter=7")
+def test_a_key_the_dynamics_does_not_read_is_flagged_and_a_bad_angle_rejected(fast_ctx, caplog):
+    from pipeline.scenes._pillars_dynamics import dynamics_interface_settings
+
+    ctx = _with(fast_ctx, newton_max_iter=7)
+    dynamics_interface_settings(ctx)
     assert ctx.extra["unused_solver_keys"] == {"newton_max_iter": "7"}
     assert "solver.newton_max_iter=7 not used by the dynamics" in caplog.text
     with pytest.raises(ConfigError, match=r"solver\.min_angle"):
-        _dyn_iface(tmp_path, "solver=fast", "solver.min_angle=40")
+        dynamics_interface_settings(_with(fast_ctx, min_angle=40.0))
