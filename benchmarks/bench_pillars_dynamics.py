@@ -36,10 +36,19 @@ PRESET_KNOBS = {  # conf/solver/*.yaml pillar_dyn_mesh_size, pillar_dyn_atol
 
 
 def _iface(preset):
-    from elastocap.pillars.interface import PRESETS, InterfaceSolverSettings
+    """The dynamics' interface settings of ``solver=preset`` as the scenes build them
+    (conf/solver/PRESET.yaml through ``dynamics_interface_settings``: PRESETS[preset] with the
+    yaml's tip layers, Newton tolerance and pillar_dyn_mesh_size)."""
+    import tempfile
 
-    base = PRESETS.get(preset, InterfaceSolverSettings())
-    return replace(base, mesh_size=PRESET_KNOBS[preset][0])
+    from pipeline.compose import compose
+    from pipeline.runner import prepare
+    from pipeline.scenes._pillars_dynamics import dynamics_interface_settings
+
+    with tempfile.TemporaryDirectory() as td:
+        s = dynamics_interface_settings(prepare(compose(["+exp=pillars_2x2", f"solver={preset}"]), td).ctx)
+    assert s.mesh_size == PRESET_KNOBS[preset][0], (preset, s.mesh_size)  # PRESET_KNOBS mirrors conf/solver
+    return s
 
 
 def eval_cost(n: int, preset: str, repeat: int) -> dict:
@@ -49,17 +58,19 @@ def eval_cost(n: int, preset: str, repeat: int) -> dict:
     a = PillarArray(n, n)
     m = TipDynamics(a, B, K_B, _iface(preset), DynamicsSettings(), VolumePath(0.96, 0.96))
     X = initial_tips(a, 0.01, 0.005, np.random.default_rng(0), perturb_boundary=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ev = m(0.0, X)
-    cold = time.perf_counter() - t0
-    times = []
+    cold, cold_cpu = time.perf_counter() - t0, time.process_time() - c0
+    times, cpus = [], []
     rng = np.random.default_rng(1)
     for _ in range(repeat):
         Xs = X + 1e-3 * rng.uniform(-1, 1, X.shape)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         m(0.1, Xs)
         times.append(time.perf_counter() - t0)
-    return {"n": n * n, "preset": preset, "dofs": ev.sol.dofs, "cold": cold, "warm": min(times)}
+        cpus.append(time.process_time() - c0)
+    return {"n": n * n, "preset": preset, "dofs": ev.sol.dofs, "cold": cold, "warm": min(times),
+            "cold_cpu": cold_cpu, "warm_cpu": min(cpus)}
 
 
 def run_2x2(preset: str, volume: float, steady: float = 1e-3, t_max: float = 60.0) -> dict:
@@ -75,10 +86,10 @@ def run_2x2(preset: str, volume: float, steady: float = 1e-3, t_max: float = 60.
     atol = PRESET_KNOBS[preset][1]
     m = TipDynamics(a, B, K_B, _iface(preset), DynamicsSettings(atol=atol, steady_speed=steady, t_max=t_max),
                     VolumePath(volume, volume))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = integrate(m, X0)
-    wall = time.perf_counter() - t0
-    return {"preset": preset, "wall": wall, "steps": len(r.t) - 1, "rejected": r.rejected,
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"preset": preset, "wall": wall, "cpu": cpu, "steps": len(r.t) - 1, "rejected": r.rejected,
             "evals": r.evaluations, "X": r.X[-1], "t": r.t[-1], "stop": r.stop_reason,
             "ids": cluster_ids(a, r.X[-1])}
 
@@ -270,14 +281,29 @@ def compare_archives(paths):
     return out
 
 
-def _partition(ids) -> frozenset:
-    """The final cluster assignment as a set of pillar sets (labels do not matter; a negative
-    id is a lone pillar)."""
-    ids = np.asarray(ids)
-    groups = {}
-    for i, c in enumerate(ids):
-        groups.setdefault(("lone", i) if c < 0 else int(c), []).append(i)
-    return frozenset(frozenset(g) for g in groups.values())
+#: a perturbation (D) below this many times the larger step tolerance of two runs is not resolved
+#: by them: the lattice symmetries it breaks by less count as symmetries of the initial state
+#: when their final assignments are compared (session 9's proposal: each component of the
+#: perturbation at least ~10 pillar_dyn_atol)
+RESOLVE_FACTOR = 10.0
+
+
+def compare_assignments(arr, ds, ref, factor: float = RESOLVE_FACTOR) -> dict:
+    """The final assignments of two archives of one array as partitions
+    (:func:`elastocap.pillars.clusters.matching_symmetry`): ``plain`` (labels aside),
+    ``group`` (names of the lattice symmetries that keep both initial states within ``tol =
+    factor * max(atol)``), ``via`` (the symmetry of ``group`` that maps the run's partition onto
+    the reference's, None if none does)."""
+    from elastocap.pillars.clusters import matching_symmetry, same_partition, state_symmetries
+
+    ids, rids = np.asarray(ds["cluster_id"].values)[-1], np.asarray(ref["cluster_id"].values)[-1]
+    tol = factor * max(float(ds["atol"]), float(ref["atol"]))
+    mine = state_symmetries(arr, np.asarray(ds["X"].values)[0], tol)
+    theirs = {g.name for g in state_symmetries(arr, np.asarray(ref["X"].values)[0], tol)}
+    group = [g for g in mine if g.name in theirs]
+    g = matching_symmetry(ids, rids, group)
+    return {"plain": same_partition(ids, rids), "tol": tol, "group": [h.name for h in group],
+            "via": None if g is None else g.name}
 
 
 def _assignment_map(bases, ids) -> str:
@@ -311,11 +337,26 @@ def _divergence_time(ds, ref, threshold: float) -> float:
     return float(t[hit[0]]) if len(hit) else float("nan")
 
 
+def _layers(prov) -> str:
+    """The archived tip layers of the dynamics' interface (extra_interface_settings)."""
+    import json
+
+    raw = (getattr(prov, "extra", None) or {}).get("interface_settings") if prov is not None else None
+    if isinstance(raw, str):
+        raw = json.loads(raw)
+    if not raw:
+        return "?"
+    return (f"{raw['ring_segments']}, {raw['layer_growth']:g}, {raw['layer_first']:.3g}, {raw['min_angle']:g}, "
+            f"{raw['newton_tol']:g}")
+
+
 def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     """One row per run of one array and seed that differ in solver knobs / the perturbation
     amplitude (issue 13: which knob sets the fast preset's final clusters apart from the
     default's): the overrides that are not common to every run, stop, CPU, final clusters,
-    whether the final assignment (as a partition of the pillars) is the reference run's, the
+    whether the final assignment (as a partition of the pillars) is the reference run's, as it is
+    and modulo the lattice symmetries that both initial states keep within ``RESOLVE_FACTOR``
+    times the larger step tolerance (:func:`compare_assignments`), the
     largest final tip distance to the reference and the first time the tips part from the
     reference's by more than each of ``thresholds`` (D)."""
     from pipeline.archive import open_archive
@@ -331,13 +372,15 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     over = [set(str(w) for w in (prov.overrides if prov is not None else [])) for _, _, prov in runs]
     common = set.intersection(*over) if over else set()
     rds, _ = open_archive(ref_path)
-    rpart = _partition(np.asarray(rds["cluster_id"].values)[-1])
     rX = np.asarray(rds["X"].values)[-1]
-    head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | stop | t_end (tau_m) | accepted steps | "
-            "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | same final assignment as the reference | "
+    head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | tip layers: ring segments, growth, "
+            "first ring, min angle (deg), Newton tol | stop | t_end (tau_m) | accepted steps | interface solves | "
+            "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | "
+            "same partition as the reference | lattice symmetries both initial states keep within "
+            f"{RESOLVE_FACTOR:g} atol | same partition modulo those (via) | "
             "largest final tip distance to the reference (D) | "
             + " | ".join(f"tips part from the reference's by > {th:g} D at t (tau_m)" for th in thresholds) + " |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
     rows = []
     for (p, ds, prov), ov in zip(runs, over):
         name = os.path.basename(os.path.dirname(p)) or p
@@ -345,13 +388,12 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         if "tau" not in ds.sizes:  # a failed run's archive holds no trajectory
             err = str(ds.attrs.get("failure_reason", "no trajectory stored"))[:160].replace("|", "\\|")
             rows.append(f"| {name} | {extra or '(none)'} | | | {ds.attrs.get('status', 'failed')}: {err} |"
-                        + " |" * (8 + len(thresholds)))
+                        + " |" * (12 + len(thresholds)))
             continue
         st = _step_stats(ds, prov)
         counts = np.asarray(ds["cluster_counts"].values)[-1]
         sizes = np.asarray(ds["cluster_size"].values)
         csz = ", ".join(f"{sz}: {c}" for sz, c in zip(sizes, counts) if c)
-        part = _partition(np.asarray(ds["cluster_id"].values)[-1])
         from pipeline.figures.pillars_dynamics import _array_of
         from elastocap.pillars.mesh import pillar_bases
 
@@ -363,16 +405,52 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         x0 = "; ".join(f"{x:+.4f}, {y:+.4f}" for x, y in X0) if len(X0) <= 2 else f"{len(X0)} tips"
         dX = float(np.max(np.linalg.norm(np.asarray(ds["X"].values)[-1] - rX, axis=-1)))
         isref = os.path.abspath(p) == os.path.abspath(ref_path)
+        cmp = compare_assignments(arr, ds, rds)
+        group = ", ".join(n for n in cmp["group"] if n != "identity") or "identity only"
+        if isref:
+            same, modulo = "(reference)", "(reference)"
+        else:
+            same = "yes" if cmp["plain"] else "no"
+            modulo = "no" if cmp["via"] is None else ("yes" if cmp["via"] == "identity" else f"yes ({cmp['via']})")
+        lay = _layers(prov)
         tdiv = " | ".join("(reference)" if isref else
                           (lambda v: "never" if np.isnan(v) else f"{v:.1f}")(_divergence_time(ds, rds, th))
                           for th in thresholds)
-        rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | "
+        rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | {lay} | "
                     f"{ds.attrs.get('stop_reason') or ds.attrs.get('status')} | {float(ds['tau'].values[-1]):.1f} | {st['steps']} | "
-                    f"{st['cpu_txt']} | {x0} | {csz} | `{amap}` | {'(reference)' if isref else ('yes' if part == rpart else 'no')} | "
+                    f"{int(ds['interface_solves']) if 'interface_solves' in ds else int(ds['evaluations'])} | {st['cpu_txt']} | {x0} | {csz} | `{amap}` | {same} | {group} | {modulo} | "
                     f"{dX:.3g} | {tdiv} |")
     note = (f"Common overrides: `{' '.join(sorted(w for w in common if not w.startswith('exp.wall_time_limit')))}`; "
             f"reference: `{os.path.basename(os.path.dirname(ref_path)) or ref_path}`.")
     return "\n".join([note, ""] + head + rows)
+
+
+def settings_check(paths) -> list[str]:
+    """For each pillar-dynamics archive: the dynamics' interface settings rebuilt from its
+    archived overrides with this tree, against the archived ones (``extra_interface_settings``):
+    'same' or the differing fields (archived, now).  Same settings: the run is reproduced."""
+    import tempfile
+
+    from pipeline.archive import open_archive
+    from pipeline.compose import compose
+    from pipeline.runner import prepare
+    from pipeline.scenes._pillars_dynamics import dynamics_interface_settings
+    from pipeline.scenes.pillars_interface import settings_record
+
+    logging.getLogger("pipeline").setLevel(logging.ERROR)
+    out = []
+    for p in paths:
+        _, prov = open_archive(p)
+        old = (prov.extra or {}).get("interface_settings") if prov is not None else None
+        name = os.path.basename(os.path.dirname(p)) or p
+        if not old:
+            out.append(f"{name}: no interface settings archived")
+            continue
+        with tempfile.TemporaryDirectory() as td:
+            new = settings_record(dynamics_interface_settings(prepare(compose(list(prov.overrides)), td).ctx))
+        diff = {k: (old[k], new[k]) for k in old if k in new and old[k] != new[k]}
+        out.append(f"{name}: " + ("same" if not diff else f"differs {diff}") + " (" + " ".join(prov.overrides) + ")")
+    return out
 
 
 EXISTENCE_MESHES = ("fast", "default", "default_x1.5")
@@ -459,6 +537,7 @@ def main(argv=None) -> int:
     ap.add_argument("--volume", type=float, default=0.95)
     ap.add_argument("--skip-2x2", action="store_true")
     ap.add_argument("--steady", type=float, default=1e-3, help="steady-state tip drift of the 2x2 preset runs")
+    ap.add_argument("--t-max", type=float, default=60.0, help="time limit (tau_m) of the 2x2 preset runs")
     ap.add_argument("--sweep", type=int, nargs="*", default=None,
                     help="array sizes n (n x n) of the collapse-volume sweep, e.g. --sweep 2 4")
     ap.add_argument("--sweep-volumes", type=float, nargs="+", default=[0.955, 0.96, 0.965, 0.97, 0.975])
@@ -488,10 +567,21 @@ def main(argv=None) -> int:
                     "solver knobs or the perturbation: final clusters against --knobs-ref (knob_rows)")
     ap.add_argument("--knobs-ref", default=None, help="reference archive of --knobs (default: the first)")
     ap.add_argument("--knobs-block", default="bench_pillars_knobs", help="generated block of --doc for --knobs")
+    ap.add_argument("--check-settings", nargs="+", default=None, help="pillar-dynamics archives: are their archived "
+                    "interface settings what this tree builds from their overrides (settings_check)")
+    ap.add_argument("--cost-block", default=None, help="generated block of --doc that receives the cost table alone "
+                    "(with the fitted growth with N)")
+    ap.add_argument("--presets-block", default=None, help="generated block of --doc that receives the 2x2 preset "
+                    "table alone (default: it joins the 'bench_pillars_dynamics' block)")
     ap.add_argument("--errata", default=None, help="errata markdown file of the existence block")
     ap.add_argument("--existence-block", default="pillars_2x2_final_existence",
                     help="name of the generated block of --errata that receives the existence table")
     a = ap.parse_args(argv)
+    if a.check_settings:
+        lines = settings_check(a.check_settings)
+        print("\n".join(lines))
+        print(f"{sum(x.split(': ', 1)[1].startswith('same') for x in lines)} of {len(lines)} archives: same settings")
+        return 0
     if a.knobs:
         import sys
 
@@ -524,30 +614,55 @@ def main(argv=None) -> int:
     lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; "
              "`python benchmarks/bench_pillars_dynamics.py`).", "",
              "Cost of one force evaluation (warm interface solve on a moved mesh; a step costs three):", "",
-             "| pillars | preset | dofs | cold solve (s) | warm evaluation (s) | per pillar (ms) | bs3 step (3 evaluations, s) |",
-             "|---|---|---|---|---|---|---|"]
+             "| pillars | preset | dofs | cold solve CPU (s) | warm evaluation CPU (s) | warm evaluation wall (s) | "
+             "CPU per pillar (ms) | bs3 step (3 evaluations, CPU s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    costs = []
     for n in ([] if a.skip_cost else a.sizes):
         for preset in ("fast", "default"):
             r = eval_cost(n, preset, a.repeat)
-            lines.append(f"| {r['n']} | {preset} | {r['dofs']} | {r['cold']:.3f} | {r['warm']:.3f} | "
-                         f"{1e3 * r['warm'] / r['n']:.1f} | {3 * r['warm']:.2f} |")
+            costs.append(r)
+            lines.append(f"| {r['n']} | {preset} | {r['dofs']} | {r['cold_cpu']:.3f} | {r['warm_cpu']:.3f} | "
+                         f"{r['warm']:.3f} | {1e3 * r['warm_cpu'] / r['n']:.1f} | {3 * r['warm_cpu']:.2f} |")
             print(lines[-1], flush=True)
+    for preset in ("fast", "default"):
+        rs = [r for r in costs if r["preset"] == preset]
+        if len({r["n"] for r in rs}) >= 2:
+            ns, w = np.array([r["n"] for r in rs], float), np.array([r["warm_cpu"] for r in rs])
+            k = np.polyfit(np.log(ns), np.log(w), 1)[0]
+            k_hi = np.polyfit(np.log(ns[-2:]), np.log(w[-2:]), 1)[0]
+            lines += ["", f"`{preset}`: warm evaluation CPU ~ N^{k:.2f} over N = {int(ns.min())}..{int(ns.max())} "
+                      f"(least squares in log-log), N^{k_hi:.2f} between the two largest arrays."]
+    n_cost = len(lines)
     if not a.skip_2x2:
         rows = []
         for p in ("fast", "default", "accurate", "reference"):
-            rows.append(run_2x2(p, a.volume, a.steady))
+            rows.append(run_2x2(p, a.volume, a.steady, a.t_max))
             print(p, rows[-1]["wall"], rows[-1]["evals"], rows[-1]["stop"], flush=True)
         ref = rows[-1]
-        lines += ["", f"2x2 at fixed V/V_flat = {a.volume} to steady state (tip drift < {a.steady:g} D/tau_m, the scenes' "
-                  "criterion; at most 60 tau_m), "
-                  "against the reference preset:", "",
-                  "| preset | wall (s) | steps | rejected | evaluations | t_end (tau_m) | stop | "
-                  "max final tip error (D) | cluster ids as reference |", "|---|---|---|---|---|---|---|---|---|"]
+        from elastocap.pillars.clusters import same_partition
+
+        load1 = os.getloadavg()
+        preset_lines = ["", f"2x2 at fixed V/V_flat = {a.volume} to steady state (tip drift < {a.steady:g} D/tau_m; the scenes use 1e-3, "
+                        f"at most {a.t_max:g} tau_m), each preset's dynamics settings (conf/solver), "
+                        "against the reference preset (load average "
+                        f"{load[0]:.2f} at the start, {load1[0]:.2f} at the end; CPU is the robust number):", "",
+                        "| preset | CPU (s) | wall (s) | steps | rejected | evaluations | t_end (tau_m) | stop | "
+                        "largest final tip distance to the reference (D) | same final partition as the reference |",
+                        "|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
-            lines.append(f"| {r['preset']} | {r['wall']:.2f} | {r['steps']} | {r['rejected']} | {r['evals']} | "
-                         f"{r['t']:.1f} | {r['stop']} | {np.max(np.abs(r['X'] - ref['X'])):.2e} | "
-                         f"{'yes' if np.array_equal(r['ids'], ref['ids']) else 'no'} |")
-            print(lines[-1], flush=True)
+            preset_lines.append(f"| {r['preset']} | {r['cpu']:.1f} | {r['wall']:.1f} | {r['steps']} | {r['rejected']} | {r['evals']} | "
+                                f"{r['t']:.1f} | {r['stop']} | {np.max(np.linalg.norm(r['X'] - ref['X'], axis=-1)):.2e} | "
+                                f"{'yes' if same_partition(r['ids'], ref['ids']) else 'no'} |")
+            print(preset_lines[-1], flush=True)
+        names = [r["preset"] for r in rows]
+        pair = lambda u, v: float(np.max(np.linalg.norm(u["X"] - v["X"], axis=-1)))  # noqa: E731
+        preset_lines += ["", "Largest final tip distance between the presets (D; a converging sequence shrinks "
+                         "along each row and column towards the reference):", "",
+                         "| | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        preset_lines += [f"| {u['preset']} | " + " | ".join(f"{pair(u, v):.2e}" for v in rows) + " |" for u in rows]
+        if not a.presets_block:
+            lines += preset_lines
     warm_lines = []
     if a.warm_start:
         warm_lines = [f"Load average at the start: {load[0]:.2f}, {load[1]:.2f}, {load[2]:.2f} (2 cores; CPU time is "
@@ -600,10 +715,19 @@ def main(argv=None) -> int:
     print(text)
     if sweep_lines:
         print("\n".join(sweep_lines))
+    if a.doc and a.cost_block and not a.skip_cost:
+        from _splice import splice
+
+        load2 = os.getloadavg()
+        splice(a.doc, a.cost_block, "\n".join(lines[:n_cost] + ["", f"(`{cmd}`; load average {load2[0]:.2f} at the end)"]))
+    if a.doc and a.presets_block and not a.skip_2x2:
+        from _splice import splice
+
+        splice(a.doc, a.presets_block, "\n".join(preset_lines[1:] + ["", f"(`{cmd}`)"]))
     if a.doc:
         from _splice import splice
 
-        if not (a.skip_cost and a.skip_2x2 and not a.archives):
+        if not ((a.skip_cost or a.cost_block) and (a.skip_2x2 or a.presets_block) and not a.archives):
             splice(a.doc, "bench_pillars_dynamics", text)
         if method_lines:
             splice(a.doc, "bench_pillars_methods", "\n".join(method_lines))
