@@ -235,6 +235,24 @@ class DynamicsSettings:
         independent of the perturbation amplitude.  Why: the ros2 6x6 of issue 13 failed every
         stage solve on the adapted layers next to a tip at sine 0.9999 and was rescued on steep
         layers, several solves per stage (docs/pillars-dynamics.md).
+    growth_limit : float
+        ``ros2``: every step keeps ``gamma dt lambda_+ <= growth_limit``, ``lambda_+`` the largest
+        positive real part of the eigenvalues of the step's W Jacobian (``J``, or ``J_held`` with
+        the hard contact), before any stage is solved; a proposed step cut by it is counted in
+        ``rejections["growth"]`` (no evaluation spent, not in ``rejected``).  Why: on a growing
+        mode ROS2's stability function ``R(z) = (1 + (1 - 2 gamma) z) / (1 - gamma z)^2``
+        (its ``z^2`` coefficient ``gamma^2 - 2 gamma + 1/2`` vanishes) falls to 0 at ``gamma z =
+        1/sqrt 2``, has its pole at ``gamma z = 1`` and flips sign beyond: the collapse mode is
+        then damped, amplified without bound or reversed.  At ``gamma z = 0.5`` it is
+        ``R = 1.18`` against ``exp(z) = 1.34``.  The 14x14 of issue 13 spent its dearest rejected
+        evaluations (~100 s CPU) on stages at ``gamma dt lambda_max = 1.02`` (stage move 0.28 D
+        against ``dt |f0|`` = 0.011 D) and 10.7 (0.82 D) (docs/pillars.md, pwarm).
+    stage_room_fraction : float
+        ``ros2``: a step whose first stage ``dt k1`` moves a tip by more than this fraction of its
+        room (:func:`room`) *and* is longer than the explicit move (``|k1| > |f0|``, which
+        ``W^-1`` allows only through growing modes) is rejected before the stage's interface
+        solve and halved (``rejections["stage_move"]``).  A backstop of ``growth_limit`` for an
+        aged Jacobian whose ``lambda_+`` is out of date.
     """
 
     atol: float = 1e-3
@@ -269,8 +287,13 @@ class DynamicsSettings:
     contact: str = "repulsion"
     mesh_refinements: int = 0
     refine_factor: float = 0.7
+    growth_limit: float = 0.5
+    stage_room_fraction: float = 0.5
 
     def __post_init__(self):
+        if not (0.0 < self.growth_limit < 1.0 and self.stage_room_fraction > 0):
+            raise ValueError("growth_limit must lie in (0, 1) (W = I - gamma dt J is singular at 1) "
+                             "and stage_room_fraction must be positive")
         if not 0.0 < self.steep_layer_sine <= 1.0:
             raise ValueError("steep_layer_sine must lie in (0, 1] (1: only after a rescue on steep layers)")
         if not (self.mesh_refinements >= 0 and 0.0 < self.refine_factor < 1.0):
@@ -1171,6 +1194,15 @@ def jacobian_colours(array: PillarArray) -> tuple[np.ndarray, np.ndarray]:
     return colour, cheb <= 1
 
 
+def _growth_rate(J: np.ndarray) -> float:
+    """Largest positive real part of the eigenvalues of ``J`` (0 if none): the fastest
+    growing mode of the linearised rate (DynamicsSettings.growth_limit)."""
+    J = np.asarray(J, float)
+    if J.size == 0 or not np.all(np.isfinite(J)):
+        return 0.0
+    return max(0.0, float(np.max(np.linalg.eigvals(J).real)))
+
+
 def fd_jacobian(model: "TipDynamics", t: float, X: np.ndarray, cur: "_Eval", eps: float) -> np.ndarray:
     """Jacobian ``d rate / d X`` (2N x 2N, rows and columns ordered (pillar, component)) by
     one-sided finite differences of the full right-hand side (interface, elastica,
@@ -1337,7 +1369,10 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     rejected = 0
     # rejected attempts by cause; "out_of_range": a trial state outside the model's range (the
     # elastica's |X| limit), i.e. a trial step too long -- halved like a too-close one
-    rejections = {"error": 0, "too_close": 0, "no_surface": 0, "out_of_range": 0}
+    # "stage_move" (ros2: a first stage moving a tip beyond stage_room_fraction of its room,
+    # rejected before its solve); "growth" (ros2: proposed steps cut to growth_limit before any
+    # work, not counted in `rejected`)
+    rejections = {"error": 0, "too_close": 0, "no_surface": 0, "out_of_range": 0, "stage_move": 0, "growth": 0}
     verdicts = []
     wall0 = time.perf_counter()
     hard = getattr(st, "contact", "repulsion") == "constraint"
@@ -1383,6 +1418,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     X_jac = X.copy()
     jac_age, jac_stale, jacobians, jacobian_failures = 0, False, 0, 0
     lu, lu_dt = None, None
+    lam_plus, lam_key = 0.0, None  # ros2: largest growth rate of the W Jacobian (growth_limit), its (J, P)
     lam_mem = 0.0  # stiffest rate seen over the recent accepted steps (stability_memory)
 
     def margin_of(vd):
@@ -1465,12 +1501,26 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                     jacobians += 1
                     X_jac, jac_age, jac_stale = X.copy(), 0, False
                     lu_dt = None
+                    lam_plus = _growth_rate(J)
+                if hard:
+                    Pm, Jh = free_subspace(model.array, bases + X, free_rate(cur), g_c, J)
+                    if lam_key is None or lam_key[0] is not J or lam_key[1].shape != Pm.shape or \
+                            not np.allclose(lam_key[1], Pm, rtol=0.0, atol=1e-2):
+                        # a dense eigenvalue solve (~0.2 s CPU single-threaded at 2N = 392): only for
+                        # a new Jacobian or a contact set that has changed (its normals by > 1e-2)
+                        lam_plus, lam_key = _growth_rate(Jh), (J, Pm)
+                if lam_plus > 0 and _ROS2_GAMMA * dt * lam_plus > st.growth_limit:
+                    # ROS2 misrepresents a growing mode beyond gamma z ~ 1/2 (growth_limit): cut
+                    # the step before any stage is solved
+                    dt_g = max(st.growth_limit / (_ROS2_GAMMA * lam_plus), st.dt_min)
+                    if dt_g < dt:
+                        dt, limit = dt_g, "growth"
+                        rejections["growth"] += 1
                 if hard:
                     # ROS2 on the held dynamics dX/dt = P f(X) (free_subspace): the active set
                     # frozen within the step, W = I - gamma dt J_held; every stage velocity
                     # and the solution's are then projected on the step's contact set (held),
                     # so no gap falls below g_c whatever the step
-                    Pm, Jh = free_subspace(model.array, bases + X, free_rate(cur), g_c, J)
                     lu = scipy.linalg.lu_factor(np.eye(2 * n_tips) - _ROS2_GAMMA * dt * Jh)
                     lu_dt = None
                     f0 = Pm @ free_rate(cur).reshape(-1)
@@ -1480,6 +1530,21 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
                 if not hard:
                     f0 = cur.rate.reshape(-1)
                 k1 = held(scipy.linalg.lu_solve(lu, f0).reshape(-1, 2), X, dt)
+                move = dt * np.linalg.norm(k1, axis=1)
+                if np.linalg.norm(k1) > np.linalg.norm(f0) and \
+                        np.any(move > st.stage_room_fraction * room(model.array, pillar_bases(model.array) + X)):
+                    # an amplified first stage (W^-1 f0 longer than f0: a growing mode near
+                    # gamma dt lambda = 1) that moves a tip beyond a fraction of its room: the
+                    # step is rejected before its interface solve (stage_room_fraction)
+                    rejected += 1
+                    rejections["stage_move"] += 1
+                    jac_stale = jac_age > 0
+                    dt *= 0.5
+                    limit = "stage_move"
+                    if dt < st.dt_min:
+                        return finish("step_underflow", f"step below {st.dt_min:g} tau_m at t = {t:.4g}: "
+                                      f"every first stage amplified beyond the tips' room")
+                    continue
                 ev2 = model(t + dt, X + dt * k1)
                 f1 = (Pm @ ev2.rate.reshape(-1)).reshape(-1, 2) if hard else ev2.rate
                 k2 = scipy.linalg.lu_solve(lu, (f1 - 2.0 * k1).reshape(-1)).reshape(-1, 2)

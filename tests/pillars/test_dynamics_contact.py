@@ -348,3 +348,73 @@ def test_a_trial_step_outside_the_models_range_is_halved_not_fatal(method):
     assert r.rejections["out_of_range"] >= 1
     assert r.stop_reason == "steady"
     np.testing.assert_allclose(np.abs(r.X[-1][:, 0]), 0.2, atol=2e-3)
+
+
+class _Growing:
+    """Two free tips on a growing mode, ``dx/dt = lam x (1 - |x|/a)`` away from each other
+    (logistic: the exact solution never passes ``|x| = a``), from ``|x0| = 0.02``: the rate's
+    Jacobian at the start is ``lam (1 - 2|x0|/a) = 0.8 lam > 0``, the collapse's growth rate.
+    Every state the integrator asks for is recorded."""
+
+    def __init__(self, settings, array, lam=1.0, a=0.2):
+        self.array, self.settings, self.k_b, self.lam, self.a = array, settings, K_B, lam, a
+        self.volume = VolumePath(0.97, 0.97)
+        self.evaluations = self.remeshes = self.newton_iterations = 0
+        self.last = None
+        self.asked = []
+        self._sol = SimpleNamespace(pressure=0.0, contact_sine=0.0, pull_fraction=0.0,
+                                    tip_contact_sine=np.zeros(2))
+
+    def __call__(self, t, X):
+        self.evaluations += 1
+        X = np.asarray(X, float).reshape(-1, 2)
+        self.asked.append(X.copy())
+        r = np.zeros_like(X)
+        r[:, 0] = self.lam * X[:, 0] * (1.0 - np.abs(X[:, 0]) / self.a)
+        z = np.zeros_like(X)
+        return _Eval(t, X.copy(), r, self.k_b * r, z, z, np.full(2, 2.25), 0.97, self._sol, 0.0)
+
+
+@pytest.mark.parametrize("contact", ["repulsion", "constraint"])
+def test_ros2_cuts_a_step_whose_w_matrix_is_nearly_singular_before_any_stage_is_solved(contact):
+    """A first step with gamma dt lambda_+ = 0.99 (W = I - gamma dt J nearly singular: the first
+    stage is W^-1 f0 ~ 100 f0, 1.3 D) was solved there and then rejected by the error control;
+    with growth_limit the step is cut to gamma dt lambda_+ = 1/2 before any stage, so no state
+    the model is asked for lies beyond the logistic's limit |x| = a, and the run reaches it."""
+    from elastocap.pillars.dynamics import _ROS2_GAMMA
+
+    a = PillarArray(2, 1)
+    x0 = np.array([[-0.02, 0.0], [0.02, 0.0]])
+    lam0 = 1.0 * (1.0 - 2 * 0.02 / 0.2)
+    dt0 = 0.99 / (_ROS2_GAMMA * lam0)
+    st_ = DynamicsSettings(dt_initial=dt0, dt_max=2.0, t_max=100.0, atol=3e-3, dt_min=1e-9,
+                           steady_speed=1e-3, method="ros2", contact=contact)
+    m = _Growing(st_, a)
+    r = integrate(m, x0)
+    assert r.stop_reason == "steady"
+    np.testing.assert_allclose(np.abs(r.X[-1][:, 0]), 0.2, atol=2e-3)
+    assert r.rejections["growth"] >= 1
+    # old code: asked at |x| = 1.41 then 476 D (repulsion), 0.42 then 1.25 D (constraint); the
+    # 1% left is the second stage of later steps near the limit (on an aged Jacobian)
+    assert max(np.max(np.abs(X[:, 0])) for X in m.asked) <= 0.2 * 1.02
+
+
+def test_ros2_rejects_an_amplified_first_stage_that_leaves_the_tips_room_before_its_solve():
+    """With the growth bound off (growth_limit just below 1) the same first step's stage is
+    amplified ~100x; stage_room_fraction rejects it before its solve (rejections["stage_move"])
+    and halves the step, so the model is never asked for a state beyond the tips' room."""
+    from elastocap.pillars.dynamics import _ROS2_GAMMA, room
+
+    a = PillarArray(2, 1)
+    x0 = np.array([[-0.02, 0.0], [0.02, 0.0]])
+    dt0 = 0.99 / (_ROS2_GAMMA * 0.8)
+    st_ = DynamicsSettings(dt_initial=dt0, dt_max=2.0, t_max=100.0, atol=3e-3, dt_min=1e-9,
+                           steady_speed=1e-3, method="ros2", growth_limit=0.999)
+    m = _Growing(st_, a)
+    r = integrate(m, x0)
+    assert r.stop_reason == "steady"
+    assert r.rejections["stage_move"] >= 1 and r.rejections["growth"] == 0
+    R0 = room(a, pillar_bases(a) + x0)
+    first = [X for X in m.asked if np.max(np.abs(X[:, 0])) > 0.03]  # past the Jacobian's probes
+    assert np.max(np.abs(first[0][:, 0]) - 0.02) <= 0.5 * R0.min()  # old code: 1.39 D (room 0.43)
+    assert max(np.max(np.abs(X[:, 0])) for X in m.asked) <= 0.2 * 1.02
