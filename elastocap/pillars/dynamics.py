@@ -244,7 +244,7 @@ class DynamicsSettings:
         (its ``z^2`` coefficient ``gamma^2 - 2 gamma + 1/2`` vanishes) falls to 0 at ``gamma z =
         1/sqrt 2``, has its pole at ``gamma z = 1`` and flips sign beyond: the collapse mode is
         then damped, amplified without bound or reversed.  At ``gamma z = 0.5`` it is
-        ``R = 1.18`` against ``exp(z) = 1.34``.  The 14x14 of issue 13 spent its dearest rejected
+        ``R = 1.17`` against ``exp(z) = 1.34``.  The 14x14 of issue 13 spent its dearest rejected
         evaluations (~100 s CPU) on stages at ``gamma dt lambda_max = 1.02`` (stage move 0.28 D
         against ``dt |f0|`` = 0.011 D) and 10.7 (0.82 D) (docs/pillars.md, pwarm).
     stage_room_fraction : float
