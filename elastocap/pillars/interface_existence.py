@@ -88,6 +88,15 @@ def angle_gap(sol) -> tuple[float, int]:
     return best, tip
 
 
+def _tips(array, tip_positions, tip_heights):
+    """The tips as an (n, 2) array and their heights as an (n,) array (one height for all)."""
+    n = array.n_pillars
+    h = np.asarray(tip_heights, dtype=float).reshape(-1)
+    if h.size == 1:
+        h = np.full(n, float(h[0]))
+    return np.asarray(tip_positions, dtype=float).reshape(n, 2), h
+
+
 def existence_limit(array, tip_positions, tip_heights,
                     settings=None, step: float = 0.005, volume_tol: float = 2e-4,
                     sides=("lower", "upper"), fit_step: float | None = None) -> dict:
@@ -131,11 +140,7 @@ def existence_limit(array, tip_positions, tip_heights,
     from .mesh import make_mesh
 
     settings = InterfaceSolverSettings() if settings is None else settings
-    n = array.n_pillars
-    h = np.asarray(tip_heights, dtype=float).reshape(-1)
-    if h.size == 1:
-        h = np.full(n, float(h[0]))
-    X = np.asarray(tip_positions, dtype=float).reshape(n, 2)
+    X, h = _tips(array, tip_positions, tip_heights)
     Vf = flat_volume(array)
     base = solve_interface(array, X, h, Vf, settings, check_limits=False)
     out = {"pressure_bound": pressure_bound(array), "flat_volume": Vf}
@@ -238,7 +243,7 @@ def existence_limit(array, tip_positions, tip_heights,
             # the thin layers).  Docs: errata I4, the fourfold cluster.
             states, last, last_v, cur = [], sol, v, None
             for d in FALLBACK_DESIGNS:
-                m = make_mesh(array, X, settings, contact_sine=np.full(n, d))
+                m = make_mesh(array, X, settings, contact_sine=np.full(array.n_pillars, d))
                 st2, l2, lv2, c2 = fixed_phase(sign, m, early[0], early[1], d, (early[1], None))
                 if n_fit(st2, d) >= 3:
                     states, last, last_v, cur, design = st2, l2, lv2, c2, d
@@ -492,11 +497,7 @@ def existence_at(array, tip_positions, tip_heights, volume_fraction: float, sett
     from .interface import InterfaceSolverSettings
 
     settings = InterfaceSolverSettings() if settings is None else settings
-    n = array.n_pillars
-    h = np.asarray(tip_heights, dtype=float).reshape(-1)
-    if h.size == 1:
-        h = np.full(n, float(h[0]))
-    X = np.asarray(tip_positions, dtype=float).reshape(n, 2)
+    X, h = _tips(array, tip_positions, tip_heights)
     v = float(volume_fraction)
     rows = []
     for lev in range(int(levels)):
