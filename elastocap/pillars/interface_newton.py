@@ -473,7 +473,8 @@ def _verdict(err, disc, settings, tip, sine, pull, volume_fraction):
     steepest resolvable surface (its design width :func:`elastocap.pillars.mesh.layer_width`
     within :func:`elastocap.pillars.interface.layer_fits`' factor 1.3 of the width at
     ``max_contact_sine``: a design sine of 0.9998 is twice as wide as 0.9999 and is not), or the tips carry
-    the whole pull (a bound that holds for any pinned graph, whatever the mesh).  A conclusive
+    the whole pull with every tip on its steepest design (the bound holds for any pinned graph,
+    but the discrete |p| is overestimated on gentler layers).  A conclusive
     verdict is not a Newton failure from a poor start: a retry from another start or on
     another layer design of this mesh family reaches the same converged state (measured on the
     14x14 dynamics mesh at the corner tip's existence limit, issue 13: continuation from the
@@ -489,8 +490,16 @@ def _verdict(err, disc, settings, tip, sine, pull, volume_fraction):
     err.volume_fraction, err.design_sine = float(volume_fraction), ds
     from .mesh import layer_width
 
-    steepest = bool(np.isfinite(ds) and layer_width(1.0, ds) <= 1.3 * layer_width(1.0, cap))
-    err.conclusive = bool(pull >= 1.0 or (sine >= cap and steepest))
+    def steepest(d):
+        d = np.asarray(d, dtype=float)
+        return np.isfinite(d) & (layer_width(1.0, d) <= 1.3 * layer_width(1.0, cap))
+
+    # the pull bound is exact for the surface, but |p| is overestimated on under-resolved
+    # layers (issue 13 section 1), so a pull >= 1 is conclusive only with every tip on its
+    # steepest design (a volume just inside the existence range fails the bound on the
+    # first, gentle design and passes on steeper ones: test_extremes_pillars)
+    all_steep = design is not None and bool(np.all(steepest(np.broadcast_to(np.asarray(design, float), (n,)))))
+    err.conclusive = bool((pull >= 1.0 and all_steep) or (sine >= cap and bool(steepest(ds))))
     return err
 
 
