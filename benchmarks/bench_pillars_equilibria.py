@@ -252,6 +252,64 @@ def between_table(b, names) -> str:
     return "\n".join(L)
 
 
+def replay(archive, every=8):
+    """The dynamics' right-hand side re-evaluated along the archive's accepted states in order (a
+    fresh model, each evaluation warm-started from the previous one, as the integrator's accepted
+    chain is but without its stages and rejected trials): the net force ``F_sigma - F_b`` beside
+    the archived one at the same tips and volume. A difference shows how much the solve's answer
+    depends on its warm-start / mesh history."""
+    import xarray as xr
+
+    ds = xr.open_dataset(archive)
+    X, t = ds.X.values, ds.tau.values
+    arch = ds.F_sigma.values - ds.F_b.values
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        m = scene_model(archive_overrides(ds), tmp)
+        for k in range(len(t)):
+            try:
+                ev = m(float(t[k]), X[k])
+            except Exception as e:  # noqa: BLE001
+                if k % every == 0 or k > len(t) - 4:
+                    rows.append(dict(k=k, t=float(t[k]), err=type(e).__name__))
+                continue
+            m.anchor = ev.sol
+            F = ev.F_sigma - ev.F_b
+            if k % every == 0 or k > len(t) - 4:
+                rows.append(dict(k=k, t=float(t[k]), v=float(ds.V_over_Vflat.values[k]), replay=float(np.abs(F).max()),
+                                 archived=float(np.abs(arch[k]).max()), diff=float(np.abs(F - arch[k]).max())))
+        # one hop: a cold solve some records back, then one warm solve at the last state
+        from elastocap.pillars.interface import solve_interface
+
+        m2 = scene_model(archive_overrides(ds), tmp)
+        Fb, h = m2.elastic_forces(X[-1])
+        hops = []
+        for back in (2, 5):
+            try:
+                _, _, _, solk = net_force(m2, X[-back], float(ds.V_over_Vflat.values[-back]))
+                sol = solve_interface(m2.array, X[-1], h, float(ds.V_over_Vflat.values[-1]) * m2.Vflat,
+                                      m2.interface_full, initial=solk)
+                hops.append(dict(back=back, net=float(np.abs(np.asarray(sol.forces) - Fb).max())))
+            except Exception as e:  # noqa: BLE001
+                hops.append(dict(back=back, net=float("nan"), err=str(e)[:60]))
+    return dict(archive=archive, rows=rows, hops=hops)
+
+
+def replay_table(r) -> str:
+    L = [f"**Replay of `{Path(r['archive']).parent.name}`'s accepted states** (a fresh model, each state's solve "
+         "warm-started from the previous state's; largest |F_sigma - F_b| over the tips, sigma D):", "",
+         "| record | t (tau_m) | V/V_flat | replayed | archived | largest difference |", "|---|---|---|---|---|---|"]
+    for x in r["rows"]:
+        if "err" in x:
+            L.append(f"| {x['k']} | {x['t']:.2f} | | {x['err']} | | |")
+        else:
+            L.append(f"| {x['k']} | {x['t']:.2f} | {x['v']:.4f} | {x['replay']:.2e} | {x['archived']:.2e} | {x['diff']:.1e} |")
+    L += ["", "- one hop (a cold solve n records back, then one warm solve at the last state): " + "; ".join(
+        f"n = {h['back']}: {h['net']:.2e}" if np.isfinite(h["net"]) else f"n = {h['back']}: fails ({h.get('err', '')})"
+        for h in r.get("hops", []))]
+    return "\n".join(L)
+
+
 def zeros(rows):
     """Sign changes of the inward net force: (s*, slope dF/ds, stable)."""
     s = np.array([r["s"] for r in rows])
@@ -348,6 +406,7 @@ def main(argv=None) -> int:
     ap.add_argument("--levels", type=int, default=2, help="refinements of the dynamics mesh at the end states")
     ap.add_argument("--path-levels", type=int, default=1, help="refinements on the symmetric path")
     ap.add_argument("--between-points", type=int, default=11, help="points on the line between the first two end states")
+    ap.add_argument("--replay", action="store_true", help="replay the second archive's accepted states")
     ap.add_argument("--doc", default=None)
     ap.add_argument("--png", default=None)
     ap.add_argument("--block", default="bench_pillars_equilibria")
@@ -358,10 +417,13 @@ def main(argv=None) -> int:
     btw = between(a.archives, a.between_points, a.path_levels) if len(a.archives) > 1 and a.between_points else None
     cmd = (f"`python benchmarks/bench_pillars_equilibria.py {' '.join(a.archives)} --points {a.points} "
            f"--s-min {a.s_min:g} --coarse {a.coarse} "
-           f"--levels {a.levels} --path-levels {a.path_levels} --between-points {a.between_points}`")
+           f"--levels {a.levels} --path-levels {a.path_levels} --between-points {a.between_points}"
+           f"{' --replay' if a.replay else ''}`")
     text = tables(ends, pth)
     if btw:
         text += "\n\n" + between_table(btw, [Path(p).parent.name for p in a.archives[:2]])
+    if a.replay:
+        text += "\n\n" + replay_table(replay(a.archives[1] if len(a.archives) > 1 else a.archives[0]))
     text = text + (f"\n\nCPU {time.process_time() - cpu0:.0f} s, load average {load0[0]:.2f} ({cmd}).")
     if a.png:
         figure(pth, ends, a.png)
