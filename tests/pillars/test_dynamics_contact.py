@@ -45,7 +45,10 @@ def test_projected_step_keeps_every_gap_and_is_a_projection(seed, dt, s, push):
     vf = rng.normal(0.0, 1.0, c.shape) + push * d
     v, n_act = project_contacts(a, c, vf, dt, g_c)
     tg2, wg2 = gaps(a, c + dt * v)
-    tol = 1e-12
+    # project_contacts accepts a constraint a.v >= b to 1e-12 (1 + |b|), b = (g_c - g)/dt, so a
+    # moved gap may fall short of g_c by 1e-12 (dt + |g_c - g|) <= 1e-12 (dt + 1): a 1e-12
+    # absolute window failed at dt = 4.5 (seed 287, s 0.35, push 4.75: short by 1.04e-12)
+    tol = 2e-12 * (1.0 + dt)
     assert min(tg2.min(), wg2.min()) >= g_c - tol
     # the segment in between too (the gap along a straight relative move is convex in s)
     for f in (0.25, 0.5, 0.75):
