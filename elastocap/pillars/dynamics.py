@@ -817,10 +817,20 @@ class TipDynamics:
         self.interface = finer(self.interface)
         self.interface_full = finer(self.interface_full)
         self.retry_interface = finer(self.retry_interface)
+        self.forget()
+        self.refinements += 1
+
+    def forget(self) -> None:
+        """Drop the warm-start history: the next evaluation meshes the tips afresh and solves
+        the surface cold.  A run's history (stages, transported and rescued evaluations) can
+        carry a force error of its own: on a 2x2 at V/V_flat 0.90 a run's warm solve gave a
+        net tip force of 1.5e-5 sigma D where a fresh model and cold solves on finer meshes give
+        7e-4, and the run stopped 'steady' 0.05 D short of contact (docs/pillars-dynamics.md,
+        bench_pillars_equilibria); :func:`integrate` therefore re-evaluates a steady candidate
+        afresh before it stops."""
         self.ref_mesh = self.ref_X = self.ref_room = None
         self.mesh_origin = None
         self.last = self.anchor = None
-        self.refinements += 1
 
     def elastic_forces(self, X):
         if self.elastic is not None:
@@ -1372,7 +1382,8 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     # "stage_move" (ros2: a first stage moving a tip beyond stage_room_fraction of its room,
     # rejected before its solve); "growth" (ros2: proposed steps cut to growth_limit before any
     # work, not counted in `rejected`)
-    rejections = {"error": 0, "too_close": 0, "no_surface": 0, "out_of_range": 0, "stage_move": 0, "growth": 0}
+    rejections = {"error": 0, "too_close": 0, "no_surface": 0, "out_of_range": 0, "stage_move": 0, "growth": 0,
+                  "false_steady": 0}
     verdicts = []
     wall0 = time.perf_counter()
     hard = getattr(st, "contact", "repulsion") == "constraint"
@@ -1459,11 +1470,31 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         return finish("depinned", msg, worst, dp.volume_fraction)
 
     checked_at = None  # (accepted-step count, verdict) of the last existence check
+    fresh_at = None  # (t, largest tip speed) of the last steady candidate re-evaluated afresh
     while True:
         if progress is not None:
             progress(t)
         drift = _drift(rec)
         speed = rec["speed"][-1]
+        if fresh_at is not None and fresh_at[0] == t:
+            speed = fresh_at[1]  # this state was re-evaluated afresh (below): its speed is that one
+        if t >= model.volume.t_end - 1e-12 and max(speed, drift) < st.steady_speed \
+                and callable(getattr(model, "forget", None)):
+            # a steady candidate is re-evaluated afresh (new mesh, cold surface: TipDynamics.forget);
+            # if the fresh tip speeds are not below steady_speed the history's force error faked
+            # it: go on from the fresh evaluation (counted as a rejected 'false_steady' stop)
+            model.forget()
+            try:
+                fresh = settle(model(t, cur.X), dt)
+            except (_Depinned, _TooClose, PhysicalLimitError, ConvergenceError):
+                fresh = None
+            if fresh is not None:
+                model.anchor = fresh.sol
+                speed = float(np.max(np.linalg.norm(fresh.rate, axis=1)))
+                fresh_at = (t, speed)
+                if speed >= st.steady_speed:
+                    rejections["false_steady"] += 1
+                    cur = fresh
         if t >= model.volume.t_end - 1e-12 and max(speed, drift) < st.steady_speed:
             return finish("steady", f"steady state at t = {t:.4g} tau_m: every tip slower than "
                           f"{st.steady_speed:g} D/tau_m (largest {speed:.3g}) at V/V_flat = {cur.v:.4f}")

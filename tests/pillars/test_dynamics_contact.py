@@ -353,6 +353,42 @@ def test_a_trial_step_outside_the_models_range_is_halved_not_fatal(method):
     np.testing.assert_allclose(np.abs(r.X[-1][:, 0]), 0.2, atol=2e-3)
 
 
+class _Stale(_Ranged):
+    """As :class:`_Ranged`, but its warm evaluations carry a history error: until ``forget`` is
+    called the tips are driven to |X| = 0.15 instead of the true 0.2 (a warm start whose force
+    balance is off, as on peq's 2x2: docs/pillars-dynamics.md, bench_pillars_equilibria)."""
+
+    def __init__(self, settings, array):
+        super().__init__(settings, array)
+        self.target, self.forgotten = 0.15, 0
+
+    def forget(self):
+        self.forgotten += 1
+        self.target = 0.2
+
+    def __call__(self, t, X):
+        self.evaluations += 1
+        X = np.asarray(X, float).reshape(-1, 2)
+        r = 0.15 * np.tanh((np.array([[-self.target, 0.0], [self.target, 0.0]]) - X) / 0.01)
+        r[:, 1] = 0.0
+        z = np.zeros_like(X)
+        return _Eval(t, X.copy(), r, self.k_b * r, z, z, np.full(2, 2.25), 0.97, self._sol, 0.0)
+
+
+@pytest.mark.parametrize("method", ["bs3", "ros2"])
+def test_a_steady_candidate_is_rechecked_afresh_before_the_run_stops(method):
+    """A state steady only under the warm history's force error is not reported steady: the
+    fresh evaluation (``forget``) moves the tips on to the true balance, once."""
+    a = PillarArray(2, 1)
+    st_ = DynamicsSettings(dt_initial=0.5, dt_max=2.0, t_max=100.0, atol=3e-3, dt_min=1e-9,
+                           steady_speed=1e-3, method=method)
+    m = _Stale(st_, a)
+    r = integrate(m, np.zeros((2, 2)))
+    assert r.stop_reason == "steady"
+    assert r.rejections["false_steady"] == 1
+    np.testing.assert_allclose(np.abs(r.X[-1][:, 0]), 0.2, atol=2e-3)
+
+
 class _Growing:
     """Two free tips on a growing mode, ``dx/dt = lam x (1 - |x|/a)`` away from each other
     (logistic: the exact solution never passes ``|x| = a``), from ``|x0| = 0.02``: the rate's
