@@ -78,7 +78,8 @@ step of ``depin_dt`` that still finds no surface triggers the existence check
 levels near the limit).
 
 Stop reasons: ``steady`` (volume at its end value and every tip speed, instantaneous and
-averaged over two steps, below ``steady_speed``), ``time_limit``, ``wall_limit``,
+averaged over two steps, below ``steady_speed``, and the speeds of a fresh evaluation at
+that state too: :meth:`TipDynamics.forget`), ``time_limit``, ``wall_limit``,
 ``depinned`` (the existence check shows that no pinned surface exists at the trial state:
 its branch from ``V_flat`` ends above the trial volume with the surface vertical at a tip
 edge, or ends below it by less than ``max(depin_margin, error + reach)``; the message names the
