@@ -304,6 +304,23 @@ def simulate(ctx, progress: bool = True, model_factory=None):
     return res, array, model, setup
 
 
+#: the interface counters of ``DynamicsResult.interface_stats`` archived as scalars: (archive name, stats key, description)
+INTERFACE_COUNTERS = (
+    ("interface_solves", "solves", "warm-started interface solves (every force evaluation attempted)"),
+    ("interface_retries", "retries", "failed warm solves retried (continuation from the accepted surface, then cold)"),
+    ("interface_retry_solves", "retry_solves", "interface solves spent in those retries"),
+    ("interface_rescued_steep_layers", "rescued_steep_layers", "of those, found only on tip layers designed for the steepest contact line"),
+    ("interface_steep_solves", "steep_solves", "warm solves made on sticky steep tip layers (TipDynamics._mark_steep)"),
+    ("interface_steep_tips", "steep_tips", "tips on sticky steep tip layers at the end"),
+    ("interface_unrescued", "unrescued", "evaluations that failed after every retry (the step was shortened)"),
+    ("existence_checks", "existence_checks", "existence checks (TipDynamics.existence: only when a step of depin_dt failed)"),
+    ("interface_transported", "transported", "evaluations whose warm start was carried with the tips on a moved mesh"),
+    ("interface_transport_solves", "transport_solves", "extra interface solves of those transports"),
+    ("interface_transport_failures", "transport_failures", "transports abandoned (the ordinary warm solve took over)"),
+    ("interface_conclusive_failures", "conclusive_failures", "failed warm solves not retried: the surface converged vertical at a tip on its steepest layers"),
+)
+
+
 def run(ctx):
     import xarray as xr
 
@@ -413,33 +430,12 @@ def run(ctx):
         "time_stepping": var((), np.array(res.method, dtype=object), "1", "time-stepping method (bs3 or ros2)"),
         "remeshes": var((), np.int64(res.remeshes), "1", "times the domain was remeshed"),
         "accepted_steps": var((), np.int64(res.t.size - 1), "1", "accepted time steps"),
-        "interface_solves": var((), np.int64(res.interface_stats.get("solves", 0)), "1",
-                                "warm-started interface solves (every force evaluation attempted)"),
-        "interface_retries": var((), np.int64(res.interface_stats.get("retries", 0)), "1",
-                                 "failed warm solves retried (continuation from the accepted surface, then cold)"),
-        "interface_retry_solves": var((), np.int64(res.interface_stats.get("retry_solves", 0)), "1",
-                                      "interface solves spent in those retries"),
         "interface_rescued": var((), np.int64(res.interface_stats.get("rescued_continuation", 0)
                                              + res.interface_stats.get("rescued_cold", 0)
                                              + res.interface_stats.get("rescued_steep_layers", 0)), "1",
                                  "retries that found the surface"),
-        "interface_rescued_steep_layers": var((), np.int64(res.interface_stats.get("rescued_steep_layers", 0)), "1",
-                                              "of those, found only on tip layers designed for the steepest contact line"),
-        "interface_steep_solves": var((), np.int64(res.interface_stats.get("steep_solves", 0)), "1",
-                                      "warm solves made on sticky steep tip layers (TipDynamics._mark_steep)"),
-        "interface_steep_tips": var((), np.int64(res.interface_stats.get("steep_tips", 0)), "1",
-                                    "tips on sticky steep tip layers at the end"),
-        "interface_unrescued": var((), np.int64(res.interface_stats.get("unrescued", 0)), "1",
-                                   "evaluations that failed after every retry (the step was shortened)"),
-        "existence_checks": var((), np.int64(res.interface_stats.get("existence_checks", 0)), "1",
-                                "existence_limit continuations from V_flat (only when a step of depin_dt failed)"),
         "solve_seconds": var((), float(res.solve_seconds), "s", "wall time in solve_interface"),
-        "interface_transported": var((), np.int64(res.interface_stats.get("transported", 0)), "1",
-                                     "evaluations whose warm start was carried with the tips on a moved mesh"),
-        "interface_transport_solves": var((), np.int64(res.interface_stats.get("transport_solves", 0)), "1",
-                                          "extra interface solves of those transports"),
-        "interface_transport_failures": var((), np.int64(res.interface_stats.get("transport_failures", 0)), "1",
-                                            "transports abandoned (the ordinary warm solve took over)"),
+        **{name: var((), np.int64(res.interface_stats.get(key, 0)), "1", desc) for name, key, desc in INTERFACE_COUNTERS},
     }
     if shapes:
         dvars["fourfold_members"] = var(("fourfold", "corner4"), np.array([s["members"] for s in shapes], np.int32),
