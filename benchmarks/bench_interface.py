@@ -793,6 +793,26 @@ def richardson(levels, values, fit_error=0.0):
                    "level's fit error"}
 
 
+def _load_rows(path) -> list:
+    """The stored result rows of ``path`` (a JSON list; empty if the file does not exist)."""
+    import json
+
+    if not os.path.exists(path):
+        return []
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def _store_row(path, runs, r) -> list:
+    """``runs`` with the row of ``r``'s label and ``n`` replaced by ``r``, written to ``path``."""
+    import json
+
+    runs = [q for q in runs if not (q["label"] == r["label"] and q["n"] == r["n"])] + [r]
+    with open(path, "w") as fh:
+        json.dump(runs, fh, indent=1, default=_plain)
+    return runs
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--existence", default=None, choices=("vertical", "displaced"),
@@ -853,15 +873,13 @@ def main():
         return
     if args.dynamics_scene:
         import json
-        runs = json.load(open(SCENE_JSON)) if os.path.exists(SCENE_JSON) else []
+        runs = _load_rows(SCENE_JSON)
         n = int(args.dynamics_scene)
         if not args.from_json:
             r = bench_dynamics_scene(n, args.t_end, args.wall)
             r["label"] = args.label
             print(json.dumps(r, default=_plain), flush=True)
-            runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
-            with open(SCENE_JSON, "w") as fh:
-                json.dump(runs, fh, indent=1, default=_plain)
+            runs = _store_row(SCENE_JSON, runs, r)
         cmd = f"python benchmarks/bench_interface.py --dynamics-scene {n} --from-json" + (
             f" --readme {args.readme}" if args.readme else "")
         emit(dynamics_scene_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd),
@@ -869,15 +887,12 @@ def main():
         return
     if args.dynamics_run:
         import json
-        path = RUN_JSON
-        runs = json.load(open(path)) if os.path.exists(path) else []
+        runs = _load_rows(RUN_JSON)
         n = int(args.dynamics_run)
         if not args.from_json:
             r = bench_dynamics_run(n, args.t_end)
             r["label"] = args.label
-            runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
-            with open(path, "w") as fh:
-                json.dump(runs, fh, indent=1, default=_plain)
+            runs = _store_row(RUN_JSON, runs, r)
         cmd = f"python benchmarks/bench_interface.py --dynamics-run {n} --from-json" + (
             f" --readme {args.readme}" if args.readme else "")
         text = dynamics_run_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
@@ -885,19 +900,14 @@ def main():
         return
     if args.dynamics_warm:
         import json
-        runs = []
-        if os.path.exists(DYN_JSON):
-            with open(DYN_JSON) as fh:
-                runs = json.load(fh)
+        runs = _load_rows(DYN_JSON)
         for n in (int(x) for x in args.dynamics_warm.split(",")):
             if args.from_json:
                 continue
             r = bench_dynamics_warm(n, args.repeat)
             r.update(label=args.label, load=os.getloadavg()[0])
-            runs = [q for q in runs if not (q["label"] == args.label and q["n"] == n)] + [r]
             print(json.dumps(r, default=_plain), flush=True)
-        with open(DYN_JSON, "w") as fh:
-            json.dump(runs, fh, indent=1, default=_plain)
+            runs = _store_row(DYN_JSON, runs, r)
         cmd = f"python benchmarks/bench_interface.py --dynamics-warm {args.dynamics_warm} --repeat {args.repeat}" + (
             f" --readme {args.readme}" if args.readme else "")
         text = dynamics_warm_table(sorted(runs, key=lambda q: (q["n"], q["label"] != "before")), cmd)
