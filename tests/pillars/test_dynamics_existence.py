@@ -35,7 +35,15 @@ def clustered():
     return a, X, h
 
 
-def test_existence_is_decided_by_the_limit_not_by_the_last_volume_the_solver_reached(clustered):
+@pytest.fixture(scope="module")
+def start_limit(clustered):
+    """existence_limit's lower limit at the clustered start, on the dynamics' retry settings."""
+    a, X, h = clustered
+    m = TipDynamics(a, B, K_B, COARSE, DynamicsSettings(), VolumePath(0.95, 0.95))
+    return existence_limit(a, X, h, m.retry_interface, sides=("lower",))["lower"]
+
+
+def test_existence_is_decided_by_the_limit_not_by_the_last_volume_the_solver_reached(clustered, start_limit):
     """Between the existence limit V* and the volume where the surface meets the solver's
     contact-sine cap (V* + reach) the pinned surface exists, but no solve with the physical
     checks converges there.  The check says so (it located V* below the volume, the root of the
@@ -44,7 +52,7 @@ def test_existence_is_decided_by_the_limit_not_by_the_last_volume_the_solver_rea
     limit agrees with existence_limit's (another mesh family) within the error estimate."""
     a, X, h = clustered
     m = TipDynamics(a, B, K_B, COARSE, DynamicsSettings(), VolumePath(0.95, 0.95))
-    ref = existence_limit(a, X, h, m.retry_interface, sides=("lower",))["lower"]
+    ref = start_limit
     assert ref["reason"] == "vertical"
     v = ref["last_admissible"] - 2e-4  # below the last volume solved under the cap
     vd = m.existence(X, h, v)
@@ -58,7 +66,7 @@ def test_existence_is_decided_by_the_limit_not_by_the_last_volume_the_solver_rea
     assert abs(vd["limit"] - ref["volume_fraction"]) <= vd["error"]
 
 
-def test_a_run_through_the_limit_of_clustered_tips_stops_depinned_and_names_them(clustered):
+def test_a_run_through_the_limit_of_clustered_tips_stops_depinned_and_names_them(clustered, start_limit):
     """Tips held where they are (drag 1e4 times the paper's) and evaporation through their
     existence limit: the run ends depinned at the volume where the surface ceases to exist --
     within the margin above the limit the check located at the tips reached -- naming the
@@ -73,7 +81,8 @@ def test_a_run_through_the_limit_of_clustered_tips_stops_depinned_and_names_them
     assert vd["reason"] == "vertical" and len(vd["levels"]) == 2
     margin = max(m.settings.depin_margin, vd["error"] + vd["reach"])
     assert vd["limit"] - vd["error"] <= r.failed_volume < vd["limit"] + margin
-    assert abs(vd["limit"] - 0.9307) < 1e-3  # the limit at the start's tips (they hardly move)
+    # the limit at the start's tips (they hardly move), as existence_limit locates it there
+    assert abs(vd["limit"] - start_limit["volume_fraction"]) < 1e-3
     assert set(r.failed_tips.tolist()) == {1, 2}
     assert int(vd["tip"]) in (1, 2)
     for s in (f"V/V_flat = {r.failed_volume:.4f}", f"{vd['limit']:.4f}", "tip(s) 1, 2",
