@@ -283,6 +283,19 @@ class SolverConf:
     #: refine the moving interface's mesh (sizes x 0.7) at most this many times when a tiny step
     #: still finds no surface, before the existence check decides (a coarse mesh's own limit)
     pillar_dyn_refinements: int = num(0, "[0,5]", "a small number of mesh refinements (each makes every later solve dearer)")
+    #: the tip dynamics' other numerical knobs (null: the default of
+    #: elastocap.pillars.dynamics.DynamicsSettings, whose docstring says what each does and why)
+    pillar_dyn_remesh_fraction: Optional[float] = num(None, "(0,0.6)", "a moved mesh folds when a tip moves beyond ~0.6 of its room")
+    pillar_dyn_transport_hops: Optional[int] = num(None, "[0,100]", "a count of solves on moved meshes (0: no transport)")
+    pillar_dyn_stability_factor: Optional[float] = num(None, "(0,2.5]", "bs3's real stability interval ends near 2.5")
+    pillar_dyn_stability_memory: Optional[float] = num(None, "[0,1)", "a decaying memory of the stiffest rate (0: none)")
+    pillar_dyn_growth_limit: Optional[float] = num(None, "(0,1)", "ros2's W = I - gamma dt J is singular at gamma dt lambda = 1")
+    pillar_dyn_stage_room_fraction: Optional[float] = num(None, ">0", "a first ROS2 stage may move a tip by a positive fraction of its room")
+    pillar_dyn_steep_layer_sine: Optional[float] = num(None, "(0,1]", "a contact-line sine lies in (0, 1]")
+    pillar_dyn_depin_margin: Optional[float] = num(None, "[0,0.05]", "a small distance above the existence limit, in V/V_flat")
+    pillar_dyn_jacobian_max_age: Optional[int] = num(None, ">=1", "a Jacobian is reused for at least one accepted step")
+    pillar_dyn_jacobian_move: Optional[float] = num(None, ">0", "a positive tip move (D) after which the Jacobian is rebuilt")
+    pillar_dyn_jacobian_eps: Optional[float] = num(None, "(0,0.01]", "a small positive finite-difference displacement (D)")
     # elastica table
     elastica_table_n: int = num(2000, "[10,10000000]", "the elastica table needs enough points to interpolate")
 

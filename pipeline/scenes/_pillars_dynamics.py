@@ -30,8 +30,9 @@ moving interface, on top of :data:`elastocap.pillars.interface.PRESETS` ``[solve
 and the tip-layer keys of :data:`DYNAMICS_INTERFACE_KEYS`),
 ``pillar_dyn_atol`` (error tolerance per step on the tip positions, D) and
 ``pillar_dyn_dt_max`` (largest step, tau_m) and ``pillar_dyn_method`` (``bs3`` explicit,
-``ros2`` linearly implicit; :class:`elastocap.pillars.dynamics.DynamicsSettings`).  The static scenes' ``solver.mesh_size`` is not
-used: the dynamics solves the interface hundreds of times.
+``ros2`` linearly implicit; :class:`elastocap.pillars.dynamics.DynamicsSettings`), plus
+``pillar_dyn_<field>`` for every field of :data:`DYNAMICS_KNOBS` (null: the settings' default).
+The static scenes' ``solver.mesh_size`` is not used: the dynamics solves the interface hundreds of times.
 """
 
 from __future__ import annotations
@@ -184,6 +185,18 @@ def unused_solver_keys(ctx, settings) -> dict:
     return out
 
 
+def _preset_file(preset) -> dict:
+    """The keys of the shipped ``conf/solver/<preset>.yaml`` ({} for none or a user preset)."""
+    from omegaconf import OmegaConf
+
+    from pipeline.compose import CONF_DIR
+
+    path = CONF_DIR / "solver" / f"{preset}.yaml"
+    if not isinstance(preset, str) or not path.is_file():
+        return {}
+    return dict(OmegaConf.to_container(OmegaConf.load(path)))
+
+
 def dynamics_interface_settings(ctx):
     """Interface settings of the dynamics: ``PRESETS[solver.preset]`` with the solver keys of
     :data:`DYNAMICS_INTERFACE_KEYS` that are set (validated as in the static scenes,
@@ -202,13 +215,24 @@ def dynamics_interface_settings(ctx):
         base = replace(base, mesh_size=float(h))
     unused = unused_solver_keys(ctx, base)
     if unused:
-        log.warning("pillar dynamics: %s not used by the dynamics (it solves with %s; see "
-                    "_pillars_dynamics.STATIC_ONLY_KEYS)",
-                    ", ".join(f"solver.{k}={v[0]}" for k, v in unused.items()),
-                    ", ".join(f"{STATIC_ONLY_KEYS[k]}={v[1]}" for k, v in unused.items()))
+        # a shipped preset's own static-scene keys (reference.yaml's newton_max_iter, ...) are
+        # expected: logged, not warned about; a value the user chose is a warning
+        own = _preset_file(sv.get("preset"))
+        level = logging.INFO if all(own.get(k) == v[0] for k, v in unused.items()) else logging.WARNING
+        log.log(level, "pillar dynamics: %s not used by the dynamics (it solves with %s; see "
+                "_pillars_dynamics.STATIC_ONLY_KEYS)",
+                ", ".join(f"solver.{k}={v[0]}" for k, v in unused.items()),
+                ", ".join(f"{STATIC_ONLY_KEYS[k]}={v[1]}" for k, v in unused.items()))
     if getattr(ctx, "extra", None) is not None:
         ctx.extra["unused_solver_keys"] = {k: str(v[0]) for k, v in unused.items()}
     return base
+
+
+#: fields of :class:`~elastocap.pillars.dynamics.DynamicsSettings` set by ``solver.pillar_dyn_<field>``
+#: when that key is not null (the numerical knobs besides atol, dt_max, method and refinements)
+DYNAMICS_KNOBS = ("remesh_fraction", "transport_hops", "stability_factor", "stability_memory", "growth_limit",
+                  "stage_room_fraction", "steep_layer_sine", "depin_margin", "jacobian_max_age", "jacobian_move",
+                  "jacobian_eps")
 
 
 def dynamics_settings(ctx):
@@ -227,12 +251,20 @@ def dynamics_settings(ctx):
     method = str(sv.get("pillar_dyn_method", "bs3"))
     if method not in METHODS:
         raise ConfigError(f"solver.pillar_dyn_method: expected one of {', '.join(METHODS)}, got {method!r}")
-    return DynamicsSettings(method=method, atol=atol, dt_max=dt_max, dt_initial=min(0.05, dt_max), t_max=float(ex.t_max),
-                            steady_speed=float(ex.steady_speed), repulsion_range=float(ex.repulsion_range),
-                            repulsion_strength=float(ex.repulsion_strength),
-                            min_gap_fraction=float(ex.min_gap_fraction), contact=str(ex.get("contact", "repulsion")),
-                            mesh_refinements=refinements,
-                            wall_limit=math.inf if ex.wall_time_limit is None else float(ex.wall_time_limit))
+    knobs = {f: sv.get(f"pillar_dyn_{f}") for f in DYNAMICS_KNOBS}
+    knobs = {f: (int(v) if isinstance(getattr(DynamicsSettings, f), int) else float(v))
+             for f, v in knobs.items() if v is not None}
+    try:
+        return DynamicsSettings(method=method, atol=atol, dt_max=dt_max, dt_initial=min(0.05, dt_max), t_max=float(ex.t_max),
+                                steady_speed=float(ex.steady_speed), repulsion_range=float(ex.repulsion_range),
+                                repulsion_strength=float(ex.repulsion_strength),
+                                min_gap_fraction=float(ex.min_gap_fraction), contact=str(ex.get("contact", "repulsion")),
+                                mesh_refinements=refinements,
+                                wall_limit=math.inf if ex.wall_time_limit is None else float(ex.wall_time_limit),
+                                **knobs)
+    except ValueError as err:  # a relation between knobs the schema's one-key rules cannot see
+        keys = ", ".join(f"solver.pillar_dyn_{f}={v}" for f, v in knobs.items()) or "the solver keys"
+        raise ConfigError(f"pillar dynamics ({keys}): {err}") from None
 
 
 def _sample(sol, ppd: int):

@@ -134,3 +134,57 @@ def test_a_key_the_dynamics_does_not_read_is_flagged_and_a_bad_angle_rejected(fa
     assert "solver.newton_max_iter=7 not used by the dynamics" in caplog.text
     with pytest.raises(ConfigError, match=r"solver\.min_angle"):
         dynamics_interface_settings(_with(fast_ctx, min_angle=40.0))
+
+
+def test_a_shipped_presets_own_static_keys_are_logged_not_warned(fast_ctx, caplog):
+    """reference.yaml sets newton_max_iter / continuation_steps for the static scenes: every
+    `solver=reference` dynamics run warned about them; the same values set by hand still warn."""
+    import logging
+
+    from pipeline.scenes._pillars_dynamics import _preset_file, dynamics_interface_settings
+
+    ref = _preset_file("reference")
+    keys = {k: ref[k] for k in ("newton_max_iter", "continuation_steps")}
+    with caplog.at_level(logging.INFO, logger="pipeline"):
+        ctx = _with(fast_ctx, preset="reference", **keys)
+        dynamics_interface_settings(ctx)
+    assert ctx.extra["unused_solver_keys"] == {k: str(v) for k, v in keys.items()}
+    recs = [r for r in caplog.records if "not used by the dynamics" in r.getMessage()]
+    assert recs and all(r.levelno == logging.INFO for r in recs)
+    caplog.clear()
+    ctx = _with(fast_ctx, **keys)  # the fast preset, same values: the user's choice
+    dynamics_interface_settings(ctx)
+    assert any(r.levelno == logging.WARNING and "not used by the dynamics" in r.getMessage() for r in caplog.records)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("remesh_fraction", 0.1), ("transport_hops", 0), ("stability_factor", 1.5), ("stability_memory", 0.5),
+    ("growth_limit", 0.3), ("stage_room_fraction", 0.25), ("steep_layer_sine", 0.95), ("depin_margin", 1e-3),
+    ("jacobian_max_age", 4), ("jacobian_move", 0.02), ("jacobian_eps", 1e-5),
+])
+def test_every_dynamics_knob_reaches_the_settings(fast_ctx, field, value):
+    """solver.pillar_dyn_<field> sets DynamicsSettings.<field>; null keeps its default."""
+    from types import SimpleNamespace
+
+    from omegaconf import OmegaConf
+
+    from elastocap.pillars.dynamics import DynamicsSettings
+    from pipeline.scenes._pillars_dynamics import DYNAMICS_KNOBS, dynamics_settings
+
+    assert set(DYNAMICS_KNOBS) <= {f for f in DynamicsSettings.__dataclass_fields__}
+    exp = OmegaConf.create({"t_max": 10.0, "steady_speed": 1e-3, "repulsion_range": 0.1, "repulsion_strength": 0.05,
+                            "min_gap_fraction": 0.2, "contact": "constraint", "wall_time_limit": None})
+    ctx = SimpleNamespace(exp=exp, solver=fast_ctx.solver)
+    s0 = dynamics_settings(ctx)
+    assert getattr(s0, field) == getattr(DynamicsSettings(), field) != value
+    s1 = dynamics_settings(SimpleNamespace(exp=exp, solver=OmegaConf.merge(fast_ctx.solver, {f"pillar_dyn_{field}": value})))
+    assert getattr(s1, field) == value and type(getattr(s1, field)) is type(getattr(s0, field))
+
+
+def test_a_dynamics_knob_out_of_range_is_refused_by_the_schema():
+    from pipeline.compose import compose
+    from pipeline.config import check_config
+
+    with pytest.raises(ConfigError, match=r"solver\.pillar_dyn_growth_limit"):
+        check_config(compose(["+exp=pillars_2x2", "solver=fast", "solver.pillar_dyn_growth_limit=1.5"]))
+    check_config(compose(["+exp=pillars_2x2", "solver=fast", "solver.pillar_dyn_growth_limit=0.4"]))
