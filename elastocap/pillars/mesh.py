@@ -306,10 +306,27 @@ def _symmetric_cell(array: PillarArray, n_tip: int, h: float, settings):
     return _merge(p, t)
 
 
-def ring_segments(settings) -> int:
+#: largest edge of a tip's outermost ring polygon, as a multiple of the bulk mesh size, that
+#: :func:`ring_segments` allows.  Triangle may not split the ring's edges (switch ``Y``), so a
+#: bulk mesh much finer than them leaves a hole of large cells around every tip.  Measured
+#: (``benchmarks/bench_pillars_onset.py``, 6x6 onset, tip radius 0.075 D, outer ring edge with
+#: 8 segments ~0.17 D): 8 segments give force errors of 2.1e-3 at a bulk mesh of 0.1 D
+#: (edge/h 1.7) and of 1.6 (wrong forces) at 0.07 D (2.4); 16 segments at 0.07 D: 4.7e-4
+RING_EDGE_RATIO = 1.5
+
+
+def ring_segments(settings, tip_radius=None) -> int:
     """Segments on each tip circle of a graded (ring-layer) mesh: ``settings.ring_segments``
-    rounded up to a multiple of 8 (the polygon then has the symmetry of the square)."""
-    return 8 * int(np.ceil(int(settings.ring_segments) / 8))
+    rounded up to a multiple of 8 (the polygon then has the symmetry of the square); with the
+    ``tip_radius``, raised (in multiples of 8) until an edge of the outermost ring (at most
+    the lattice reach ``rho + (1/2 - rho)/3`` of :func:`layer_caps`) is no longer than
+    :data:`RING_EDGE_RATIO` bulk cells ``settings.mesh_size``."""
+    n = 8 * int(np.ceil(int(settings.ring_segments) / 8))
+    if tip_radius is not None:
+        r_out = float(tip_radius) + (0.5 - float(tip_radius)) / 3.0
+        need = 2.0 * np.pi * r_out / (RING_EDGE_RATIO * float(settings.mesh_size))
+        n = max(n, 8 * int(np.ceil(need / 8.0)))
+    return n
 
 
 def ray_room(array, centres: np.ndarray, n_theta: int) -> np.ndarray:
@@ -383,7 +400,7 @@ def tip_ring_segments(array, centres: np.ndarray, settings) -> np.ndarray:
     sagitta ``rho (1 - cos(pi / n))`` of an edge is at most :data:`SAGITTA_FRACTION` of the
     tip's gap ``2 (room - rho)`` (:func:`tip_room`): tips in near-contact get the angular
     resolution their narrow gap needs, the others keep the preset's."""
-    base = ring_segments(settings)
+    base = ring_segments(settings, array.tip_radius)
     rho = array.tip_radius
     gap = 2.0 * (tip_room(array, centres) - rho)
     # 1 - cos(pi/n) <= f gap / rho  <=>  n >= pi / arccos(1 - f gap / rho)
@@ -409,7 +426,7 @@ def tip_rings(array: PillarArray, centres: np.ndarray, settings, contact_sine=No
     s = np.minimum(np.broadcast_to(np.abs(np.asarray(s, dtype=float)), (n,)),
                    float(settings.max_contact_sine))
     width = layer_width(array.tip_radius, s)
-    nts = np.broadcast_to(ring_segments(settings) if n_theta is None else n_theta, (n,))
+    nts = np.broadcast_to(ring_segments(settings, array.tip_radius) if n_theta is None else n_theta, (n,))
     reach = np.zeros(n)
     for nt in np.unique(nts):
         sel = nts == nt
@@ -577,7 +594,7 @@ def _layered(array: PillarArray, centres: np.ndarray, settings, rings, nts):
 def _symmetric_layered_cell(array: PillarArray, settings, radii):
     """One lattice cell (centre 0) with the ring layer, full square symmetry: the wedge
     ``0 <= y <= x <= 1/2`` is meshed once (rings + Triangle) and reflected."""
-    nt = ring_segments(settings)
+    nt = ring_segments(settings, array.tip_radius)
     m = nt // 8
     h = float(settings.mesh_size)
     th = np.linspace(0.0, np.pi / 4, m + 1)
@@ -725,7 +742,7 @@ def make_mesh(array: PillarArray, tip_positions, settings,
 
 
 def _make_layered_mesh(array, tip_positions, centres, settings, symmetric, contact_sine):
-    nt = ring_segments(settings)
+    nt = ring_segments(settings, array.tip_radius)
     nts = np.full(len(centres), nt) if symmetric else tip_ring_segments(array, centres, settings)
     rings = tip_rings(array, centres, settings, contact_sine, n_theta=nts)
     if symmetric:

@@ -231,3 +231,25 @@ def test_cutoff_radii_are_shared_by_the_mesh_motion_and_the_forces():
     for cells, tip, _ in d._cutoff_data():  # the force's ramp lies where the motion's does
         r = np.linalg.norm(d.basis.doflocs[:, d.edofs[:, cells]] - c[tip].T[:, None, :], axis=0)
         assert np.all(r.max(axis=0) >= inner[tip] - 1e-12) and np.all(r.min(axis=0) <= outer[tip] + 1e-12)
+
+
+def test_ring_segments_follow_a_fine_bulk_mesh_but_keep_every_presets_own():
+    """A bulk mesh finer than the outer ring's edges / RING_EDGE_RATIO gets more segments (in
+    multiples of 8); every shipped preset at its own mesh sizes keeps its ring_segments, so
+    archived results are unchanged (bench_pillars_onset: 8 segments on a 0.07 D bulk gave wrong forces)."""
+    from dataclasses import replace
+
+    from elastocap.pillars.interface import PRESETS
+    from elastocap.pillars.mesh import RING_EDGE_RATIO, ring_segments
+
+    rho = 0.075
+    for name, s in PRESETS.items():
+        for h in (s.mesh_size, 0.3, 0.15):  # static mesh, the dynamics' meshes of fast/default
+            if name in ("fast", "default") or h == s.mesh_size:
+                assert ring_segments(replace(s, mesh_size=h), rho) == ring_segments(s), (name, h)
+    fast = PRESETS["fast"]
+    for h in (0.07, 0.05, 0.02):
+        n = ring_segments(replace(fast, mesh_size=h), rho)
+        r_out = rho + (0.5 - rho) / 3
+        assert n % 8 == 0 and 2 * np.pi * r_out / n <= RING_EDGE_RATIO * h < 2 * np.pi * r_out / (n - 8)
+    assert ring_segments(replace(fast, mesh_size=0.07)) == 8  # without the radius: the preset's
