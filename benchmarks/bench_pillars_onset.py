@@ -36,9 +36,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 SETTINGS = (
-    "fast", "fast:pillar_dyn_mesh_size=0.2", "fast:pillar_dyn_mesh_size=0.15", "fast:pillar_dyn_mesh_size=0.1",
+    "fast:pillar_dyn_mesh_size=0.3", "fast:pillar_dyn_mesh_size=0.2", "fast:pillar_dyn_mesh_size=0.15", "fast:pillar_dyn_mesh_size=0.1",
     "fast:pillar_dyn_mesh_size=0.07", "fast:pillar_dyn_mesh_size=0.05",
-    "fast:ring_segments=16", "fast:ring_segments=16,pillar_dyn_mesh_size=0.07",
+    "fast:ring_segments=16,pillar_dyn_mesh_size=0.3", "fast:ring_segments=16,pillar_dyn_mesh_size=0.07",
     "default", "default:pillar_dyn_mesh_size=0.2", "default:pillar_dyn_mesh_size=0.15",
     "default:pillar_dyn_mesh_size=0.1", "default:pillar_dyn_mesh_size=0.07", "accurate",
     "default:pillar_dyn_mesh_size=0.05",

@@ -14,5 +14,7 @@ layer_growth: 2.0
 layer_first: 0.6
 min_angle: 25.0
 continuation_steps: 1
-pillar_dyn_mesh_size: 0.3
+# 0.15 D (0.3 D until session 11): with these tip layers 0.3 D gives onset forces far off the
+# converged ones (the bench_pillars_onset block of docs/pillars-dynamics.md, and the commit message)
+pillar_dyn_mesh_size: 0.15
 pillar_dyn_atol: 3.0e-3
