@@ -973,7 +973,7 @@ class TipDynamics:
         Returns None when the solver's own mesh following applies (or a hop fails: the
         caller then takes the ordinary path, with its retries)."""
         from .interface import FOLLOW_FRACTION, layer_fits
-        from .mesh import cutoff_radii
+        from .mesh import cutoff_radii, moved_mesh_fits
 
         steep = bool(np.any(self.steep))
         if start is None or len(start.tip_positions) != len(X) or \
@@ -985,9 +985,16 @@ class TipDynamics:
         c0 = self.bases + X0
         rho = self.array.tip_radius
         inner, _ = cutoff_radii(self.array, c0)
-        if np.all(move <= FOLLOW_FRACTION * (inner - rho)) and not steep:
-            return None  # the solver moves its own mesh
         st = self.settings
+        # the mesh's drift since it was built and its circle segments at X (moved_mesh_fits,
+        # bound remesh_fraction): small moves add up, and tips that close in need more segments
+        # (issue 13, 2x2 at V/V_flat 0.90: without this the solver's own mesh following drifted
+        # 0.74 of the room and the run's force was off by up to 5e-2 sigma D; a mesh built 0.15 of
+        # the room away kept 8 segments where 16 were due, 5.5e-4 where a fresh mesh is off 6e-5)
+        drifted = not moved_mesh_fits(self.array, start.mesh, self.bases + X, self.interface,
+                                      limit=st.remesh_fraction)
+        if np.all(move <= FOLLOW_FRACTION * (inner - rho)) and not steep and not drifted:
+            return None  # the solver moves its own mesh
         lim = st.remesh_fraction * room(self.array, c0)
         n_sub = max(1, int(math.ceil(float(np.max(move / lim)))))
         if n_sub > st.transport_hops:
@@ -998,7 +1005,7 @@ class TipDynamics:
         origin = self.mesh_origin if self.mesh_origin is not None else X0
         prev = start
         try:
-            if np.any(np.linalg.norm(X - origin, axis=1) > lim) or (steep and not self._fits(start)):
+            if drifted or np.any(np.linalg.norm(X - origin, axis=1) > lim) or (steep and not self._fits(start)):
                 design = self._design(start) if steep else np.clip(np.maximum(
                     np.asarray(start.tip_contact_sine, float), ifc.layer_sine), 0.0, ifc.max_contact_sine)
                 prev = solve_interface(self.array, X0, h0, v0 * self.Vflat, ifc, initial=start, layer_sine=design)
@@ -1017,7 +1024,8 @@ class TipDynamics:
             self.transport_failures += 1
             return None
         self.transported += 1
-        if self._fits(prev) if steep else layer_fits(ifc, prev.mesh, prev.tip_contact_sine):
+        if (self._fits(prev) if steep else layer_fits(ifc, prev.mesh, prev.tip_contact_sine)) \
+                and moved_mesh_fits(self.array, prev.mesh, self.bases + X, ifc, limit=st.remesh_fraction):
             self.transport_solves -= 1  # the last hop is the evaluation's own solve
             return prev
         return solve_interface(self.array, X, h, v * self.Vflat, ifc, initial=prev,

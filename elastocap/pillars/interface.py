@@ -83,7 +83,7 @@ from elastocap.errors import ConvergenceError, NoPinnedSurfaceError, PhysicalLim
 from .interface_fe import _Discretisation
 from .interface_newton import LINEAR_SOLVERS, _initial_linear, _solve_core, _state_checks, _tip_sines, _warm_start
 from .mesh import (PillarArray, check_tip_positions, cutoff_radii, layer_width, make_mesh,
-                   moved_mesh, pillar_bases)
+                   moved_mesh, moved_mesh_fits, pillar_bases)
 
 __all__ = [
     "InterfaceSolverSettings",
@@ -457,12 +457,18 @@ FOLLOW_FRACTION = 0.5
 
 def _follow_tips(array, X, settings, initial):
     """The warm start's mesh moved with the tips (:func:`elastocap.pillars.mesh.moved_mesh`)
-    when the move is small and its tip layers still fit the surface, else ``None``."""
+    when the move is small, the mesh is still close to where it was built and has the circle
+    segments the tips' gaps need (:func:`elastocap.pillars.mesh.moved_mesh_fits`), and its tip
+    layers still fit the surface, else ``None``."""
     if not getattr(settings, "tip_layer", False) or initial.settings != settings \
             or getattr(initial, "tip_contact_sine", None) is None \
             or len(initial.tip_positions) != len(X):
         return None
     if not layer_fits(settings, initial.mesh, initial.tip_contact_sine):
+        return None
+    # the moves add up: a mesh moved step after step drifts from where it was built (and keeps
+    # the circle segments of a wider gap); past moved_mesh_fits' bounds it is rebuilt
+    if not moved_mesh_fits(array, initial.mesh, pillar_bases(array) + X, settings):
         return None
     c0 = pillar_bases(array) + initial.tip_positions
     dX = X - initial.tip_positions

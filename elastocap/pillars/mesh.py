@@ -72,6 +72,8 @@ __all__ = [
     "ray_room",
     "layer_caps",
     "tip_ring_segments",
+    "moved_mesh_fits",
+    "MOVE_LIMIT",
     "ring_offsets",
     "locate_points",
     "max_edge_length",
@@ -752,6 +754,7 @@ def _make_layered_mesh(array, tip_positions, centres, settings, symmetric, conta
     m.ring_radii = local  # per tip, the radii (J + 1, nt_k) on each ray (graded by the ray's room)
     m.ring_segments = np.asarray(nts)  # segments per tip circle
     m.layer_sine = design  # the contact sine per tip the layers were designed for
+    m.built_centres = np.asarray(centres, dtype=float).copy()  # tip centres the mesh was built at
     return m
 
 
@@ -911,10 +914,44 @@ def moved_mesh(mesh, array: PillarArray, centres: np.ndarray, k, delta=None) -> 
         chi = s * s * (3.0 - 2.0 * s)
         new += D[k].T * chi[None, :]
     out = _carry_cache(mesh, type(mesh)(new, mesh.t, _boundaries=mesh.boundaries))
-    for name in ("tip_rings", "ring_radii", "ring_segments", "layer_sine"):  # the layer design moves with the tips
+    for name in ("tip_rings", "ring_radii", "ring_segments", "layer_sine", "built_centres"):  # the layer design moves with the tips
         if hasattr(mesh, name):
             setattr(out, name, getattr(mesh, name))
     return out
+
+
+#: largest displacement of a tip since its mesh was built (:func:`make_mesh`), as a fraction of
+#: the tip's room (:func:`tip_room` minus the radius, the smaller of the room at the build and
+#: now), for which a mesh moved with the tips (:func:`moved_mesh`) is still used
+#: (:func:`moved_mesh_fits`).  Measured on the 2x2 of issue 13 (``fast``, bulk 0.3 D, V/V_flat
+#: 0.93 and 0.90; docs/pillars-dynamics.md, "warm-solve force error"): a mesh built 0.05-0.6 of the
+#: room away and moved to the tips gives forces within the fresh mesh's own error at room 0.16,
+#: 1-2x it at 0.3 of the room when the tips are 0.05 D apart; a run's meshes, moved without this
+#: bound, were 0.74 of the room away and gave forces off by 5e-2 sigma D.
+MOVE_LIMIT = 0.3
+
+
+def moved_mesh_fits(array, mesh, centres: np.ndarray, settings, limit: float = MOVE_LIMIT,
+                    segments: bool = True) -> bool:
+    """Whether a mesh built by :func:`make_mesh` (graded tip layers) and moved with the tips to
+    ``centres`` still discretises them as a fresh mesh would: every tip within ``limit`` of its
+    room of where the mesh was built (``mesh.built_centres``) and no tip needing more circle
+    segments than the mesh has (:func:`tip_ring_segments` at ``centres``: tips that moved closer
+    together need the finer angular resolution of their narrower gap; a mesh built when they were
+    farther apart keeps the coarser one -- measured on that 2x2, 8 segments where 16 are needed
+    put a force error of 5.5e-4 sigma D on tips 0.052 D apart, ten times a fresh mesh's).  Meshes
+    without that record (no tip layers, old pickles) fit.  ``segments=False`` skips the second
+    test (benchmarks/bench_pillars_warm_error.py separates the two)."""
+    built = getattr(mesh, "built_centres", None)
+    segs = getattr(mesh, "ring_segments", None)
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if built is None or segs is None or len(built) != len(c):
+        return True
+    rho = array.tip_radius
+    room = np.minimum(tip_room(array, built), tip_room(array, c)) - rho
+    if np.any(np.linalg.norm(c - built, axis=1) > float(limit) * room):
+        return False
+    return not segments or bool(np.all(tip_ring_segments(array, c, settings) <= np.asarray(segs)))
 
 
 def locate_points(mesh_p: np.ndarray, mesh_t: np.ndarray, x: np.ndarray,
