@@ -120,16 +120,14 @@ def variant(name, model):
 
     orig = M.moved_mesh_fits
     saved = (model.settings, model.interface, model._mark_steep)
-    fits = orig
-    if name.startswith("before"):
-        def fits(*a, **k):
+    def fits(*a, **k):
+        if name.startswith("before"):
             return True
-    elif name == "drift bound only":
-        def fits(*a, **k):
+        if name == "drift bound only":
             return orig(*a, **{**k, "segments": False})
-    elif name == "segments only":
-        def fits(*a, **k):
+        if name == "segments only":
             return orig(*a, **{**k, "limit": np.inf})
+        return orig(*a, **k)
     M.moved_mesh_fits = I.moved_mesh_fits = fits
     if name == "before, no transport":
         model.settings = replace(model.settings, transport_hops=0)
@@ -298,11 +296,13 @@ def cost_table(paths) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("archives", nargs="+")
+    ap.add_argument("archives", nargs="*")
     ap.add_argument("--every", type=int, default=6, help="every n-th accepted record (and the last three)")
     ap.add_argument("--ref", type=float, default=2.5, help="refinement of the reference mesh")
     ap.add_argument("--ref2", type=float, default=3.75, help="second reference level (last record)")
     ap.add_argument("--replay", default=None, help="archive whose accepted states are replayed per variant")
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS, metavar="VARIANT",
+                    help="replay variants (default all)")
     ap.add_argument("--doc", default=None)
     ap.add_argument("--block", default="bench_pillars_warm_error")
     ap.add_argument("--json", default=None)
@@ -319,9 +319,11 @@ def main(argv=None) -> int:
     if a.replay:
         if a.replay not in refs_of:
             r, refs_of[a.replay] = along_run(a.replay, a.every, a.ref, a.ref2)
-        rep = replay(a.replay, a.every, refs_of[a.replay])
-    cmd = (f"`python benchmarks/bench_pillars_warm_error.py {' '.join(a.archives)} --every {a.every} --ref {a.ref:g} "
-           f"--ref2 {a.ref2:g}{' --replay ' + a.replay if a.replay else ''}"
+        rep = replay(a.replay, a.every, refs_of[a.replay], a.variants)
+    err_opts = "" if a.no_error or not a.archives else f" --every {a.every} --ref {a.ref:g} --ref2 {a.ref2:g}"
+    cmd = (f"`python benchmarks/bench_pillars_warm_error.py{' ' + ' '.join(a.archives) if a.archives else ''}{err_opts}"
+           f"{' --replay ' + a.replay if a.replay else ''}"
+           f"{' --variants ' + ' '.join(repr(v) if ' ' in v else v for v in a.variants) if a.replay and tuple(a.variants) != VARIANTS else ''}"
            f"{' --cost ' + ' '.join(a.cost) if a.cost else ''}{''.join(' --moved ' + x for x in a.moved)}"
            f"{' --no-error' if a.no_error else ''}`")
     text = tables(runs, rep, a.replay)

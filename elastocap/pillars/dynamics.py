@@ -828,7 +828,10 @@ class TipDynamics:
         net tip force of 1.5e-5 sigma D where a fresh model and cold solves on finer meshes give
         7e-4, and the run stopped 'steady' 0.05 D short of contact (docs/pillars-dynamics.md,
         bench_pillars_equilibria); :func:`integrate` therefore re-evaluates a steady candidate
-        afresh before it stops."""
+        afresh before it stops.  The cause of that error was the mesh moved with the tips (it
+        drifted from where it was built and kept the circle segments of a wider gap), bounded
+        since by :func:`elastocap.pillars.mesh.moved_mesh_fits`; a warm and a fresh evaluation
+        still differ by the discretisation error (bench_pillars_warm_error)."""
         self.ref_mesh = self.ref_X = self.ref_room = None
         self.mesh_origin = None
         self.last = self.anchor = None

@@ -380,7 +380,9 @@ def solve_interface(array: PillarArray, tip_positions, tip_heights, volume: floa
         :class:`InterfaceSolverSettings` (or an entry of :data:`PRESETS`).
     initial:
         A previous solution to warm start from.  With ``mesh=None`` its mesh is moved with the
-        tips when they moved little (at most :data:`FOLLOW_FRACTION` of their rigid zone) and
+        tips when they moved little (at most :data:`FOLLOW_FRACTION` of their rigid zone), the
+        mesh is still near where it was built with the circle segments the gaps need
+        (:func:`elastocap.pillars.mesh.moved_mesh_fits`) and
         its tip layers still fit: dofs and the Jacobian's LU are then reused; otherwise a
         new mesh is built and the previous surface interpolated onto it.
     mesh:
