@@ -97,16 +97,24 @@ def along_run(archive, every, ref, ref2):
             if R is None:
                 continue
             X, v = ds.X.values[k], float(ds.V_over_Vflat.values[k])
-            fresh, dofs = _net(m, X, v, m.retry_interface)
+            try:
+                fresh, dofs = _net(m, X, v, m.retry_interface)
+            except Exception:  # noqa: BLE001 -- no surface on a fresh mesh of the run's settings: no row
+                continue
             refs.fresh[k] = float(np.abs(fresh - R).max())
             rows.append(dict(k=k, t=float(ds.tau.values[k]), v=v, F=float(np.abs(R).max()),
                              warm=float(np.abs(warm[k] - R).max()), fresh=float(np.abs(fresh - R).max())))
-        k = n - 1
+        # the reference's convergence at the last record that has a row
+        k = rows[-1]["k"] if rows else n - 1
         R1 = refs(k)
-        R2, dofs2 = _net(m, ds.X.values[k], float(ds.V_over_Vflat.values[k]), m.retry_interface.refined(ref2))
-        conv = dict(ref=ref, ref2=ref2, diff=float(np.abs(R2 - R1).max()) if R1 is not None else float("nan"),
+        try:
+            R2 = _net(m, ds.X.values[k], float(ds.V_over_Vflat.values[k]), m.retry_interface.refined(ref2))[0]
+        except Exception:  # noqa: BLE001
+            R2 = None
+        conv = dict(ref=ref, ref2=ref2, k=k,
+                    diff=float(np.abs(R2 - R1).max()) if R1 is not None and R2 is not None else float("nan"),
                     size=m.retry_interface.mesh_size / ref, size2=m.retry_interface.mesh_size / ref2)
-        head = dict(archive=str(archive), stop=str(ds.stop_reason.values), t=float(ds.tau.values[-1]),
+        head = dict(archive=str(archive), stop=str(ds.stop_reason.values), t=float(ds.tau.values[-1]), n=n,
                     v=float(ds.V_over_Vflat.values[-1]),
                     false_steady=int(ds["rejected_false_steady"]) if "rejected_false_steady" in ds else None)
     return dict(head=head, rows=rows, conv=conv), refs
@@ -196,7 +204,8 @@ def tables(runs, rep, rep_archive) -> str:
         L += [f"**`{Path(h['archive']).parent.name}/{Path(h['archive']).name}`** (stop `{h['stop']}` at t = "
               f"{h['t']:.2f} tau_m, V/V_flat = {h['v']:.4f}{fs}). Largest error over the tips of the net force "
               f"F_sigma - F_b, sigma D, against cold solves on a mesh {c['ref']:g}x finer (bulk {c['size']:.3g} D); "
-              f"at the last record that reference differs from one {c['ref2']:g}x finer ({c['size2']:.3g} D) by "
+              f"{'at the last record' if c.get('k') == h['n'] - 1 else 'at record ' + str(c.get('k')) + ' (the last with a row)'} "
+              f"that reference differs from one {c['ref2']:g}x finer ({c['size2']:.3g} D) by "
               f"{c['diff']:.1e}:", "",
               "| record | t (tau_m) | V/V_flat | largest net force | the run's warm solve | a fresh mesh, cold |",
               "|---|---|---|---|---|---|"]
