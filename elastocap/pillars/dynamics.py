@@ -326,28 +326,67 @@ class DynamicsSettings:
 @dataclass(frozen=True)
 class VolumePath:
     """``V/V_flat`` against time: from ``v_start`` down at ``rate`` (1/tau_m) to ``v_end``,
-    then constant; ``rate = 0`` (or ``v_start == v_end``) is a fixed-volume run at ``v_end``."""
+    then constant; ``rate = 0`` (or ``v_start == v_end``) is a fixed-volume run at ``v_end``.
+
+    With ``v_hold`` (``v_end <= v_hold <= v_start``, needs ``rate > 0``) the evaporation stops
+    at ``v_hold`` for ``t_hold`` (tau_m) and then goes on at the same rate down to ``v_end``:
+    a pause just below the critical volume lets the clusters form and relax before the
+    volume falls further.  ``kinks``: the times at which dV/dt jumps (the integrator lands on
+    each)."""
 
     v_start: float
     v_end: float
     rate: float = 0.0
+    v_hold: Optional[float] = None
+    t_hold: float = 0.0
 
     def __post_init__(self):
         if not (self.v_start > 0 and self.v_end > 0 and self.rate >= 0):
             raise ValueError("volumes must be positive and the evaporation rate >= 0")
         if self.rate > 0 and self.v_end > self.v_start:
             raise ValueError("evaporation lowers the volume: need v_end <= v_start")
+        if self.v_hold is not None:
+            if not self.rate > 0:
+                raise ValueError("a hold on the evaporation path needs a positive rate")
+            if not self.v_end <= self.v_hold <= self.v_start:
+                raise ValueError("the hold volume must lie on the path: need v_end <= v_hold <= v_start")
+            if not (np.isfinite(self.t_hold) and self.t_hold >= 0):
+                raise ValueError("the hold time must be finite and >= 0")
+
+    @property
+    def t_hold_start(self) -> float:
+        """Time at which the volume reaches ``v_hold`` (``t_end`` without a hold)."""
+        if self.v_hold is None:
+            return self.t_end
+        return (self.v_start - self.v_hold) / self.rate
 
     @property
     def t_end(self) -> float:
         """Time at which ``v_end`` is reached (0 for fixed volume)."""
         if self.rate == 0.0 or self.v_start == self.v_end:
             return 0.0
-        return (self.v_start - self.v_end) / self.rate
+        held = self.t_hold if self.v_hold is not None else 0.0
+        return (self.v_start - self.v_end) / self.rate + held
+
+    @property
+    def kinks(self) -> tuple:
+        """Times at which dV/dt jumps, in order (none for fixed volume)."""
+        if self.t_end == 0.0:
+            return ()
+        if self.v_hold is None:
+            return (self.t_end,)
+        return tuple(sorted({self.t_hold_start, self.t_hold_start + self.t_hold, self.t_end}))
 
     def __call__(self, t: float) -> float:
         if self.t_end == 0.0:
             return float(self.v_end)
+        if self.v_hold is not None:
+            t1 = self.t_hold_start
+            if t <= t1:
+                return float(self.v_start - self.rate * t)
+            if t <= t1 + self.t_hold:
+                return float(self.v_hold)
+            return float(max(self.v_end, self.v_hold - self.rate * (t - t1 - self.t_hold)))
         return float(max(self.v_end, self.v_start - self.rate * t))
 
 
@@ -1422,7 +1461,7 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
     record(cur, 0.0)
     t = 0.0
     dt = st.dt_initial
-    t_kink = model.volume.t_end
+    kinks = tuple(getattr(model.volume, "kinks", (model.volume.t_end,)))
     steps = 0
     ros2 = st.method == "ros2"
     n_tips = X.shape[0]
@@ -1515,8 +1554,9 @@ def integrate(model: TipDynamics, X0: np.ndarray, snapshot_times=(), progress=No
         if cur.k_rep > 0 and not ros2 and dt > 2.0 * model.k_b / cur.k_rep:
             # explicit stability bound of the repulsion (BS3: ~2.5 / stiffness)
             dt, limit = 2.0 * model.k_b / cur.k_rep, "repulsion"
-        if t < t_kink - 1e-12 and t + dt > t_kink:
-            dt, limit = t_kink - t, "volume_kink"  # land on the end of evaporation
+        t_kink = next((k for k in kinks if k > t + 1e-12), None)
+        if t_kink is not None and t + dt > t_kink:
+            dt, limit = t_kink - t, "volume_kink"  # land on a kink of the volume path (end of evaporation, a hold)
         try:
             if ros2:
                 if J is None or jac_stale or jac_age >= st.jacobian_max_age or \

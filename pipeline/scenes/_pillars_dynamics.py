@@ -11,7 +11,11 @@ Volume path (``exp.volume_path``):
   10 s, converted with tau_m of the material) to ``exp.V_end`` (the paper's volume), then
   stays there until steady state or ``exp.t_max``;
 * ``fixed``: ``V/V_flat = exp.V_end`` from the start (only where a pinned surface exists on
-  the initial state, i.e. above ~0.934 for nearly vertical pillars, errata I4).
+  the initial state, i.e. above ~0.934 for nearly vertical pillars, errata I4);
+* ``hold``: as ``evaporation``, but the volume stays at ``exp.V_hold`` for ``exp.hold_time``
+  (a duration with units, converted with tau_m) before it falls on to ``exp.V_end``: the
+  clusters can form and relax just below the critical volume before the surface is asked to
+  hold at lower volumes (``elastocap.pillars.dynamics.VolumePath``).
 
 Initial state: bases on the square lattice; the row next to each wall leans inwards by
 ``exp.boundary_tilt`` (D), the other tips are perturbed uniformly in ``+-exp.perturbation``
@@ -51,20 +55,26 @@ from pipeline.scenes.pillars_interface import (COMPONENT_NAMES, check_array_size
 
 log = logging.getLogger("pipeline")
 
-VOLUME_PATHS = ("evaporation", "fixed")
+VOLUME_PATHS = ("evaporation", "fixed", "hold")
 
 
 @dataclass(frozen=True)
 class PillarsDynamicsExp(ExpBase):
     nx: int = num(2, ">=1", "at least one pillar along x")  #: pillars along x
     ny: int = num(2, ">=1", "at least one pillar along y")  #: pillars along y
-    volume_path: str = choice("evaporation", VOLUME_PATHS, "the liquid evaporates or its volume is held fixed")
+    volume_path: str = choice("evaporation", VOLUME_PATHS, "the liquid evaporates, its volume is held fixed, "
+                              "or it evaporates with a pause at V_hold")
     #: V/V_flat at t = 0 (evaporation); the vertical array is stable there
     V_start: float = num(0.98, "(0.5,1.5)", "a pinned surface holds between half and one and a half flat volumes")
     #: V/V_flat reached and then held (the paper's volume)
     V_end: float = num(0.90, "(0.5,1.5)", "a pinned surface holds between half and one and a half flat volumes")
     #: d(V/V_flat)/dt during evaporation, with units
     evaporation_rate: str = qty("0.1 1/s", "1/[time]", ">0", "evaporation lowers the volume at a positive rate")
+    #: volume_path=hold: V/V_flat at which the evaporation pauses (between V_end and V_start)
+    V_hold: Optional[float] = num(None, "(0.5,1.5)", "a pinned surface holds between half and one and a half flat "
+                                  "volumes; the pause lies on the evaporation path")
+    #: volume_path=hold: how long the volume stays at V_hold, with units (converted with tau_m)
+    hold_time: str = qty("0 s", "[time]", ">=0", "a pause lasts a non-negative time")
     #: inward lean of the row next to each wall, units of D
     boundary_tilt: float = num(0.01, "[0,0.3]", "a lean (units of D) that keeps the tips inside their cells")
     #: amplitude of the uniform random tip perturbation, units of D
@@ -106,7 +116,14 @@ def _validate(ex):
         v = ex[key]
         if not (math.isfinite(v) and 0.5 < v < 1.5):
             raise ConfigError(f"exp.{key}: need 0.5 < V/V_flat < 1.5, got {v}")
-    if ex.volume_path == "evaporation" and not ex.V_end <= ex.V_start:
+    if ex.volume_path == "hold":
+        vh = ex.get("V_hold")
+        if vh is None or not math.isfinite(float(vh)):
+            raise ConfigError("exp.V_hold: volume_path=hold needs the volume of the pause (V/V_flat), got null")
+        if not float(ex.V_end) <= float(vh) <= float(ex.V_start):
+            raise ConfigError(f"exp.V_hold: the pause lies on the evaporation path; need V_end <= V_hold <= "
+                              f"V_start, got {vh} outside [{ex.V_end}, {ex.V_start}]")
+    if ex.volume_path in ("evaporation", "hold") and not ex.V_end <= ex.V_start:
         raise ConfigError(f"exp.V_end: evaporation lowers the volume; need V_end <= V_start, got "
                           f"{ex.V_end} > {ex.V_start}")
     for key, lo, hi in (("boundary_tilt", 0.0, 0.3), ("perturbation", 0.0, 0.2)):
@@ -152,6 +169,17 @@ def evaporation_rate_per_tau(ctx) -> tuple[float, float]:
     if not r > 0:
         raise ConfigError(f"exp.evaporation_rate: need a positive rate, got {ctx.exp.evaporation_rate}")
     return r * float(ctx.groups["tau_m_s"]), r
+
+
+def hold_time_per_tau(ctx) -> float:
+    """``exp.hold_time`` in units of tau_m (volume_path=hold)."""
+    from pipeline.units import parse_quantity
+
+    q = parse_quantity("exp.hold_time", ctx.exp.get("hold_time", "0 s"), "[time]")
+    t = float(q.to("s").magnitude)
+    if not (math.isfinite(t) and t > 0):
+        raise ConfigError(f"exp.hold_time: volume_path=hold needs a positive pause, got {ctx.exp.get('hold_time')}")
+    return t / float(ctx.groups["tau_m_s"])
 
 
 #: solver keys the dynamics' interface takes on top of ``PRESETS[solver.preset]`` (null: the
@@ -259,6 +287,10 @@ def build_model(ctx, model_factory=None) -> dict:
     if ex.volume_path == "evaporation":
         rate, rate_si = evaporation_rate_per_tau(ctx)
         path = VolumePath(float(ex.V_start), float(ex.V_end), rate)
+    elif ex.volume_path == "hold":
+        rate, rate_si = evaporation_rate_per_tau(ctx)
+        path = VolumePath(float(ex.V_start), float(ex.V_end), rate, v_hold=float(ex.V_hold),
+                          t_hold=hold_time_per_tau(ctx))
     else:
         rate, rate_si = 0.0, 0.0
         path = VolumePath(float(ex.V_end), float(ex.V_end), 0.0)
@@ -412,6 +444,10 @@ def run(ctx):
         "B": var((), pg["B"], "1", "elastocapillary group EI/(L^2 sigma D)"),
         "tau_m": var((), tau_m, "s", "mechanical relaxation time tau_m (Appendix D)"),
         "evaporation_rate": var((), setup["rate_si"], "s-1", "d(V/V_flat)/dt during evaporation"),
+        "V_hold": var((), np.nan if setup["path"].v_hold is None else setup["path"].v_hold, "1",
+                      "V/V_flat of the pause on the evaporation path (volume_path=hold; NaN: none)"),
+        "hold_time": var((), setup["path"].t_hold if setup["path"].v_hold is not None else 0.0, "1",
+                         "duration of the pause at V_hold / tau_m (volume_path=hold)"),
         "V_flat": var((), flat_volume(array), "1", "flat-surface volume V_flat / D^3"),
         "mesh_size": var((), setup["iface"].mesh_size, "1", "bulk mesh edge length / D"),
         "element_order": var((), np.int8(setup["iface"].element_order), "1", "finite-element order"),
