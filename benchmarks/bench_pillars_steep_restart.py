@@ -49,6 +49,8 @@ def restart(archive: str, mode: str, wall: float, cap: float | None = None, depi
         out["mode"] += f", depin_margin {depin_margin:g}"
     def probe(model):
         vp = model.volume
+        if getattr(vp, "v_hold", None) is not None:
+            raise SystemExit("restart: a volume path with a hold (exp.volume_path=hold) is not shifted here")
         model.volume = D.VolumePath(v_start=vp(t0), v_end=vp.v_end, rate=vp.rate if vp(t0) > vp.v_end else 0.0)
         for _ in range(n_ref):
             model.refine(model.settings.refine_factor)
@@ -102,20 +104,26 @@ def restart(archive: str, mode: str, wall: float, cap: float | None = None, depi
     return out
 
 
-def existence_rows(archive: str, levels: int = 2, former: bool = True) -> dict:
-    """The former and the new existence check at the last state of ``archive`` (module docstring)."""
+def existence_rows(archive: str, levels: int = 2, former: bool = True, step: int = -1,
+                   volume: float | None = None) -> dict:
+    """The former and the new existence check at the last state of ``archive`` (module docstring),
+    or at its accepted state ``step`` (an index on the ``tau`` axis); ``volume``: decide at this
+    V/V_flat instead of the state's own (below the limit, so that the check locates it: at a
+    volume far above the limit ``existence_at`` stops at 'solved' without one)."""
     import xarray as xr
 
     import elastocap.pillars.interface as I
     from elastocap.pillars.interface_existence import existence_at, existence_limit
 
     ds = xr.open_dataset(archive)
-    X = np.asarray(ds.X.values[-1], float)
-    t0 = float(ds.tau.values[-1])
+    X = np.asarray(ds.X.values[step], float)
+    t0 = float(ds.tau.values[step])
     n_ref = int(ds["mesh_refinements"].values) if "mesh_refinements" in ds else 0
     ov = archive_overrides(ds, drop=("exp.wall_time_limit", "hydra.", "figures="))
-    out = {"archive": archive, "t0": t0, "overrides": ov, "refinements": n_ref,
-           "stop": str(ds.attrs.get("stop_reason", "")), "rows": []}
+    stop = str(ds.attrs.get("stop_reason", ""))
+    out = {"archive": archive, "t0": t0, "overrides": ov, "refinements": n_ref, "step": int(step),
+           "stop": stop if step in (-1, ds.sizes["tau"] - 1) else f"state {step} of a run ending {stop}",
+           "rows": []}
     count = [0]
     orig = I.solve_interface
 
@@ -129,9 +137,10 @@ def existence_rows(archive: str, levels: int = 2, former: bool = True) -> dict:
             model = scene_model(ov, tmp)
             for _ in range(n_ref):
                 model.refine(model.settings.refine_factor)
-            v = float(model.volume(t0))
+            v = float(model.volume(t0)) if volume is None else float(volume)
             _, h = model.elastic_forces(X)
             out["V"] = v
+            out["V_record"] = float(model.volume(t0))
             s = model.retry_interface
             count[0], c0 = 0, time.process_time()
             lo = None if not former else existence_limit(model.array, X, h, replace(s, max_step_halvings=1), step=0.01)["lower"]
@@ -161,7 +170,9 @@ def existence_table(res: list[dict], load: str = "") -> str:
             "error; design; dofs; solves) | interface solves | CPU (s) |")
     out = [cols, "|" + "---|" * (cols.count("|") - 1)]
     for r in res:
-        state = f"`{r['archive']}` t = {r['t0']:.2f}, V/V_flat = {r['V']:.5f} ({r['stop']})"
+        state = f"`{r['archive']}` t = {r['t0']:.2f}, V/V_flat = {r.get('V_record', r['V']):.5f} ({r['stop']})"
+        if abs(r.get("V_record", r["V"]) - r["V"]) > 1e-12:
+            state += f"; decided at V/V_flat = {r['V']:.4f}"
         for row in r["rows"]:
             lev = "; ".join(f"{x['limit']:.5f} ({x['extrapolation_error']:.1e}; {x['design_sine']}; {x['dofs']}; "
                             f"{x['solves']})" for x in row.get("levels", []) if x.get("limit") is not None
@@ -223,6 +234,12 @@ def main(argv=None):
                     "archive's last state instead of a restart (one JSON line)")
     ap.add_argument("--levels", type=int, default=2, help="--existence: mesh levels of existence_at (factor 1.5 each)")
     ap.add_argument("--skip-former", action="store_true", help="--existence: only the new check")
+    ap.add_argument("--at-step", type=int, default=-1, help="--existence: the archive's accepted state of this "
+                    "index on its tau axis instead of the last (the mesh refined as often as the run's end)")
+    ap.add_argument("--volume", type=float, default=None, help="--existence: decide at this V/V_flat instead of "
+                    "the state's own (below the limit, to locate it)")
+    ap.add_argument("--existence-block", default="bench_pillars_existence_at",
+                    help="generated block of --doc for --existence-from-json")
     ap.add_argument("--existence-from-json", nargs="+", help="build the existence table (block "
                     "bench_pillars_existence_at of --doc) from these files of printed JSON lines (every line)")
     a = ap.parse_args(argv)
@@ -232,13 +249,13 @@ def main(argv=None):
         if a.doc:
             from _splice import splice
 
-            splice(a.doc, "bench_pillars_existence_at", text)
+            splice(a.doc, a.existence_block, text)
         print(text)
         return
     if a.existence:
         if not a.archive:
             raise SystemExit("give an archive")
-        print(json.dumps(existence_rows(a.archive, a.levels, not a.skip_former), default=str), flush=True)
+        print(json.dumps(existence_rows(a.archive, a.levels, not a.skip_former, a.at_step, a.volume), default=str), flush=True)
         return
     if a.from_json:
         rows = [json.loads(line) for f in a.from_json for line in Path(f).read_text().strip().splitlines()]
