@@ -350,6 +350,13 @@ def _layers(prov) -> str:
             f"{raw['newton_tol']:g}")
 
 
+def _false_steady(ds) -> str:
+    """The archive's count of steady candidates that the fresh re-evaluation rejected
+    (``rejected_false_steady``, session 10's steady recheck); archives made before the
+    recheck existed do not have it."""
+    return str(int(ds["rejected_false_steady"])) if "rejected_false_steady" in ds else "(before the recheck)"
+
+
 def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     """One row per run of one array and seed that differ in solver knobs / the perturbation
     amplitude (issue 13: which knob sets the fast preset's final clusters apart from the
@@ -374,13 +381,14 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     rds, _ = open_archive(ref_path)
     rX = np.asarray(rds["X"].values)[-1]
     head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | tip layers: ring segments, growth, "
-            "first ring, min angle (deg), Newton tol | stop | t_end (tau_m) | accepted steps | interface solves | "
+            "first ring, min angle (deg), Newton tol | stop | t_end (tau_m) | V/V_flat at the end | "
+            "steady candidates rejected by the fresh recheck | accepted steps | interface solves | "
             "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | "
             "same partition as the reference | lattice symmetries both initial states keep within "
             f"{RESOLVE_FACTOR:g} atol | same partition modulo those (via) | "
             "largest final tip distance to the reference (D) | "
             + " | ".join(f"tips part from the reference's by > {th:g} D at t (tau_m)" for th in thresholds) + " |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
     rows = []
     for (p, ds, prov), ov in zip(runs, over):
         name = os.path.basename(os.path.dirname(p)) or p
@@ -388,7 +396,7 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         if "tau" not in ds.sizes:  # a failed run's archive holds no trajectory
             err = str(ds.attrs.get("failure_reason", "no trajectory stored"))[:160].replace("|", "\\|")
             rows.append(f"| {name} | {extra or '(none)'} | | | {ds.attrs.get('status', 'failed')}: {err} |"
-                        + " |" * (12 + len(thresholds)))
+                        + " |" * (14 + len(thresholds)))
             continue
         st = _step_stats(ds, prov)
         counts = np.asarray(ds["cluster_counts"].values)[-1]
@@ -417,12 +425,101 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
                           (lambda v: "never" if np.isnan(v) else f"{v:.1f}")(_divergence_time(ds, rds, th))
                           for th in thresholds)
         rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | {lay} | "
-                    f"{ds.attrs.get('stop_reason') or ds.attrs.get('status')} | {float(ds['tau'].values[-1]):.1f} | {st['steps']} | "
+                    f"{ds.attrs.get('stop_reason') or ds.attrs.get('status')} | {float(ds['tau'].values[-1]):.1f} | "
+                    f"{float(np.asarray(ds['V_over_Vflat'].values)[-1]):.4f} | {_false_steady(ds)} | {st['steps']} | "
                     f"{int(ds['interface_solves']) if 'interface_solves' in ds else int(ds['evaluations'])} | {st['cpu_txt']} | {x0} | {csz} | `{amap}` | {same} | {group} | {modulo} | "
                     f"{dX:.3g} | {tdiv} |")
     note = (f"Common overrides: `{' '.join(sorted(w for w in common if not w.startswith('exp.wall_time_limit')))}`; "
             f"reference: `{os.path.basename(os.path.dirname(ref_path)) or ref_path}`.")
     return "\n".join([note, ""] + head + rows)
+
+
+#: fourfold tips count as touching when their edge-to-edge gap is at most this many times the
+#: contact model's gap (``repulsion_range * 2 rho``: hard contact holds touching tips there)
+TOUCH_FACTOR = 2.0
+
+
+def _contact_gap(ds, prov, arr) -> float:
+    """The gap (D) at which the run's contact model holds touching tips: ``repulsion_range``
+    (archived dynamics settings; the paper's 10 % when not archived) times the tip diameter."""
+    import json
+
+    raw = (getattr(prov, "extra", None) or {}).get("dynamics_settings") if prov is not None else None
+    if isinstance(raw, str):
+        raw = json.loads(raw)
+    return float((raw or {}).get("repulsion_range", 0.1)) * 2.0 * arr.tip_radius
+
+
+def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
+    """Every fourfold cluster at the end of each archive (issue 13 section 4: rhombus / square
+    counts), classified by shape (:func:`elastocap.pillars.clusters.fourfold_shapes`: rhombus,
+    square, irregular) and by contact (:func:`~elastocap.pillars.clusters.fourfold_contact`
+    from the four side gaps and the archived ``cluster_gap``: touching, two touching dimers,
+    loose), one row per run, then the counts over all runs, and the irregular clusters whose
+    smallest angle is below the rhombus angle (near-rhombi that the side rule would reject)."""
+    from pipeline.archive import open_archive
+    from pipeline.figures.pillars_dynamics import _array_of, _override, _step_stats
+    from elastocap.pillars.clusters import (FOURFOLD_CONTACTS, RHOMBUS_ANGLE, ClusterSettings, fourfold_contact,
+                                            fourfold_shapes)
+
+    cs = ClusterSettings()
+    shapes_ = ("rhombus", "square", "irregular")
+    tot = {(a, b): 0 for a in shapes_ for b in FOURFOLD_CONTACTS}
+    near, angles, touches = [], [], set()
+    head = ["| run | pillars | seed | preset | perturbation (D) | stop | t_end (tau_m) | V/V_flat at the end | "
+            "steady candidates rejected by the fresh recheck | CPU (s) | final clusters (size: count) | "
+            "fourfold clusters: shape, contact (smallest angle deg, side spread r_s, largest side gap D) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = []
+    for p in paths:
+        ds, prov = open_archive(p)
+        name = os.path.basename(os.path.dirname(p)) or p
+        arr = _array_of(ds)
+        X = np.asarray(ds["X"].values)[-1]
+        ids = np.asarray(ds["cluster_id"].values)[-1]
+        gap = np.asarray(ds["cluster_gap"].values)[-1]
+        touch = touch_factor * _contact_gap(ds, prov, arr)
+        touches.add(round(touch, 6))
+        cells = []
+        for f in fourfold_shapes(arr, X, ids, cs):
+            c = fourfold_contact(f["side_gaps"], gap[f["members"]], touch)
+            tot[(f["shape"], c)] += 1
+            angles.append((f["angle"], f["side_spread"], f["shape"]))
+            if f["shape"] == "irregular" and f["angle"] < RHOMBUS_ANGLE:
+                near.append(f"{name}: {f['angle']:.1f} deg, r_s {f['side_spread']:.2f}, {c}")
+            cells.append(f"{f['shape']}, {c} ({f['angle']:.1f}, {f['side_spread']:.2f}, {f['side_gap']:.3f})")
+        counts = np.asarray(ds["cluster_counts"].values)[-1]
+        sizes = np.asarray(ds["cluster_size"].values)
+        csz = ", ".join(f"{sz}: {c}" for sz, c in zip(sizes, counts) if c)
+        st = _step_stats(ds, prov)
+        rows.append(f"| {name} | {arr.nx}x{arr.ny} | {_override(prov, 'seed', '0')} | {_override(prov, 'solver', 'default')} | "
+                    f"{_override(prov, 'exp.perturbation', '(scene)')} | {ds.attrs.get('stop_reason')} | "
+                    f"{float(ds['tau'].values[-1]):.1f} | {float(np.asarray(ds['V_over_Vflat'].values)[-1]):.4f} | "
+                    f"{_false_steady(ds)} | {st['cpu_txt']} | {csz} | {'; '.join(cells) or 'none'} |")
+    n = sum(tot.values())
+    tab = ["| shape \\ contact | " + " | ".join(FOURFOLD_CONTACTS) + " | all |", "|---|" + "---|" * (len(FOURFOLD_CONTACTS) + 1)]
+    for a in shapes_:
+        tab.append(f"| {a} | " + " | ".join(str(tot[(a, b)]) for b in FOURFOLD_CONTACTS)
+                   + f" | {sum(tot[(a, b)] for b in FOURFOLD_CONTACTS)} |")
+    tab.append("| all | " + " | ".join(str(sum(tot[(a, b)] for a in shapes_)) for b in FOURFOLD_CONTACTS) + f" | {n} |")
+    tt = ", ".join(f"{t:g}" for t in sorted(touches))
+    rule = (f"Shape (`elastocap/pillars/clusters.py`): the four sides equal (spread over their mean below "
+            f"`square_tol` = {cs.square_tol:g}, else irregular), then a rhombus when the smallest interior angle is "
+            f"below {RHOMBUS_ANGLE:g} deg, else a square.  Contact (`fourfold_contact`): touching when all four "
+            f"sides' edge-to-edge gaps are at most {touch_factor:g} x the contact gap (= {tt} D), two touching dimers "
+            f"when every member's archived `cluster_gap` is (the ring open), loose otherwise.")
+    equal = [a for a, r, sh in angles if sh != "irregular"]
+    r_eq = [r for a, r, sh in angles if sh != "irregular"]
+    r_ir = [r for a, r, sh in angles if sh == "irregular"]
+    fmt = lambda v, f: "none" if not v else format(f(v), ".3g")  # noqa: E731
+    summary = (f"{n} fourfold clusters at the end of {len(paths)} runs; smallest interior angle over all: "
+               f"{fmt([a for a, _, _ in angles], min)} deg, over the equal-sided ones (rhombi and squares): "
+               f"{fmt(equal, min)} deg (a rhombus angle anywhere below it gives the same counts); side spread "
+               f"r_s of the equal-sided ones up to {fmt(r_eq, max)}, of the irregular ones from {fmt(r_ir, min)} "
+               f"(a `square_tol` in between gives the same counts); irregular ones with a smallest angle below "
+               f"{RHOMBUS_ANGLE:g} deg (near-rhombi the side rule rejects): " + ("; ".join(near) if near else "none") + ".")
+    return "\n".join(head + rows + ["", rule, "", "Counts over the runs above (shape against contact):", ""] + tab
+                      + ["", summary])
 
 
 def settings_check(paths) -> list[str]:
@@ -567,6 +664,11 @@ def main(argv=None) -> int:
                     "solver knobs or the perturbation: final clusters against --knobs-ref (knob_rows)")
     ap.add_argument("--knobs-ref", default=None, help="reference archive of --knobs (default: the first)")
     ap.add_argument("--knobs-block", default="bench_pillars_knobs", help="generated block of --doc for --knobs")
+    ap.add_argument("--fourfolds", nargs="+", default=None, help="pillar-dynamics archives: every fourfold "
+                    "cluster at the end by shape and contact, and the counts (issue 13 section 4)")
+    ap.add_argument("--fourfolds-block", default="bench_pillars_fourfolds", help="generated block of --doc for --fourfolds")
+    ap.add_argument("--touch-factor", type=float, default=TOUCH_FACTOR, help="tips touch within this many "
+                    "contact gaps (repulsion_range x tip diameter)")
     ap.add_argument("--check-settings", nargs="+", default=None, help="pillar-dynamics archives: are their archived "
                     "interface settings what this tree builds from their overrides (settings_check)")
     ap.add_argument("--cost-block", default=None, help="generated block of --doc that receives the cost table alone "
@@ -577,6 +679,18 @@ def main(argv=None) -> int:
     ap.add_argument("--existence-block", default="pillars_2x2_final_existence",
                     help="name of the generated block of --errata that receives the existence table")
     a = ap.parse_args(argv)
+    if a.fourfolds:
+        import sys
+
+        text = fourfold_rows(a.fourfolds, a.touch_factor)
+        cmd = "python benchmarks/bench_pillars_dynamics.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        text += f"\n\n(`{cmd}`)"
+        print(text)
+        if a.doc:
+            from _splice import splice
+
+            splice(a.doc, a.fourfolds_block, text)
+        return 0
     if a.check_settings:
         lines = settings_check(a.check_settings)
         print("\n".join(lines))

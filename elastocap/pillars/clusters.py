@@ -70,7 +70,8 @@ from .mesh import PillarArray, pillar_bases
 #: the square (90) and the rhombus of touching frictionless tips (60; module docstring)
 RHOMBUS_ANGLE = 75.0
 
-__all__ = ["RHOMBUS_ANGLE", "ClusterSettings", "neighbour_pairs", "cluster_ids", "cluster_history", "fourfold_shapes",
+__all__ = ["RHOMBUS_ANGLE", "FOURFOLD_CONTACTS", "ClusterSettings", "neighbour_pairs", "cluster_ids", "cluster_history", "fourfold_shapes",
+           "fourfold_contact",
            "join_times", "ring_index", "first_join_times", "front_by_ring", "arrested_clusters",
            "LatticeSymmetry", "lattice_symmetries", "state_symmetries", "canonical_partition", "map_ids",
            "matching_symmetry", "same_partition"]
@@ -174,7 +175,8 @@ def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
     """Shape of every fourfold cluster: ``{'id', 'members', 'diagonals', 'mismatch' (q_d) and
     'side_mismatch' (q_s) (the former rules' ratios), 'side_spread' (r_s), 'angle' (smallest
     interior angle, deg),
-    'side_gap' (largest edge-to-edge gap along a side, D), 'ring', 'shape'}`` with ``shape``
+    'side_gap' (largest edge-to-edge gap along a side, D), 'side_gaps' (the four sides' gaps, in
+    order around the quadrilateral), 'ring', 'shape'}`` with ``shape``
     'square', 'rhombus' or 'irregular' (module docstring) and ``ring`` the smallest ring index
     of its members (0: a member next to a wall)."""
     c = pillar_bases(array) + np.asarray(X, float).reshape(-1, 2)
@@ -204,9 +206,35 @@ def fourfold_shapes(array: PillarArray, X: np.ndarray, ids: np.ndarray,
         out.append({"id": int(cid), "members": mem.tolist(), "diagonals": (d1, d2),
                     "mismatch": float(q_d), "side_mismatch": q_s, "side_spread": r_s, "angle": angle,
                     "side_gap": float(sides.max() - 2.0 * array.tip_radius),
+                    "side_gaps": tuple(float(g) for g in sides - 2.0 * array.tip_radius),
                     "sides": (float(sides.min()), float(sides.max())),
                     "ring": int(ring[mem].min()), "shape": shape})
     return out
+
+
+#: contact states of a fourfold cluster (:func:`fourfold_contact`)
+FOURFOLD_CONTACTS = ("touching", "dimers", "loose")
+
+
+def fourfold_contact(side_gaps, member_gaps, touch: float) -> str:
+    """How the four tips of a fourfold cluster touch, from edge-to-edge gaps (D) alone:
+    ``'touching'`` when every side of the tip quadrilateral (``side_gaps``, the four values of
+    :func:`fourfold_shapes`) is at most ``touch`` (a closed ring of contacts: the paper's
+    clusters, Sec. III.C), ``'dimers'`` when every member touches some fellow member
+    (``member_gaps``: each member's smallest gap to another member, the archive's
+    ``cluster_gap``) but the ring is open (e.g. two touching dimers side by side), ``'loose'``
+    otherwise (some tip touches no fellow member: four tips that moved towards a common point
+    and stopped short of contact).  ``touch`` is a distance scale of the contact model (the
+    tip repulsion holds touching tips a gap ``repulsion_range * 2 rho`` apart)."""
+    side_gaps = np.asarray(side_gaps, float)
+    member_gaps = np.asarray(member_gaps, float)
+    if side_gaps.shape != (4,) or member_gaps.shape != (4,):
+        raise ValueError("a fourfold cluster has four sides and four members")
+    if np.all(side_gaps <= touch):
+        return "touching"
+    if np.all(member_gaps <= touch):  # NaN (no fellow member) compares False: not touching
+        return "dimers"
+    return "loose"
 
 
 def ring_index(array: PillarArray) -> np.ndarray:
