@@ -350,6 +350,19 @@ def _layers(prov) -> str:
             f"{raw['newton_tol']:g}")
 
 
+def _run_label(p, paths) -> str:
+    """A run's name in the tables: its directory's name, followed by the directory above its
+    ``runs`` folder when another of ``paths`` has the same name (e.g. a rerun of an older
+    archive: ``d_s6p06 (pfast10)``)."""
+    name = os.path.basename(os.path.dirname(p)) or p
+    same = [q for q in paths if (os.path.basename(os.path.dirname(q)) or q) == name]
+    if len({os.path.abspath(q) for q in same}) < 2:
+        return name
+    parts = os.path.abspath(p).split(os.sep)
+    top = parts[-4] if len(parts) >= 4 and parts[-3] == "runs" else os.path.dirname(os.path.dirname(os.path.abspath(p)))
+    return f"{name} ({top})"
+
+
 def _false_steady(ds) -> str:
     """The archive's count of steady candidates that the fresh re-evaluation rejected
     (``rejected_false_steady``, session 10's steady recheck); archives made before the
@@ -391,7 +404,7 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
     rows = []
     for (p, ds, prov), ov in zip(runs, over):
-        name = os.path.basename(os.path.dirname(p)) or p
+        name = _run_label(p, list(paths) + [ref_path])
         extra = " ".join(sorted(w for w in ov if w not in common and not w.startswith("exp.wall_time_limit")))
         if "tau" not in ds.sizes:  # a failed run's archive holds no trajectory
             err = str(ds.attrs.get("failure_reason", "no trajectory stored"))[:160].replace("|", "\\|")
@@ -430,7 +443,7 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
                     f"{int(ds['interface_solves']) if 'interface_solves' in ds else int(ds['evaluations'])} | {st['cpu_txt']} | {x0} | {csz} | `{amap}` | {same} | {group} | {modulo} | "
                     f"{dX:.3g} | {tdiv} |")
     note = (f"Common overrides: `{' '.join(sorted(w for w in common if not w.startswith('exp.wall_time_limit')))}`; "
-            f"reference: `{os.path.basename(os.path.dirname(ref_path)) or ref_path}`.")
+            f"reference: `{_run_label(ref_path, list(paths) + [ref_path])}`.")
     return "\n".join([note, ""] + head + rows)
 
 
@@ -473,7 +486,7 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
     rows = []
     for p in paths:
         ds, prov = open_archive(p)
-        name = os.path.basename(os.path.dirname(p)) or p
+        name = _run_label(p, paths)
         arr = _array_of(ds)
         X = np.asarray(ds["X"].values)[-1]
         ids = np.asarray(ds["cluster_id"].values)[-1]
@@ -511,10 +524,10 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
     equal = [a for a, r, sh in angles if sh != "irregular"]
     r_eq = [r for a, r, sh in angles if sh != "irregular"]
     r_ir = [r for a, r, sh in angles if sh == "irregular"]
-    fmt = lambda v, f: "none" if not v else format(f(v), ".3g")  # noqa: E731
+    fmt = lambda v, f, u="": "(none)" if not v else format(f(v), ".3g") + u  # noqa: E731
     summary = (f"{n} fourfold clusters at the end of {len(paths)} runs; smallest interior angle over all: "
-               f"{fmt([a for a, _, _ in angles], min)} deg, over the equal-sided ones (rhombi and squares): "
-               f"{fmt(equal, min)} deg (a rhombus angle anywhere below it gives the same counts); side spread "
+               f"{fmt([a for a, _, _ in angles], min, ' deg')}, over the equal-sided ones (rhombi and squares): "
+               f"{fmt(equal, min, ' deg')} (a rhombus angle anywhere below it gives the same counts); side spread "
                f"r_s of the equal-sided ones up to {fmt(r_eq, max)}, of the irregular ones from {fmt(r_ir, min)} "
                f"(a `square_tol` in between gives the same counts); irregular ones with a smallest angle below "
                f"{RHOMBUS_ANGLE:g} deg (near-rhombi the side rule rejects): " + ("; ".join(near) if near else "none") + ".")
