@@ -471,7 +471,7 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
     loose), one row per run, then the counts over all runs, and the irregular clusters whose
     smallest angle is below the rhombus angle (near-rhombi that the side rule would reject)."""
     from pipeline.archive import open_archive
-    from pipeline.figures.pillars_dynamics import _array_of, _override, _step_stats
+    from pipeline.figures.pillars_dynamics import _array_of, _contact_mode, _override, _step_stats
     from elastocap.pillars.clusters import (FOURFOLD_CONTACTS, RHOMBUS_ANGLE, ClusterSettings, fourfold_contact,
                                             fourfold_shapes)
 
@@ -479,10 +479,10 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
     shapes_ = ("rhombus", "square", "irregular")
     tot = {(a, b): 0 for a in shapes_ for b in FOURFOLD_CONTACTS}
     near, angles, touches = [], [], set()
-    head = ["| run | pillars | seed | preset | perturbation (D) | stop | t_end (tau_m) | V/V_flat at the end | "
+    head = ["| run | pillars | seed | preset | method, contact | perturbation (D) | stop | t_end (tau_m) | V/V_flat at the end | "
             "steady candidates rejected by the fresh recheck | CPU (s) | final clusters (size: count) | "
             "fourfold clusters: shape, contact (smallest angle deg, side spread r_s, largest side gap D) |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rows = []
     for p in paths:
         ds, prov = open_archive(p)
@@ -506,6 +506,7 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
         csz = ", ".join(f"{sz}: {c}" for sz, c in zip(sizes, counts) if c)
         st = _step_stats(ds, prov)
         rows.append(f"| {name} | {arr.nx}x{arr.ny} | {_override(prov, 'seed', '0')} | {_override(prov, 'solver', 'default')} | "
+                    f"{str(ds['time_stepping'].values) if 'time_stepping' in ds else 'bs3'}, {_contact_mode(prov)} | "
                     f"{_override(prov, 'exp.perturbation', '(scene)')} | {ds.attrs.get('stop_reason')} | "
                     f"{float(ds['tau'].values[-1]):.1f} | {float(np.asarray(ds['V_over_Vflat'].values)[-1]):.4f} | "
                     f"{_false_steady(ds)} | {st['cpu_txt']} | {csz} | {'; '.join(cells) or 'none'} |")
