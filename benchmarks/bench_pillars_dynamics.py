@@ -363,6 +363,20 @@ def _run_label(p, paths) -> str:
     return f"{name} ({top})"
 
 
+def _load(prov) -> str:
+    """The archived load averages (1 min) at the start and the end of the run."""
+    ex = (getattr(prov, "extra", None) or {}) if prov is not None else {}
+    l0, l1 = ex.get("load_average_start"), ex.get("load_average_end")
+    return f"{l0[0]:.1f}, {l1[0]:.1f}" if l0 and l1 else "not recorded"
+
+
+def _min_gap(ds) -> str:
+    """Smallest edge-to-edge tip gap (D) of any pillar to a fellow member of its cluster at the
+    end (the archive's ``cluster_gap``): the contact range when some cluster is held in contact."""
+    g = np.asarray(ds["cluster_gap"].values)[-1] if "cluster_gap" in ds else np.array([np.nan])
+    return "no cluster" if not np.any(np.isfinite(g)) else f"{np.nanmin(g):.4f}"
+
+
 def _false_steady(ds) -> str:
     """The archive's count of steady candidates that the fresh re-evaluation rejected
     (``rejected_false_steady``, session 10's steady recheck); archives made before the
@@ -396,12 +410,13 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
     head = ["| run | overrides besides the common ones | atol (D) | mesh (D) | tip layers: ring segments, growth, "
             "first ring, min angle (deg), Newton tol | stop | t_end (tau_m) | V/V_flat at the end | "
             "steady candidates rejected by the fresh recheck | accepted steps | interface solves | "
-            "CPU (s) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | final assignment (rows from the top, '.' lone) | "
+            "CPU (s) | load average (start, end) | interior tips at t = 0 (x, y; D) | final clusters (size: count) | "
+            "smallest tip gap within a cluster at the end (D) | final assignment (rows from the top, '.' lone) | "
             "same partition as the reference | lattice symmetries both initial states keep within "
             f"{RESOLVE_FACTOR:g} atol | same partition modulo those (via) | "
             "largest final tip distance to the reference (D) | "
             + " | ".join(f"tips part from the reference's by > {th:g} D at t (tau_m)" for th in thresholds) + " |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(thresholds)]
     rows = []
     for (p, ds, prov), ov in zip(runs, over):
         name = _run_label(p, list(paths) + [ref_path])
@@ -409,7 +424,7 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         if "tau" not in ds.sizes:  # a failed run's archive holds no trajectory
             err = str(ds.attrs.get("failure_reason", "no trajectory stored"))[:160].replace("|", "\\|")
             rows.append(f"| {name} | {extra or '(none)'} | | | {ds.attrs.get('status', 'failed')}: {err} |"
-                        + " |" * (14 + len(thresholds)))
+                        + " |" * (16 + len(thresholds)))
             continue
         st = _step_stats(ds, prov)
         counts = np.asarray(ds["cluster_counts"].values)[-1]
@@ -440,7 +455,7 @@ def knob_rows(paths, ref_path, thresholds=(0.01, 0.05)) -> str:
         rows.append(f"| {name} | {extra or '(none)'} | {float(ds['atol']):g} | {float(ds['mesh_size']):g} | {lay} | "
                     f"{ds.attrs.get('stop_reason') or ds.attrs.get('status')} | {float(ds['tau'].values[-1]):.1f} | "
                     f"{float(np.asarray(ds['V_over_Vflat'].values)[-1]):.4f} | {_false_steady(ds)} | {st['steps']} | "
-                    f"{int(ds['interface_solves']) if 'interface_solves' in ds else int(ds['evaluations'])} | {st['cpu_txt']} | {x0} | {csz} | `{amap}` | {same} | {group} | {modulo} | "
+                    f"{int(ds['interface_solves']) if 'interface_solves' in ds else int(ds['evaluations'])} | {st['cpu_txt']} | {_load(prov)} | {x0} | {csz} | {_min_gap(ds)} | `{amap}` | {same} | {group} | {modulo} | "
                     f"{dX:.3g} | {tdiv} |")
     note = (f"Common overrides: `{' '.join(sorted(w for w in common if not w.startswith('exp.wall_time_limit')))}`; "
             f"reference: `{_run_label(ref_path, list(paths) + [ref_path])}`.")
@@ -478,7 +493,7 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
     cs = ClusterSettings()
     shapes_ = ("rhombus", "square", "irregular")
     tot = {(a, b): 0 for a in shapes_ for b in FOURFOLD_CONTACTS}
-    near, angles, touches = [], [], set()
+    near, angles, touches, rel = [], [], set(), []
     head = ["| run | pillars | seed | preset | method, contact | perturbation (D) | stop | t_end (tau_m) | V/V_flat at the end | "
             "steady candidates rejected by the fresh recheck | CPU (s) | final clusters (size: count) | "
             "fourfold clusters: shape, contact (smallest angle deg, side spread r_s, largest side gap D) |",
@@ -496,6 +511,7 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
         cells = []
         for f in fourfold_shapes(arr, X, ids, cs):
             c = fourfold_contact(f["side_gaps"], gap[f["members"]], touch)
+            rel += [float(g) / (touch / touch_factor) for g in (*f["side_gaps"], *gap[f["members"]]) if np.isfinite(g)]
             tot[(f["shape"], c)] += 1
             angles.append((f["angle"], f["side_spread"], f["shape"]))
             if f["shape"] == "irregular" and f["angle"] < RHOMBUS_ANGLE:
@@ -531,7 +547,10 @@ def fourfold_rows(paths, touch_factor: float = TOUCH_FACTOR) -> str:
                f"{fmt(equal, min, ' deg')} (a rhombus angle anywhere below it gives the same counts); side spread "
                f"r_s of the equal-sided ones up to {fmt(r_eq, max)}, of the irregular ones from {fmt(r_ir, min)} "
                f"(a `square_tol` in between gives the same counts); irregular ones with a smallest angle below "
-               f"{RHOMBUS_ANGLE:g} deg (near-rhombi the side rule rejects): " + ("; ".join(near) if near else "none") + ".")
+               f"{RHOMBUS_ANGLE:g} deg (near-rhombi the side rule rejects): " + ("; ".join(near) if near else "none") + "; "
+               f"gaps (sides and members' `cluster_gap`) over the contact gap: the largest counted as touching "
+               f"{fmt([r for r in rel if r <= touch_factor], max)}, the smallest not {fmt([r for r in rel if r > touch_factor], min)} "
+               f"(a `--touch-factor` in between gives the same counts).")
     return "\n".join(head + rows + ["", rule, "", "Counts over the runs above (shape against contact):", ""] + tab
                       + ["", summary])
 
