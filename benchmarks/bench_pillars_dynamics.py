@@ -659,6 +659,14 @@ def existence_block(archive, rows) -> str:
     return "\n".join(lines)
 
 
+def _with_command(text: str, argv) -> str:
+    """``text`` with the command line that made it (for a generated block)."""
+    import sys
+
+    cmd = "python benchmarks/bench_pillars_dynamics.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    return f"{text}\n\n(`{cmd}`)"
+
+
 def main(argv=None) -> int:
     logging.getLogger("skfem").setLevel(logging.WARNING)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -713,16 +721,9 @@ def main(argv=None) -> int:
                     help="name of the generated block of --errata that receives the existence table")
     a = ap.parse_args(argv)
     if a.fourfolds:
-        import sys
+        from _splice import emit
 
-        text = fourfold_rows(a.fourfolds, a.touch_factor)
-        cmd = "python benchmarks/bench_pillars_dynamics.py " + " ".join(sys.argv[1:] if argv is None else argv)
-        text += f"\n\n(`{cmd}`)"
-        print(text)
-        if a.doc:
-            from _splice import splice
-
-            splice(a.doc, a.fourfolds_block, text)
+        emit(_with_command(fourfold_rows(a.fourfolds, a.touch_factor), argv), a.doc, a.fourfolds_block)
         return 0
     if a.check_settings:
         lines = settings_check(a.check_settings)
@@ -730,16 +731,9 @@ def main(argv=None) -> int:
         print(f"{sum(x.split(': ', 1)[1].startswith('same') for x in lines)} of {len(lines)} archives: same settings")
         return 0
     if a.knobs:
-        import sys
+        from _splice import emit
 
-        text = knob_rows(a.knobs, a.knobs_ref or a.knobs[0])
-        cmd = "python benchmarks/bench_pillars_dynamics.py " + " ".join(sys.argv[1:] if argv is None else argv)
-        text += f"\n\n(`{cmd}`)"
-        print(text)
-        if a.doc:
-            from _splice import splice
-
-            splice(a.doc, a.knobs_block, text)
+        emit(_with_command(knob_rows(a.knobs, a.knobs_ref or a.knobs[0]), argv), a.doc, a.knobs_block)
         return 0
     if a.existence_at:
         import json
