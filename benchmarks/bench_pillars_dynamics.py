@@ -32,7 +32,7 @@ B = 0.08925  # EI/(L^2 sigma D), paper parameters (pipeline/params.py derives it
 ELL = 2.25
 K_B = 3 * B / ELL
 PRESET_KNOBS = {  # conf/solver/*.yaml pillar_dyn_mesh_size, pillar_dyn_atol
-    "fast": (0.3, 3e-3), "default": (0.3, 1e-3), "accurate": (0.2, 3e-4), "reference": (0.15, 1e-4)}
+    "fast": (0.15, 3e-3), "default": (0.3, 1e-3), "accurate": (0.2, 3e-4), "reference": (0.15, 1e-4)}
 
 
 def _iface(preset):
