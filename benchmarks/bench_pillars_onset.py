@@ -56,6 +56,18 @@ def overrides(spec: str, n: int) -> list[str]:
             f"solver={preset}", *keys]
 
 
+def mirrored(array, F: np.ndarray) -> np.ndarray:
+    """The tip forces ``F`` (N, 2) mapped by the lattice's mirror ``x -> nx - x``
+    (:func:`elastocap.pillars.clusters.lattice_symmetries`): equal to ``F`` for an exact surface
+    on a mirror-symmetric state."""
+    from elastocap.pillars.clusters import lattice_symmetries
+
+    g = next(s for s in lattice_symmetries(array) if s.name == "mirror x")
+    out = np.empty_like(F)
+    out[g.perm] = F @ np.asarray(g.R, float).T
+    return out
+
+
 def evaluate(spec: str, n: int, volume: float, run_dir: Path) -> dict:
     from pipeline.compose import compose
     from pipeline.runner import prepare
@@ -67,11 +79,9 @@ def evaluate(spec: str, n: int, volume: float, run_dir: Path) -> dict:
     t0 = time.process_time()
     ev = model(0.0, X0)
     cpu = time.process_time() - t0
-    b = model.bases
-    mirror = np.array([int(np.argmin(((b - q) ** 2).sum(1))) for q in np.c_[n - b[:, 0], b[:, 1]]])
     F = np.asarray(ev.F_sigma, float)
     return {"spec": spec, "F": F.tolist(), "rate": np.asarray(ev.rate, float).tolist(), "dofs": int(ev.sol.basis.N),
-            "cpu": cpu, "asym": float(np.abs(F - F[mirror] * np.array([-1.0, 1.0])).max() / np.abs(F).max()),
+            "cpu": cpu, "asym": float(np.abs(F - mirrored(model.array, F)).max() / np.abs(F).max()),
             "mesh_size": float(model.interface.mesh_size),
             "ring_segments": int(np.max(getattr(ev.sol.mesh, "ring_segments", model.interface.ring_segments)))}
 

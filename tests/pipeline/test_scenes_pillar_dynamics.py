@@ -190,36 +190,20 @@ def test_a_dynamics_knob_out_of_range_is_refused_by_the_schema():
     check_config(compose(["+exp=pillars_2x2", "solver=fast", "solver.pillar_dyn_growth_limit=0.4"]))
 
 
-def _onset_forces(spec, n=3, volume=0.95):
-    """F_sigma at the scene's start without random perturbation (benchmarks/bench_pillars_onset.py's
-    case), one cold solve, and the mirror image's pillar index of each pillar."""
-    from pathlib import Path
-    import tempfile
-
-    from pipeline.compose import compose
-    from pipeline.runner import prepare
-    from pipeline.scenes._pillars_dynamics import build_model
-
-    preset, _, rest = spec.partition(":")
-    ov = ["+exp=pillars", f"exp.nx={n}", f"exp.ny={n}", "exp.perturbation=0", "figures=false", f"solver={preset}",
-          *[f"solver.{kv}" for kv in rest.split(",") if kv]]
-    with tempfile.TemporaryDirectory() as d:
-        bm = build_model(prepare(compose(ov), Path(d)).ctx)
-    m = bm["model"]
-    m.volume = lambda t: volume
-    ev = m(0.0, np.asarray(bm["X0"], float).reshape(-1, 2))
-    b = m.bases
-    mirror = np.array([int(np.argmin(((b - q) ** 2).sum(1))) for q in np.c_[n - b[:, 0], b[:, 1]]])
-    return np.asarray(ev.F_sigma, float), mirror
-
-
-def test_coarse_tip_rings_on_a_fine_bulk_mesh_give_the_converged_onset_forces():
+def test_coarse_tip_rings_on_a_fine_bulk_mesh_give_the_converged_onset_forces(tmp_path):
     """fast's 8 ring segments on a 0.07 D bulk mesh gave onset forces 65 % off default's on the
     same bulk (mirror asymmetry 60 %: Triangle may not split the long outer-ring edges, a hole of
     large cells around every tip); mesh.ring_segments now raises them (RING_EDGE_RATIO)."""
-    F_fast, mirror = _onset_forces("fast:pillar_dyn_mesh_size=0.07")
-    F_def, _ = _onset_forces("default:pillar_dyn_mesh_size=0.07")
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from bench_pillars_onset import evaluate  # the scene's unperturbed start, one cold solve
+
+    fast = evaluate("fast:pillar_dyn_mesh_size=0.07", 3, 0.95, tmp_path)
+    dflt = evaluate("default:pillar_dyn_mesh_size=0.07", 3, 0.95, tmp_path)
+    F_fast, F_def = np.asarray(fast["F"]), np.asarray(dflt["F"])
     scale = np.abs(F_def).max()
     assert scale > 1e-4  # tilted wall rows: not zero by symmetry
     assert np.abs(F_fast - F_def).max() < 2e-3 * scale
-    assert np.abs(F_fast - F_fast[mirror] * np.array([-1.0, 1.0])).max() < 2e-3 * scale
+    assert fast["asym"] * np.abs(F_fast).max() < 2e-3 * scale  # |F - mirror image of F|
